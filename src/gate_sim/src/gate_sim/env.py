@@ -1,0 +1,121 @@
+"""``gate_sim/GateFlight-v0``: the paper's gate task as a gymnasium environment.
+
+Observation: float32 ``[x, y, z, yaw, vx, vy, vz, yaw_rate]`` in the gate frame (m, rad, m/s,
+rad/s), see :mod:`gate_sim.spec`. Action: ``[vx, vy, vz, yaw_rate]`` in [-1, 1], scaled by
+:func:`gate_sim.spec.scale_action`. Reward and outcomes: Algorithm 1 (:mod:`gate_sim.reward`).
+
+``reset(seed=..., options={"state": [8 values]})`` starts from a given state; otherwise from a
+uniform draw over the start region, at rest. ``info["outcome"]`` names the outcome on the last
+step ("success", "gate_crash", "ground_crash", "out_of_bounds" or "timeout"); ``info["tau"]``
+gives the episode's response times.
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from . import noise, spec
+from .config import SimConfig
+from .dynamics import advance
+from .episode import check_action, episode_init, position_noise, velocity_noise
+from .reward import NONE, OUTCOMES, TIMEOUT, reward_outcome
+
+
+def observation_space(config):
+    """Box of the observation: bounds plus 1 m for position, [-pi, pi] for yaw, and twice the
+    command limits for velocities (noise and overshoot stay well inside; a terminal step can
+    leave the bounds by at most one step)."""
+    b = config.bounds
+    high_v = 2.0 * spec.ACTION_SCALE
+    low = np.concatenate([b[:, 0] - 1.0, [-np.pi], -high_v]).astype(np.float32)
+    high = np.concatenate([b[:, 1] + 1.0, [np.pi], high_v]).astype(np.float32)
+    return gym.spaces.Box(low, high, dtype=np.float32)
+
+
+class GateFlightEnv(gym.Env):
+    """Single-drone gate task.
+
+    :param stochastic: the paper's stochastic model (tau drawn per episode, velocity and position
+        noise); ignored when ``config`` is given.
+    :param config: a :class:`gate_sim.config.SimConfig`; keyword ``overrides`` apply on top.
+    :param render_mode: ``"rgb_array"`` (top and side view) or None.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, stochastic=False, config=None, render_mode=None, **overrides):
+        if config is None:
+            config = SimConfig(stochastic=bool(stochastic))
+        self.config = SimConfig.from_dict(overrides, base=config) if overrides else config
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                "render_mode must be one of %s, got %r" % (self.metadata["render_modes"], render_mode)
+            )
+        self.render_mode = render_mode
+        self.observation_space = observation_space(self.config)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (spec.ACTION_DIM,), np.float32)
+        self._state = np.zeros(spec.STATE_DIM)
+        self._prev_cmd = np.zeros(4)
+        self._a = self._b = self._tau = np.zeros(4)
+        self._steps = 0
+        self._vel_noise = None
+        self._pos_noise = None
+        self._bounds = self.config.bounds.tolist()
+        self._trail = []
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        cfg = self.config
+        key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
+        states = (options or {}).get("state")
+        s, a, b, tau = episode_init(cfg, key, None if states is None else [states])
+        self._state = s[0]
+        self._prev_cmd = self._state[4:8].copy()  # steady state at reset
+        self._a, self._b, self._tau = a[0], b[0], tau[0]
+        self._steps = 0
+        if cfg.stochastic:
+            counters = np.arange(1, cfg.max_episode_steps + 1, dtype=np.uint64)
+            self._vel_noise = velocity_noise(cfg, key, counters)
+            period = cfg.pos_noise_period_steps
+            kicks = np.arange(period, cfg.max_episode_steps + 1, period, dtype=np.uint64)
+            self._pos_noise = position_noise(cfg, key, kicks)
+        else:
+            self._vel_noise = self._pos_noise = None
+        self._trail = [self._state[:3].copy()]
+        return self._state.astype(np.float32), {"tau": self._tau.copy()}
+
+    def step(self, action):
+        act = check_action(action)
+        cfg = self.config
+        k = self._steps
+        vn = None if self._vel_noise is None else self._vel_noise[k]
+        advance(self._state, spec.scale_action(act), self._prev_cmd, self._a, self._b, cfg.ts_s, vn)
+        k += 1
+        self._steps = k
+        if self._pos_noise is not None and k % cfg.pos_noise_period_steps == 0:
+            self._state[0:3] += self._pos_noise[k // cfg.pos_noise_period_steps - 1]
+        x, y, z, yaw, vx = self._state[:5].tolist()
+        reward, outcome = reward_outcome(x, y, z, yaw, vx, self._bounds)
+        terminated = outcome != NONE
+        truncated = not terminated and k >= cfg.max_episode_steps
+        if truncated:
+            outcome = TIMEOUT
+        info = {}
+        if terminated or truncated:
+            info["outcome"] = OUTCOMES[outcome]
+            info["tau"] = self._tau.copy()
+        if self.render_mode is not None:
+            self._trail.append(self._state[:3].copy())
+        return self._state.astype(np.float32), float(reward), bool(terminated), bool(truncated), info
+
+    @property
+    def state(self):
+        """Copy of the current float64 state (gate frame)."""
+        return self._state.copy()
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            from .render import render_rgb
+
+            return render_rgb(self._state, self.config.bounds, trail=np.array(self._trail))
+        return None

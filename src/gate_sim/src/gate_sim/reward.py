@@ -1,0 +1,121 @@
+"""The paper's reward and episode outcomes (Algorithm 1), for one drone and for N drones.
+
+Both functions evaluate the state *after* the step, in the gate frame. ``reward_outcome`` works on
+Python floats (the single env and the ROS bridge); ``reward_outcome_batch`` on numpy arrays (the
+vectorised env). Both follow the same operation order, and a test checks that they agree.
+
+Outcome precedence: success / gate_crash, then ground_crash, then out_of_bounds (the first one
+set wins); the penalties themselves add up as in Algorithm 1.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import spec
+
+#: Outcome codes; index into :data:`OUTCOMES` for the name.
+NONE, SUCCESS, GATE_CRASH, GROUND_CRASH, OUT_OF_BOUNDS, TIMEOUT = range(6)
+OUTCOMES = ("none", "success", "gate_crash", "ground_crash", "out_of_bounds", "timeout")
+
+#: Reward constants of Algorithm 1.
+YAW_WEIGHT = 3e-4
+PROXIMITY_WEIGHT = 4e-2
+PROXIMITY_NORM_M2 = 15.0
+PASSED_PENALTY = 5e-2
+IDLE_PENALTY = 1e-2
+SUCCESS_BONUS = 100.0
+CENTRE_BONUS = 200.0
+CENTRE_BASE = 100.0
+YAW_BONUS = 100.0
+YAW_BONUS_LIMIT_RAD = math.pi / 6.0
+CRASH_PENALTY = 20.0
+OUT_OF_BOUNDS_PENALTY = 5.0
+
+# Box overlap distances (sum of half sizes) and success-region limits, from spec.
+_OVERLAP = spec.DRONE_HALF_M + spec.GATE_HALF_M
+_OX, _OY, _OZ = (float(v) for v in _OVERLAP)
+_SY = float(spec.GATE_OPENING_HALF_M[0] - spec.DRONE_HALF_M[1])  # |y| + 0.3 <= 0.78
+_SZ = float(spec.GATE_OPENING_HALF_M[1] - spec.DRONE_HALF_M[2])  # |z| + 0.1 <= 0.49
+_QUARTER_PI = math.pi / 4.0
+
+
+def reward_outcome(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
+    """Reward and outcome code of one step for one drone (Algorithm 1).
+
+    :param x, y, z: gate-frame position after the step, m.
+    :param yaw: gate-frame yaw, rad. :param vx: gate-frame x velocity, m/s.
+    :param bounds: (3, 2) array of the drone-centre bounds, m.
+    :return: ``(reward, outcome)``; outcome is one of the codes above (``NONE`` if the episode goes on).
+    """
+    ayaw = abs(yaw)
+    r = YAW_WEIGHT * (_QUARTER_PI - ayaw)
+    if x < 0.0 and vx > 0.0:
+        r += PROXIMITY_WEIGHT * (1.0 - (x * x + y * y + z * z) / PROXIMITY_NORM_M2)
+    elif x > 0.0:
+        r -= PASSED_PENALTY
+    else:
+        r -= IDLE_PENALTY
+    outcome = NONE
+    ay, az = abs(y), abs(z)
+    if abs(x) < _OX and ay < _OY and az < _OZ:
+        if ay <= _SY and az <= _SZ:
+            r += SUCCESS_BONUS + CENTRE_BONUS * CENTRE_BASE ** (-(y * y + z * z))
+            if ayaw < YAW_BONUS_LIMIT_RAD:
+                r += YAW_BONUS * (1.0 - 3.0 * ayaw / math.pi)
+            outcome = SUCCESS
+        else:
+            r -= CRASH_PENALTY
+            outcome = GATE_CRASH
+    if z < bounds[2][0]:
+        r -= CRASH_PENALTY
+        if outcome == NONE:
+            outcome = GROUND_CRASH
+    if (
+        x < bounds[0][0] or x > bounds[0][1]
+        or y < bounds[1][0] or y > bounds[1][1]
+        or z < bounds[2][0] or z > bounds[2][1]
+    ):
+        r -= OUT_OF_BOUNDS_PENALTY
+        if outcome == NONE:
+            outcome = OUT_OF_BOUNDS
+    return r, outcome
+
+
+def reward_outcome_batch(state, bounds=spec.BOUNDS_M):
+    """Vectorised :func:`reward_outcome` for states of shape (N, 8).
+
+    :return: ``(reward (N,) float64, outcome (N,) int8)``.
+    """
+    x, y, z, yaw, vx = state[:, 0], state[:, 1], state[:, 2], state[:, 3], state[:, 4]
+    ayaw = np.abs(yaw)
+    r = YAW_WEIGHT * (_QUARTER_PI - ayaw)
+    approach = (x < 0.0) & (vx > 0.0)
+    prox = PROXIMITY_WEIGHT * (1.0 - (x * x + y * y + z * z) / PROXIMITY_NORM_M2)
+    r = np.where(approach, r + prox, np.where(x > 0.0, r - PASSED_PENALTY, r - IDLE_PENALTY))
+    ay, az = np.abs(y), np.abs(z)
+    overlap = (np.abs(x) < _OX) & (ay < _OY) & (az < _OZ)
+    inside = (ay <= _SY) & (az <= _SZ)
+    success = overlap & inside
+    crash = overlap & ~inside
+    outcome = np.zeros(x.shape, dtype=np.int8)
+    if success.any():
+        bonus = SUCCESS_BONUS + CENTRE_BONUS * CENTRE_BASE ** (-(y * y + z * z))
+        r = np.where(success, r + bonus, r)
+        yb = success & (ayaw < YAW_BONUS_LIMIT_RAD)
+        r = np.where(yb, r + YAW_BONUS * (1.0 - 3.0 * ayaw / math.pi), r)
+    r = np.where(crash, r - CRASH_PENALTY, r)
+    ground = z < bounds[2][0]
+    r = np.where(ground, r - CRASH_PENALTY, r)
+    oob = (
+        (x < bounds[0][0]) | (x > bounds[0][1])
+        | (y < bounds[1][0]) | (y > bounds[1][1])
+        | (z < bounds[2][0]) | (z > bounds[2][1])
+    )
+    r = np.where(oob, r - OUT_OF_BOUNDS_PENALTY, r)
+    outcome[oob] = OUT_OF_BOUNDS
+    outcome[ground] = GROUND_CRASH
+    outcome[crash] = GATE_CRASH
+    outcome[success] = SUCCESS
+    return r, outcome

@@ -1,0 +1,100 @@
+"""The task's fixed numbers, in one place: timing, limits, geometry and action scaling.
+
+Every package (simulator, trainer, flight node, evaluator) imports these; nothing else in the
+workspace may restate them. Values follow the paper (``shared/paper/td3_fpv_gate.tex``,
+section "Gymnasium Environment"). All units are SI: metres, radians, seconds.
+
+State / observation order (gate frame, see :mod:`gate_sim.frames`)::
+
+    index  0   1   2   3      4     5     6     7
+    name   x   y   z   yaw    vx    vy    vz    yaw_rate
+    unit   m   m   m   rad    m/s   m/s   m/s   rad/s
+
+Action order: ``[vx_cmd, vy_cmd, vz_cmd, yaw_rate_cmd]`` normalised to [-1, 1].
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Simulation / control period Ts in seconds (50 Hz).
+TS_S = 1.0 / 50.0
+
+#: Episode length limit in steps (40 s at 50 Hz); reaching it truncates the episode.
+MAX_EPISODE_STEPS = 2000
+
+#: Names and units of the 8 state entries, in order.
+STATE_NAMES = ("x", "y", "z", "yaw", "vx", "vy", "vz", "yaw_rate")
+STATE_UNITS = ("m", "m", "m", "rad", "m/s", "m/s", "m/s", "rad/s")
+STATE_DIM = 8
+ACTION_DIM = 4
+ACTION_NAMES = ("vx", "vy", "vz", "yaw_rate")
+ACTION_UNITS = ("m/s", "m/s", "m/s", "rad/s")
+
+#: Full-scale command per action axis: vx, vy, vz in m/s and yaw rate in rad/s.
+ACTION_SCALE = np.array([2.0, 2.0, 1.0, math.pi / 2.0])
+
+#: Deterministic first-order response times tau in seconds for vx, vy, vz, yaw rate.
+TAU_NOMINAL_S = np.array([0.4, 0.4, 0.1, 0.1])
+#: Stochastic model: tau drawn each episode, per axis, from U[low, high] (seconds).
+TAU_LOW_S = np.array([0.35, 0.35, 0.08, 0.08])
+TAU_HIGH_S = np.array([0.45, 0.45, 0.13, 0.13])
+
+#: Bounds of the drone centre in the gate frame, metres: rows x, y, z; columns min, max.
+BOUNDS_M = np.array([[-10.0, 2.0], [-3.0, 3.0], [-1.5, 2.5]])
+#: Ground height (z minimum) in metres; below it the drone has crashed into the ground.
+Z_GROUND_M = float(BOUNDS_M[2, 0])
+
+#: Drone interference box, full size in metres (x, y, z).
+DRONE_BOX_M = np.array([0.6, 0.6, 0.2])
+#: Gate outer box, full size in metres (x = depth, y = width, z = height), centred at the origin.
+GATE_BOX_M = np.array([0.15, 1.8, 1.22])
+#: Thickness of the gate's frame walls in metres.
+GATE_WALL_M = 0.12
+#: Opening of the gate (y, z) in metres: outer size less both walls = 1.56 x 0.98.
+GATE_OPENING_M = GATE_BOX_M[1:] - 2.0 * GATE_WALL_M
+
+#: Half sizes, derived once.
+DRONE_HALF_M = DRONE_BOX_M / 2.0
+GATE_HALF_M = GATE_BOX_M / 2.0
+GATE_OPENING_HALF_M = GATE_OPENING_M / 2.0
+
+#: Gate-frame x beyond which the drone has passed the gate (its far face plus the drone half depth).
+GATE_PASSED_X_M = float(GATE_HALF_M[0] + DRONE_HALF_M[0])
+
+#: Default start region (gate frame): rows x, y, z, yaw; columns min, max. Starts are at rest.
+START_REGION = np.array(
+    [[-9.5, -3.0], [-2.5, 2.5], [-1.0, 2.0], [-math.pi / 4.0, math.pi / 4.0]]
+)
+
+
+def scale_action(action):
+    """Map a normalised action in [-1, 1]^4 to SI velocity commands.
+
+    This is the single place where the action scaling lives: the simulator, the trainer, the
+    exported model's metadata and the flight node all call it.
+
+    :param action: array of shape (..., 4), normalised actions ``[vx, vy, vz, yaw_rate]``.
+    :return: float64 array of the same shape, clipped to [-1, 1] and then scaled by
+        :data:`ACTION_SCALE` (m/s, m/s, m/s, rad/s).
+    """
+    a = np.asarray(action, dtype=np.float64)
+    return np.clip(a, -1.0, 1.0) * ACTION_SCALE
+
+
+def unscale_command(command):
+    """Inverse of :func:`scale_action`: SI commands to normalised [-1, 1]^4 (clipped)."""
+    c = np.asarray(command, dtype=np.float64)
+    return np.clip(c / ACTION_SCALE, -1.0, 1.0)
+
+
+def clamp_command(command):
+    """Clamp SI velocity commands to the trained limits (+-ACTION_SCALE per axis)."""
+    c = np.asarray(command, dtype=np.float64)
+    return np.clip(c, -ACTION_SCALE, ACTION_SCALE)
+
+
+def wrap_angle(angle):
+    """Wrap angles (rad) to [-pi, pi)."""
+    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi

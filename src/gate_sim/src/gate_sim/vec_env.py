@@ -89,16 +89,12 @@ class VecGateFlight:
         self.episode_return[idx] = 0.0
 
     # ------------------------------------------------------------------------------------
-    def step(self, actions):
-        """Step all drones with normalised actions of shape (N, 4)."""
-        if self._needs_reset:
-            raise RuntimeError("call reset() before step()")
-        act = check_action(actions, self.num_envs)
+    def _substep(self, cmd, live):
+        """One period for all drones; drones where ``live`` is False keep their state."""
         cfg = self.config
-        frozen = None if self.autoreset or self.active.all() else ~self.active
+        frozen = None if live.all() else ~live
         if frozen is not None:
-            saved = (self.state[frozen].copy(), self.prev_cmd[frozen].copy(), self.steps[frozen].copy())
-        cmd = spec.scale_action(act)
+            saved = (self.state[frozen], self.prev_cmd[frozen], self.steps[frozen])
         self.steps += 1
         vn = velocity_noise(cfg, self.keys, self.steps) if cfg.stochastic else None
         advance(self.state, cmd, self.prev_cmd, self.a, self.b, cfg.ts_s, vn)
@@ -107,16 +103,42 @@ class VecGateFlight:
             if kick.size:
                 self.state[kick, 0:3] += position_noise(cfg, self.keys[kick], self.steps[kick])
         reward, outcome = reward_outcome_batch(self.state, self._bounds)
-        terminated = outcome != NONE
-        truncated = ~terminated & (self.steps >= cfg.max_episode_steps)
-        outcome[truncated] = TIMEOUT
+        outcome[(outcome == NONE) & (self.steps >= cfg.max_episode_steps)] = TIMEOUT
         if frozen is not None:
             self.state[frozen], self.prev_cmd[frozen], self.steps[frozen] = saved
             reward[frozen] = 0.0
             outcome[frozen] = NONE
-            terminated[frozen] = False
-            truncated[frozen] = False
-        self.episode_return += reward
+        return reward, outcome
+
+    def step(self, actions, repeat=1):
+        """Step all drones with normalised actions of shape (N, 4).
+
+        :param repeat: hold each action for this many periods (action repeat). Rewards add up over
+            the held periods; a drone whose episode ends part-way is frozen for the rest of the
+            call, so each returned transition belongs to one episode.
+        :return: ``obs, reward, terminated, truncated, info`` as described in the module doc.
+        """
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        act = check_action(actions, self.num_envs)
+        if int(repeat) < 1:
+            raise ValueError("repeat must be >= 1, got %r" % (repeat,))
+        cmd = spec.scale_action(act)
+        live = self.active.copy()
+        total = np.zeros(self.num_envs)
+        outcome = np.zeros(self.num_envs, dtype=np.int8)
+        for _ in range(int(repeat)):
+            r, out = self._substep(cmd, live)
+            total += r
+            ended = out != NONE
+            if ended.any():
+                outcome[ended] = out[ended]
+                live &= ~ended
+                if not live.any():
+                    break
+        terminated = (outcome != NONE) & (outcome != TIMEOUT)
+        truncated = outcome == TIMEOUT
+        self.episode_return += total
         obs = self.state.astype(np.float32)
         done = terminated | truncated
         info = {"outcome": outcome}
@@ -131,4 +153,4 @@ class VecGateFlight:
                 obs[idx] = self.state[idx]
             else:
                 self.active[idx] = False
-        return obs, reward, terminated, truncated, info
+        return obs, total, terminated, truncated, info

@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# Set up the workspace: ROS 1 (Noetic), the Python venv (.venv) and the catkin build.
+# Idempotent; when everything is in place it takes about a second. pip runs only when
+# requirements.txt changed (stamp in .venv); BOOTSTRAP_FORCE=1 runs it anyway.
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+VENV="$ROOT/.venv"
+LOGS="$ROOT/logs"
+FORCE="${BOOTSTRAP_FORCE:-0}"
+
+say() { printf '[bootstrap] %s\n' "$*"; }
+die() { printf '[bootstrap] ERROR: %s\n' "$*" >&2; exit 1; }
+# run_logged NAME CMD...: run quietly into logs/NAME.log, show its tail on failure.
+run_logged() {
+    local name="$1"; shift
+    mkdir -p "$LOGS"
+    if ! "$@" >"$LOGS/$name.log" 2>&1; then
+        tail -n 40 "$LOGS/$name.log" >&2
+        die "$name failed (full log: logs/$name.log)"
+    fi
+}
+
+# ROS 1 Noetic-era Debian 12 packages (used only where /opt/ros/noetic is absent).
+APT_PACKAGES=(
+    ros-core-dev python3-rospy python3-roslaunch python3-rostest python3-rosbag
+    ros-geometry-msgs python3-geometry-msgs python3-std-msgs python3-visualization-msgs
+    catkin ros-message-generation rosbash python3-venv
+)
+
+# --- 1. ROS -------------------------------------------------------------------------------
+if [[ -f /opt/ros/noetic/setup.bash ]]; then
+    set +u; source /opt/ros/noetic/setup.bash; set -u
+    say "ROS: /opt/ros/noetic"
+else
+    ros_ok=1
+    for cmd in roscore catkin_make roslaunch rostest; do
+        command -v "$cmd" >/dev/null 2>&1 || ros_ok=0
+    done
+    /usr/bin/python3 - <<'PY' || ros_ok=0
+import importlib.util as u, sys
+mods = ("rospy", "rostest", "rosbag", "catkin_pkg", "genpy", "std_msgs", "geometry_msgs",
+        "visualization_msgs", "ensurepip")
+sys.exit(any(u.find_spec(m) is None for m in mods))
+PY
+    if [[ $ros_ok == 1 ]]; then
+        say "ROS: Debian packages present"
+    else
+        say "ROS: installing Debian packages with apt-get (minutes)"
+        SUDO=""
+        [[ $(id -u) -eq 0 ]] || SUDO="sudo"
+        export DEBIAN_FRONTEND=noninteractive
+        run_logged apt-get-update $SUDO apt-get update
+        run_logged apt-get-install $SUDO apt-get install -y --no-install-recommends "${APT_PACKAGES[@]}"
+    fi
+fi
+
+# --- 2. venv ------------------------------------------------------------------------------
+if [[ ! -x "$VENV/bin/python" ]] || ! grep -qs '^include-system-site-packages *= *true' "$VENV/pyvenv.cfg"; then
+    say "venv: creating .venv (/usr/bin/python3, --system-site-packages)"
+    /usr/bin/python3 -m venv --clear --system-site-packages "$VENV"
+fi
+PY="$VENV/bin/python"
+
+# --- 3. pip requirements ------------------------------------------------------------------
+req_stamp="$VENV/.requirements.sha256"
+req_hash="$( { sha256sum requirements.txt; "$PY" -c 'import sys; print(sys.version)'; } | sha256sum | cut -d' ' -f1)"
+if [[ $FORCE == 1 || ! -f $req_stamp || $(<"$req_stamp") != "$req_hash" ]]; then
+    torch_pin="$(grep -E '^torch==' requirements.txt | head -n1 | tr -d '[:space:]')"
+    [[ -n $torch_pin ]] || die "requirements.txt has no torch==... pin"
+    say "pip: installing $torch_pin (CPU wheel from /opt/wheels), then requirements.txt (minutes on a fresh venv)"
+    run_logged pip-torch "$PY" -m pip install --disable-pip-version-check "$torch_pin"
+    run_logged pip-requirements "$PY" -m pip install --disable-pip-version-check -r requirements.txt
+    echo "$req_hash" >"$req_stamp"
+else
+    say "pip: requirements up to date"
+fi
+
+# --- 4. catkin_make -----------------------------------------------------------------------
+# Always run: a no-op catkin_make takes about half a second, and it re-runs cmake by itself
+# when a package is added or a CMakeLists.txt/package.xml changes. Python sources are used in
+# place (the devel space relays to src/).
+say "catkin: catkin_make (log: logs/catkin_make.log)"
+set +u; source "$VENV/bin/activate"; set -u
+start=$SECONDS
+run_logged catkin_make catkin_make -DPYTHON_EXECUTABLE="$PY"
+say "catkin: done in $((SECONDS - start)) s"
+
+say "ready (shell: source scripts/env.sh)"

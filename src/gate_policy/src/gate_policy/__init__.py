@@ -1,0 +1,1 @@
+"""gate_policy: flies a trained gate policy as a ROS node."""

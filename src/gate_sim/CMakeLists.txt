@@ -1,0 +1,38 @@
+cmake_minimum_required(VERSION 3.0.2)
+project(gate_sim)
+
+find_package(catkin REQUIRED COMPONENTS
+  message_generation
+  std_msgs
+  geometry_msgs
+)
+
+# Python package src/gate_sim (REP-8 layout), see setup.py.
+catkin_python_setup()
+
+add_message_files(FILES
+  EpisodeOutcome.msg
+)
+add_service_files(FILES
+  Reset.srv
+)
+generate_messages(DEPENDENCIES
+  std_msgs
+  geometry_msgs
+)
+
+catkin_package(
+  CATKIN_DEPENDS message_runtime std_msgs geometry_msgs
+)
+
+# Executables are listed one by one (no globs) as they land in nodes/ or scripts/:
+# catkin_install_python(PROGRAMS
+#   nodes/<node>
+#   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
+# )
+
+foreach(dir config launch)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
+    install(DIRECTORY ${dir} DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+  endif()
+endforeach()

@@ -1,0 +1,147 @@
+"""Training hyperparameters: one documented dataclass (CleanRL ``Args`` style) with presets and a
+YAML overlay.
+
+Presets
+-------
+``paper``
+    The paper's recipe (section "Training Results"): alpha = 1e-5 (actor), beta = 2e-5 (critics),
+    tau = 1e-3, target noise 0.2 (clip 0.5), OU exploration (sigma 0.15, theta 0.2), one critic
+    update per env step at 50 Hz, 2.5e6 steps, one drone. Takes hours here.
+``default``
+    Tuned for this 2-core machine (see README "Training"): many drones on the vectorised env,
+    decisions at 10 Hz (each action held for 5 periods; the flight node does the same), rewards
+    scaled by 0.01 for learning (evaluation reports the paper's reward), larger learning rates.
+    The 8-400-300-4 actor is unchanged: it is the deployment contract.
+
+Any field can be overridden from YAML (``--config FILE``) or the command line (``--set key=value``).
+Unknown keys and unknown presets raise ``ValueError`` naming them.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field, fields
+from typing import Any, Dict, Optional
+
+
+@dataclass
+class TrainConfig:
+    """TD3 (Algorithm 2) settings. Steps count simulator periods (50 Hz) summed over all drones."""
+
+    # --- run ---
+    seed: int = 0  #: master seed (torch, replay sampling, env seeds)
+    total_steps: int = 2_500_000  #: simulator periods over all drones
+    stochastic: bool = True  #: train on the paper's stochastic model
+    num_envs: int = 1  #: parallel drones (local backend: vectorised env)
+    action_repeat: int = 1  #: periods each decision is held (1 = 50 Hz decisions)
+    sim: Dict[str, Any] = field(default_factory=dict)  #: gate_sim SimConfig overrides
+
+    # --- TD3 (paper symbols) ---
+    actor_lr: float = 1e-5  #: alpha, Adam learning rate of the actor
+    critic_lr: float = 2e-5  #: beta, Adam learning rate of both critics
+    polyak_tau: float = 1e-3  #: tau of the Polyak target update, theta' <- tau theta + (1-tau) theta'
+    gamma: float = 0.99  #: discount per decision
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    policy_delay: int = 2  #: actor and targets updated every 2nd critic update
+    target_noise: float = 0.2  #: sigma of target policy smoothing (normalised action units)
+    target_noise_clip: float = 0.5  #: c, clip of the smoothing noise
+    ou_sigma: float = 0.15  #: Ornstein-Uhlenbeck exploration sigma
+    ou_theta: float = 0.2  #: Ornstein-Uhlenbeck mean reversion theta
+    reward_scale: float = 1.0  #: rewards are multiplied by this for learning only
+    learning_starts: int = 10_000  #: decisions (all drones) of random-policy warm-up
+    updates_per_decision: float = 1.0  #: critic updates per stored transition
+    grad_clip: float = 0.0  #: max grad norm (0 = off)
+    demo_decisions: int = 0  #: decisions (all drones) flown by a noisy PD controller first; stored
+    #: as demonstrations with the clean PD action as label (0 = plain TD3 warm-up with random actions)
+    bc_weight: float = 0.0  #: weight of the Q-filtered behaviour-cloning term on demonstrations
+    pd_gains: Dict[str, Any] = field(default_factory=dict)  #: PD demonstrator gain overrides
+
+    # --- evaluation / outputs ---
+    eval_every_s: float = 30.0  #: wall seconds between evaluations
+    eval_episodes: int = 1000  #: stochastic episodes per evaluation, deterministic actor
+    target_success: float = 0.95  #: success rate at which the run is "solved" (logged)
+    stop_at_success: float = 0.0  #: stop early once eval success >= this (0 = never)
+    checkpoint_every_s: float = 120.0
+    torch_threads: int = 2
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self):
+        def pos(name, strict=True):
+            v = getattr(self, name)
+            if (v <= 0) if strict else (v < 0):
+                raise ValueError("%s must be %s 0, got %r" % (name, ">" if strict else ">=", v))
+
+        for n in ("total_steps", "num_envs", "action_repeat", "batch_size", "buffer_size",
+                  "policy_delay", "eval_episodes", "torch_threads"):
+            pos(n)
+        for n in ("actor_lr", "critic_lr", "polyak_tau", "reward_scale"):
+            pos(n)
+        for n in ("target_noise", "target_noise_clip", "ou_sigma", "ou_theta", "learning_starts",
+                  "updates_per_decision", "grad_clip", "demo_decisions", "bc_weight", "eval_every_s", "checkpoint_every_s",
+                  "stop_at_success"):
+            pos(n, strict=False)
+        if not 0.0 < self.gamma <= 1.0:
+            raise ValueError("gamma must be in (0, 1], got %r" % (self.gamma,))
+        if self.polyak_tau > 1.0:
+            raise ValueError("polyak_tau must be <= 1, got %r" % (self.polyak_tau,))
+        if not isinstance(self.sim, dict):
+            raise ValueError("sim must be a mapping of gate_sim config keys")
+
+    def to_dict(self) -> Dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **overrides) -> "TrainConfig":
+        return apply_overrides(self, overrides)
+
+
+PRESETS: Dict[str, Dict[str, Any]] = {
+    "paper": dict(
+        actor_lr=1e-5, critic_lr=2e-5, polyak_tau=1e-3, target_noise=0.2, total_steps=2_500_000,
+        num_envs=1, action_repeat=1, updates_per_decision=1.0, learning_starts=10_000,
+        reward_scale=1.0, batch_size=256,
+    ),
+    "default": dict(
+        actor_lr=1e-3, critic_lr=1e-3, polyak_tau=5e-3, target_noise=0.2, gamma=0.99,
+        total_steps=6_000_000, num_envs=32, action_repeat=5, updates_per_decision=0.25,
+        learning_starts=5_000, reward_scale=0.01, batch_size=256, stop_at_success=0.0,
+    ),
+}
+
+
+def apply_overrides(base: TrainConfig, overrides: Optional[Dict[str, Any]]) -> TrainConfig:
+    """Return a copy of ``base`` with ``overrides``; unknown keys raise ValueError naming them."""
+    overrides = dict(overrides or {})
+    known = {f.name: f for f in fields(TrainConfig)}
+    unknown = sorted(set(overrides) - set(known))
+    if unknown:
+        raise ValueError("unknown config key(s): %s (known: %s)" % (", ".join(unknown), ", ".join(sorted(known))))
+    d = base.to_dict()
+    for k, v in overrides.items():
+        default = d[k]
+        if isinstance(default, bool) and isinstance(v, str):
+            v = v.lower() in ("1", "true", "yes", "on")
+        elif isinstance(default, (int, float)) and not isinstance(default, bool) and isinstance(v, str):
+            v = type(default)(float(v)) if isinstance(default, int) else float(v)
+        elif isinstance(default, int) and not isinstance(default, bool) and isinstance(v, float) and v.is_integer():
+            v = int(v)
+        d[k] = v
+    return TrainConfig(**d)
+
+
+def make_config(preset: str = "default", yaml_path: Optional[str] = None,
+                overrides: Optional[Dict[str, Any]] = None) -> TrainConfig:
+    """Preset, then a YAML file, then explicit overrides."""
+    if preset not in PRESETS:
+        raise ValueError("unknown preset %r (known: %s)" % (preset, ", ".join(sorted(PRESETS))))
+    cfg = apply_overrides(TrainConfig(), PRESETS[preset])
+    if yaml_path:
+        import yaml
+
+        with open(yaml_path) as f:
+            data = yaml.safe_load(f) or {}
+        if not isinstance(data, dict):
+            raise ValueError("%s: expected a mapping of config keys" % yaml_path)
+        cfg = apply_overrides(cfg, data)
+    return apply_overrides(cfg, overrides)

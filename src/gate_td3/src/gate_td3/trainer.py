@@ -1,0 +1,173 @@
+"""The TD3 training loop, independent of the backend (local vectorised env or the ROS bridge).
+
+A backend is any object with the :class:`gate_sim.vec_env.VecGateFlight` interface:
+``num_envs``, ``reset(seed) -> (obs, info)`` and ``step(actions, repeat) -> (obs, reward,
+terminated, truncated, info)`` with same-step autoreset and ``info["final_observation"]`` /
+``info["done_index"]`` for finished drones.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable, Dict, List, Optional
+
+import numpy as np
+import torch
+
+from gate_sim.reward import OUTCOMES
+
+from .config import TrainConfig
+from .evaluation import evaluate
+from .td3 import TD3, OUNoise, ReplayBuffer
+
+
+class TrainingDiverged(RuntimeError):
+    """Raised when a loss or an observation becomes non-finite."""
+
+
+class Trainer:
+    """Runs Algorithm 2 on ``env`` with the settings of ``cfg``.
+
+    :param callbacks: called as ``cb(trainer, row)`` after each evaluation, with the metrics row.
+    """
+
+    def __init__(self, cfg: TrainConfig, env, callbacks: Optional[List[Callable]] = None):
+        self.cfg = cfg
+        self.env = env
+        torch.manual_seed(cfg.seed)
+        torch.set_num_threads(cfg.torch_threads)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.agent = TD3.from_config(cfg)
+        self.buffer = ReplayBuffer(cfg.buffer_size, rng=np.random.default_rng(cfg.seed + 1))
+        from gate_policy.pd import PDController, PDGains
+
+        self.demonstrator = PDController(PDGains.from_dict(cfg.pd_gains))
+        self.ou = OUNoise(env.num_envs, sigma=cfg.ou_sigma, theta=cfg.ou_theta,
+                          rng=np.random.default_rng(cfg.seed + 2))
+        self.callbacks = list(callbacks or [])
+        self.steps = 0  #: simulator periods over all drones
+        self.decisions = 0  #: stored transitions
+        self.episodes = 0
+        self.elapsed_s = 0.0  #: wall time spent in train() calls, across resumes
+        self.best_success = -1.0
+        self.first_solved_s = None
+        self.history: List[Dict] = []
+        self._owed = 0.0
+        self._recent = {"outcome": [], "ret": []}
+        self._last_losses: Dict[str, float] = {}
+
+    # ------------------------------------------------------------------------------------
+    def evaluate(self, episodes=None, seed=None):
+        cfg = self.cfg
+        return evaluate(self.agent.act, episodes or cfg.eval_episodes,
+                        seed=cfg.seed + 1_000_003 if seed is None else seed,
+                        stochastic=cfg.stochastic, action_repeat=cfg.action_repeat, sim=cfg.sim)
+
+    def _explore(self, obs):
+        """Exploration action and, while demonstrating, the demonstrator's clean action."""
+        n = self.env.num_envs
+        if self.decisions < self.cfg.demo_decisions:
+            expert = self.demonstrator(obs)
+            return np.clip(expert + self.ou.sample(), -1.0, 1.0), expert
+        if self.decisions < self.cfg.learning_starts:
+            return self.rng.uniform(-1.0, 1.0, (n, 4)), None
+        return np.clip(self.agent.act(obs) + self.ou.sample(), -1.0, 1.0), None
+
+    def train(self, total_steps=None, stop: Optional[Callable[[], bool]] = None):
+        """Train until ``total_steps`` simulator periods (over all drones) or ``stop()``."""
+        cfg = self.cfg
+        total = int(total_steps or cfg.total_steps)
+        env = self.env
+        if not hasattr(self, "_obs"):
+            self._obs, _ = env.reset(seed=cfg.seed)
+        obs = self._obs
+        t_start = time.monotonic() - self.elapsed_s
+        next_eval = self.elapsed_s + cfg.eval_every_s
+        steps_at_log, t_at_log = self.steps, time.monotonic()
+        while self.steps < total and not (stop and stop()):
+            act, expert = self._explore(obs)
+            next_obs, rew, term, trunc, info = env.step(act, cfg.action_repeat)
+            if not np.all(np.isfinite(next_obs)):
+                raise TrainingDiverged("non-finite observation from the environment")
+            real_next = next_obs
+            if "done_index" in info:
+                idx = info["done_index"]
+                real_next = next_obs.copy()
+                real_next[idx] = info["final_observation"][idx]
+                self.ou.reset(idx)
+                self.episodes += len(idx)
+                self._recent["outcome"].extend(info["outcome"][idx].tolist())
+                self._recent["ret"].extend(info["episode_return"][idx].tolist())
+            self.buffer.add_batch(obs, act, rew * cfg.reward_scale, real_next,
+                                  term.astype(np.float32), expert)
+            obs = next_obs
+            self.steps += env.num_envs * cfg.action_repeat
+            self.decisions += env.num_envs
+            if self.decisions >= cfg.learning_starts and self.buffer.size >= cfg.batch_size:
+                self._owed += env.num_envs * cfg.updates_per_decision
+                while self._owed >= 1.0:
+                    self._owed -= 1.0
+                    losses = self.agent.update(self.buffer.sample(cfg.batch_size))
+                    if not all(math.isfinite(v) for v in losses.values()):
+                        raise TrainingDiverged("non-finite loss: %s" % losses)
+                    self._last_losses.update(losses)
+            self.elapsed_s = time.monotonic() - t_start
+            if self.elapsed_s >= next_eval or self.steps >= total:
+                now = time.monotonic()
+                sps = (self.steps - steps_at_log) / max(now - t_at_log, 1e-9)
+                self._obs = obs
+                row = self._log_eval(sps)
+                steps_at_log, t_at_log = self.steps, time.monotonic()
+                # evaluation time counts as wall time (time to policy is wall time)
+                self.elapsed_s = time.monotonic() - t_start
+                next_eval = self.elapsed_s + cfg.eval_every_s
+                if cfg.stop_at_success and row["eval_success_pct"] >= 100.0 * cfg.stop_at_success:
+                    break
+        self._obs = obs
+        self.elapsed_s = time.monotonic() - t_start
+        return self.history
+
+    def _log_eval(self, sps):
+        ev = self.evaluate()
+        rec = self._recent
+        outs = np.asarray(rec["outcome"], dtype=int)
+        row = {
+            "wall_s": round(self.elapsed_s, 2), "steps": self.steps, "decisions": self.decisions,
+            "episodes": self.episodes, "updates": self.agent.updates, "steps_per_s": sps,
+            "train_return_mean": float(np.mean(rec["ret"])) if len(rec["ret"]) else float("nan"),
+        }
+        for code, name in enumerate(OUTCOMES[1:], start=1):
+            row["train_%s_pct" % name] = 100.0 * float(np.mean(outs == code)) if outs.size else float("nan")
+        for k in ("critic_loss", "actor_loss", "q1", "q2", "bc_share"):
+            row[k] = self._last_losses.get(k, float("nan"))
+        row.update({"eval_" + k: v for k, v in ev.items() if k != "episodes"})
+        row["eval_success_pct"] = ev["success_pct"]
+        self._recent = {"outcome": [], "ret": []}
+        self.history.append(row)
+        if ev["success_pct"] >= 100.0 * self.cfg.target_success and self.first_solved_s is None:
+            self.first_solved_s = self.elapsed_s
+        for cb in self.callbacks:
+            cb(self, row)
+        if ev["success_pct"] > self.best_success:
+            self.best_success = ev["success_pct"]
+        return row
+
+    # ------------------------------------------------------------------------------------
+    def state_dict(self, with_buffer=True):
+        d = {
+            "agent": self.agent.state_dict(), "steps": self.steps, "decisions": self.decisions,
+            "episodes": self.episodes, "elapsed_s": self.elapsed_s, "best_success": self.best_success,
+            "first_solved_s": self.first_solved_s, "history": self.history,
+            "rng": self.rng.bit_generator.state, "config": self.cfg.to_dict(),
+        }
+        if with_buffer:
+            d["buffer"] = self.buffer.state_dict()
+        return d
+
+    def load_state_dict(self, d):
+        self.agent.load_state_dict(d["agent"])
+        for k in ("steps", "decisions", "episodes", "elapsed_s", "best_success", "first_solved_s", "history"):
+            setattr(self, k, d[k])
+        self.rng.bit_generator.state = d["rng"]
+        if "buffer" in d:
+            self.buffer.load_state_dict(d["buffer"])

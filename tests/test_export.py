@@ -1,0 +1,425 @@
+"""TFLite export of the actor (gate_td3.export) and the flight-side loader (gate_policy.tflite_policy).
+
+The conversion takes a few seconds, so one export is shared by the module. The last tests build
+(once, cached at ``<repo>/.venv-tflite``) a venv with the Raspberry Pi's runtime,
+tflite-runtime 2.14 with numpy 1.26, and run the loader there.
+"""
+import ast
+import datetime
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+for _sub in ("src/gate_sim/src", "src/gate_td3/src", "src/gate_policy/src"):
+    if str(REPO / _sub) not in sys.path:  # normally tests/conftest.py has appended them already
+        sys.path.append(str(REPO / _sub))
+
+import torch  # noqa: E402
+from torch import nn  # noqa: E402
+
+from gate_sim import spec  # noqa: E402
+from gate_td3 import export as export_mod  # noqa: E402
+from gate_td3.export import ExportError, export_actor, metadata_path, sample_observations  # noqa: E402,E501
+from gate_td3.networks import Actor  # noqa: E402
+from gate_policy import tflite_policy  # noqa: E402
+from gate_policy.tflite_policy import PolicyLoadError, TFLitePolicy, bench_inference  # noqa: E402
+
+TOL = 1e-5
+TRAIN_CONFIG = {"preset": "test", "actor_lr": 1e-3, "hidden": [400, 300],
+                "np_scalar": np.float32(0.5), "np_array": np.arange(3), "nested": {"a": None}}
+
+
+def make_actor(seed):
+    """An actor with seeded, larger-than-default weights: outputs spread over (-1, 1)."""
+    torch.manual_seed(seed)
+    actor = Actor()
+    with torch.no_grad():
+        for layer in (actor.l1, actor.l2, actor.l3):
+            nn.init.normal_(layer.weight, 0.0, 1.5 / np.sqrt(layer.in_features))
+            nn.init.uniform_(layer.bias, -0.1, 0.1)
+    return actor.eval()
+
+
+def torch_actions(actor, obs):
+    with torch.no_grad():
+        return actor(torch.as_tensor(np.asarray(obs, dtype=np.float32))).numpy().astype(np.float64)
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    actor = make_actor(1234)
+    path = tmp_path_factory.mktemp("export") / "actor.tflite"
+    meta = export_actor(actor, path, TRAIN_CONFIG)
+    return {"actor": actor, "path": path, "json": Path(metadata_path(path)), "meta": meta}
+
+
+def copy_export(exported, dest_dir, name="actor"):
+    dest_dir.mkdir(parents=True, exist_ok=True)
+    model, meta = dest_dir / (name + ".tflite"), dest_dir / (name + ".json")
+    shutil.copyfile(exported["path"], model)
+    shutil.copyfile(exported["json"], meta)
+    return model, meta
+
+
+def rewrite_json_sha(json_path, model_path):
+    meta = json.loads(json_path.read_text())
+    meta["sha256"] = hashlib.sha256(model_path.read_bytes()).hexdigest()
+    json_path.write_text(json.dumps(meta))
+
+
+# ------------------------------------------------------------------------------ export
+
+
+def test_export_writes_model_and_metadata(exported):
+    path, meta = exported["path"], exported["meta"]
+    assert exported["json"] == path.with_name("actor.json")
+    on_disk = json.loads(exported["json"].read_text())
+    assert on_disk == meta
+
+    data = path.read_bytes()
+    assert meta["sha256"] == hashlib.sha256(data).hexdigest() == tflite_policy.file_sha256(path)
+    assert meta["file_size_bytes"] == len(data)
+    assert meta["model_file"] == "actor.tflite"
+
+    assert meta["input"]["names"] == list(spec.STATE_NAMES)
+    assert meta["input"]["units"] == list(spec.STATE_UNITS)
+    assert meta["input"]["shape"] == [1, spec.STATE_DIM] and meta["input"]["dtype"] == "float32"
+    assert meta["output"]["names"] == list(spec.ACTION_NAMES)
+    assert meta["output"]["units_after_scaling"] == list(spec.ACTION_UNITS)
+    assert meta["output"]["shape"] == [1, spec.ACTION_DIM]
+    assert meta["output"]["dtype"] == "float32"
+    assert meta["output"]["range"] == [-1.0, 1.0]
+    np.testing.assert_array_equal(meta["action_scale"], spec.ACTION_SCALE)
+
+    assert meta["training_config"] == {"preset": "test", "actor_lr": 1e-3, "hidden": [400, 300],
+                                       "np_scalar": 0.5, "np_array": [0, 1, 2],
+                                       "nested": {"a": None}}
+    ver = meta["verification"]
+    assert ver["n_observations"] == 1000 and ver["tol"] == TOL
+    assert 0.0 <= ver["max_abs_diff"] <= TOL
+    low, high = np.array(ver["obs_low"]), np.array(ver["obs_high"])
+    np.testing.assert_allclose(low[:3], spec.BOUNDS_M[:, 0])
+    np.testing.assert_allclose(high[:3], spec.BOUNDS_M[:, 1])
+    np.testing.assert_allclose(high[3], np.pi, rtol=1e-6)
+    assert np.all(high[4:] > 0) and np.all(low[4:] == -high[4:])
+
+    import litert_torch
+    assert meta["tools"]["torch"] == torch.__version__
+    assert meta["tools"]["litert_torch"] == litert_torch.__version__
+    created = datetime.datetime.fromisoformat(meta["created"])
+    assert created.tzinfo is not None
+    assert abs((datetime.datetime.now(datetime.timezone.utc) - created).total_seconds()) < 3600
+    assert meta["export_seconds"]["total"] > 0
+    # nothing but the model and its json in the directory (no temporary files left behind)
+    assert sorted(p.name for p in path.parent.iterdir()) == ["actor.json", "actor.tflite"]
+
+
+def test_policy_matches_torch(exported):
+    policy = TFLitePolicy(exported["path"])
+    assert policy.interpreter_module in ("ai_edge_litert.interpreter",
+                                         "tflite_runtime.interpreter")
+    assert policy.sha256 == exported["meta"]["sha256"]
+    np.testing.assert_array_equal(policy.action_scale, spec.ACTION_SCALE)
+    obs = sample_observations(500, seed=7)
+    ref = torch_actions(exported["actor"], obs)
+    got = np.array([policy(o) for o in obs])
+    assert got.dtype == np.float64 and got.shape == (500, 4)
+    assert np.max(np.abs(got - ref)) <= TOL
+    # the test actor is not trivially ~0: the comparison means something
+    assert np.all(got.std(axis=0) > 0.1) and np.all(np.abs(got) <= 1.0)
+    # (1, 8) input, float64 lists, and an explicit json path work too
+    np.testing.assert_allclose(policy(obs[:1]), ref[0], atol=TOL)
+    np.testing.assert_allclose(TFLitePolicy(exported["path"], exported["json"])(
+        obs[1].astype(np.float64).tolist()), ref[1], atol=TOL)
+    out = policy(obs[2])
+    out[:] = 99.0  # returned arrays are the caller's own
+    np.testing.assert_allclose(policy(obs[2]), ref[2], atol=TOL)
+
+
+def test_export_fails_loudly_when_check_fails(exported, tmp_path):
+    out = tmp_path / "bad.tflite"
+    with pytest.raises(ExportError, match="check failed"):
+        export_actor(exported["actor"], out, {}, n_check=10, tol=-1.0)
+    assert list(tmp_path.iterdir()) == []  # no model, no json, no temporary files
+
+
+def test_export_of_mismatching_model_keeps_previous_export(exported, tmp_path, monkeypatch):
+    """The converter 'produces' another actor's model: detected, and the previous export at the
+    target stays byte for byte."""
+    model, meta = copy_export(exported, tmp_path)
+    before = (model.read_bytes(), meta.read_bytes())
+    good_bytes = before[0]
+    monkeypatch.setattr(export_mod, "_write_tflite",
+                        lambda actor, sample, path: Path(path).write_bytes(good_bytes))
+    with pytest.raises(ExportError, match=r"max \|tflite - torch\|"):
+        export_actor(make_actor(99), model, {})
+    assert (model.read_bytes(), meta.read_bytes()) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["actor.json", "actor.tflite"]
+
+
+def test_export_fails_on_unrunnable_or_failed_conversion(exported, tmp_path, monkeypatch):
+    out = tmp_path / "actor.tflite"
+    monkeypatch.setattr(export_mod, "_write_tflite",
+                        lambda actor, sample, path: Path(path).write_bytes(b"garbage" * 100))
+    with pytest.raises(ExportError, match="cannot be run"):
+        export_actor(exported["actor"], out, {}, n_check=5)
+    assert list(tmp_path.iterdir()) == []
+
+    def boom(actor, sample, path):
+        raise RuntimeError("converter exploded")
+    monkeypatch.setattr(export_mod, "_write_tflite", boom)
+    with pytest.raises(ExportError, match="converter exploded"):
+        export_actor(exported["actor"], out, {}, n_check=5)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_export_rejects_bad_config(exported, tmp_path):
+    with pytest.raises(TypeError):
+        export_actor(exported["actor"], tmp_path / "a.tflite", {"bad": object()})
+    with pytest.raises(TypeError):
+        export_actor(exported["actor"], tmp_path / "a.tflite", ["not", "a", "dict"])
+    assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------------------ loader errors
+
+
+def test_policy_missing_files(exported, tmp_path):
+    with pytest.raises(PolicyLoadError, match="model file not found"):
+        TFLitePolicy(tmp_path / "nope.tflite")
+    model = tmp_path / "actor.tflite"
+    shutil.copyfile(exported["path"], model)
+    with pytest.raises(PolicyLoadError, match="metadata file not found"):
+        TFLitePolicy(model)
+    with pytest.raises(PolicyLoadError, match="metadata file not found"):
+        TFLitePolicy(exported["path"], tmp_path / "other.json")
+    assert issubclass(PolicyLoadError, RuntimeError)
+
+
+def test_policy_hash_mismatch(exported, tmp_path):
+    model, meta = copy_export(exported, tmp_path)
+    data = bytearray(model.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one weight byte: structurally fine, only the hash tells
+    model.write_bytes(bytes(data))
+    with pytest.raises(PolicyLoadError, match="sha256 mismatch"):
+        TFLitePolicy(model)
+
+
+@pytest.mark.parametrize("keep", [0, 7, 16, 1000, 100_000, -1000, -1])
+def test_policy_truncated(exported, tmp_path, keep):
+    model, meta = copy_export(exported, tmp_path)
+    data = model.read_bytes()
+    model.write_bytes(data[:keep] if keep >= 0 else data[:len(data) + keep])
+    with pytest.raises(PolicyLoadError, match="sha256 mismatch"):  # stale json
+        TFLitePolicy(model)
+    rewrite_json_sha(meta, model)  # json rewritten to match: the file itself is checked
+    with pytest.raises(PolicyLoadError, match="corrupt"):
+        TFLitePolicy(model)
+
+
+@pytest.mark.parametrize("garbage", [b"\x00" * 600, b"hello world" * 100,
+                                     b"\x1c\x00\x00\x00TFL3" + bytes(range(256)) * 40])
+def test_policy_garbage(exported, tmp_path, garbage):
+    model, meta = copy_export(exported, tmp_path)
+    model.write_bytes(garbage)
+    with pytest.raises(PolicyLoadError, match="sha256 mismatch"):
+        TFLitePolicy(model)
+    rewrite_json_sha(meta, model)
+    with pytest.raises(PolicyLoadError, match="corrupt"):
+        TFLitePolicy(model)
+
+
+def test_policy_bad_metadata(exported, tmp_path):
+    model, meta = copy_export(exported, tmp_path)
+    meta.write_text("{not json")
+    with pytest.raises(PolicyLoadError, match="not valid JSON"):
+        TFLitePolicy(model)
+    good = dict(exported["meta"])
+    del good["sha256"]
+    meta.write_text(json.dumps(good))
+    with pytest.raises(PolicyLoadError, match="no sha256"):
+        TFLitePolicy(model)
+    good = json.loads(exported["json"].read_text())
+    good["input"]["shape"] = [1, 9]
+    meta.write_text(json.dumps(good))
+    with pytest.raises(PolicyLoadError, match="declares input"):
+        TFLitePolicy(model)
+
+
+def test_policy_wrong_model_shapes(exported, tmp_path):
+    """A valid TFLite model of the wrong signature ([1, 8] -> [1, 3]) with matching metadata."""
+    import litert_torch
+
+    model = tmp_path / "actor.tflite"
+    litert_torch.convert(nn.Linear(8, 3).eval(), (torch.zeros(1, 8),)).export(str(model))
+    meta = tmp_path / "actor.json"
+    shutil.copyfile(exported["json"], meta)
+    rewrite_json_sha(meta, model)
+    with pytest.raises(PolicyLoadError, match=r"output tensor is float32 \[1, 3\]"):
+        TFLitePolicy(model)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_policy_rejects_bad_observations(exported):
+    policy = TFLitePolicy(exported["path"])
+    good = sample_observations(1, seed=3)[0]
+    for bad_value in (np.nan, np.inf, -np.inf, 1e39):  # 1e39 overflows float32
+        obs = good.astype(np.float64)
+        obs[4] = bad_value
+        with pytest.raises(ValueError, match="non-finite"):
+            policy(obs)
+    for shape in ((7,), (9,), (2, 8), (8, 1), ()):
+        with pytest.raises(ValueError, match="shape"):
+            policy(np.zeros(shape))
+    with pytest.raises(ValueError):
+        policy(["a"] * 8)
+    np.testing.assert_allclose(policy(good), torch_actions(exported["actor"], good[None])[0],
+                               atol=TOL)  # still works after the rejections
+
+
+def test_loader_is_python38_numpy_only():
+    """tflite_policy.py parses as Python 3.8 and imports only stdlib, numpy and a runtime."""
+    src = Path(tflite_policy.__file__).read_text()
+    tree = ast.parse(src, feature_version=(3, 8))
+    allowed = {"hashlib", "json", "os", "struct", "time", "numpy", "tflite_runtime",
+               "ai_edge_litert"}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            assert node.level == 0, "no relative imports (package __init__ stays out of it)"
+            names = [node.module]
+        else:
+            continue
+        for name in names:
+            assert name.split(".")[0] in allowed, name
+
+
+def test_bench_inference(exported):
+    us = bench_inference(exported["path"], n=500)
+    assert 0.0 < us < 10_000.0
+
+
+# ------------------------------------------------------------------------------ tflite-runtime 2.14
+
+SYSTEM_PYTHON = "/usr/bin/python3"
+TFLITE_VENV = REPO / ".venv-tflite"
+TFLITE_REQUIREMENTS = ("tflite-runtime==2.14.0", "numpy==1.26.4")
+
+
+def _clean_env(**extra):
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "PYTHONSTARTUP")}
+    env.update(extra)
+    return env
+
+
+def _run(cmd, timeout=900, **kw):
+    return subprocess.run([str(c) for c in cmd], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          universal_newlines=True, timeout=timeout, env=_clean_env(), **kw)
+
+
+@pytest.fixture(scope="module")
+def tflite_venv_python():
+    """Python of ``<repo>/.venv-tflite`` (made once from /usr/bin/python3; stamp-checked)."""
+    if not os.access(SYSTEM_PYTHON, os.X_OK):
+        pytest.fail("%s is needed to build the tflite-runtime venv and is missing" % SYSTEM_PYTHON)
+    version = _run([SYSTEM_PYTHON, "-c", "import sys; print(sys.version)"]).stdout.strip()
+    stamp_text = json.dumps({"python": SYSTEM_PYTHON, "version": version,
+                             "requirements": list(TFLITE_REQUIREMENTS)}, sort_keys=True)
+    stamp = TFLITE_VENV / ".gate-stamp.json"
+    python = TFLITE_VENV / "bin" / "python"
+    if stamp.is_file() and stamp.read_text() == stamp_text and python.exists():
+        return python
+    if TFLITE_VENV.exists():
+        shutil.rmtree(str(TFLITE_VENV))
+    steps = [
+        [SYSTEM_PYTHON, "-m", "venv", TFLITE_VENV],
+        [python, "-m", "pip", "install", "--no-input"] + list(TFLITE_REQUIREMENTS),
+        [python, "-c", "import tflite_runtime.interpreter, numpy; "
+                       "assert tflite_runtime.__version__ == '2.14.0', tflite_runtime.__version__;"
+                       "assert numpy.__version__ == '1.26.4', numpy.__version__"],
+    ]
+    for cmd in steps:
+        res = _run(cmd)
+        if res.returncode != 0:
+            pytest.fail("building %s failed at `%s` (rc %d):\n%s"
+                        % (TFLITE_VENV, " ".join(str(c) for c in cmd), res.returncode,
+                           res.stdout[-8000:]), pytrace=False)
+    stamp.write_text(stamp_text)
+    return python
+
+
+PI_SCRIPT = r"""
+import json, sys
+req = json.load(sys.stdin)
+from gate_policy.tflite_policy import TFLitePolicy, PolicyLoadError, bench_inference
+import numpy, tflite_runtime
+policy = TFLitePolicy(req["model"])
+outputs = [policy(o).tolist() for o in req["obs"]]
+corrupt = {}
+for path in req["corrupt"]:
+    try:
+        TFLitePolicy(path)
+        corrupt[path] = "loaded"
+    except PolicyLoadError as e:
+        corrupt[path] = "PolicyLoadError: " + str(e)
+try:
+    import ai_edge_litert
+    has_litert = True
+except ImportError:
+    has_litert = False
+print(json.dumps({
+    "interpreter_module": policy.interpreter_module,
+    "interpreter_class_module": type(policy._interpreter).__module__,
+    "tflite_runtime": tflite_runtime.__version__,
+    "numpy": numpy.__version__,
+    "python": sys.version.split()[0],
+    "torch_loaded": "torch" in sys.modules,
+    "has_ai_edge_litert": has_litert,
+    "outputs": outputs,
+    "corrupt": corrupt,
+    "bench_us": bench_inference(req["model"], n=2000),
+}))
+"""
+
+
+def test_tflite_runtime_214_loads_export(exported, tflite_venv_python, tmp_path):
+    obs = sample_observations(64, seed=11)
+    # corrupt models whose json was rewritten to match: must be refused, never crash the process
+    corrupt = []
+    data = exported["path"].read_bytes()
+    for i, keep in enumerate((16, 1000, 60_000, len(data) // 2, len(data) - 64)):
+        model, meta = copy_export(exported, tmp_path / ("c%d" % i))
+        model.write_bytes(data[:keep])
+        rewrite_json_sha(meta, model)
+        corrupt.append(str(model))
+    request = {"model": str(exported["path"]), "obs": obs.astype(np.float64).tolist(),
+               "corrupt": corrupt}
+    res = subprocess.run(
+        [str(tflite_venv_python), "-s", "-c", PI_SCRIPT], input=json.dumps(request),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, universal_newlines=True, timeout=300,
+        cwd=str(REPO), env=_clean_env(PYTHONPATH=str(REPO / "src" / "gate_policy" / "src")))
+    assert res.returncode == 0, "Pi-side loader failed (rc %d):\n%s\n%s" % (
+        res.returncode, res.stdout[-4000:], res.stderr[-4000:])
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["interpreter_module"] == "tflite_runtime.interpreter"
+    assert out["interpreter_class_module"].startswith("tflite_runtime")
+    assert out["tflite_runtime"] == "2.14.0" and out["numpy"] == "1.26.4"
+    assert not out["torch_loaded"] and not out["has_ai_edge_litert"]
+    got = np.array(out["outputs"])
+    ref = torch_actions(exported["actor"], obs)
+    assert got.shape == (64, 4)
+    assert np.max(np.abs(got - ref)) <= TOL
+    for path in corrupt:
+        assert out["corrupt"][path].startswith("PolicyLoadError:") and "corrupt" in \
+            out["corrupt"][path], (path, out["corrupt"][path])
+    print("tflite_runtime 2.14 TFLitePolicy call: %.1f us" % out["bench_us"])

@@ -189,7 +189,7 @@ def test_vectorised_equals_single(overrides, expect):
             assert te == bool(v_te[i]) and tr == bool(v_tr[i])
             # bit-for-bit except on success steps, where numpy's array power and Python's float
             # pow may differ by one ulp (see tests/core/test_reward.py)
-            assert r == pytest.approx(float(v_r[i]), rel=0, abs=1e-12)
+            assert r == float(v_r[i])
             if te or tr:
                 outcomes.append(info["outcome"])
                 assert OUTCOMES[v_info["outcome"][i]] == info["outcome"]

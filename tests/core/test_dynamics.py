@@ -39,8 +39,6 @@ def test_wrap_angle_half_open_interval():
     np.testing.assert_allclose(np.cos(w), np.cos(np.linspace(-20, 20, 4001)), atol=1e-12)
 
 
-@pytest.mark.xfail(reason="spec.wrap_angle: (a + pi) % 2pi - pi rounds to +pi for angles one ulp below "
-                   "-pi (and below other odd multiples of pi), outside [-pi, pi)")
 def test_wrap_angle_never_returns_plus_pi():
     just_below = np.nextafter(np.pi * np.arange(-9, 11, 2), -np.inf)
     w = spec.wrap_angle(just_below)

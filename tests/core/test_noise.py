@@ -64,8 +64,6 @@ def test_determinism_and_independence():
     np.testing.assert_array_equal(row, each)
 
 
-@pytest.mark.xfail(reason="noise.normals4: np.ascontiguousarray turns a 0-d hash into shape (1,), so "
-                   "scalar key and counter give (1, 4), not the documented broadcast shape + (4,) = (4,)")
 def test_normals4_scalar_shape():
     assert noise.normals4(np.uint64(3), noise.STREAM_VEL, np.uint64(7)).shape == (4,)
 

@@ -17,7 +17,7 @@ import numpy as np
 from . import noise, spec
 from .config import SimConfig
 from .dynamics import advance
-from .episode import check_action, episode_init, position_noise, velocity_noise
+from .episode import check_action, check_state, episode_init, position_noise, velocity_noise
 from .reward import NONE, OUTCOMES, TIMEOUT, reward_outcome
 
 
@@ -58,6 +58,7 @@ class GateFlightEnv(gym.Env):
         self._prev_cmd = np.zeros(4)
         self._a = self._b = self._tau = np.zeros(4)
         self._steps = 0
+        self._over = True  # until the first reset
         self._vel_noise = None
         self._pos_noise = None
         self._bounds = self.config.bounds.tolist()
@@ -66,13 +67,16 @@ class GateFlightEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         cfg = self.config
-        key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
         states = (options or {}).get("state")
-        s, a, b, tau = episode_init(cfg, key, None if states is None else [states])
+        if states is not None:  # refuse before touching np_random, so a bad call changes nothing
+            states = check_state(states, 1)
+        key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
+        s, a, b, tau = episode_init(cfg, key, states)
         self._state = s[0]
         self._prev_cmd = self._state[4:8].copy()  # steady state at reset
         self._a, self._b, self._tau = a[0], b[0], tau[0]
         self._steps = 0
+        self._over = False
         if cfg.stochastic:
             counters = np.arange(1, cfg.max_episode_steps + 1, dtype=np.uint64)
             self._vel_noise = velocity_noise(cfg, key, counters)
@@ -85,6 +89,8 @@ class GateFlightEnv(gym.Env):
         return self._state.astype(np.float32), {"tau": self._tau.copy()}
 
     def step(self, action):
+        if self._over:
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset() first")
         act = check_action(action)
         cfg = self.config
         k = self._steps
@@ -102,6 +108,7 @@ class GateFlightEnv(gym.Env):
             outcome = TIMEOUT
         info = {}
         if terminated or truncated:
+            self._over = True
             info["outcome"] = OUTCOMES[outcome]
             info["tau"] = self._tau.copy()
         if self.render_mode is not None:

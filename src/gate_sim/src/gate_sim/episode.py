@@ -14,7 +14,7 @@ from .dynamics import tustin_coefficients
 def check_state(state, n=None):
     """Validate start state(s): finite, 8 values each. Returns a float64 (n, 8) array."""
     s = np.asarray(state, dtype=np.float64)
-    if s.ndim == 1:
+    if s.ndim == 1 and n in (None, 1):
         s = s[None, :]
     if s.ndim != 2 or s.shape[1] != spec.STATE_DIM or (n is not None and s.shape[0] != n):
         want = "(%d,)" % spec.STATE_DIM if n in (None, 1) else "(%d, %d)" % (n, spec.STATE_DIM)

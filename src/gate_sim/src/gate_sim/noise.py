@@ -64,8 +64,9 @@ def normals4(keys, stream, counter):
     The four 16-bit fields of each hash index the quantile table (read as native uint16 words, so
     the field order is the machine's byte order; every target here is little-endian).
     """
-    h = np.ascontiguousarray(mix(keys, stream, counter))
-    idx = h.view(np.uint16).reshape(h.shape + (4,))
+    h = mix(keys, stream, counter)
+    shape = np.shape(h)
+    idx = np.ascontiguousarray(h).view(np.uint16).reshape(shape + (4,))
     return normal_table()[idx]
 
 

@@ -101,7 +101,11 @@ def reward_outcome_batch(state, bounds=spec.BOUNDS_M):
     crash = overlap & ~inside
     outcome = np.zeros(x.shape, dtype=np.int8)
     if success.any():
-        bonus = SUCCESS_BONUS + CENTRE_BONUS * CENTRE_BASE ** (-(y * y + z * z))
+        # Python float power on the (rare) success rows, so the batch equals the scalar bit for bit
+        ys, zs = y[success].tolist(), z[success].tolist()
+        bonus = np.zeros(x.shape)
+        bonus[success] = [SUCCESS_BONUS + CENTRE_BONUS * CENTRE_BASE ** (-(a * a + b * b))
+                          for a, b in zip(ys, zs)]
         r = np.where(success, r + bonus, r)
         yb = success & (ayaw < YAW_BONUS_LIMIT_RAD)
         r = np.where(yb, r + YAW_BONUS * (1.0 - 3.0 * ayaw / math.pi), r)

@@ -97,4 +97,6 @@ def clamp_command(command):
 
 def wrap_angle(angle):
     """Wrap angles (rad) to [-pi, pi)."""
-    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
+    w = (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
+    # the float remainder can round up to exactly +pi for angles just below -pi
+    return np.where(w >= math.pi, w - 2.0 * math.pi, w)

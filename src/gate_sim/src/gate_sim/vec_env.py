@@ -22,7 +22,7 @@ import numpy as np
 from . import noise, spec
 from .config import SimConfig
 from .dynamics import advance
-from .episode import check_action, episode_init, position_noise, velocity_noise
+from .episode import check_action, check_state, episode_init, position_noise, velocity_noise
 from .reward import NONE, TIMEOUT, reward_outcome_batch
 
 
@@ -70,9 +70,11 @@ class VecGateFlight:
 
     def reset(self, seed=None, options=None):
         """Reset all drones. ``options["state"]`` may give (N, 8) start states."""
+        states = (options or {}).get("state")
+        if states is not None:  # refuse before touching the generators
+            states = check_state(states, self.num_envs)
         if seed is not None or self._needs_reset:
             self._rngs = [np.random.default_rng(s) for s in self.seed_list(seed)]
-        states = (options or {}).get("state")
         self._begin(np.arange(self.num_envs), states)
         self.active[:] = True
         self._needs_reset = False

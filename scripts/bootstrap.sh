@@ -77,6 +77,35 @@ else
     say "pip: requirements up to date"
 fi
 
+# --- 3b. mavros_msgs stand-in -------------------------------------------------------------
+# src/mavros_msgs is a wire-compatible subset of mavros 1.x's mavros_msgs (mavros is not packaged
+# for Debian). Where a real mavros_msgs is installed (the vehicle: ros-noetic-mavros-msgs) it
+# must win, so ours gets a CATKIN_IGNORE and its stale devel outputs are removed; otherwise the
+# CATKIN_IGNORE is removed and ours is built. The search leaves this workspace out.
+mavros_ignore="$ROOT/src/mavros_msgs/CATKIN_IGNORE"
+real_mavros_msgs=""
+for d in /opt/ros/noetic/share/mavros_msgs /usr/share/mavros_msgs; do
+    if [[ -f $d/package.xml ]]; then real_mavros_msgs="$d"; break; fi
+done
+if [[ -z $real_mavros_msgs ]] && command -v rospack >/dev/null 2>&1; then
+    rpp="$(printf '%s' "${ROS_PACKAGE_PATH:-}" | tr ':' '\n' | { grep -v "^$ROOT\(/\|$\)" || true; } | paste -sd: -)"
+    found="$(ROS_PACKAGE_PATH="$rpp" rospack find mavros_msgs 2>/dev/null || true)"
+    if [[ -n $found && $found != "$ROOT"/* ]]; then real_mavros_msgs="$found"; fi
+fi
+if [[ -d $ROOT/src/mavros_msgs ]]; then
+    if [[ -n $real_mavros_msgs ]]; then
+        if [[ ! -f $mavros_ignore ]]; then
+            echo "real mavros_msgs installed at $real_mavros_msgs (written by scripts/bootstrap.sh)" >"$mavros_ignore"
+            rm -rf "$ROOT"/devel/{lib/python3/dist-packages,share,include,share/common-lisp/ros,share/gennodejs/ros,share/roseus/ros}/mavros_msgs \
+                "$ROOT/devel/lib/pkgconfig/mavros_msgs.pc"
+        fi
+        say "mavros_msgs: using $real_mavros_msgs (src/mavros_msgs ignored)"
+    else
+        rm -f "$mavros_ignore"
+        say "mavros_msgs: none installed, building the stand-in src/mavros_msgs"
+    fi
+fi
+
 # --- 4. catkin_make -----------------------------------------------------------------------
 # Always run: a no-op catkin_make takes about half a second, and it re-runs cmake by itself
 # when a package is added or a CMakeLists.txt/package.xml changes. Python sources are used in

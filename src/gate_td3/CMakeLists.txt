@@ -1,20 +1,19 @@
 cmake_minimum_required(VERSION 3.0.2)
 project(gate_td3)
 
-find_package(catkin REQUIRED COMPONENTS gate_sim)
+find_package(catkin REQUIRED COMPONENTS gate_sim gate_policy)
 
 # Python package src/gate_td3 (REP-8 layout), see setup.py.
 catkin_python_setup()
 
 catkin_package(
-  CATKIN_DEPENDS gate_sim
+  CATKIN_DEPENDS gate_sim gate_policy
 )
 
-# Executables are listed one by one (no globs) as they land in nodes/ or scripts/:
-# catkin_install_python(PROGRAMS
-#   nodes/<node>
-#   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
-# )
+catkin_install_python(PROGRAMS
+  nodes/train
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
+)
 
 foreach(dir config launch)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})

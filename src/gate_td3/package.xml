@@ -9,6 +9,9 @@
   <buildtool_depend>catkin</buildtool_depend>
 
   <depend>gate_sim</depend>
+  <depend>gate_policy</depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>rospy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -10,7 +10,10 @@ Presets
 ``default``
     Tuned for this 2-core machine (see README "Training"): many drones on the vectorised env,
     decisions at 10 Hz (each action held for 5 periods; the flight node does the same), rewards
-    scaled by 0.01 for learning (evaluation reports the paper's reward), larger learning rates.
+    scaled by 0.01 for learning (evaluation reports the paper's reward), larger learning rates,
+    and demonstrations: the first 20k decisions are flown by the PD baseline with OU noise, kept in
+    the replay buffer, and a Q-filtered behaviour-cloning term pulls the actor toward the PD action
+    only where the critic rates it higher than the actor's own (so RL can and does surpass it).
     The 8-400-300-4 actor is unchanged: it is the deployment contract.
 
 Any field can be overridden from YAML (``--config FILE``) or the command line (``--set key=value``).
@@ -105,7 +108,8 @@ PRESETS: Dict[str, Dict[str, Any]] = {
     "default": dict(
         actor_lr=1e-3, critic_lr=1e-3, polyak_tau=5e-3, target_noise=0.2, gamma=0.99,
         total_steps=6_000_000, num_envs=32, action_repeat=5, updates_per_decision=0.25,
-        learning_starts=5_000, reward_scale=0.01, batch_size=256, stop_at_success=0.0,
+        learning_starts=20_000, demo_decisions=20_000, bc_weight=1.0, reward_scale=0.01,
+        batch_size=256, stop_at_success=0.0,
     ),
 }
 

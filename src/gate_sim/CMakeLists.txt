@@ -26,10 +26,10 @@ catkin_package(
 )
 
 # Executables are listed one by one (no globs) as they land in nodes/ or scripts/:
-# catkin_install_python(PROGRAMS
-#   nodes/<node>
-#   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
-# )
+catkin_install_python(PROGRAMS
+  nodes/gate_sim_node
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
+)
 
 foreach(dir config launch)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})

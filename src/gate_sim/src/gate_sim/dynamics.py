@@ -6,8 +6,8 @@ Per axis ``i`` in (vx, vy, vz, yaw rate)::
     v[k+1] = a cmd[k+1] + a cmd[k] + b v[k]          (+ clipped noise, stochastic model)
     p[k+1] = p[k] + v[k+1] Ts                          (x, y, z and yaw; yaw wrapped)
 
-These functions work elementwise on numpy arrays of any leading shape, so the single env (arrays
-of shape (4,)) and the vectorised env ((N, 4)) share them.
+These functions work elementwise on numpy arrays, so the single env (arrays of shape (4,)) and the
+vectorised env ((4, N)) share them and agree bit for bit.
 """
 from __future__ import annotations
 
@@ -34,18 +34,19 @@ def step_response(tau_s, ts_s, steps):
     return np.asarray(out)
 
 
-def advance(state, command, prev_command, a, b, ts_s, vel_noise=None):
-    """Advance ``state`` (..., 8) in place by one period under ``command`` (..., 4) in SI units.
+def advance(pose, vel, command, prev_command, a, b, ts_s, vel_noise=None):
+    """Advance one period in place. All arrays are component-first: axis 0 indexes
+    (x, y, z, yaw) for ``pose`` and (vx, vy, vz, yaw rate) for the others, so a single drone uses
+    shape (4,) and N drones (4, N) (contiguous rows, the fast layout for numpy).
 
-    :param prev_command: the command of the previous step (..., 4); overwritten with ``command``.
-    :param vel_noise: optional (..., 4) additive velocity noise, already clipped.
+    :param command: this step's SI command; ``prev_command`` (the previous step's) is overwritten
+        with it.
+    :param vel_noise: optional additive velocity noise, already clipped.
     """
-    v = state[..., 4:8]
-    v *= b
-    v += a * (command + prev_command)
+    vel *= b
+    vel += a * (command + prev_command)
     if vel_noise is not None:
-        v += vel_noise
-    state[..., 0:4] += v * ts_s
-    state[..., 3] = wrap_angle(state[..., 3])
+        vel += vel_noise
+    pose += vel * ts_s
+    pose[3] = wrap_angle(pose[3])
     prev_command[...] = command
-    return state

@@ -95,7 +95,8 @@ class GateFlightEnv(gym.Env):
         cfg = self.config
         k = self._steps
         vn = None if self._vel_noise is None else self._vel_noise[k]
-        advance(self._state, spec.scale_action(act), self._prev_cmd, self._a, self._b, cfg.ts_s, vn)
+        st = self._state
+        advance(st[0:4], st[4:8], spec.scale_action(act), self._prev_cmd, self._a, self._b, cfg.ts_s, vn)
         k += 1
         self._steps = k
         if self._pos_noise is not None and k % cfg.pos_noise_period_steps == 0:

@@ -64,11 +64,17 @@ def episode_init(cfg: SimConfig, keys, states=None):
     return state, a, b, tau
 
 
-def velocity_noise(cfg: SimConfig, keys, steps):
-    """Clipped velocity noise for (keys, step counters), broadcast; shape (..., 4)."""
+def velocity_noise(cfg: SimConfig, keys, steps, component_first=False):
+    """Clipped velocity noise for (keys, step counters), broadcast; shape (..., 4), or (4, ...)
+    with ``component_first``."""
     std, clip = cfg.vel_noise()
-    z = noise.normals4(keys, noise.STREAM_VEL, steps)
-    return np.clip(z * std, -clip, clip)
+    z = noise.normals4(keys, noise.STREAM_VEL, steps, component_first)
+    if component_first:
+        std, clip = std.reshape((4,) + (1,) * (z.ndim - 1)), clip.reshape((4,) + (1,) * (z.ndim - 1))
+    z *= std
+    np.minimum(z, clip, out=z)
+    np.maximum(z, -clip, out=z)
+    return z
 
 
 def position_noise(cfg: SimConfig, keys, steps):

@@ -58,8 +58,9 @@ def uniforms(keys, stream, counter):
     return (mix(keys, stream, counter) >> _S11).astype(np.float64) * (1.0 / 9007199254740992.0)
 
 
-def normals4(keys, stream, counter):
-    """Four standard normals per broadcast element: shape ``broadcast(keys, counter).shape + (4,)``.
+def normals4(keys, stream, counter, component_first=False):
+    """Four standard normals per broadcast element: shape ``broadcast(keys, counter).shape + (4,)``,
+    or ``(4,) + shape`` with ``component_first`` (same values, the vectorised env's layout).
 
     The four 16-bit fields of each hash index the quantile table (read as native uint16 words, so
     the field order is the machine's byte order; every target here is little-endian).
@@ -67,6 +68,8 @@ def normals4(keys, stream, counter):
     h = mix(keys, stream, counter)
     shape = np.shape(h)
     idx = np.ascontiguousarray(h).view(np.uint16).reshape(shape + (4,))
+    if component_first:
+        idx = np.moveaxis(idx, -1, 0)
     return normal_table()[idx]
 
 

@@ -88,7 +88,11 @@ def reward_outcome_batch(state, bounds=spec.BOUNDS_M):
 
     :return: ``(reward (N,) float64, outcome (N,) int8)``.
     """
-    x, y, z, yaw, vx = state[:, 0], state[:, 1], state[:, 2], state[:, 3], state[:, 4]
+    return reward_outcome_columns(state[:, 0], state[:, 1], state[:, 2], state[:, 3], state[:, 4], bounds)
+
+
+def reward_outcome_columns(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
+    """:func:`reward_outcome_batch` on separate (N,) arrays of x, y, z, yaw and vx."""
     ayaw = np.abs(yaw)
     r = YAW_WEIGHT * (_QUARTER_PI - ayaw)
     approach = (x < 0.0) & (vx > 0.0)

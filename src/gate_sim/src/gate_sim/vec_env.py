@@ -23,7 +23,7 @@ from . import noise, spec
 from .config import SimConfig
 from .dynamics import advance
 from .episode import check_action, check_state, episode_init, position_noise, velocity_noise
-from .reward import NONE, TIMEOUT, reward_outcome_batch
+from .reward import NONE, TIMEOUT, reward_outcome_columns
 
 
 class VecGateFlight:
@@ -33,6 +33,10 @@ class VecGateFlight:
     :param stochastic: the paper's stochastic model (ignored if ``config`` is given).
     :param config: a :class:`SimConfig`; ``overrides`` are applied on top.
     :param autoreset: reset finished drones in the same step (see module doc).
+
+    Internally the state is stored component-first, (8, N), so that every per-axis operation runs
+    on contiguous rows; :attr:`state`, :attr:`tau`, :attr:`a`, :attr:`b` and :attr:`prev_cmd` are
+    (N, .) views of those arrays.
     """
 
     def __init__(self, num_envs, stochastic=False, config=None, autoreset=True, **overrides):
@@ -43,18 +47,27 @@ class VecGateFlight:
         self.config = SimConfig.from_dict(overrides, base=config) if overrides else config
         self.num_envs = n = int(num_envs)
         self.autoreset = bool(autoreset)
-        self.state = np.zeros((n, spec.STATE_DIM))
-        self.prev_cmd = np.zeros((n, 4))
-        self.a = np.zeros((n, 4))
-        self.b = np.zeros((n, 4))
-        self.tau = np.zeros((n, 4))
+        self._S = np.zeros((spec.STATE_DIM, n))
+        self._prev = np.zeros((4, n))
+        self._a = np.zeros((4, n))
+        self._b = np.zeros((4, n))
+        self._tau = np.zeros((4, n))
+        self._cmd = np.zeros((4, n))
         self.keys = np.zeros(n, dtype=np.uint64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.episode_return = np.zeros(n)
         self.active = np.ones(n, dtype=bool)
         self._bounds = self.config.bounds
+        self._scale = spec.ACTION_SCALE.reshape(4, 1)
         self._rngs = [np.random.default_rng() for _ in range(n)]
         self._needs_reset = True
+
+    # (N, .) views of the component-first arrays
+    state = property(lambda self: self._S.T, doc="(N, 8) gate-frame states (a view).")
+    tau = property(lambda self: self._tau.T, doc="(N, 4) response times of the episodes, s.")
+    a = property(lambda self: self._a.T, doc="(N, 4) Tustin a coefficients.")
+    b = property(lambda self: self._b.T, doc="(N, 4) Tustin b coefficients.")
+    prev_cmd = property(lambda self: self._prev.T, doc="(N, 4) previous SI commands.")
 
     # ------------------------------------------------------------------------------------
     def seed_list(self, seed):
@@ -78,36 +91,40 @@ class VecGateFlight:
         self._begin(np.arange(self.num_envs), states)
         self.active[:] = True
         self._needs_reset = False
-        return self.state.astype(np.float32), {}
+        return self._observation(), {}
 
     def _begin(self, idx, states=None):
         keys = np.array([noise.key_from_generator(self._rngs[i]) for i in idx], dtype=np.uint64)
         s, a, b, tau = episode_init(self.config, keys, states)
-        self.state[idx] = s
-        self.prev_cmd[idx] = s[:, 4:8]  # steady state: previous command = initial velocity
-        self.a[idx], self.b[idx], self.tau[idx] = a, b, tau
+        self._S[:, idx] = s.T
+        self._prev[:, idx] = s[:, 4:8].T  # steady state: previous command = initial velocity
+        self._a[:, idx], self._b[:, idx], self._tau[:, idx] = a.T, b.T, tau.T
         self.keys[idx] = keys
         self.steps[idx] = 0
         self.episode_return[idx] = 0.0
+
+    def _observation(self):
+        return self._S.T.astype(np.float32, order="C")
 
     # ------------------------------------------------------------------------------------
     def _substep(self, cmd, live):
         """One period for all drones; drones where ``live`` is False keep their state."""
         cfg = self.config
+        S = self._S
         frozen = None if live.all() else ~live
         if frozen is not None:
-            saved = (self.state[frozen], self.prev_cmd[frozen], self.steps[frozen])
+            saved = (S[:, frozen], self._prev[:, frozen], self.steps[frozen])
         self.steps += 1
-        vn = velocity_noise(cfg, self.keys, self.steps) if cfg.stochastic else None
-        advance(self.state, cmd, self.prev_cmd, self.a, self.b, cfg.ts_s, vn)
+        vn = velocity_noise(cfg, self.keys, self.steps, component_first=True) if cfg.stochastic else None
+        advance(S[0:4], S[4:8], cmd, self._prev, self._a, self._b, cfg.ts_s, vn)
         if cfg.stochastic:
             kick = np.flatnonzero(self.steps % cfg.pos_noise_period_steps == 0)
             if kick.size:
-                self.state[kick, 0:3] += position_noise(cfg, self.keys[kick], self.steps[kick])
-        reward, outcome = reward_outcome_batch(self.state, self._bounds)
+                S[0:3, kick] += position_noise(cfg, self.keys[kick], self.steps[kick]).T
+        reward, outcome = reward_outcome_columns(S[0], S[1], S[2], S[3], S[4], self._bounds)
         outcome[(outcome == NONE) & (self.steps >= cfg.max_episode_steps)] = TIMEOUT
         if frozen is not None:
-            self.state[frozen], self.prev_cmd[frozen], self.steps[frozen] = saved
+            S[:, frozen], self._prev[:, frozen], self.steps[frozen] = saved
             reward[frozen] = 0.0
             outcome[frozen] = NONE
         return reward, outcome
@@ -125,7 +142,9 @@ class VecGateFlight:
         act = check_action(actions, self.num_envs)
         if int(repeat) < 1:
             raise ValueError("repeat must be >= 1, got %r" % (repeat,))
-        cmd = spec.scale_action(act)
+        cmd = self._cmd
+        np.clip(act.T, -1.0, 1.0, out=cmd)
+        cmd *= self._scale  # spec.scale_action, component-first
         live = self.active.copy()
         total = np.zeros(self.num_envs)
         outcome = np.zeros(self.num_envs, dtype=np.int8)
@@ -141,7 +160,7 @@ class VecGateFlight:
         terminated = (outcome != NONE) & (outcome != TIMEOUT)
         truncated = outcome == TIMEOUT
         self.episode_return += total
-        obs = self.state.astype(np.float32)
+        obs = self._observation()
         done = terminated | truncated
         info = {"outcome": outcome}
         if done.any():
@@ -152,7 +171,7 @@ class VecGateFlight:
             info["done_index"] = idx
             if self.autoreset:
                 self._begin(idx)
-                obs[idx] = self.state[idx]
+                obs[idx] = self._S[:, idx].T
             else:
                 self.active[idx] = False
         return obs, total, terminated, truncated, info

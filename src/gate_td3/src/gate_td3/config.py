@@ -62,6 +62,8 @@ class TrainConfig:
     # --- evaluation / outputs ---
     eval_every_s: float = 30.0  #: wall seconds between evaluations
     eval_episodes: int = 1000  #: stochastic episodes per evaluation, deterministic actor
+    eval_screen_episodes: int = 200  #: a cheaper first pass; the full evaluation runs only once
+    #: the screen is within 5 points of ``target_success`` (0 = always the full evaluation)
     target_success: float = 0.95  #: success rate at which the run is "solved" (logged)
     stop_at_success: float = 0.0  #: stop early once eval success >= this (0 = never)
     checkpoint_every_s: float = 120.0
@@ -81,6 +83,8 @@ class TrainConfig:
             pos(n)
         for n in ("actor_lr", "critic_lr", "polyak_tau", "reward_scale"):
             pos(n)
+        if self.eval_screen_episodes < 0:
+            raise ValueError("eval_screen_episodes must be >= 0, got %r" % (self.eval_screen_episodes,))
         for n in ("target_noise", "target_noise_clip", "ou_sigma", "ou_theta", "learning_starts",
                   "updates_per_decision", "grad_clip", "demo_decisions", "bc_weight", "eval_every_s", "checkpoint_every_s",
                   "stop_at_success"):

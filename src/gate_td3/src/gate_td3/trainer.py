@@ -121,14 +121,22 @@ class Trainer:
                 # evaluation time counts as wall time (time to policy is wall time)
                 self.elapsed_s = time.monotonic() - t_start
                 next_eval = self.elapsed_s + cfg.eval_every_s
-                if cfg.stop_at_success and row["eval_success_pct"] >= 100.0 * cfg.stop_at_success:
+                if (cfg.stop_at_success and row["eval_episodes"] >= cfg.eval_episodes
+                        and row["eval_success_pct"] >= 100.0 * cfg.stop_at_success):
                     break
         self._obs = obs
         self.elapsed_s = time.monotonic() - t_start
         return self.history
 
     def _log_eval(self, sps):
-        ev = self.evaluate()
+        cfg = self.cfg
+        ev = None
+        if 0 < cfg.eval_screen_episodes < cfg.eval_episodes:
+            ev = self.evaluate(episodes=cfg.eval_screen_episodes)
+            if ev["success_pct"] >= 100.0 * cfg.target_success - 5.0:
+                ev = None  # promising: run the full evaluation
+        if ev is None:
+            ev = self.evaluate()
         rec = self._recent
         outs = np.asarray(rec["outcome"], dtype=int)
         row = {
@@ -142,9 +150,11 @@ class Trainer:
             row[k] = self._last_losses.get(k, float("nan"))
         row.update({"eval_" + k: v for k, v in ev.items() if k != "episodes"})
         row["eval_success_pct"] = ev["success_pct"]
+        row["eval_episodes"] = ev["episodes"]
         self._recent = {"outcome": [], "ret": []}
         self.history.append(row)
-        if ev["success_pct"] >= 100.0 * self.cfg.target_success and self.first_solved_s is None:
+        full = ev["episodes"] >= cfg.eval_episodes
+        if full and ev["success_pct"] >= 100.0 * cfg.target_success and self.first_solved_s is None:
             self.first_solved_s = self.elapsed_s
         for cb in self.callbacks:
             cb(self, row)

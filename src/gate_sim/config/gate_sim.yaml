@@ -1,0 +1,14 @@
+# Defaults of the gate_sim node's private parameters (loaded by gate_bringup/launch/gate_sim.launch
+# with <rosparam>; the launch file's args override the ones it sets). See gate_sim/ros_node.py.
+mode: lockstep          # lockstep (one Ts per command, publishes /clock) | realtime
+body: drone             # pose topic /vrpn_client_node/<body>/pose
+# Gate pose in the world ENU frame (m, rad): at the origin, facing +x (east).
+gate_x: 0.0
+gate_y: 0.0
+gate_z: 0.0
+gate_yaw: 0.0
+stochastic: false       # the paper's stochastic model (tau per episode, velocity/position noise)
+seed: 0                 # the node's generator (start-up episode, resets with seed < 0); < 0: random
+sim_config: ""          # optional gate_sim YAML (SimConfig keys); ~stochastic overrides its key
+publish_clock: true     # lockstep: publish /clock (sim time) for /use_sim_time
+frame_id: world         # header.frame_id of pose and velocity

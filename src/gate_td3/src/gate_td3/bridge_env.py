@@ -1,0 +1,407 @@
+"""Training through ROS: a gymnasium env over the gate_sim node's topics (the flight interface).
+
+:class:`GateBridgeEnv` talks to a gate_sim node in lockstep mode (:mod:`gate_sim.ros_node`)
+exactly as the flight node talks to the vehicle:
+
+* action (normalised, [-1, 1]^4) -> :func:`gate_sim.spec.scale_action` -> gate-frame SI command
+  -> world ENU (:func:`gate_sim.frames.gate_command_to_world`) -> ``geometry_msgs/TwistStamped``
+  on ``/mavros/setpoint_velocity/cmd_vel``;
+* ``/vrpn_client_node/<body>/pose`` + ``/mavros/local_position/velocity_local`` (paired by
+  ``header.stamp``) -> gate-frame float32 observation (8,) via :mod:`gate_sim.frames`;
+* reward and outcome from :func:`gate_sim.reward.reward_outcome` on that observation (the node's
+  ``~outcome`` topic is only cross-checked; a disagreement is logged and counted in
+  :attr:`GateBridgeEnv.disagreements`, or raised with ``strict=True``); truncation after
+  ``config.max_episode_steps`` (:data:`gate_sim.spec.MAX_EPISODE_STEPS`) with outcome
+  ``"timeout"``; ``info["outcome"]`` on the last step as in :class:`gate_sim.env.GateFlightEnv`;
+* ``reset(seed=..., options={"state": [...]})`` calls the node's ``~reset`` service with a seed
+  drawn from ``np_random`` (so the same seed gives the same episode).
+
+Nothing waits forever: if the master, the service or a topic is missing, or the node does not
+answer within ``timeout_s`` (default 5 s), :class:`BridgeTimeout` (a ``TimeoutError``) is raised,
+naming what is missing. All waits use wall time (``/use_sim_time`` is set while training, and
+sim time stands still between commands).
+
+``rospy.init_node`` is called only if this process is not a ROS node yet (anonymous
+``gate_bridge``, ``disable_signals=True``).
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import threading
+import time
+
+import gymnasium as gym
+import numpy as np
+
+from gate_sim import frames, spec
+from gate_sim.config import SimConfig
+from gate_sim.env import observation_space
+from gate_sim.episode import check_action, check_state
+from gate_sim.frames import GatePose
+from gate_sim.reward import NONE, OUTCOMES, TIMEOUT, reward_outcome
+
+#: Default name of the gate_sim node (its service is ``<node>/reset``).
+DEFAULT_NODE = "/gate_sim"
+DEFAULT_TIMEOUT_S = 5.0
+
+
+class BridgeTimeout(TimeoutError):
+    """The gate_sim node, its service or one of its topics did not answer in time."""
+
+
+class OutcomeMismatch(RuntimeError):
+    """The bridge's Algorithm-1 outcome differs from the node's ``~outcome`` (``strict=True``)."""
+
+
+def ensure_ros_node(name="gate_bridge"):
+    """``rospy.init_node`` (anonymous, ``disable_signals=True``) unless already a node."""
+    import rospy
+
+    if not rospy.core.is_initialized():
+        rospy.init_node(name, anonymous=True, disable_signals=True)
+    return rospy
+
+
+def wait_for_master(timeout_s):
+    """Block up to ``timeout_s`` for the ROS master; :class:`BridgeTimeout` if unreachable."""
+    import rosgraph
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if rosgraph.is_master_online():
+            return
+        if time.monotonic() >= deadline:
+            raise BridgeTimeout("ROS master at %s not reachable within %.1f s (is roscore running?)"
+                                % (rosgraph.get_master_uri(), timeout_s))
+        time.sleep(0.05)
+
+
+class GateBridgeEnv(gym.Env):
+    """The gate task through the gate_sim node (see the module doc).
+
+    :param gate_x, gate_y, gate_z, gate_yaw: gate pose in the world ENU frame (m, rad); must match
+        the node's ``~gate_*`` parameters (:meth:`from_node_params` reads them).
+    :param body: VRPN body name; the pose topic is ``/vrpn_client_node/<body>/pose``.
+    :param node: the gate_sim node's name (``<node>/reset``, ``<node>/outcome``).
+    :param config: :class:`SimConfig` of the node (bounds for the reward, ``max_episode_steps``,
+        ``stochastic`` for information); default ``SimConfig()``.
+    :param timeout_s: wall seconds to wait for the master, service, topic connections and each
+        answer of the node before raising :class:`BridgeTimeout`.
+    :param strict: raise :class:`OutcomeMismatch` when the node's outcome disagrees.
+    :param connect: connect in the constructor (fail fast); else at the first ``reset``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, gate_x=0.0, gate_y=0.0, gate_z=0.0, gate_yaw=0.0, body="drone",
+                 node=DEFAULT_NODE, config=None, timeout_s=DEFAULT_TIMEOUT_S, strict=False,
+                 connect=True, frame_id="world"):
+        self.gate = GatePose(float(gate_x), float(gate_y), float(gate_z), float(gate_yaw))
+        self.body = str(body)
+        self.node = "/" + str(node).strip("/")
+        self.config = SimConfig() if config is None else config
+        self.timeout_s = float(timeout_s)
+        if not self.timeout_s > 0:
+            raise ValueError("timeout_s must be > 0, got %r" % (timeout_s,))
+        self.strict = bool(strict)
+        self.frame_id = frame_id
+        self.observation_space = observation_space(self.config)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (spec.ACTION_DIM,), np.float32)
+        from gate_sim.ros_node import CMD_TOPIC, VELOCITY_TOPIC, pose_topic
+
+        self.cmd_topic = CMD_TOPIC
+        self.pose_topic = pose_topic(self.body)
+        self.velocity_topic = VELOCITY_TOPIC
+        self.reset_service = self.node + "/reset"
+        self.outcome_topic = self.node + "/outcome"
+        self._bounds = self.config.bounds.tolist()
+        self._max_steps = int(self.config.max_episode_steps)
+        self._cond = threading.Condition()
+        self._pose = self._vel = None
+        self._pose_ns = self._vel_ns = -1
+        self._last_ns = -1  # stamp of the last consumed pose/velocity pair
+        self._steps = 0
+        self._tau = np.zeros(4)
+        self._needs_reset = True
+        self._connected = False
+        self._pubs_subs = []
+        self._executor = None
+        self._proxy = None
+        # outcome cross-check (node stamp ns -> outcome name)
+        self._pending_bridge = {}
+        self._pending_node = {}
+        self.disagreements = 0
+        self.last_state = np.zeros(spec.STATE_DIM)  #: float64 gate-frame state of the last pair
+        if connect:
+            self.connect()
+
+    # -- construction from the node's parameters ----------------------------------------------------
+    @classmethod
+    def from_node_params(cls, node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S, **kwargs):
+        """A bridge configured like the running gate_sim node ``node``: gate pose, body and its
+        simulator config (``~stochastic``, ``~sim_config``), read from the parameter server."""
+        return cls(**node_params_kwargs(node, timeout_s), node=node, timeout_s=timeout_s, **kwargs)
+
+    # -- ROS plumbing --------------------------------------------------------------------------
+    def connect(self):
+        """Set up topics and the service; :class:`BridgeTimeout` if the node is not there."""
+        if self._connected:
+            return
+        rospy = ensure_ros_node()
+        from geometry_msgs.msg import PoseStamped, TwistStamped
+
+        from gate_sim.msg import EpisodeOutcome
+        from gate_sim.srv import Reset, ResetRequest
+
+        deadline = time.monotonic() + self.timeout_s
+        wait_for_master(self.timeout_s)
+        if not self._pubs_subs:
+            self._cmd_msg = TwistStamped()
+            self._req_cls = ResetRequest
+            self._srv_cls = Reset
+            self._cmd_pub = self._sync_pub(rospy, self.cmd_topic, TwistStamped)
+            self._pubs_subs = [
+                self._cmd_pub,
+                rospy.Subscriber(self.pose_topic, PoseStamped, self._on_pose, queue_size=10,
+                                 tcp_nodelay=True),
+                rospy.Subscriber(self.velocity_topic, TwistStamped, self._on_vel, queue_size=10,
+                                 tcp_nodelay=True),
+                rospy.Subscriber(self.outcome_topic, EpisodeOutcome, self._on_outcome,
+                                 queue_size=10, tcp_nodelay=True),
+            ]
+        try:
+            rospy.wait_for_service(self.reset_service, max(deadline - time.monotonic(), 0.05))
+        except rospy.ROSException:
+            raise BridgeTimeout(
+                "service %s not available within %.1f s (is the gate_sim node running as %s, in "
+                "lockstep mode?)" % (self.reset_service, self.timeout_s, self.node))
+        waits = [(self._pubs_subs[1], "topic %s (no publisher connected)" % self.pose_topic),
+                 (self._pubs_subs[2], "topic %s (no publisher connected)" % self.velocity_topic),
+                 (self._cmd_pub, "topic %s (the node did not subscribe)" % self.cmd_topic)]
+        while True:
+            missing = [what for h, what in waits if h.get_num_connections() < 1]
+            if not missing:
+                break
+            if time.monotonic() >= deadline:
+                raise BridgeTimeout("no connection within %.1f s: %s%s" % (
+                    self.timeout_s, "; ".join(missing), self._publishers_hint()))
+            time.sleep(0.005)
+        self._proxy = rospy.ServiceProxy(self.reset_service, Reset, persistent=True)
+        if self._executor is None:
+            self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="gate_bridge")
+        self._connected = True
+
+    @staticmethod
+    def _sync_pub(rospy, topic, cls):
+        import warnings
+
+        with warnings.catch_warnings():
+            # queue_size=None: publish synchronously from the caller (lowest latency in lockstep)
+            warnings.simplefilter("ignore", SyntaxWarning)
+            return rospy.Publisher(topic, cls, queue_size=None, tcp_nodelay=True)
+
+    def _publishers_hint(self):
+        try:
+            import rosgraph
+
+            pubs, _, _ = rosgraph.Master("/gate_bridge").getSystemState()
+            poses = sorted(t for t, _ in pubs if t.startswith("/vrpn_client_node/"))
+            if poses:
+                return " (pose topics published now: %s)" % ", ".join(poses)
+        except Exception:  # best effort only
+            pass
+        return ""
+
+    def close(self):
+        for h in self._pubs_subs:
+            try:
+                h.unregister()
+            except Exception:
+                pass
+        self._pubs_subs = []
+        if self._proxy is not None:
+            self._proxy.close()
+            self._proxy = None
+        if self._executor is not None:
+            self._executor.shutdown(wait=False)
+            self._executor = None
+        self._connected = False
+        self._check_pending(final=True)
+
+    # -- callbacks (rospy threads) -------------------------------------------------------------
+    def _on_pose(self, msg):
+        st = msg.header.stamp
+        ns = st.secs * 1000000000 + st.nsecs
+        with self._cond:
+            self._pose, self._pose_ns = msg, ns
+            if ns == self._vel_ns:
+                self._cond.notify()
+
+    def _on_vel(self, msg):
+        st = msg.header.stamp
+        ns = st.secs * 1000000000 + st.nsecs
+        with self._cond:
+            self._vel, self._vel_ns = msg, ns
+            if ns == self._pose_ns:
+                self._cond.notify()
+
+    def _on_outcome(self, msg):
+        st = msg.header.stamp
+        ns = st.secs * 1000000000 + st.nsecs
+        with self._cond:
+            if ns in self._pending_bridge:
+                self._compare(ns, self._pending_bridge.pop(ns)[0], msg.outcome)
+            elif ns <= self._last_ns:  # the bridge consumed that step and saw no episode end
+                self._compare(ns, OUTCOMES[NONE], msg.outcome)
+            else:
+                self._pending_node[ns] = (msg.outcome, time.monotonic())
+
+    def _compare(self, ns, bridge, node):
+        if bridge == node:
+            return
+        self.disagreements += 1
+        text = ("gate_bridge: outcome mismatch at sim time %.3f s: bridge (Algorithm 1 on the "
+                "observation) %r, node %r" % (ns * 1e-9, bridge, node))
+        try:
+            import rospy
+
+            rospy.logerr(text)
+        except Exception:
+            pass
+        if self.strict:
+            self._mismatch = text
+
+    def _check_pending(self, final=False):
+        """Report bridge episode ends for which the node never sent an outcome (> 2 s ago)."""
+        now = time.monotonic()
+        with self._cond:
+            for ns, (out, t) in list(self._pending_bridge.items()):
+                if final or now - t > 2.0:
+                    del self._pending_bridge[ns]
+                    self._compare(ns, out, OUTCOMES[NONE])
+        if self.strict and getattr(self, "_mismatch", None):
+            text, self._mismatch = self._mismatch, None
+            raise OutcomeMismatch(text)
+
+    # -- waiting -----------------------------------------------------------------------------------
+    def _wait_pair(self, after_ns, what):
+        deadline = time.monotonic() + self.timeout_s
+        with self._cond:
+            while True:
+                ns = self._pose_ns
+                if ns == self._vel_ns and ns > after_ns:
+                    self._last_ns = ns
+                    pose, vel = self._pose, self._vel
+                    node_out = self._pending_node.pop(ns, None) if self._pending_node else None
+                    break
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    late = []
+                    if self._pose_ns <= after_ns:
+                        late.append(self.pose_topic)
+                    if self._vel_ns <= after_ns:
+                        late.append(self.velocity_topic)
+                    raise BridgeTimeout(
+                        "no new message on %s within %.1f s after %s (is the gate_sim node %s "
+                        "alive and in lockstep mode?)" % (" and ".join(late) or "pose/velocity (stamps do not pair)",
+                                                          self.timeout_s, what, self.node))
+                self._cond.wait(remaining)
+        from gate_sim.ros_conversions import msgs_to_gate_state
+
+        state = msgs_to_gate_state(pose, vel, self.gate)
+        return state, ns, node_out
+
+    def _call_reset(self, req):
+        fut = self._executor.submit(self._proxy.call, req)
+        try:
+            return fut.result(timeout=self.timeout_s)
+        except concurrent.futures.TimeoutError:
+            # the worker may stay stuck in the call: start over with a fresh one next time
+            self._executor.shutdown(wait=False)
+            self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="gate_bridge")
+            self._proxy = None
+            self._connected = False
+            raise BridgeTimeout("service %s did not answer within %.1f s" % (self.reset_service, self.timeout_s))
+
+    # -- gymnasium API -----------------------------------------------------------------------------
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        state = (options or {}).get("state")
+        if state is not None:
+            state = check_state(state, 1)[0]
+        self.connect()
+        self._check_pending()
+        req = self._req_cls()
+        req.seed = int(self.np_random.integers(0, 2 ** 63 - 1))
+        req.use_state = state is not None
+        req.state = (state if state is not None else np.zeros(spec.STATE_DIM)).tolist()
+        after = self._last_ns
+        try:
+            resp = self._call_reset(req)
+        except BridgeTimeout:
+            raise
+        except Exception as e:  # transport error (node restarted): reconnect once
+            import rospy
+
+            if isinstance(e, rospy.ServiceException) and "transport" not in str(e).lower():
+                raise
+            self._proxy = rospy.ServiceProxy(self.reset_service, self._srv_cls, persistent=True)
+            resp = self._call_reset(req)
+        s, _, _ = self._wait_pair(after, "calling %s" % self.reset_service)
+        self.last_state = s
+        self._tau = np.asarray(resp.tau, dtype=np.float64)
+        self._steps = 0
+        self._needs_reset = False
+        return s.astype(np.float32), {"tau": self._tau.copy()}
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        act = check_action(action)
+        from gate_sim.ros_conversions import command_to_twist_stamped
+
+        cmd = frames.gate_command_to_world(spec.scale_action(act), self.gate)
+        after = self._last_ns
+        command_to_twist_stamped(cmd, max(after, 0), self.frame_id, self._cmd_msg)
+        self._cmd_pub.publish(self._cmd_msg)
+        s, ns, node_out = self._wait_pair(after, "a command on %s" % self.cmd_topic)
+        self.last_state = s
+        self._steps += 1
+        x, y, z, yaw, vx = s[:5].tolist()
+        reward, outcome = reward_outcome(x, y, z, yaw, vx, self._bounds)
+        terminated = outcome != NONE
+        truncated = not terminated and self._steps >= self._max_steps
+        if truncated:
+            outcome = TIMEOUT
+        info = {}
+        if terminated or truncated:
+            info["outcome"] = OUTCOMES[outcome]
+            info["tau"] = self._tau.copy()
+            if node_out is not None:
+                self._compare(ns, OUTCOMES[outcome], node_out[0])
+            else:
+                with self._cond:
+                    self._pending_bridge[ns] = (OUTCOMES[outcome], time.monotonic())
+        elif node_out is not None:
+            self._compare(ns, OUTCOMES[NONE], node_out[0])
+        if self.strict and getattr(self, "_mismatch", None):
+            text, self._mismatch = self._mismatch, None
+            raise OutcomeMismatch(text)
+        return s.astype(np.float32), float(reward), bool(terminated), bool(truncated), info
+
+    @property
+    def state(self):
+        """Copy of the last float64 gate-frame state received."""
+        return self.last_state.copy()
+
+
+def node_params_kwargs(node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S):
+    """Constructor keywords (gate pose, body, config) from the gate_sim node's parameters."""
+    rospy = ensure_ros_node()
+    wait_for_master(timeout_s)
+    from gate_sim.ros_node import read_params
+
+    prefix = "/" + str(node).strip("/") + "/"
+    p = read_params(lambda name, default: rospy.get_param(prefix + name, default))
+    return {"gate_x": p.gate.x, "gate_y": p.gate.y, "gate_z": p.gate.z, "gate_yaw": p.gate.yaw,
+            "body": p.body, "config": p.config, "frame_id": p.frame_id}

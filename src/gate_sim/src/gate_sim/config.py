@@ -34,6 +34,12 @@ class SimConfig:
     :param pos_noise_clip: c_p, clip of the position noise, m.
     :param pos_noise_period_steps: steps between position-noise kicks (25 steps = 2 Hz).
     :param noise_scale: multiplies every sigma and clip (robustness sweeps; 1 = as configured).
+    :param tau_scale: multiplies every response time, nominal and sampled (robustness sweeps and
+        domain randomisation: with ``tau_low_s``/``tau_high_s`` it sets the per-axis tau range).
+    :param latency_steps_min: command latency in periods (20 ms each): the command issued at step
+        k acts at step k + d. Stochastic model: d is drawn per episode, uniformly from
+        [min, max]; deterministic model: d = min. 0 = none (the paper's model).
+    :param latency_steps_max: upper end of the latency range, periods.
     :param bounds_m: bounds of the drone centre, rows x, y, z and columns min, max, m.
     :param start_region: rows x, y, z (m) and yaw (rad), columns min, max; starts are at rest.
     :param max_episode_steps: truncation limit (2000 steps = 40 s).
@@ -50,6 +56,9 @@ class SimConfig:
     pos_noise_clip: Tuple[float, ...] = (0.1, 0.1, 0.1)
     pos_noise_period_steps: int = 25
     noise_scale: float = 1.0
+    tau_scale: float = 1.0
+    latency_steps_min: int = 0
+    latency_steps_max: int = 0
     bounds_m: Tuple[Tuple[float, float], ...] = tuple(tuple(r) for r in spec.BOUNDS_M.tolist())
     start_region: Tuple[Tuple[float, float], ...] = tuple(
         tuple(r) for r in spec.START_REGION.tolist()
@@ -88,6 +97,13 @@ class SimConfig:
         vec("pos_noise_clip", 3, nonneg=True)
         if not (math.isfinite(self.noise_scale) and self.noise_scale >= 0):
             raise ValueError("noise_scale must be >= 0, got %r" % (self.noise_scale,))
+        if not (math.isfinite(self.tau_scale) and self.tau_scale > 0):
+            raise ValueError("tau_scale must be > 0, got %r" % (self.tau_scale,))
+        lmin, lmax = self.latency_steps_min, self.latency_steps_max
+        if int(lmin) != lmin or int(lmax) != lmax or not 0 <= lmin <= lmax <= 50:
+            raise ValueError(
+                "latency_steps_min/max must be integers with 0 <= min <= max <= 50, got %r, %r"
+                % (lmin, lmax))
         if int(self.pos_noise_period_steps) < 1:
             raise ValueError(
                 "pos_noise_period_steps must be >= 1, got %r" % (self.pos_noise_period_steps,)

@@ -11,6 +11,8 @@ gives the episode's response times.
 """
 from __future__ import annotations
 
+import collections
+
 import gymnasium as gym
 import numpy as np
 
@@ -71,10 +73,13 @@ class GateFlightEnv(gym.Env):
         if states is not None:  # refuse before touching np_random, so a bad call changes nothing
             states = check_state(states, 1)
         key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
-        s, a, b, tau = episode_init(cfg, key, states)
+        s, a, b, tau, latency = episode_init(cfg, key, states)
         self._state = s[0]
         self._prev_cmd = self._state[4:8].copy()  # steady state at reset
         self._a, self._b, self._tau = a[0], b[0], tau[0]
+        self._latency = int(latency[0])
+        # commands in flight (latency): steady state, i.e. the initial velocity
+        self._pending = collections.deque([self._prev_cmd.copy() for _ in range(self._latency)])
         self._steps = 0
         self._over = False
         if cfg.stochastic:
@@ -86,7 +91,7 @@ class GateFlightEnv(gym.Env):
         else:
             self._vel_noise = self._pos_noise = None
         self._trail = [self._state[:3].copy()]
-        return self._state.astype(np.float32), {"tau": self._tau.copy()}
+        return self._state.astype(np.float32), {"tau": self._tau.copy(), "latency_steps": self._latency}
 
     def step(self, action):
         if self._over:
@@ -96,7 +101,11 @@ class GateFlightEnv(gym.Env):
         k = self._steps
         vn = None if self._vel_noise is None else self._vel_noise[k]
         st = self._state
-        advance(st[0:4], st[4:8], spec.scale_action(act), self._prev_cmd, self._a, self._b, cfg.ts_s, vn)
+        cmd = spec.scale_action(act)
+        if self._latency:
+            self._pending.append(cmd)
+            cmd = self._pending.popleft()
+        advance(st[0:4], st[4:8], cmd, self._prev_cmd, self._a, self._b, cfg.ts_s, vn)
         k += 1
         self._steps = k
         if self._pos_noise is not None and k % cfg.pos_noise_period_steps == 0:

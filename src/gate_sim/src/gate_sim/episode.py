@@ -44,7 +44,7 @@ def episode_init(cfg: SimConfig, keys, states=None):
     :param keys: (n,) uint64 episode keys.
     :param states: optional (n, 8) start states; otherwise drawn uniformly from
         ``cfg.start_region``, at rest.
-    :return: ``(state (n, 8), a (n, 4), b (n, 4))``.
+    :return: ``(state (n, 8), a (n, 4), b (n, 4), tau (n, 4), latency (n,) int)``.
     """
     keys = np.asarray(keys, dtype=np.uint64)
     n = keys.shape[0]
@@ -60,8 +60,15 @@ def episode_init(cfg: SimConfig, keys, states=None):
         tau = lo + ut * (hi - lo)
     else:
         tau = np.broadcast_to(np.asarray(cfg.tau_nominal_s), (n, 4)).copy()
+    tau = tau * cfg.tau_scale
     a, b = tustin_coefficients(tau, cfg.ts_s)
-    return state, a, b, tau
+    lmin, lmax = int(cfg.latency_steps_min), int(cfg.latency_steps_max)
+    if cfg.stochastic and lmax > lmin:
+        ul = noise.uniforms(keys, noise.STREAM_LATENCY, 0)
+        latency = np.minimum(lmin + np.floor(ul * (lmax - lmin + 1)).astype(np.int64), lmax)
+    else:
+        latency = np.full(n, lmin, dtype=np.int64)
+    return state, a, b, tau, latency
 
 
 def velocity_noise(cfg: SimConfig, keys, steps, component_first=False):

@@ -53,6 +53,11 @@ class VecGateFlight:
         self._b = np.zeros((4, n))
         self._tau = np.zeros((4, n))
         self._cmd = np.zeros((4, n))
+        self._latency = np.zeros(n, dtype=np.int64)
+        self._ring_len = int(self.config.latency_steps_max) + 1
+        self._ring = np.zeros((self._ring_len, 4, n)) if self._ring_len > 1 else None
+        self._ring_w = 0
+        self._cols = np.arange(n)
         self.keys = np.zeros(n, dtype=np.uint64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.episode_return = np.zeros(n)
@@ -68,6 +73,7 @@ class VecGateFlight:
     a = property(lambda self: self._a.T, doc="(N, 4) Tustin a coefficients.")
     b = property(lambda self: self._b.T, doc="(N, 4) Tustin b coefficients.")
     prev_cmd = property(lambda self: self._prev.T, doc="(N, 4) previous SI commands.")
+    latency = property(lambda self: self._latency.copy(), doc="(N,) command latency, periods.")
 
     # ------------------------------------------------------------------------------------
     def seed_list(self, seed):
@@ -95,10 +101,13 @@ class VecGateFlight:
 
     def _begin(self, idx, states=None):
         keys = np.array([noise.key_from_generator(self._rngs[i]) for i in idx], dtype=np.uint64)
-        s, a, b, tau = episode_init(self.config, keys, states)
+        s, a, b, tau, latency = episode_init(self.config, keys, states)
         self._S[:, idx] = s.T
         self._prev[:, idx] = s[:, 4:8].T  # steady state: previous command = initial velocity
         self._a[:, idx], self._b[:, idx], self._tau[:, idx] = a.T, b.T, tau.T
+        self._latency[idx] = latency
+        if self._ring is not None:  # commands in flight: steady state (initial velocity)
+            self._ring[:, :, idx] = s[:, 4:8].T[None]
         self.keys[idx] = keys
         self.steps[idx] = 0
         self.episode_return[idx] = 0.0
@@ -115,6 +124,10 @@ class VecGateFlight:
         if frozen is not None:
             saved = (S[:, frozen], self._prev[:, frozen], self.steps[frozen])
         self.steps += 1
+        if self._ring is not None:  # command latency: apply the command issued d periods ago
+            w = self._ring_w = (self._ring_w + 1) % self._ring_len
+            self._ring[w] = cmd
+            cmd = self._ring[(w - self._latency) % self._ring_len, :, self._cols].T
         vn = velocity_noise(cfg, self.keys, self.steps, component_first=True) if cfg.stochastic else None
         advance(S[0:4], S[4:8], cmd, self._prev, self._a, self._b, cfg.ts_s, vn)
         if cfg.stochastic:

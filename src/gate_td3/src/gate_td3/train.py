@@ -57,6 +57,8 @@ def parse_args(argv=None):
     p.add_argument("--run-dir", default="", help="output folder (default %s/<timestamp>)" % DEFAULT_ROOT)
     p.add_argument("--resume", default="", metavar="DIR", help="continue the run in DIR")
     p.add_argument("--config", default="", metavar="YAML", help="YAML overlay of config keys")
+    p.add_argument("--sim-config", default="", metavar="YAML",
+                   help="gate_sim overrides (e.g. identified tau / latency from `rosrun gate_sim identify`)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config key (repeatable), e.g. --set num_envs=16")
     g = p.add_mutually_exclusive_group()
@@ -85,7 +87,27 @@ def resolve_config(args) -> TrainConfig:
         overrides["total_steps"] = args.steps
     if args.stochastic is not None:
         overrides["stochastic"] = args.stochastic
-    return make_config(args.preset, args.config or None, overrides)
+    cfg = make_config(args.preset, args.config or None, overrides)
+    if args.sim_config:
+        cfg = cfg.replace(sim=dict(cfg.sim, **load_sim_overrides(args.sim_config)))
+    return cfg
+
+
+def load_sim_overrides(path):
+    """gate_sim config keys from a YAML file (optionally under ``gate_sim:``), validated."""
+    from gate_sim.config import SimConfig
+
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+    except (OSError, yaml.YAMLError) as e:
+        raise RunError("cannot read --sim-config %s: %s" % (path, e))
+    if isinstance(data, dict) and isinstance(data.get("gate_sim"), dict):
+        data = data["gate_sim"]
+    if not isinstance(data, dict):
+        raise RunError("--sim-config %s: expected a mapping of gate_sim config keys" % path)
+    SimConfig.from_dict(data)  # unknown keys / bad values raise ValueError naming them
+    return data
 
 
 def prepare_run_dir(run_dir: str) -> str:

@@ -101,7 +101,8 @@ class ReplayBuffer:
 
 
 def polyak_update(target: torch.nn.Module, source: torch.nn.Module, tau: float):
-    """theta' <- tau theta + (1 - tau) theta' (parameters and buffers)."""
+    """theta' <- tau theta + (1 - tau) theta' over the parameters (the nets' only buffers are the
+    fixed input normalisation, identical in both)."""
     with torch.no_grad():
         for tp, p in zip(target.parameters(), source.parameters()):
             tp.mul_(1.0 - tau).add_(p, alpha=tau)

@@ -111,9 +111,9 @@ def load_sim_overrides(path):
 
 
 def prepare_run_dir(run_dir: str) -> str:
-    """Create the run folder (and the ``latest`` link for default folders); fail early if unwritable."""
-    default = not run_dir
-    if default:
+    """Create the run folder; fail early if it is not writable. A folder directly under
+    :data:`DEFAULT_ROOT` (the default) also becomes ``DEFAULT_ROOT/latest``."""
+    if not run_dir:
         stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
         run_dir = os.path.join(DEFAULT_ROOT, stamp)
     run_dir = os.path.abspath(os.path.expanduser(run_dir))
@@ -125,7 +125,8 @@ def prepare_run_dir(run_dir: str) -> str:
         os.remove(probe)
     except OSError as e:
         raise RunError("run_dir %s is not writable: %s" % (run_dir, e))
-    update_latest(run_dir)
+    if os.path.dirname(run_dir) == os.path.abspath(DEFAULT_ROOT):
+        update_latest(run_dir)
     return run_dir
 
 
@@ -325,10 +326,10 @@ def run(args) -> int:
     if args.resume:
         run_dir = os.path.abspath(os.path.expanduser(args.resume))
         ck = load_checkpoint(run_dir)
-        saved = ck["trainer"]["config"]
         try:
+            saved = ck["trainer"]["config"]
             cfg = apply_overrides(TrainConfig(**{k: v for k, v in saved.items()}), _parse_sets(args.set))
-        except (TypeError, ValueError) as e:
+        except (KeyError, TypeError, AttributeError, ValueError) as e:
             raise RunError("cannot resume %s: its config does not fit this version (%s)" % (run_dir, e))
         if args.steps is not None:
             cfg = cfg.replace(total_steps=args.steps)
@@ -342,18 +343,23 @@ def run(args) -> int:
     if backend == "ros" and cfg.num_envs != 1:
         print("[train] ros backend flies one drone through the bridge: num_envs %d -> 1" % cfg.num_envs)
         cfg = cfg.replace(num_envs=1)
-    write_config(run_dir, cfg, backend)
     env = make_backend(backend, cfg)
-    logger = RunLogger(run_dir, cfg, backend)
-    trainer = Trainer(cfg, env, callbacks=[logger])
+    trainer = Trainer(cfg, env)
     if ck is not None:
         try:
             trainer.load_state_dict(ck["trainer"])
-        except (KeyError, RuntimeError, ValueError) as e:
+        except (KeyError, RuntimeError, ValueError, TypeError) as e:
+            if hasattr(env, "close"):
+                env.close()
             raise RunError("cannot resume %s: checkpoint does not match this trainer (%s)" % (run_dir, e))
-        if trainer.history:
-            last = trainer.history[-1]
-            logger.best_key = (last.get("eval_success_pct", -1.0), -math.inf)
+    # only now that the checkpoint (if any) is known good: config file and loggers
+    write_config(run_dir, cfg, backend)
+    logger = RunLogger(run_dir, cfg, backend)
+    trainer.callbacks.append(logger)
+    if ck is not None:
+        if trainer.history:  # the exported actor is the best of the whole run
+            logger.best_key = max((r.get("eval_success_pct", -1.0), r.get("eval_return_mean", -math.inf))
+                                  for r in trainer.history)
         print("[train] resumed %s at %d steps" % (run_dir, trainer.steps))
     print("[train] run folder %s  preset %s  backend %s  drones %d  steps %d"
           % (run_dir, args.preset if not args.resume else "(resumed)", backend, cfg.num_envs, cfg.total_steps),
@@ -386,13 +392,26 @@ def run(args) -> int:
         "last_eval": trainer.history[-1] if trainer.history else None,
     }
     with open(os.path.join(run_dir, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2, default=float)
+        json.dump(_finite_or_none(summary), f, indent=2)
     print("[train] done: %d steps in %.0f s, best eval success %.1f%%%s"
           % (trainer.steps, trainer.elapsed_s, trainer.best_success,
              "" if trainer.first_solved_s is None else
              ", first reached %.0f%% after %.0f s" % (100 * cfg.target_success, trainer.first_solved_s)))
     print("artifacts: %s" % run_dir, flush=True)
     return status
+
+
+def _finite_or_none(obj):
+    """JSON-safe copy: NaN/inf become null, numpy scalars plain numbers."""
+    if isinstance(obj, dict):
+        return {k: _finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_none(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
 
 
 def main(argv=None):

@@ -1,0 +1,698 @@
+"""Unit tests of the TD3 learner (gate_td3.td3), its networks, the trainer's transition storage
+(timeouts bootstrap, crashes do not) and the training config.
+
+Everything here is small: random batches of 64, a few hundred OU samples per chain, and a
+2-drone trainer run of 80 simulator steps without learning updates.
+"""
+import copy
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from gate_sim import spec
+from gate_sim.config import SimConfig
+from gate_sim.reward import GROUND_CRASH, TIMEOUT
+from gate_sim.vec_env import VecGateFlight
+from gate_td3.config import PRESETS, TrainConfig, apply_overrides, make_config
+from gate_td3.networks import OBS_OFFSET, OBS_SCALE, Actor, Critic
+from gate_td3.td3 import TD3, OUNoise, ReplayBuffer, polyak_update
+from gate_td3.trainer import Trainer
+
+B = 64
+
+
+@pytest.fixture(autouse=True)
+def _seed():
+    torch.manual_seed(0)
+    yield
+
+
+def make_agent(**kw):
+    args = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.9, polyak_tau=0.1, policy_delay=2,
+                target_noise=0.0, target_noise_clip=0.5)
+    args.update(kw)
+    return TD3(**args)
+
+
+def observations(n, seed=0):
+    """Observations spread over the task's range (positions in bounds, moderate rates)."""
+    rng = np.random.default_rng(seed)
+    low = np.r_[spec.BOUNDS_M[:, 0], -np.pi, -spec.ACTION_SCALE]
+    high = np.r_[spec.BOUNDS_M[:, 1], np.pi, spec.ACTION_SCALE]
+    return torch.as_tensor(rng.uniform(low, high, (n, spec.STATE_DIM)), dtype=torch.float32)
+
+
+def make_batch(n=B, seed=0, term=None):
+    g = torch.Generator().manual_seed(seed)
+    obs, next_obs = observations(n, seed), observations(n, seed + 100)
+    act = torch.rand((n, 4), generator=g) * 2 - 1
+    rew = torch.randn(n, generator=g)
+    if term is None:
+        term = (torch.rand(n, generator=g) < 0.3).float()
+    return obs, act, rew, next_obs, term
+
+
+def params(net):
+    return [p.detach().clone() for p in net.parameters()]
+
+
+def same(a, b):
+    return all(torch.equal(x, y) for x, y in zip(a, b))
+
+
+def perturb(net, scale=0.05, seed=1):
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in net.parameters():
+            p.add_(torch.randn(p.shape, generator=g) * scale)
+
+
+# ------------------------------------------------------------------------------------------------
+# Bellman target
+# ------------------------------------------------------------------------------------------------
+def manual_target(agent, rew, next_obs, term, a_next=None):
+    with torch.no_grad():
+        if a_next is None:
+            a_next = agent.actor_targ(next_obs)
+        q = torch.min(agent.critic1_targ(next_obs, a_next), agent.critic2_targ(next_obs, a_next))
+        return rew[:, None] + agent.gamma * (1.0 - term[:, None]) * q
+
+
+def test_target_clipped_double_q_from_target_nets():
+    agent = make_agent(gamma=0.97)
+    # make targets differ from the online nets (and the two critics from each other), so that a
+    # target computed with the online nets, or with one critic only, would not match
+    for net, seed in ((agent.actor_targ, 1), (agent.critic1_targ, 2), (agent.critic2_targ, 3)):
+        perturb(net, seed=seed)
+    obs, act, rew, next_obs, term = make_batch()
+    y = agent.target(rew, next_obs, term)
+    assert y.shape == (B, 1)
+    torch.testing.assert_close(y, manual_target(agent, rew, next_obs, term), rtol=1e-6, atol=1e-6)
+
+    with torch.no_grad():  # the min picks either critic somewhere (the test is meaningful)
+        a2 = agent.actor_targ(next_obs)
+        q1, q2 = agent.critic1_targ(next_obs, a2), agent.critic2_targ(next_obs, a2)
+    assert (q1 < q2).any() and (q2 < q1).any()
+    with torch.no_grad():
+        q_online = torch.min(agent.critic1(next_obs, agent.actor(next_obs)),
+                             agent.critic2(next_obs, agent.actor(next_obs)))
+    y_online = rew[:, None] + agent.gamma * (1 - term[:, None]) * q_online
+    assert not torch.allclose(y, y_online)
+
+
+def test_target_terminal_is_reward_and_nonterminal_bootstraps():
+    agent = make_agent()
+    obs, act, rew, next_obs, _ = make_batch()
+    y_done = agent.target(rew, next_obs, torch.ones(B))
+    torch.testing.assert_close(y_done, rew[:, None], rtol=0, atol=0)
+    y_live = agent.target(rew, next_obs, torch.zeros(B))
+    assert torch.all(y_live != rew[:, None])
+
+
+def test_target_no_grad():
+    agent = make_agent()
+    obs, act, rew, next_obs, term = make_batch()
+    assert not agent.target(rew, next_obs, term).requires_grad
+
+
+@pytest.mark.parametrize("z, expected_eps", [(10.0, 0.5), (-10.0, -0.5), (0.5, 0.1)])
+def test_target_smoothing_noise_clipped(monkeypatch, z, expected_eps):
+    """a' = clip(mu'(s') + clip(sigma z, -c, c), -1, 1) with z from torch.randn_like."""
+    agent = make_agent(target_noise=0.2, target_noise_clip=0.5)
+    with torch.no_grad():  # saturate mu' on axis 0 (+1) and axis 1 (-1), keep axes 2, 3 small
+        agent.actor_targ.l3.bias[:] = torch.tensor([20.0, -20.0, 0.0, 0.0])
+    obs, act, rew, next_obs, term = make_batch()
+    seen = {}
+    orig = agent.critic1_targ.forward
+
+    def spy(o, a):
+        seen["a"] = a.clone()
+        return orig(o, a)
+
+    monkeypatch.setattr(agent.critic1_targ, "forward", spy)
+    monkeypatch.setattr(torch, "randn_like", lambda t: torch.full_like(t, z))
+    y = agent.target(rew, next_obs, term)
+    with torch.no_grad():
+        mu = agent.actor_targ(next_obs)
+    expected = (mu + expected_eps).clamp(-1.0, 1.0)
+    torch.testing.assert_close(seen["a"], expected, rtol=0, atol=1e-7)
+    assert seen["a"].min() >= -1.0 and seen["a"].max() <= 1.0
+    torch.testing.assert_close(y, manual_target(agent, rew, next_obs, term, expected),
+                               rtol=1e-6, atol=1e-6)
+
+
+def test_target_smoothing_noise_statistics(monkeypatch):
+    """With real Gaussian noise: a' within [-1, 1], |a' - mu'| <= c, spread ~ sigma."""
+    agent = make_agent(target_noise=0.2, target_noise_clip=0.3)
+    seen = {}
+    orig = agent.critic1_targ.forward
+
+    def spy(o, a):
+        seen["a"] = a.clone()
+        return orig(o, a)
+
+    monkeypatch.setattr(agent.critic1_targ, "forward", spy)
+    next_obs = observations(4096, 5)
+    agent.target(torch.zeros(4096), next_obs, torch.zeros(4096))
+    with torch.no_grad():
+        mu = agent.actor_targ(next_obs)
+    d = seen["a"] - mu
+    assert seen["a"].min() >= -1.0 and seen["a"].max() <= 1.0
+    assert d.abs().max() <= 0.3 + 1e-6
+    assert d.abs().max() > 0.29  # the clip is reached
+    # initial actions are ~0, so the clamp to [-1, 1] is inactive: std of N(0, .2) clipped at 1.5 sigma
+    assert 0.14 < float(d.std()) < 0.2
+    assert abs(float(d.mean())) < 0.01
+
+
+# ------------------------------------------------------------------------------------------------
+# Delayed policy update and Polyak averaging
+# ------------------------------------------------------------------------------------------------
+def test_delayed_update_and_polyak_targets():
+    tau = 0.1
+    agent = make_agent(polyak_tau=tau, policy_delay=2)
+    batch = make_batch()
+    names = ("actor_targ", "critic1_targ", "critic2_targ")
+    t0 = {n: params(getattr(agent, n)) for n in names}
+    actor0, c1_0, c2_0 = params(agent.actor), params(agent.critic1), params(agent.critic2)
+
+    out1 = agent.update(batch)
+    assert agent.updates == 1
+    assert "actor_loss" not in out1 and math.isfinite(out1["critic_loss"])
+    assert same(params(agent.actor), actor0), "actor changed on a non-delayed update"
+    for n in names:
+        assert same(params(getattr(agent, n)), t0[n]), "%s changed on update 1" % n
+    assert not same(params(agent.critic1), c1_0) and not same(params(agent.critic2), c2_0)
+
+    obs = batch[0]
+    with torch.no_grad():
+        pi_before = agent.actor(obs).clone()
+    out2 = agent.update(batch)
+    assert agent.updates == 2 and "actor_loss" in out2
+    assert not same(params(agent.actor), actor0), "actor not updated on update 2"
+    for n, online in (("actor_targ", agent.actor), ("critic1_targ", agent.critic1),
+                      ("critic2_targ", agent.critic2)):
+        for old, new, src in zip(t0[n], getattr(agent, n).parameters(), online.parameters()):
+            torch.testing.assert_close(new.detach(), (1 - tau) * old + tau * src.detach(),
+                                       rtol=1e-6, atol=1e-7)
+    # gradient *ascent* on Q1 (with the critic of this update): the actor's new action scores higher
+    with torch.no_grad():
+        q_new = agent.critic1(obs, agent.actor(obs)).mean()
+        q_old = agent.critic1(obs, pi_before).mean()
+    assert q_new > q_old
+    # the critic was frozen only for the actor step
+    assert all(p.requires_grad for p in agent.critic1.parameters())
+    assert not any(p.requires_grad for n in names for p in getattr(agent, n).parameters())
+
+    t2 = {n: params(getattr(agent, n)) for n in names}
+    actor2 = params(agent.actor)
+    assert "actor_loss" not in agent.update(batch)  # update 3: targets and actor still
+    assert same(params(agent.actor), actor2)
+    for n in names:
+        assert same(params(getattr(agent, n)), t2[n])
+    assert "actor_loss" in agent.update(batch)  # update 4
+    assert not same(params(agent.actor_targ), t2["actor_targ"])
+
+
+def test_policy_delay_three():
+    agent = make_agent(policy_delay=3)
+    batch = make_batch()
+    got = ["actor_loss" in agent.update(batch) for _ in range(6)]
+    assert got == [False, False, True, False, False, True]
+
+
+def test_update_critic_regresses_to_target():
+    """Repeated critic steps on one batch reduce the critic loss (sign of the critic step)."""
+    agent = make_agent(critic_lr=1e-3, policy_delay=10_000)
+    batch = make_batch()
+    first = agent.update(batch)["critic_loss"]
+    for _ in range(30):
+        last = agent.update(batch)["critic_loss"]
+    assert last < 0.5 * first
+
+
+def test_polyak_update_rule():
+    src, targ = Critic(), Critic()
+    perturb(src, scale=0.5)
+    t0, s0 = params(targ), params(src)
+    polyak_update(targ, src, 0.3)
+    for old, s, new in zip(t0, s0, targ.parameters()):
+        torch.testing.assert_close(new.detach(), 0.7 * old + 0.3 * s, rtol=1e-6, atol=1e-7)
+    assert same(params(src), s0)  # source untouched
+
+    polyak_update(targ, src, 1.0)
+    assert all(torch.equal(a, b) for a, b in zip(targ.parameters(), src.parameters()))
+    t1 = params(targ)
+    perturb(src, seed=7)
+    polyak_update(targ, src, 0.0)
+    assert same(params(targ), t1)
+
+
+# ------------------------------------------------------------------------------------------------
+# Ornstein-Uhlenbeck exploration noise
+# ------------------------------------------------------------------------------------------------
+def test_ou_stationary_statistics():
+    sigma, theta = 0.15, 0.2
+    ou = OUNoise(256, 4, sigma=sigma, theta=theta, rng=np.random.default_rng(0))
+    for _ in range(60):  # burn-in: variance reaches 1 - 0.8^120 of stationary
+        ou.sample()
+    xs = np.stack([ou.sample() for _ in range(600)])  # (T, 256, 4)
+    expected_std = sigma / math.sqrt(theta * (2 - theta))
+    assert expected_std == pytest.approx(0.25)
+    assert xs.std() == pytest.approx(expected_std, rel=0.03)
+    assert abs(xs.mean()) < 0.01
+    a, b = xs[:-1].ravel() - xs.mean(), xs[1:].ravel() - xs.mean()
+    lag1 = float(np.mean(a * b) / np.sqrt(np.mean(a * a) * np.mean(b * b)))
+    assert lag1 == pytest.approx(1 - theta, abs=0.02)
+    # every axis and drone has its own process (no shared draws)
+    flat = xs.reshape(len(xs), -1)
+    corr = np.corrcoef(flat[:, 0], flat[:, 1])[0, 1]
+    assert abs(corr) < 0.25
+
+
+def test_ou_mean_reversion_to_mu():
+    ou = OUNoise(64, 4, sigma=0.1, theta=0.3, mu=0.5, rng=np.random.default_rng(1))
+    xs = np.stack([ou.sample() for _ in range(300)])[50:]
+    assert xs.mean() == pytest.approx(0.5, abs=0.02)
+
+
+def test_ou_reset_rows():
+    ou = OUNoise(5, 4, rng=np.random.default_rng(2))
+    for _ in range(10):
+        ou.sample()
+    before = ou.x.copy()
+    assert np.all(before != 0)
+    ou.reset(np.array([1, 3]))
+    assert np.all(ou.x[[1, 3]] == 0.0)
+    np.testing.assert_array_equal(ou.x[[0, 2, 4]], before[[0, 2, 4]])
+    ou.reset()
+    assert np.all(ou.x == 0.0)
+    # sample returns a copy: changing it does not change the process
+    s = ou.sample()
+    s[:] = 99.0
+    assert np.all(ou.x != 99.0)
+
+
+# ------------------------------------------------------------------------------------------------
+# Networks
+# ------------------------------------------------------------------------------------------------
+def test_network_shapes():
+    actor, critic = Actor(), Critic()
+    assert [tuple(l.weight.shape) for l in (actor.l1, actor.l2, actor.l3)] == [(400, 8), (300, 400), (4, 300)]
+    assert [tuple(l.weight.shape) for l in (critic.l1, critic.l2, critic.l3)] == [(400, 12), (300, 400), (1, 300)]
+    obs = observations(7)
+    assert actor(obs).shape == (7, 4)
+    assert critic(obs, torch.zeros(7, 4)).shape == (7, 1)
+
+
+def test_initialisation():
+    actor, critic = Actor(), Critic()
+    out = actor.l3
+    assert out.weight.abs().max() <= 1e-3 and out.bias.abs().max() <= 1e-3
+    assert out.weight.abs().max() > 5e-4  # uniform over the range, not zeros
+    assert out.bias.abs().max() > 0
+    hidden = [actor.l1, actor.l2, critic.l1, critic.l2, critic.l3]
+    for layer in hidden:
+        layer.requires_grad_(False)
+        fan_out, fan_in = layer.weight.shape
+        expected = math.sqrt(2.0 / (fan_in + fan_out))
+        assert float(layer.weight.std()) == pytest.approx(expected, rel=0.1), layer
+        assert abs(float(layer.weight.mean())) < 0.2 * expected
+        assert torch.all(layer.bias == 0)
+    # normal, not uniform: the kurtosis of a normal is 3 (uniform 1.8)
+    w = actor.l2.weight.detach().ravel()
+    kurt = float(((w - w.mean()) ** 4).mean() / w.var() ** 2)
+    assert kurt == pytest.approx(3.0, abs=0.3)
+
+
+def test_actor_output_range_and_obs_norm():
+    actor = Actor()
+    obs = observations(2000, 3)
+    a = actor(obs)
+    assert torch.all(a > -1) and torch.all(a < 1)
+    assert a.abs().max() < 0.05  # small initial actions
+    with torch.no_grad():  # large pre-activations still map into [-1, 1]
+        actor.l3.bias[:] = torch.tensor([30.0, -30.0, 0.0, 0.0])
+    a = actor(obs)
+    assert a.min() >= -1 and a.max() <= 1
+    norm = actor.norm(obs)
+    torch.testing.assert_close(norm, (obs - torch.as_tensor(OBS_OFFSET)) / torch.as_tensor(OBS_SCALE))
+    # the normalisation is fixed: buffers, not trained parameters, and saved with the model
+    assert not any(n.startswith("norm.") for n, _ in actor.named_parameters())
+    assert {"norm.offset", "norm.inv_scale"} <= set(actor.state_dict())
+
+
+def test_act_matches_actor():
+    agent = make_agent()
+    obs = observations(5).numpy()
+    a = agent.act(obs)
+    assert a.shape == (5, 4) and a.dtype == np.float32
+    np.testing.assert_allclose(a, agent.actor(torch.as_tensor(obs)).detach().numpy(), rtol=0, atol=0)
+
+
+def test_targets_start_equal_to_online():
+    agent = make_agent()
+    for online, targ in ((agent.actor, agent.actor_targ), (agent.critic1, agent.critic1_targ),
+                         (agent.critic2, agent.critic2_targ)):
+        assert same(params(online), params(targ))
+        assert targ is not online
+    assert not same(params(agent.critic1), params(agent.critic2))  # independent twins
+
+
+def test_td3_state_dict_round_trip():
+    a1 = make_agent()
+    batch = make_batch()
+    for _ in range(2):
+        a1.update(batch)
+    a2 = make_agent()
+    a2.load_state_dict(copy.deepcopy(a1.state_dict()))
+    assert a2.updates == 2
+    for n in ("actor", "critic1", "critic2", "actor_targ", "critic1_targ", "critic2_targ"):
+        assert same(params(getattr(a1, n)), params(getattr(a2, n))), n
+    torch.manual_seed(5)
+    o1 = a1.update(batch)
+    torch.manual_seed(5)
+    o2 = a2.update(batch)
+    assert o1 == o2  # optimiser state restored too
+
+
+# ------------------------------------------------------------------------------------------------
+# Replay buffer
+# ------------------------------------------------------------------------------------------------
+def fill(buf, start, n, expert=False):
+    obs = np.tile(np.arange(start, start + n, dtype=np.float32)[:, None], (1, 8))
+    act = np.full((n, 4), 0.5, np.float32)
+    rew = np.arange(start, start + n, dtype=np.float32)
+    term = (np.arange(start, start + n) % 2).astype(np.float32)
+    buf.add_batch(obs, act, rew, obs + 1000, term, np.full((n, 4), -0.25, np.float32) if expert else None)
+
+
+def test_replay_ring_wrap():
+    buf = ReplayBuffer(5, rng=np.random.default_rng(0))
+    fill(buf, 1, 3, expert=True)
+    assert (buf.size, buf.pos) == (3, 3)
+    fill(buf, 4, 3)  # 4, 5 go to slots 3, 4; 6 wraps to slot 0
+    assert (buf.size, buf.pos) == (5, 1)
+    np.testing.assert_array_equal(buf.rew, [6, 2, 3, 4, 5])
+    np.testing.assert_array_equal(buf.obs[:, 0], [6, 2, 3, 4, 5])
+    np.testing.assert_array_equal(buf.next_obs[:, 0], [1006, 1002, 1003, 1004, 1005])
+    np.testing.assert_array_equal(buf.term, [0, 0, 1, 0, 1])
+    np.testing.assert_array_equal(buf.demo, [0, 1, 1, 0, 0])  # overwritten slot 0 is no longer a demo
+    fill(buf, 7, 7)  # a batch longer than the buffer: the last 5 survive
+    assert (buf.size, buf.pos) == (5, 3)
+    assert sorted(buf.rew.tolist()) == [9, 10, 11, 12, 13]
+
+
+def test_replay_sample_only_filled():
+    buf = ReplayBuffer(100, rng=np.random.default_rng(0))
+    fill(buf, 1, 10)
+    obs, act, rew, next_obs, term, expert, demo = buf.sample(1000)
+    assert obs.shape == (1000, 8) and act.shape == (1000, 4) and rew.shape == (1000,)
+    assert all(t.dtype == torch.float32 for t in (obs, act, rew, next_obs, term, expert, demo))
+    assert set(rew.tolist()) == set(range(1, 11))  # never an empty (zero) slot, every filled one
+    torch.testing.assert_close(next_obs[:, 0], obs[:, 0] + 1000)  # rows stay aligned
+    torch.testing.assert_close(term, (rew % 2))
+
+
+def test_replay_state_dict_round_trip():
+    buf = ReplayBuffer(8, rng=np.random.default_rng(0))
+    fill(buf, 1, 6, expert=True)
+    fill(buf, 7, 5)  # wrapped: size 8, pos 3
+    d = buf.state_dict()
+    other = ReplayBuffer(8, rng=np.random.default_rng(0))
+    other.load_state_dict(copy.deepcopy(d))
+    assert (other.size, other.pos) == (buf.size, buf.pos) == (8, 3)
+    for k in ("obs", "act", "rew", "next_obs", "term", "expert", "demo"):
+        np.testing.assert_array_equal(getattr(other, k), getattr(buf, k), err_msg=k)
+    for x, y in zip(buf.sample(32), other.sample(32)):
+        assert torch.equal(x, y)
+    # a partly filled buffer into a larger one
+    small = ReplayBuffer(4)
+    fill(small, 1, 2)
+    big = ReplayBuffer(10)
+    big.load_state_dict(small.state_dict())
+    assert (big.size, big.pos) == (2, 2)
+    np.testing.assert_array_equal(big.rew[:2], [1, 2])
+    with pytest.raises(ValueError, match="capacity"):
+        ReplayBuffer(4).load_state_dict(d)
+
+
+# ------------------------------------------------------------------------------------------------
+# Q-filtered behaviour cloning
+# ------------------------------------------------------------------------------------------------
+class FixedQ(torch.nn.Module):
+    def __init__(self, q):
+        super().__init__()
+        self.q = q
+
+    def forward(self, obs, act):
+        return self.q.clone()
+
+
+def bc_setup(q_expert, q_pi_value, demo):
+    agent = make_agent(bc_weight=1.0)
+    n = len(demo)
+    obs = observations(n)
+    pi = torch.zeros((n, 4), requires_grad=True)
+    expert = torch.full((n, 4), 0.5)
+    q_pi = torch.full((n, 1), q_pi_value)
+    agent.critic1 = FixedQ(torch.as_tensor(q_expert, dtype=torch.float32).reshape(n, 1))
+    return agent, obs, pi, q_pi, expert, torch.as_tensor(demo, dtype=torch.float32)
+
+
+def test_bc_zero_when_actor_rated_higher():
+    agent, obs, pi, q_pi, expert, demo = bc_setup([0.0, 1.0, -3.0], 2.0, [1, 1, 1])
+    out = {}
+    loss = agent.bc_loss(obs, pi, q_pi, expert, demo, out)
+    assert float(loss.detach()) == 0.0 and out["bc_share"] == 0.0
+    loss.backward()
+    assert pi.grad is None or torch.all(pi.grad == 0)
+
+
+def test_bc_pulls_toward_expert_when_expert_rated_higher():
+    # rows: expert better (demo), expert better but not a demo, actor better (demo)
+    agent, obs, pi, q_pi, expert, demo = bc_setup([5.0, 5.0, -5.0], 2.0, [1, 0, 1])
+    out = {}
+    loss = agent.bc_loss(obs, pi, q_pi, expert, demo, out)
+    # scale mean|Q_pi| = 2, one masked row with |pi - expert|^2 = 4 * 0.25
+    assert float(loss.detach()) == pytest.approx(2.0 * 1.0)
+    assert out["bc_share"] == pytest.approx(1 / 3)
+    loss.backward()
+    g = pi.grad
+    assert torch.all(g[1:] == 0)  # only the filtered demo row is cloned
+    assert torch.all(g[0] < 0)  # descent moves pi (0) toward the expert (+0.5)
+    with torch.no_grad():
+        stepped = pi - 0.1 * g
+    assert (stepped[0] - expert[0]).abs().max() < (pi[0] - expert[0]).abs().max()
+
+
+def test_bc_scale_floor():
+    agent, obs, pi, q_pi, expert, demo = bc_setup([1.0], 0.0, [1])
+    loss = agent.bc_loss(obs, pi, q_pi, expert, demo, {})
+    assert float(loss.detach()) == pytest.approx(1e-3 * 1.0)  # mean|Q| clamped at 1e-3
+
+
+def test_update_with_demo_batch_reports_bc_share():
+    agent = make_agent(bc_weight=1.0)
+    obs, act, rew, next_obs, term = make_batch()
+    expert, demo = torch.zeros(B, 4), torch.ones(B)
+    agent.update((obs, act, rew, next_obs, term, expert, demo))
+    out = agent.update((obs, act, rew, next_obs, term, expert, demo))
+    assert 0.0 <= out["bc_share"] <= 1.0 and math.isfinite(out["actor_loss"])
+    plain = make_agent(bc_weight=0.0)
+    plain.update((obs, act, rew, next_obs, term, expert, demo))
+    assert "bc_share" not in plain.update((obs, act, rew, next_obs, term, expert, demo))
+
+
+# ------------------------------------------------------------------------------------------------
+# Trainer: truncation bootstraps, termination does not
+# ------------------------------------------------------------------------------------------------
+class Recorder:
+    """Pass-through env that keeps what each step returned."""
+
+    def __init__(self, env):
+        self.env, self.num_envs, self.log = env, env.num_envs, []
+
+    def reset(self, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.first = obs.copy()
+        return obs, info
+
+    def step(self, actions, repeat=1):
+        out = self.env.step(actions, repeat)
+        obs, rew, term, trunc, info = out
+        self.log.append((np.array(actions), obs.copy(), rew.copy(), term.copy(), trunc.copy(),
+                         {k: np.copy(v) for k, v in info.items()}))
+        return out
+
+
+@pytest.mark.parametrize("repeat", [1, 3])
+def test_trainer_stores_timeouts_as_nonterminal(repeat):
+    """Drone 0 hovers (zero action) until the 20-step timeout; drone 1 starts low and descends
+    into the ground. Timeouts must be stored with term = 0 and the final (not the reset)
+    observation as s'; the crash with term = 1."""
+    sim = {"max_episode_steps": 20,
+           "start_region": [[-6.0, -5.0], [-1.0, 1.0], [-1.35, -1.3], [-0.3, 0.3]]}
+    cfg = TrainConfig(num_envs=2, action_repeat=repeat, stochastic=False, sim=sim,
+                      total_steps=2 * repeat * 40, learning_starts=10**6, batch_size=32,
+                      buffer_size=1000, eval_episodes=2, eval_screen_episodes=0,
+                      eval_every_s=1e9, torch_threads=1)
+    env = Recorder(VecGateFlight(2, config=SimConfig.from_dict(sim, base=SimConfig(stochastic=False))))
+    trainer = Trainer(cfg, env)
+    actions = np.array([[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0]])
+    trainer._explore = lambda obs: (actions.copy(), None)
+    trainer.train()
+    buf = trainer.buffer
+    n_steps = len(env.log)
+    assert n_steps == 40 and buf.size == 80 and trainer.agent.updates == 0
+
+    prev = env.first
+    timeouts, crashes = [], []
+    for t, (act, obs, rew, term, trunc, info) in enumerate(env.log):
+        for i in range(2):
+            row = 2 * t + i
+            np.testing.assert_array_equal(buf.obs[row], prev[i])
+            np.testing.assert_array_equal(buf.act[row], act[i])
+            assert buf.rew[row] == pytest.approx(rew[i] * cfg.reward_scale)
+            assert buf.term[row] == float(term[i])
+            if term[i] or trunc[i]:
+                assert i in info["done_index"]
+                np.testing.assert_array_equal(buf.next_obs[row], info["final_observation"][i])
+                assert not np.array_equal(buf.next_obs[row], obs[i])  # not the reset one
+                (crashes if term[i] else timeouts).append((row, int(info["outcome"][i])))
+            else:
+                np.testing.assert_array_equal(buf.next_obs[row], obs[i])
+        prev = obs
+    assert timeouts and crashes, (timeouts, crashes)
+    assert all(o == TIMEOUT for _, o in timeouts) and all(o == GROUND_CRASH for _, o in crashes)
+    assert all(buf.term[r] == 0.0 for r, _ in timeouts)
+    assert all(buf.term[r] == 1.0 for r, _ in crashes)
+    assert trainer.episodes == len(timeouts) + len(crashes)
+
+    # Bellman targets: the timeout bootstraps from its final observation, the crash does not
+    rows_t = [r for r, _ in timeouts]
+    rows_c = [r for r, _ in crashes]
+    agent = trainer.agent
+    for rows, bootstraps in ((rows_t, True), (rows_c, False)):
+        rew = torch.from_numpy(buf.rew[rows])
+        y = agent.target(rew, torch.from_numpy(buf.next_obs[rows]), torch.from_numpy(buf.term[rows]))
+        if bootstraps:
+            assert torch.all(y[:, 0] != rew)
+        else:
+            torch.testing.assert_close(y[:, 0], rew, rtol=0, atol=0)
+
+
+def test_trainer_updates_and_demo_labels():
+    """Demo decisions store the PD label; updates start once learning_starts and batch_size are met."""
+    cfg = TrainConfig(num_envs=2, action_repeat=1, stochastic=False, total_steps=40,
+                      demo_decisions=10, learning_starts=20, batch_size=16, buffer_size=1000,
+                      updates_per_decision=0.5, eval_episodes=2, eval_screen_episodes=0,
+                      eval_every_s=1e9, torch_threads=1, sim={"max_episode_steps": 20})
+    env = VecGateFlight(2, config=SimConfig.from_dict(cfg.sim, base=SimConfig(stochastic=False)))
+    trainer = Trainer(cfg, env)
+    trainer.train()
+    buf = trainer.buffer
+    assert buf.size == 40 and trainer.decisions == 40 and trainer.steps == 40
+    np.testing.assert_array_equal(buf.demo[:10], 1.0)
+    np.testing.assert_array_equal(buf.demo[10:], 0.0)
+    from gate_policy.pd import PDController
+
+    np.testing.assert_allclose(buf.expert[:10], PDController()(buf.obs[:10]), atol=1e-6)
+    # updates once 20 transitions are stored: after env steps 10..20 (11 steps of 2 drones) at
+    # 0.5 updates per decision
+    assert trainer.agent.updates == 11
+    assert len(trainer.history) == 1 and trainer.history[-1]["steps"] == 40
+
+
+# ------------------------------------------------------------------------------------------------
+# Config
+# ------------------------------------------------------------------------------------------------
+def test_unknown_preset_named():
+    with pytest.raises(ValueError, match="nonexistent_preset"):
+        make_config("nonexistent_preset")
+
+
+def test_unknown_key_named():
+    with pytest.raises(ValueError, match="no_such_key"):
+        make_config("default", overrides={"no_such_key": 1})
+    with pytest.raises(ValueError, match="also_bad"):
+        apply_overrides(TrainConfig(), {"also_bad": 1, "batch_size": 32})
+
+
+def test_yaml_overlay_and_override_precedence(tmp_path):
+    y = tmp_path / "over.yaml"
+    y.write_text("actor_lr: 0.0005\nbatch_size: 64\nsim:\n  max_episode_steps: 100\n")
+    cfg = make_config("default", str(y), {"batch_size": 32})
+    assert cfg.actor_lr == 5e-4  # YAML over the preset
+    assert cfg.batch_size == 32  # overrides over YAML
+    assert cfg.sim == {"max_episode_steps": 100}
+    assert cfg.num_envs == PRESETS["default"]["num_envs"]  # preset over the dataclass default
+    assert cfg.critic_lr == PRESETS["default"]["critic_lr"]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("typo_key: 1\n")
+    with pytest.raises(ValueError, match="typo_key"):
+        make_config("default", str(bad))
+    notmap = tmp_path / "list.yaml"
+    notmap.write_text("- 1\n- 2\n")
+    with pytest.raises(ValueError, match="mapping"):
+        make_config("default", str(notmap))
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("")
+    assert make_config("default", str(empty)) == make_config("default")
+
+
+def test_paper_preset():
+    cfg = make_config("paper")
+    assert cfg.actor_lr == 1e-5 and cfg.critic_lr == 2e-5
+    assert cfg.polyak_tau == 1e-3 and cfg.target_noise == 0.2 and cfg.target_noise_clip == 0.5
+    assert cfg.total_steps == 2_500_000 and isinstance(cfg.total_steps, int)
+    assert cfg.updates_per_decision == 1
+    assert cfg.policy_delay == 2 and cfg.ou_sigma == 0.15 and cfg.ou_theta == 0.2
+    assert cfg.num_envs == 1 and cfg.action_repeat == 1
+
+
+def test_string_overrides_are_typed():
+    cfg = apply_overrides(TrainConfig(), {"actor_lr": "3e-4", "batch_size": "64", "stochastic": "false",
+                                          "total_steps": 1e5})
+    assert cfg.actor_lr == 3e-4 and isinstance(cfg.actor_lr, float)
+    assert cfg.batch_size == 64 and isinstance(cfg.batch_size, int)
+    assert cfg.stochastic is False
+    assert cfg.total_steps == 100_000 and isinstance(cfg.total_steps, int)
+    base = TrainConfig()
+    assert base.replace(batch_size=8).batch_size == 8 and base.batch_size == 256  # copy, not in place
+
+
+@pytest.mark.parametrize("key, value", [
+    ("actor_lr", -1e-4), ("critic_lr", 0.0), ("gamma", 0.0), ("gamma", 1.5), ("polyak_tau", 2.0),
+    ("batch_size", 0), ("num_envs", -1), ("target_noise", -0.1), ("learning_starts", -1),
+    ("eval_screen_episodes", -1),
+])
+def test_invalid_values_named(key, value):
+    with pytest.raises(ValueError, match=key):
+        TrainConfig(**{key: value})
+    with pytest.raises(ValueError, match=key):
+        make_config("default", overrides={key: value})
+
+
+def test_from_config_wires_hyperparameters():
+    cfg = TrainConfig(actor_lr=1e-4, critic_lr=3e-4, gamma=0.95, polyak_tau=0.02, policy_delay=3,
+                      target_noise=0.1, target_noise_clip=0.3, grad_clip=1.0, bc_weight=0.5)
+    agent = TD3.from_config(cfg)
+    assert agent.actor_opt.param_groups[0]["lr"] == 1e-4
+    assert agent.critic_opt.param_groups[0]["lr"] == 3e-4
+    assert (agent.gamma, agent.tau, agent.policy_delay) == (0.95, 0.02, 3)
+    assert (agent.target_noise, agent.target_noise_clip) == (0.1, 0.3)
+    assert (agent.grad_clip, agent.bc_weight) == (1.0, 0.5)
+    # one optimiser over both critics
+    n_critic = sum(1 for _ in agent.critic1.parameters()) + sum(1 for _ in agent.critic2.parameters())
+    assert sum(len(g["params"]) for g in agent.critic_opt.param_groups) == n_critic
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_every_preset_builds_a_valid_sim_config(name):
+    cfg = make_config(name)
+    sim = SimConfig.from_dict(cfg.sim, base=SimConfig(stochastic=cfg.stochastic))
+    assert sim.stochastic == cfg.stochastic
+    assert cfg.to_dict() == make_config(name).to_dict()  # presets are not mutated by use

@@ -11,17 +11,12 @@ PYTEST_ARGS ?=
 bootstrap:
 	@bash scripts/bootstrap.sh
 
-# The trainer arrives with the training issue; then this becomes
-# `roslaunch gate_bringup sim_train.launch $(ARGS)`.
+# Train a policy: sim_train.launch starts the gate_sim node (lockstep, sim time) and the TD3
+# trainer, which trains through the same ROS topics the flight uses, and leaves actor.tflite in
+# ~/.ros/gate_td3/latest/. Launch args go in ARGS, e.g. `make train ARGS="backend:=local seed:=1"`.
 train: bootstrap
-	@$(ENV); \
-	if python -c 'import importlib.util as u, sys; sys.exit(u.find_spec("gate_td3.train") is None)' 2>/dev/null; then \
-	    echo "+ python -m gate_td3.train $(ARGS)"; \
-	    python -m gate_td3.train $(ARGS); \
-	else \
-	    echo "make train: the trainer (python -m gate_td3.train, later roslaunch gate_bringup sim_train.launch)"; \
-	    echo "arrives with the training issue; gate_td3.train does not exist yet, nothing to run."; \
-	fi
+	@$(ENV); echo "+ roslaunch gate_bringup sim_train.launch $(ARGS)"; \
+	roslaunch gate_bringup sim_train.launch $(ARGS)
 
 # pytest over tests/ (tests/ros holds rostest files and their nodes, so pytest skips it), then
 # every tests/ros/*.test through rostest (each starts its own master). tests/ros is outside any
@@ -39,8 +34,11 @@ test: bootstrap
 	if [ $$status -ne 0 ]; then echo "make test: FAILED"; fi; \
 	exit $$status
 
+# The whole stack (gate_td3.bench includes the gate_sim rows): sim steps/s, TD3 updates/s, TFLite
+# inference, bridge steps/s and node latency (skipped when they cannot run here), and with
+# ARGS=--train the time for the default preset to reach 95 % success.
 bench: bootstrap
-	@$(ENV); echo "+ python -m gate_sim.bench $(ARGS)"; python -m gate_sim.bench $(ARGS)
+	@$(ENV); echo "+ python -m gate_td3.bench $(ARGS)"; python -m gate_td3.bench $(ARGS)
 
 # Build outputs and caches; the venvs stay (delete .venv by hand to rebuild it).
 clean:

@@ -380,6 +380,10 @@ def run(args) -> int:
         print("[train] training stopped: %s. The last good checkpoint and the best exported actor "
               "in %s are kept." % (e, run_dir), file=sys.stderr)
         status = 3
+    except TimeoutError:  # the node stopped answering: keep what was learnt, then report
+        save_checkpoint(run_dir, trainer, backend)
+        print("[train] checkpoint saved in %s; resume with --resume %s" % (run_dir, run_dir), file=sys.stderr)
+        raise
     finally:
         signal.signal(signal.SIGINT, old)
         logger.close()
@@ -429,6 +433,9 @@ def main(argv=None):
     except (RunError, ValueError) as e:
         print("train: error: %s" % e, file=sys.stderr)
         return 2
+    except TimeoutError as e:  # gate_td3.bridge_env.BridgeTimeout: the gate_sim node is not answering
+        print("train: error: %s" % e, file=sys.stderr)
+        return 4
 
 
 if __name__ == "__main__":

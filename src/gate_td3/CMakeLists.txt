@@ -12,6 +12,7 @@ catkin_package(
 
 catkin_install_python(PROGRAMS
   nodes/train
+  nodes/evaluate
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

@@ -88,9 +88,13 @@ class BridgeVecEnv:
 
 
 def _ros_backend(cfg, node="/gate_sim", timeout_s=None):
-    from .bridge_env import DEFAULT_TIMEOUT_S, GateBridgeEnv
+    from .bridge_env import DEFAULT_TIMEOUT_S, GateBridgeEnv, ensure_ros_node, wait_for_master
 
-    env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s or DEFAULT_TIMEOUT_S)
+    if timeout_s is None:  # the trainer node's ~bridge_timeout (sim_train.launch sets it)
+        rospy = ensure_ros_node()
+        wait_for_master(DEFAULT_TIMEOUT_S)
+        timeout_s = float(rospy.get_param("~bridge_timeout", DEFAULT_TIMEOUT_S))
+    env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s)
     mine = sim_config(cfg)
     if env.config.to_dict() != mine.to_dict():
         diff = sorted(k for k, v in mine.to_dict().items() if env.config.to_dict()[k] != v)
@@ -108,7 +112,8 @@ def _ros_backend(cfg, node="/gate_sim", timeout_s=None):
 def make_backend(name, cfg, **kwargs):
     """Backend ``name`` (``local`` or ``ros``) for the trainer config ``cfg``.
 
-    :param kwargs: ``ros`` only: ``node`` (default ``/gate_sim``) and ``timeout_s``.
+    :param kwargs: ``ros`` only: ``node`` (default ``/gate_sim``) and ``timeout_s`` (default: the
+        private ROS parameter ``~bridge_timeout``, else 5 s).
     :raises ValueError: for an unknown name.
     """
     if name == "local":

@@ -1,9 +1,13 @@
 """Benchmarks of the whole stack: ``python -m gate_td3.bench [--quick] [--train]`` (``make bench``).
 
-Adds rows to the :mod:`gate_sim.bench` table: TD3 updates/s, TFLite inference time, and, behind
-``--train`` because it takes minutes, the wall time for the ``default`` preset to first reach 95 %
-success over 1000 stochastic evaluation episodes (local backend; ``--train-ros`` through the ROS
-bridge, which needs the gate_sim node: see README).
+One markdown table: the :mod:`gate_sim.bench` rows (simulator steps/s, single gymnasium env and
+the vectorised env), then TD3 updates/s, TFLite inference time, the ROS bridge steps/s
+(:mod:`gate_td3.bench_bridge`; skipped unless a ROS master with a lockstep gate_sim node is
+reachable), the flight node's latency p50 / p99 (:mod:`gate_policy.bench_latency`, skipped while
+that module is not there), and, behind ``--train`` because it takes minutes, the wall time for
+the ``default`` preset to first reach 95 % success over 1000 stochastic evaluation episodes
+(local backend; ``--train-ros`` through the ROS bridge, which needs the gate_sim node: see
+README). Optional rows that cannot run here are listed as skipped, with the reason.
 """
 from __future__ import annotations
 
@@ -48,13 +52,16 @@ def tflite_inference(seconds):
     from .export import export_actor
     from .networks import Actor
 
+    from .train import _redirect_fds
+
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "actor.tflite")
         torch.manual_seed(0)
-        export_actor(Actor(), path, {"bench": True})
+        with _redirect_fds(os.path.join(d, "export.log")):  # the converter's progress lines
+            export_actor(Actor(), path, {"bench": True})
         n = max(200, int(seconds * 20_000))
         us = bench_inference(path, n=n)
-        runtime = type(TFLitePolicy(path).interpreter).__module__.split(".")[0]
+        runtime = TFLitePolicy(path).interpreter_module.split(".")[0]
     return "TFLite inference (TFLitePolicy, 1x8 -> 1x4)", us, "us/call", runtime
 
 
@@ -109,6 +116,128 @@ def _ttp_row(backend, seed, max_minutes):
     return row
 
 
+def _guarded(func):
+    """An optional row: a missing dependency or an unreachable service becomes a skipped row."""
+
+    def row(seconds):
+        try:
+            return func(seconds)
+        except simbench.SkipRow:
+            raise
+        except ImportError as e:
+            raise simbench.SkipRow("not available here (%s)" % e)
+        except Exception as e:  # e.g. no ROS master, a node that did not answer
+            raise simbench.SkipRow("%s: %s" % (type(e).__name__, e))
+
+    return row
+
+
+def _skip_row(reason):
+    def row(seconds):
+        raise simbench.SkipRow(reason)
+
+    return row
+
+
+def _register_module_rows(modname, name, group, row_func_names):
+    """Rows of an optional benchmark module: its ``register_rows()`` if it has one, else a row
+    per function named in ``row_func_names`` (``f(seconds) -> (name, value, unit[, note])``);
+    a skipped row when the module is missing. Every such row is guarded (:func:`_guarded`)."""
+    import importlib
+
+    try:
+        mod = importlib.import_module(modname)
+    except ImportError as e:
+        simbench.register(_skip_row("%s not available (%s)" % (modname, e)), name=name, group=group)
+        return
+    before = len(simbench.ROWS)
+    if callable(getattr(mod, "register_rows", None)):
+        mod.register_rows()
+    else:
+        for fn in row_func_names:
+            if callable(getattr(mod, fn, None)):
+                simbench.register(getattr(mod, fn), name=name, group=group)
+    if len(simbench.ROWS) == before:
+        simbench.register(_skip_row("%s has no register_rows() nor %s(seconds)"
+                                    % (modname, " / ".join(row_func_names))), name=name, group=group)
+    for row in simbench.ROWS[before:]:
+        row.func = _guarded(row.func)
+
+
+def _latency_rows(controller_kind):
+    """Two rows (p50, p99) of :func:`gate_policy.bench_latency.bench_pipeline`, measured once:
+    the flight node's pose-in to setpoint-out processing, in flight, without the transport."""
+    cache = {}
+
+    def measure(seconds):
+        if "r" not in cache:
+            from gate_policy import bench_latency
+
+            n = max(500, int(seconds * 4000))
+            if controller_kind == "tflite":
+                from gate_policy.tflite_policy import TFLitePolicy
+
+                from .export import export_actor
+                from .networks import Actor
+                from .train import _redirect_fds
+
+                with tempfile.TemporaryDirectory() as d:
+                    path = os.path.join(d, "actor.tflite")
+                    torch.manual_seed(0)
+                    with _redirect_fds(os.path.join(d, "export.log")):
+                        export_actor(Actor(), path, {"bench": True})
+                    cache["r"] = bench_latency.bench_pipeline(TFLitePolicy(path), n=n)
+            else:
+                cache["r"] = bench_latency.bench_pipeline(None, n=n)
+        return cache["r"]
+
+    def row(pct):
+        def f(seconds):
+            r = measure(seconds)
+            return ("node latency %s (pose in -> setpoint out, %s controller, in process)"
+                    % (pct, controller_kind), r["%s_ms" % pct], "ms",
+                    "p50 %.3f / p99 %.3f / max %.3f ms over %d setpoints"
+                    % (r["p50_ms"], r["p99_ms"], r["max_ms"], r["n"]))
+
+        return f
+
+    return row("p50"), row("p99")
+
+
+def _register_latency_rows():
+    """Node latency rows from :mod:`gate_policy.bench_latency` (its ``register_rows()`` if it has
+    one, else :func:`_latency_rows` over its ``bench_pipeline``); skipped when it is missing."""
+    import importlib
+
+    try:
+        mod = importlib.import_module("gate_policy.bench_latency")
+    except ImportError as e:
+        simbench.register(_skip_row("gate_policy.bench_latency not available (%s)" % e),
+                          name="node latency", group="policy")
+        return
+    if callable(getattr(mod, "register_rows", None)) or not callable(getattr(mod, "bench_pipeline", None)):
+        _register_module_rows("gate_policy.bench_latency", "node latency", "policy",
+                              ("latency_row", "node_latency"))
+        return
+    for kind in ("pd", "tflite"):
+        p50, p99 = _latency_rows(kind)
+        simbench.register(_guarded(p50), name="node latency p50 %s" % kind, group="policy")
+        simbench.register(_guarded(p99), name="node latency p99 %s" % kind, group="policy")
+
+
+def register_rows(train=False, train_ros=False, seeds=(0,), max_minutes=15.0):
+    """Add the gate_td3 rows (and the optional bridge / node-latency rows) to gate_sim.bench."""
+    simbench.register(td3_update_rate, name="td3 updates", group="td3")
+    simbench.register(tflite_inference, name="tflite inference", group="policy")
+    _register_module_rows("gate_td3.bench_bridge", "bridge", "bridge", ("bridge_env_rate",))
+    _register_latency_rows()
+    for s in seeds:
+        if train:
+            simbench.register(_ttp_row("local", s, max_minutes), name="time to policy local", group="train")
+        if train_ros:
+            simbench.register(_ttp_row("ros", s, max_minutes), name="time to policy ros", group="train")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python -m gate_td3.bench", description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true")
@@ -118,15 +247,16 @@ def main(argv=None):
     p.add_argument("--train-ros", action="store_true", help="the same through the ROS bridge")
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--max-minutes", type=float, default=15.0)
+    p.add_argument("--list", action="store_true", help="list the registered rows and exit")
     args = p.parse_args(argv)
-    simbench.register(td3_update_rate, name="td3 updates", group="td3")
-    simbench.register(tflite_inference, name="tflite inference", group="policy")
-    for s in args.seeds:
-        if args.train:
-            simbench.register(_ttp_row("local", s, args.max_minutes), name="time to policy local", group="train")
-        if args.train_ros:
-            simbench.register(_ttp_row("ros", s, args.max_minutes), name="time to policy ros", group="train")
+    register_rows(args.train, args.train_ros, args.seeds, args.max_minutes)
+    if args.list:
+        for row in simbench.ROWS:
+            print("%-8s %s" % (row.group, row.name))
+        return 0
     seconds = args.seconds if args.seconds is not None else (0.25 if args.quick else 1.5)
+    if not seconds > 0:
+        p.error("--seconds must be > 0")
     print(simbench.header(seconds))
     print()
     sys.stdout.flush()

@@ -12,9 +12,11 @@ exactly as the flight node talks to the vehicle:
   ``~outcome`` topic is only cross-checked; a disagreement is logged and counted in
   :attr:`GateBridgeEnv.disagreements`, or raised with ``strict=True``); truncation after
   ``config.max_episode_steps`` (:data:`gate_sim.spec.MAX_EPISODE_STEPS`) with outcome
-  ``"timeout"``; ``info["outcome"]`` on the last step as in :class:`gate_sim.env.GateFlightEnv`;
+  ``"timeout"``; ``info["outcome"]`` on the last step as in :class:`gate_sim.env.GateFlightEnv`
+  (and, like it, ``step`` after the end raises ``RuntimeError``: call ``reset``);
 * ``reset(seed=..., options={"state": [...]})`` calls the node's ``~reset`` service with a seed
-  drawn from ``np_random`` (so the same seed gives the same episode).
+  drawn from ``np_random`` (so the same seed gives the same episode; ``info["node_seed"]`` is
+  that seed: ``GateFlightEnv.reset(seed=info["node_seed"])`` starts the same episode in process).
 
 Nothing waits forever: if the master, the service or a topic is missing, or the node does not
 answer within ``timeout_s`` (default 5 s), :class:`BridgeTimeout` (a ``TimeoutError``) is raised,
@@ -120,9 +122,16 @@ class GateBridgeEnv(gym.Env):
         self._pose = self._vel = None
         self._pose_ns = self._vel_ns = -1
         self._last_ns = -1  # stamp of the last consumed pose/velocity pair
+        # pose/velocity pairs (same stamp) received so far: counting arrivals rather than
+        # comparing stamps keeps working when a restarted node starts its clock again at zero
+        self._pairs = 0
+        self._pose_cnt = self._vel_cnt = 0
+        self._pair = None
+        self._checked_ns = -1  # stamp up to which the bridge's outcomes are recorded
         self._steps = 0
         self._tau = np.zeros(4)
         self._needs_reset = True
+        self._over = False
         self._connected = False
         self._pubs_subs = []
         self._executor = None
@@ -213,6 +222,7 @@ class GateBridgeEnv(gym.Env):
         return ""
 
     def close(self):
+        self._check_pending()
         for h in self._pubs_subs:
             try:
                 h.unregister()
@@ -226,7 +236,9 @@ class GateBridgeEnv(gym.Env):
             self._executor.shutdown(wait=False)
             self._executor = None
         self._connected = False
-        self._check_pending(final=True)
+        with self._cond:  # outcomes still in flight cannot be checked any more
+            self._pending_bridge.clear()
+            self._pending_node.clear()
 
     # -- callbacks (rospy threads) -------------------------------------------------------------
     def _on_pose(self, msg):
@@ -234,7 +246,10 @@ class GateBridgeEnv(gym.Env):
         ns = st.secs * 1000000000 + st.nsecs
         with self._cond:
             self._pose, self._pose_ns = msg, ns
+            self._pose_cnt += 1
             if ns == self._vel_ns:
+                self._pairs += 1
+                self._pair = (msg, self._vel, ns)
                 self._cond.notify()
 
     def _on_vel(self, msg):
@@ -242,7 +257,10 @@ class GateBridgeEnv(gym.Env):
         ns = st.secs * 1000000000 + st.nsecs
         with self._cond:
             self._vel, self._vel_ns = msg, ns
+            self._vel_cnt += 1
             if ns == self._pose_ns:
+                self._pairs += 1
+                self._pair = (self._pose, msg, ns)
                 self._cond.notify()
 
     def _on_outcome(self, msg):
@@ -251,7 +269,7 @@ class GateBridgeEnv(gym.Env):
         with self._cond:
             if ns in self._pending_bridge:
                 self._compare(ns, self._pending_bridge.pop(ns)[0], msg.outcome)
-            elif ns <= self._last_ns:  # the bridge consumed that step and saw no episode end
+            elif ns <= self._checked_ns:  # the bridge evaluated that step and saw no episode end
                 self._compare(ns, OUTCOMES[NONE], msg.outcome)
             else:
                 self._pending_node[ns] = (msg.outcome, time.monotonic())
@@ -271,12 +289,12 @@ class GateBridgeEnv(gym.Env):
         if self.strict:
             self._mismatch = text
 
-    def _check_pending(self, final=False):
+    def _check_pending(self):
         """Report bridge episode ends for which the node never sent an outcome (> 2 s ago)."""
         now = time.monotonic()
         with self._cond:
             for ns, (out, t) in list(self._pending_bridge.items()):
-                if final or now - t > 2.0:
+                if now - t > 2.0:
                     del self._pending_bridge[ns]
                     self._compare(ns, out, OUTCOMES[NONE])
         if self.strict and getattr(self, "_mismatch", None):
@@ -284,22 +302,26 @@ class GateBridgeEnv(gym.Env):
             raise OutcomeMismatch(text)
 
     # -- waiting -----------------------------------------------------------------------------------
-    def _wait_pair(self, after_ns, what):
+    def _mark(self):
+        """Arrival counters before sending a request (for :meth:`_wait_pair`)."""
+        with self._cond:
+            return self._pairs, self._pose_cnt, self._vel_cnt
+
+    def _wait_pair(self, mark, what):
+        """The first pose/velocity pair completed after ``mark``: ``(gate-frame state, stamp ns)``."""
         deadline = time.monotonic() + self.timeout_s
         with self._cond:
             while True:
-                ns = self._pose_ns
-                if ns == self._vel_ns and ns > after_ns:
+                if self._pairs > mark[0]:
+                    pose, vel, ns = self._pair
                     self._last_ns = ns
-                    pose, vel = self._pose, self._vel
-                    node_out = self._pending_node.pop(ns, None) if self._pending_node else None
                     break
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     late = []
-                    if self._pose_ns <= after_ns:
+                    if self._pose_cnt <= mark[1]:
                         late.append(self.pose_topic)
-                    if self._vel_ns <= after_ns:
+                    if self._vel_cnt <= mark[2]:
                         late.append(self.velocity_topic)
                     raise BridgeTimeout(
                         "no new message on %s within %.1f s after %s (is the gate_sim node %s "
@@ -309,7 +331,21 @@ class GateBridgeEnv(gym.Env):
         from gate_sim.ros_conversions import msgs_to_gate_state
 
         state = msgs_to_gate_state(pose, vel, self.gate)
-        return state, ns, node_out
+        return state, ns
+
+    def _record_outcome(self, ns, outcome):
+        """Cross-check the bridge's outcome at stamp ``ns`` with the node's ``~outcome``."""
+        with self._cond:
+            node_out = None
+            if self._pending_node:
+                node_out = self._pending_node.pop(ns, None)
+                for old in [k for k in self._pending_node if k < ns]:
+                    del self._pending_node[old]  # steps other clients commanded
+            if node_out is not None:
+                self._compare(ns, OUTCOMES[outcome], node_out[0])
+            elif outcome != NONE:
+                self._pending_bridge[ns] = (OUTCOMES[outcome], time.monotonic())
+            self._checked_ns = ns
 
     def _call_reset(self, req):
         fut = self._executor.submit(self._proxy.call, req)
@@ -335,7 +371,7 @@ class GateBridgeEnv(gym.Env):
         req.seed = int(self.np_random.integers(0, 2 ** 63 - 1))
         req.use_state = state is not None
         req.state = (state if state is not None else np.zeros(spec.STATE_DIM)).tolist()
-        after = self._last_ns
+        mark = self._mark()
         try:
             resp = self._call_reset(req)
         except BridgeTimeout:
@@ -347,24 +383,28 @@ class GateBridgeEnv(gym.Env):
                 raise
             self._proxy = rospy.ServiceProxy(self.reset_service, self._srv_cls, persistent=True)
             resp = self._call_reset(req)
-        s, _, _ = self._wait_pair(after, "calling %s" % self.reset_service)
+        s, ns = self._wait_pair(mark, "calling %s" % self.reset_service)
+        self._record_outcome(ns, NONE)
         self.last_state = s
         self._tau = np.asarray(resp.tau, dtype=np.float64)
         self._steps = 0
         self._needs_reset = False
-        return s.astype(np.float32), {"tau": self._tau.copy()}
+        self._over = False
+        return s.astype(np.float32), {"tau": self._tau.copy(), "node_seed": req.seed}
 
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
+        if self._over:  # as GateFlightEnv (the node holds the final state until ~reset)
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset() first")
         act = check_action(action)
         from gate_sim.ros_conversions import command_to_twist_stamped
 
         cmd = frames.gate_command_to_world(spec.scale_action(act), self.gate)
-        after = self._last_ns
-        command_to_twist_stamped(cmd, max(after, 0), self.frame_id, self._cmd_msg)
+        command_to_twist_stamped(cmd, max(self._last_ns, 0), self.frame_id, self._cmd_msg)
+        mark = self._mark()
         self._cmd_pub.publish(self._cmd_msg)
-        s, ns, node_out = self._wait_pair(after, "a command on %s" % self.cmd_topic)
+        s, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
         self.last_state = s
         self._steps += 1
         x, y, z, yaw, vx = s[:5].tolist()
@@ -375,15 +415,10 @@ class GateBridgeEnv(gym.Env):
             outcome = TIMEOUT
         info = {}
         if terminated or truncated:
+            self._over = True
             info["outcome"] = OUTCOMES[outcome]
             info["tau"] = self._tau.copy()
-            if node_out is not None:
-                self._compare(ns, OUTCOMES[outcome], node_out[0])
-            else:
-                with self._cond:
-                    self._pending_bridge[ns] = (OUTCOMES[outcome], time.monotonic())
-        elif node_out is not None:
-            self._compare(ns, OUTCOMES[NONE], node_out[0])
+        self._record_outcome(ns, outcome)
         if self.strict and getattr(self, "_mismatch", None):
             text, self._mismatch = self._mismatch, None
             raise OutcomeMismatch(text)

@@ -15,6 +15,13 @@ Presets
     the replay buffer, and a Q-filtered behaviour-cloning term pulls the actor toward the PD action
     only where the critic rates it higher than the actor's own (so RL can and does surpass it).
     The 8-400-300-4 actor is unchanged: it is the deployment contract.
+``robust``
+    ``default`` plus domain randomisation for sim-to-real (README "Evaluation"): the per-axis
+    tau range is widened to 0.5x the paper's lower and 2x its upper stochastic bounds
+    (tau_low_s = 0.5 x [0.35, 0.35, 0.08, 0.08], tau_high_s = 2 x [0.45, 0.45, 0.13, 0.13] s,
+    drawn per episode), a command latency of 0-3 periods (0-60 ms) is drawn per episode, and the
+    velocity / position noise is scaled by ``noise_scale`` 1.5. The trainer's evaluations (and so
+    the choice of the exported best actor) run on the same randomised model.
 
 Any field can be overridden from YAML (``--config FILE``) or the command line (``--set key=value``).
 Unknown keys and unknown presets raise ``ValueError`` naming them.
@@ -67,7 +74,7 @@ class TrainConfig:
     target_success: float = 0.95  #: success rate at which the run is "solved" (logged)
     stop_at_success: float = 0.0  #: stop early once eval success >= this (0 = never)
     checkpoint_every_s: float = 120.0
-    torch_threads: int = 2
+    torch_threads: int = 1  #: intra-op threads; 1 is robust: with 2, one update took 30x longer (230 ms) when the gate_sim node and other work shared the 2 cores
 
     def __post_init__(self):
         self.validate()
@@ -116,6 +123,15 @@ PRESETS: Dict[str, Dict[str, Any]] = {
         batch_size=256, stop_at_success=0.0,
     ),
 }
+#: Domain randomisation on top of ``default`` (see the module docstring).
+PRESETS["robust"] = dict(
+    PRESETS["default"],
+    sim=dict(
+        tau_low_s=[0.5 * v for v in (0.35, 0.35, 0.08, 0.08)],
+        tau_high_s=[2.0 * v for v in (0.45, 0.45, 0.13, 0.13)],
+        latency_steps_min=0, latency_steps_max=3, noise_scale=1.5,
+    ),
+)
 
 
 def apply_overrides(base: TrainConfig, overrides: Optional[Dict[str, Any]]) -> TrainConfig:

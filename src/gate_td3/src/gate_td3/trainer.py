@@ -112,7 +112,8 @@ class Trainer:
                         raise TrainingDiverged("non-finite loss: %s" % losses)
                     self._last_losses.update(losses)
             self.elapsed_s = time.monotonic() - t_start
-            if self.elapsed_s >= next_eval or self.steps >= total:
+            learning = self.agent.updates > 0  # no point evaluating the untrained actor
+            if (learning and self.elapsed_s >= next_eval) or self.steps >= total:
                 now = time.monotonic()
                 sps = (self.steps - steps_at_log) / max(now - t_at_log, 1e-9)
                 self._obs = obs

@@ -1,0 +1,43 @@
+<!--
+  The gate_sim node alone (a mavros-style node.launch: include it, set the args you need).
+
+    <include file="$(find gate_bringup)/launch/gate_sim.launch">
+      <arg name="stochastic" value="true"/>
+    </include>
+
+  Parameter defaults come from gate_sim/config/gate_sim.yaml; the args below override them.
+  Lockstep mode publishes /clock: set /use_sim_time true in the including launch file
+  (sim_train.launch does). Topics: /mavros/setpoint_velocity/cmd_vel in,
+  /vrpn_client_node/<body>/pose and /mavros/local_position/velocity_local out; service
+  /<node_name>/reset; /<node_name>/outcome at each episode end (see gate_sim/ros_node.py).
+-->
+<launch>
+  <arg name="node_name" default="gate_sim" doc="node name; the bridge expects /gate_sim"/>
+  <arg name="mode" default="lockstep" doc="lockstep (one Ts per command, publishes /clock) | realtime"/>
+  <arg name="body" default="drone" doc="VRPN body name: pose on /vrpn_client_node/BODY/pose"/>
+  <arg name="gate_x" default="0.0" doc="gate position in the world ENU frame, m"/>
+  <arg name="gate_y" default="0.0" doc="gate position in the world ENU frame, m"/>
+  <arg name="gate_z" default="0.0" doc="gate position in the world ENU frame, m"/>
+  <arg name="gate_yaw" default="0.0" doc="gate normal, rad counter-clockwise from east (0: facing +x)"/>
+  <arg name="stochastic" default="false" doc="the paper's stochastic model (tau per episode, noise)"/>
+  <arg name="seed" default="0" doc="seed of the node's generator (&lt; 0: random)"/>
+  <arg name="sim_config" default="" doc="optional gate_sim YAML of SimConfig keys (empty: defaults)"/>
+  <arg name="start" default="" doc="realtime mode: start [x, y, z, yaw] in the world, m and rad (empty: a seeded draw in front of the gate)"/>
+  <arg name="required" default="false" doc="end the whole launch if the node exits"/>
+  <arg name="output" default="screen" doc="screen | log"/>
+
+  <node pkg="gate_sim" type="gate_sim_node" name="$(arg node_name)" output="$(arg output)"
+        required="$(arg required)">
+    <rosparam command="load" file="$(find gate_sim)/config/gate_sim.yaml"/>
+    <param name="mode" value="$(arg mode)"/>
+    <param name="body" value="$(arg body)"/>
+    <param name="gate_x" value="$(arg gate_x)"/>
+    <param name="gate_y" value="$(arg gate_y)"/>
+    <param name="gate_z" value="$(arg gate_z)"/>
+    <param name="gate_yaw" value="$(arg gate_yaw)"/>
+    <param name="stochastic" value="$(arg stochastic)"/>
+    <param name="seed" value="$(arg seed)"/>
+    <param name="sim_config" value="$(arg sim_config)"/>
+    <param if="$(eval start != '')" name="start" type="yaml" value="$(arg start)"/>
+  </node>
+</launch>

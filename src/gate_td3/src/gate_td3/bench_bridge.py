@@ -1,0 +1,197 @@
+"""Throughput of the ROS training bridge: ``python -m gate_td3.bench_bridge [--quick]``.
+
+Measures environment steps per second through :class:`gate_td3.bridge_env.GateBridgeEnv` and
+:class:`gate_td3.backends.BridgeVecEnv` in lockstep mode, without learning (the ``steer`` policy
+of :mod:`gate_sim.bench`, episode resets inside the timed loop), with ``/use_sim_time`` true and
+the node publishing ``/clock``, as in ``sim_train.launch``. Prints a :mod:`gate_sim.bench` table.
+
+If a ROS master with a lockstep gate_sim node (``/gate_sim``) is reachable it is used; otherwise
+the benchmark starts its own ``roscore`` on a free port and a gate_sim node, and stops both at
+the end. :func:`register_rows` adds the rows to :mod:`gate_sim.bench` (they raise ``SkipRow``
+when no gate_sim node is reachable).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import time
+
+from gate_sim import bench as simbench
+from gate_sim.reward import OUTCOMES, SUCCESS
+
+NODE = "/gate_sim"
+
+
+def _node_reachable():
+    """True if a master answers and it has a lockstep ``/gate_sim`` node with its service."""
+    import rosgraph
+
+    if not rosgraph.is_master_online():
+        return False
+    master = rosgraph.Master("/gate_bench")
+    try:
+        master.lookupService(NODE + "/reset")
+    except Exception:
+        return False
+    mode = master.getParam(NODE + "/mode") if master.hasParam(NODE + "/mode") else "lockstep"
+    return mode == "lockstep"
+
+
+def _need_node():
+    if not _node_reachable():
+        raise simbench.SkipRow("no lockstep gate_sim node at %s (python -m gate_td3.bench_bridge "
+                               "starts one)" % os.environ.get("ROS_MASTER_URI", "?"))
+
+
+def _bridge():
+    from .bridge_env import GateBridgeEnv
+
+    return GateBridgeEnv.from_node_params(NODE)
+
+
+def bridge_env_rate(seconds):
+    """GateBridgeEnv.step round trips (one command, one pose + velocity) per second."""
+    _need_node()
+    env = _bridge()
+    tally = simbench._Tally()
+    obs, _ = env.reset(seed=0)
+    st = {"obs": obs, "len": 0}
+
+    def step():
+        obs, _, term, trunc, info = env.step(simbench.steer_action(st["obs"]))
+        st["len"] += 1
+        if term or trunc:
+            tally.episodes += 1
+            tally.successes += info.get("outcome") == OUTCOMES[SUCCESS]
+            tally.steps += st["len"]
+            st["len"] = 0
+            obs, _ = env.reset()
+        st["obs"] = obs
+        return 1
+
+    rate = simbench._time_loop(step, seconds, warmup=0.2)
+    env.close()
+    kind = "stochastic" if env.config.stochastic else "deterministic"
+    return ("ROS bridge GateBridgeEnv.step (lockstep, %s, steer, /clock)" % kind, rate, "steps/s",
+            tally.note() + "; %d outcome mismatches" % env.disagreements)
+
+
+def bridge_vec_rate(seconds, repeat=5):
+    """BridgeVecEnv.step(actions, repeat) as the trainer calls it: simulator periods per second."""
+    _need_node()
+    from .backends import BridgeVecEnv
+
+    env = _bridge()
+    periods = [0]
+    env_step = env.step
+
+    def counted_step(action):
+        periods[0] += 1
+        return env_step(action)
+
+    env.step = counted_step
+    venv = BridgeVecEnv(env)
+    obs, _ = venv.reset(seed=0)
+    st = {"obs": obs}
+
+    def step():
+        before = periods[0]
+        st["obs"] = venv.step(simbench.steer_actions(st["obs"]), repeat)[0]
+        return periods[0] - before
+
+    rate = simbench._time_loop(step, seconds, warmup=0.2)
+    venv.close()
+    return ("ROS bridge BridgeVecEnv.step (repeat %d, as the trainer)" % repeat, rate, "steps/s",
+            "simulator periods (one command message each)")
+
+
+def register_rows():
+    """Add the bridge rows to :mod:`gate_sim.bench` (group ``bridge``)."""
+    simbench.register(bridge_env_rate, name="bridge env", group="bridge")
+    simbench.register(bridge_vec_rate, name="bridge vec repeat 5", group="bridge")
+
+
+# -- a private master and node -----------------------------------------------------------------
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class PrivateGraph:
+    """``roscore`` on a free port plus a lockstep gate_sim node; stopped by :meth:`stop`."""
+
+    def __init__(self, stochastic=True, log=None):
+        self.port = _free_port()
+        self.uri = "http://127.0.0.1:%d" % self.port
+        self.procs = []
+        self.log = log or open(os.devnull, "w")
+        self.stochastic = stochastic
+
+    def start(self, timeout_s=30.0):
+        import rosgraph
+
+        os.environ["ROS_MASTER_URI"] = self.uri
+        self.procs.append(subprocess.Popen(["roscore", "-p", str(self.port)], stdout=self.log,
+                                           stderr=subprocess.STDOUT, start_new_session=True))
+        deadline = time.monotonic() + timeout_s
+        while not rosgraph.is_master_online(self.uri):
+            if time.monotonic() > deadline or self.procs[0].poll() is not None:
+                raise RuntimeError("roscore on port %d did not come up" % self.port)
+            time.sleep(0.1)
+        master = rosgraph.Master("/gate_bench", master_uri=self.uri)
+        master.setParam("/use_sim_time", True)
+        self.procs.append(subprocess.Popen(
+            ["rosrun", "gate_sim", "gate_sim_node", "_stochastic:=%s" % str(self.stochastic).lower()],
+            stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True))
+        while not _node_reachable():
+            if time.monotonic() > deadline or self.procs[1].poll() is not None:
+                raise RuntimeError("the gate_sim node did not come up")
+            time.sleep(0.1)
+        return self
+
+    def stop(self):
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in reversed(self.procs):
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        self.procs = []
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m gate_td3.bench_bridge", description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="0.5 s per row instead of 3 s")
+    p.add_argument("--seconds", type=float, default=None, help="time per row")
+    p.add_argument("--deterministic", action="store_true", help="private node: deterministic model")
+    args = p.parse_args(argv)
+    seconds = args.seconds if args.seconds is not None else (0.5 if args.quick else 3.0)
+    graph = None
+    if not _node_reachable():
+        graph = PrivateGraph(stochastic=not args.deterministic).start()
+        print("started roscore (%s) and a lockstep gate_sim node" % graph.uri)
+    try:
+        from .bridge_env import ensure_ros_node
+
+        ensure_ros_node("gate_bench")
+        print(simbench.header(seconds))
+        print()
+        rows = [simbench.Row(bridge_env_rate, "bridge env", "bridge"),
+                simbench.Row(bridge_vec_rate, "bridge vec repeat 5", "bridge")]
+        print(simbench.format_table(simbench.run(seconds, rows=rows)))
+    finally:
+        if graph is not None:
+            graph.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

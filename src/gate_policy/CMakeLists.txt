@@ -11,10 +11,23 @@ catkin_package(
 )
 
 # Executables are listed one by one (no globs) as they land in nodes/ or scripts/:
-# catkin_install_python(PROGRAMS
-#   nodes/<node>
-#   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
-# )
+catkin_install_python(PROGRAMS
+  nodes/gate_policy_node
+  nodes/plot_flight
+  nodes/step_test
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
+)
+
+# The flight rostest nodes in tests/ros (outside every package) get relays in
+# devel/lib/gate_policy, so that <test pkg="gate_policy" type="NAME.py"/> finds them.
+if(CATKIN_ENABLE_TESTING)
+  catkin_install_python(PROGRAMS
+    ../../tests/ros/flight_check.py
+    ../../tests/ros/flight_safety_check.py
+    ../../tests/ros/step_test_check.py
+    DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
+  )
+endif()
 
 foreach(dir config launch)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})

@@ -28,6 +28,8 @@ catkin_package(
 # Executables are listed one by one (no globs) as they land in nodes/ or scripts/:
 catkin_install_python(PROGRAMS
   nodes/gate_sim_node
+  nodes/identify
+  nodes/replay
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

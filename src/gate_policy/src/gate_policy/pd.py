@@ -49,6 +49,26 @@ class PDGains:
     def to_dict(self):
         return asdict(self)
 
+    @classmethod
+    def from_yaml(cls, path):
+        """Gains from a YAML file: a mapping of gain names (optionally under a ``pd_gains`` key);
+        missing gains keep their defaults, unknown names or bad values raise ValueError.
+
+        The defaults, documented, are in ``gate_policy/config/pd_gains.yaml``.
+        """
+        import yaml  # local: only needed for files
+
+        with open(path) as f:
+            data = yaml.safe_load(f) or {}
+        if isinstance(data, dict) and isinstance(data.get("pd_gains"), dict):
+            data = data["pd_gains"]
+        if not isinstance(data, dict):
+            raise ValueError("%s: expected a mapping of PD gain names to numbers" % path)
+        try:
+            return cls.from_dict(data)
+        except (TypeError, ValueError) as e:
+            raise ValueError("%s: %s" % (path, e))
+
 
 class PDController:
     """Callable: observations (N, 8) or (8,) -> normalised actions of the same leading shape."""

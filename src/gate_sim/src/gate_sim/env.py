@@ -40,12 +40,17 @@ class GateFlightEnv(gym.Env):
     :param stochastic: the paper's stochastic model (tau drawn per episode, velocity and position
         noise); ignored when ``config`` is given.
     :param config: a :class:`gate_sim.config.SimConfig`; keyword ``overrides`` apply on top.
-    :param render_mode: ``"rgb_array"`` (top and side view) or None.
+    :param render_mode: ``"rgb_array"`` (a frame per ``render()``), ``"human"`` (the paper's
+        Ursina window, drawn at every reset and step, paced to ``render_fps``; needs the optional
+        ursina package and a display) or None.
+    :param renderer: rgb_array frames from ``"auto"`` (Ursina offscreen when installed and it
+        starts headless, else the light top/side view of :mod:`gate_sim.render`), ``"ursina"``
+        or ``"light"``; default ``$GATE_SIM_RENDERER``, else "auto" (:mod:`gate_sim.render_ursina`).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
 
-    def __init__(self, stochastic=False, config=None, render_mode=None, **overrides):
+    def __init__(self, stochastic=False, config=None, render_mode=None, renderer=None, **overrides):
         if config is None:
             config = SimConfig(stochastic=bool(stochastic))
         self.config = SimConfig.from_dict(overrides, base=config) if overrides else config
@@ -53,7 +58,14 @@ class GateFlightEnv(gym.Env):
             raise ValueError(
                 "render_mode must be one of %s, got %r" % (self.metadata["render_modes"], render_mode)
             )
+        from .render_ursina import human_mode_usable, select_renderer
+
+        self._renderer = select_renderer(render_mode, renderer)
         self.render_mode = render_mode
+        # The class lists every mode; an instance lists the ones usable here ("human" needs
+        # ursina and a display), so gymnasium's check_env also passes on a headless machine.
+        if not human_mode_usable():
+            self.metadata = dict(self.metadata, render_modes=["rgb_array"])
         self.observation_space = observation_space(self.config)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (spec.ACTION_DIM,), np.float32)
         self._state = np.zeros(spec.STATE_DIM)
@@ -91,6 +103,8 @@ class GateFlightEnv(gym.Env):
         else:
             self._vel_noise = self._pos_noise = None
         self._trail = [self._state[:3].copy()]
+        if self.render_mode == "human":
+            self.render()
         return self._state.astype(np.float32), {"tau": self._tau.copy(), "latency_steps": self._latency}
 
     def step(self, action):
@@ -123,6 +137,8 @@ class GateFlightEnv(gym.Env):
             info["tau"] = self._tau.copy()
         if self.render_mode is not None:
             self._trail.append(self._state[:3].copy())
+            if self.render_mode == "human":
+                self.render()
         return self._state.astype(np.float32), float(reward), bool(terminated), bool(truncated), info
 
     @property
@@ -131,8 +147,22 @@ class GateFlightEnv(gym.Env):
         return self._state.copy()
 
     def render(self):
-        if self.render_mode == "rgb_array":
-            from .render import render_rgb
+        if self.render_mode is None:
+            return None
+        trail = np.array(self._trail)
+        if self.render_mode == "human":  # draws the window; returns None (gymnasium convention)
+            from .render_ursina import get_scene
 
-            return render_rgb(self._state, self.config.bounds, trail=np.array(self._trail))
-        return None
+            scene = get_scene(offscreen=False)
+            scene.update(self._state, self.config.bounds, trail)
+            scene.draw()
+            return None
+        if self._renderer != "light":
+            from .render_ursina import offscreen_scene
+
+            scene = offscreen_scene(required=self._renderer == "ursina")
+            if scene is not None:
+                return scene.frame(self._state, self.config.bounds, trail)
+        from .render import render_rgb
+
+        return render_rgb(self._state, self.config.bounds, trail=trail)

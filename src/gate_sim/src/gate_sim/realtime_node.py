@@ -1,9 +1,9 @@
 """gate_sim in real time: an OptiTrack (VRPN) + PX4/mavros stand-in for the flight node.
 
 ``rosrun gate_sim gate_sim_node _mode:=realtime`` (``gate_sim.ros_node.main`` dispatches here).
-The simulated drone is the core's point mass (:mod:`gate_sim.dynamics`, the same Tustin response,
-noise and start draw as :class:`gate_sim.env.GateFlightEnv`), stepped at 1/Ts = 50 Hz of wall
-time, behind a PX4-like offboard state machine (:class:`gate_sim.px4_model.PX4Model`): it follows
+The simulated drone is the core's point mass (:mod:`gate_sim.dynamics`: the same Tustin response,
+noise, command latency and start draw as :class:`gate_sim.env.GateFlightEnv` for the same seed,
+checked by ``tests/test_realtime_sim.py``), stepped at 1/Ts = 50 Hz of wall time, behind a PX4-like offboard state machine (:class:`gate_sim.px4_model.PX4Model`): it follows
 the latest velocity setpoint only while armed and in OFFBOARD, and otherwise holds (zero velocity
 command; disarmed, it does not move at all).
 
@@ -44,6 +44,7 @@ needs no ``/clock``), and
 """
 from __future__ import annotations
 
+import collections
 import math
 import threading
 import time
@@ -83,7 +84,7 @@ def start_state(config, gate, seed=None, start=None):
     rng = np.random.default_rng(None if seed is None or seed < 0 else int(seed))
     key = noise.key_from_generator(rng)
     if start is None or len(start) == 0:
-        s, _, _, _ = episode_init(config, np.array([key], dtype=np.uint64))
+        s = episode_init(config, np.array([key], dtype=np.uint64))[0]
         return s[0].copy(), key
     w = np.asarray(start, dtype=np.float64)
     if w.shape != (4,) or not np.all(np.isfinite(w)):
@@ -109,10 +110,14 @@ class RealtimeSim(object):
         self.gate = gate
         self.px4 = px4 if px4 is not None else PX4Model()
         self.key = np.array([key], dtype=np.uint64)
-        s, a, b, tau = episode_init(config, self.key, np.asarray(state, dtype=np.float64)[None])
+        init = episode_init(config, self.key, np.asarray(state, dtype=np.float64)[None])
+        s, a, b, tau = init[:4]
         self.state = s[0].copy()
         self.a, self.b, self.tau = a[0], b[0], tau[0]
-        self.prev_cmd = np.zeros(4)
+        #: command latency in periods (SimConfig.latency_steps_min/max), as in GateFlightEnv
+        self.latency = int(init[4][0]) if len(init) > 4 else 0
+        self.prev_cmd = self.state[4:8].copy()  # steady state at the start (at rest: zero)
+        self._pending = collections.deque([self.prev_cmd.copy() for _ in range(self.latency)])
         self.floor_gate_z = (float(config.bounds[2, 0]) if floor_z is None
                              else float(floor_z) - gate.z)
         self.steps = 0  # sim steps with the vehicle armed (noise counter)
@@ -140,6 +145,8 @@ class RealtimeSim(object):
         if not px4.armed:
             self.state[4:8] = 0.0  # disarmed: motors off, nothing moves
             self.prev_cmd[:] = 0.0
+            for c in self._pending:
+                c[:] = 0.0
             return None
         cmd_world = np.asarray(px4.command(t), dtype=np.float64)
         cmd = spec.clamp_command(frames.world_command_to_gate(cmd_world, self.gate))
@@ -149,10 +156,13 @@ class RealtimeSim(object):
         vn = None
         if cfg.stochastic:
             vn = velocity_noise(cfg, self.key, np.array([k], dtype=np.uint64))[0]
-        advance(self.state, cmd, self.prev_cmd, self.a, self.b, cfg.ts_s, vn)
+        if self.latency:
+            self._pending.append(cmd)
+            cmd = self._pending.popleft()
+        advance(self.state[0:4], self.state[4:8], cmd, self.prev_cmd, self.a, self.b, cfg.ts_s,
+                vn)
         if cfg.stochastic and k % cfg.pos_noise_period_steps == 0:
-            self.state[0:3] += position_noise(
-                cfg, self.key, np.array([k // cfg.pos_noise_period_steps], dtype=np.uint64))[0]
+            self.state[0:3] += position_noise(cfg, self.key, np.array([k], dtype=np.uint64))[0]
         x, y, z, yaw, vx = self.state[:5].tolist()
         self.clamp_to_floor()
         if not (in_control or self.control_steps):

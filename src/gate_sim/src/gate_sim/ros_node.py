@@ -50,7 +50,6 @@ import numpy as np
 from . import frames, spec
 from .config import SimConfig
 from .frames import GatePose
-from .reward import OUTCOMES
 
 #: Topic names of the flight interface (shared with the bridge and the flight node).
 CMD_TOPIC = "/mavros/setpoint_velocity/cmd_vel"
@@ -237,7 +236,10 @@ class GateSimNode:
                                              tcp_nodelay=True)
             self._vel_pub = rospy.Publisher(VELOCITY_TOPIC, TwistStamped, queue_size=None,
                                             tcp_nodelay=True)
-            self._clock_pub = (rospy.Publisher(CLOCK_TOPIC, Clock, queue_size=None, tcp_nodelay=True)
+            # /clock without tcp_nodelay: Nagle batches it, so its subscribers (every node of a
+            # sim-time graph, this one included) wake up far less often than once per step;
+            # nobody pairs on /clock (pose and velocity carry the stamps)
+            self._clock_pub = (rospy.Publisher(CLOCK_TOPIC, Clock, queue_size=None)
                                if self.params.publish_clock else None)
         self._outcome_pub = rospy.Publisher("~outcome", EpisodeOutcome, queue_size=10, tcp_nodelay=True)
         self._outcome_cls = EpisodeOutcome
@@ -436,7 +438,7 @@ def main(argv=None):
                        "(%s); use ~mode lockstep" % e)
                 return EXIT_BAD_PARAM
             raise
-        status = realtime_main()
+        status = realtime_main(argv)
         return 0 if status is None else status
     _fatal("~mode must be one of %s, got %r" % ("|".join(MODES), mode))
     return EXIT_BAD_PARAM

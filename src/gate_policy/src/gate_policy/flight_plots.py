@@ -1,0 +1,218 @@
+"""Plots of a recorded flight (a rosbag of ``flight.launch record:=PATH``), like the paper's
+flight-test figures: commanded vs actual velocity per axis, and position vs the gate-centre target,
+with vertical lines where the policy took control (FLY), reached the gate (PASSED), stopped (STOP)
+or was held by a safety stop (HOLD), taken from the node's ``~state`` topic.
+
+``rosrun gate_policy plot_flight BAG [--out DIR] [--node /gate_policy]`` writes
+``<DIR>/<bag name>_velocity.png`` and ``<DIR>/<bag name>_position.png``.
+
+The gate-frame signals come from the node's ``~observation`` (the 8-vector the controller saw) and
+``~command`` (gate-frame command) topics. A bag without them (another node, or a plain mavros
+log) is plotted in the world frame from the pose, ``velocity_local`` and ``cmd_vel`` topics
+instead, without a target unless the gate pose is given (``--gate X Y Z YAW``).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+from gate_sim import frames, spec
+
+CMD_TOPIC = "/mavros/setpoint_velocity/cmd_vel"
+VELOCITY_TOPIC = "/mavros/local_position/velocity_local"
+#: State names marked in the plots, with their labels and colours.
+MARKED_STATES = (
+    ("FLY", "policy in control", "tab:green"),
+    ("PASSED", "gate reached", "tab:blue"),
+    ("STOP", "stop", "tab:gray"),
+    ("HOLD", "hold (safety)", "tab:red"),
+)
+
+
+def _series(samples, width):
+    if not samples:
+        return np.zeros(0), np.zeros((0, width))
+    t = np.array([s[0] for s in samples], dtype=np.float64)
+    v = np.array([s[1] for s in samples], dtype=np.float64).reshape(len(samples), width)
+    return t, v
+
+
+def load_flight(bag_path, node="/gate_policy", pose_topic=None):
+    """Read the flight topics of a bag into numpy arrays (times in s from the first message).
+
+    :param node: the gate_policy node's name (its ``~state``, ``~observation``, ``~command``).
+    :param pose_topic: mocap pose topic; default: the first ``/vrpn_client_node/*/pose`` topic.
+    :return: dict of ``(t, values)`` pairs: ``observation`` (n, 8), ``command`` (n, 4) gate
+        frame; ``pose`` (n, 4: x, y, z, yaw), ``velocity`` (n, 4), ``cmd_vel`` (n, 4) world; and
+        ``transitions``: list of ``(t, state)`` at every state change.
+    """
+    import rosbag
+
+    node = "/" + node.strip("/")
+    topics = {node + "/state": "state", node + "/observation": "observation",
+              node + "/command": "command", CMD_TOPIC: "cmd_vel", VELOCITY_TOPIC: "velocity"}
+    with rosbag.Bag(bag_path, "r") as bag:
+        info = bag.get_type_and_topic_info().topics
+        if pose_topic is None:
+            poses = sorted(t for t in info if t.startswith("/vrpn_client_node/")
+                           and t.endswith("/pose"))
+            pose_topic = poses[0] if poses else "/mavros/local_position/pose"
+        topics[pose_topic] = "pose"
+        data = {k: [] for k in ("observation", "command", "cmd_vel", "velocity", "pose")}
+        states = []
+        t0 = None
+        for topic, msg, t in bag.read_messages(topics=list(topics)):
+            ts = t.to_sec()
+            if t0 is None:
+                t0 = ts
+            kind = topics[topic]
+            if kind == "state":
+                states.append((ts, msg.data))
+            elif kind in ("observation", "command"):
+                want = 8 if kind == "observation" else 4
+                if len(msg.data) == want:
+                    data[kind].append((ts, list(msg.data)))
+            elif kind in ("cmd_vel", "velocity"):
+                tw = msg.twist
+                data[kind].append((ts, [tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.z]))
+            else:
+                p, q = msg.pose.position, msg.pose.orientation
+                data[kind].append((ts, [p.x, p.y, p.z,
+                                        frames.quaternion_to_yaw(q.x, q.y, q.z, q.w)]))
+    if t0 is None:
+        raise ValueError("bag %s has none of the flight topics %s" % (bag_path, sorted(topics)))
+    out = {}
+    for kind, width in (("observation", 8), ("command", 4), ("cmd_vel", 4), ("velocity", 4),
+                        ("pose", 4)):
+        t, v = _series(data[kind], width)
+        out[kind] = (t - t0, v)
+    transitions = []
+    for ts, s in states:
+        if not transitions or transitions[-1][1] != s:
+            transitions.append((ts - t0, s))
+    out["transitions"] = transitions
+    out["pose_topic"] = pose_topic
+    return out
+
+
+def _mark(ax, transitions, labels):
+    for t, state in transitions:
+        for name, label, colour in MARKED_STATES:
+            if state == name:
+                ax.axvline(t, color=colour, linestyle="--", linewidth=1.0,
+                           label=label if label not in labels else None)
+                labels.add(label)
+
+
+def plot_flight(bag_path, out_dir=None, node="/gate_policy", pose_topic=None, gate=None,
+                prefix=None):
+    """Write the velocity and position PNGs of a flight bag; returns their paths.
+
+    :param gate: :class:`gate_sim.frames.GatePose` for the world-frame fallback's target.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = load_flight(bag_path, node, pose_topic)
+    out_dir = out_dir or os.path.dirname(os.path.abspath(bag_path))
+    os.makedirs(out_dir, exist_ok=True)
+    prefix = prefix or os.path.splitext(os.path.basename(bag_path))[0]
+    gate_frame = len(d["observation"][0]) > 0
+    trans = d["transitions"]
+    frame = "gate frame" if gate_frame else "world ENU"
+    paths = []
+
+    # -- velocity: commanded vs actual ----------------------------------------------------------
+    if gate_frame:
+        t_act, act = d["observation"][0], d["observation"][1][:, 4:8]
+        t_cmd, cmd = d["command"]
+        if len(t_cmd) == 0:
+            t_cmd, cmd = d["cmd_vel"]
+    else:
+        t_act, act = d["velocity"]
+        t_cmd, cmd = d["cmd_vel"]
+    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(9, 9))
+    labels = set()
+    for i, ax in enumerate(axes):
+        if len(t_cmd):
+            ax.step(t_cmd, cmd[:, i], where="post", color="tab:orange", label="commanded")
+        if len(t_act):
+            ax.plot(t_act, act[:, i], color="tab:blue", label="actual")
+        ax.axhline(spec.ACTION_SCALE[i], color="k", linewidth=0.5, alpha=0.3)
+        ax.axhline(-spec.ACTION_SCALE[i], color="k", linewidth=0.5, alpha=0.3)
+        _mark(ax, trans, labels)
+        ax.set_ylabel("%s (%s)" % (spec.ACTION_NAMES[i], spec.ACTION_UNITS[i]))
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[0].set_title("Velocity: commanded vs actual (%s)" % frame)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    path = os.path.join(out_dir, prefix + "_velocity.png")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    paths.append(path)
+
+    # -- position vs the gate-centre target ----------------------------------------------------
+    if gate_frame:
+        t_pos, pos = d["observation"][0], d["observation"][1][:, 0:4]
+        target = np.zeros(4)
+    else:
+        t_pos, pos = d["pose"]
+        target = None if gate is None else np.array([gate.x, gate.y, gate.z, gate.yaw])
+    names = ("x", "y", "z", "yaw")
+    units = ("m", "m", "m", "rad")
+    fig, axes = plt.subplots(4, 1, sharex=True, figsize=(9, 9))
+    labels = set()
+    for i, ax in enumerate(axes):
+        if len(t_pos):
+            ax.plot(t_pos, pos[:, i], color="tab:blue", label="actual")
+        if target is not None:
+            ax.axhline(target[i], color="tab:orange", linestyle="-", linewidth=1.2,
+                       label="target (gate centre)" if i < 3 else "target (facing the gate)")
+        _mark(ax, trans, labels)
+        ax.set_ylabel("%s (%s)" % (names[i], units[i]))
+        ax.grid(True, alpha=0.3)
+        if i == 0 and gate_frame:
+            ax.axhline(spec.GATE_PASSED_X_M, color="tab:blue", linewidth=0.5, alpha=0.5)
+        ax.legend(loc="upper right", fontsize=8, ncol=3)
+    axes[0].set_title("Position vs the gate-centre target (%s)" % frame)
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    path = os.path.join(out_dir, prefix + "_position.png")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    paths.append(path)
+    return paths
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(
+        prog="plot_flight", description="Velocity and position plots of a recorded gate flight.")
+    parser.add_argument("bag", help="rosbag of the flight (flight.launch record:=PATH)")
+    parser.add_argument("--out", default=None, help="output folder (default: beside the bag)")
+    parser.add_argument("--node", default="/gate_policy", help="name of the gate_policy node")
+    parser.add_argument("--pose-topic", default=None, help="mocap pose topic (default: found)")
+    parser.add_argument("--gate", type=float, nargs=4, metavar=("X", "Y", "Z", "YAW"),
+                        default=None, help="gate pose for the world-frame fallback's target")
+    args = parser.parse_args([a for a in (sys.argv[1:] if argv is None else argv)
+                              if not a.startswith("__")])  # drop roslaunch remappings
+    gate = None if args.gate is None else frames.GatePose(*args.gate)
+    import rosbag
+
+    try:
+        paths = plot_flight(args.bag, args.out, args.node, args.pose_topic, gate)
+    except (OSError, ValueError, rosbag.ROSBagException) as e:
+        print("plot_flight: %s" % e, file=sys.stderr)
+        return 1
+    for p in paths:
+        print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

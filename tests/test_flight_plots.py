@@ -1,0 +1,103 @@
+"""gate_policy.flight_plots: PNGs from a small synthetic flight bag (rosbag Python API)."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+rosbag = pytest.importorskip("rosbag")
+import rospy  # noqa: E402
+from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+
+from gate_policy import flight_plots  # noqa: E402
+from gate_sim import frames  # noqa: E402
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def write_bag(path, gate_frame_topics=True, seconds=4.0, rate=50.0):
+    """A straight flight along +x towards a gate at the origin, with the node's topics."""
+    t0 = 1000.0
+    n = int(seconds * rate)
+    states = [(0.0, "WAIT_POSE"), (0.1, "STREAM_ZERO"), (1.6, "WAIT_OFFBOARD"), (1.8, "FLY"),
+              (3.2, "PASSED"), (3.8, "STOP")]
+    with rosbag.Bag(path, "w") as bag:
+        for ts, s in states:
+            bag.write("/gate_policy/state", String(data=s), rospy.Time.from_sec(t0 + ts))
+        x, v = -3.0, 0.0
+        for i in range(n):
+            ts = i / rate
+            stamp = rospy.Time.from_sec(t0 + ts)
+            cmd = 1.5 if 1.8 <= ts < 3.2 else 0.0
+            v += (cmd - v) * (1.0 / rate) / 0.4
+            x += v / rate
+            pose = PoseStamped()
+            pose.header.stamp = stamp
+            pose.pose.position.x, pose.pose.position.z = x, 0.05 * math.sin(ts)
+            q = frames.yaw_to_quaternion(0.1)
+            (pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z,
+             pose.pose.orientation.w) = q
+            bag.write("/vrpn_client_node/drone/pose", pose, stamp)
+            vel = TwistStamped()
+            vel.header.stamp = stamp
+            vel.twist.linear.x = v
+            bag.write(flight_plots.VELOCITY_TOPIC, vel, stamp)
+            sp = TwistStamped()
+            sp.header.stamp = stamp
+            sp.twist.linear.x = cmd
+            bag.write(flight_plots.CMD_TOPIC, sp, stamp)
+            if gate_frame_topics:
+                bag.write("/gate_policy/observation",
+                          Float64MultiArray(data=[x, 0.0, 0.05 * math.sin(ts), 0.1, v, 0, 0, 0]),
+                          stamp)
+                bag.write("/gate_policy/command", Float64MultiArray(data=[cmd, 0, 0, 0]), stamp)
+
+
+def check_png(path):
+    assert os.path.isfile(path)
+    with open(path, "rb") as f:
+        head = f.read(8)
+    assert head == PNG_MAGIC
+    assert os.path.getsize(path) > 10000
+
+
+def test_load_flight(tmp_path):
+    bag = str(tmp_path / "flight.bag")
+    write_bag(bag)
+    d = flight_plots.load_flight(bag)
+    assert [s for _, s in d["transitions"]] == ["WAIT_POSE", "STREAM_ZERO", "WAIT_OFFBOARD",
+                                                 "FLY", "PASSED", "STOP"]
+    fly_t = [t for t, s in d["transitions"] if s == "FLY"][0]
+    assert fly_t == pytest.approx(1.8, abs=1e-6)
+    assert d["observation"][1].shape == (200, 8)
+    assert d["command"][1].shape == (200, 4)
+    assert d["pose_topic"] == "/vrpn_client_node/drone/pose"
+    assert np.allclose(d["pose"][1][:, 3], 0.1)
+
+
+def test_plot_flight_writes_pngs(tmp_path):
+    bag = str(tmp_path / "flight.bag")
+    write_bag(bag)
+    out = tmp_path / "plots"
+    paths = flight_plots.plot_flight(bag, str(out))
+    assert [os.path.basename(p) for p in paths] == ["flight_velocity.png", "flight_position.png"]
+    for p in paths:
+        check_png(p)
+
+
+def test_plot_flight_world_frame_fallback_and_cli(tmp_path, capsys):
+    bag = str(tmp_path / "plain.bag")
+    write_bag(bag, gate_frame_topics=False)
+    assert flight_plots.main([bag, "--gate", "0", "0", "0", "0"]) == 0
+    printed = capsys.readouterr().out.split()
+    assert printed == [str(tmp_path / "plain_velocity.png"), str(tmp_path / "plain_position.png")]
+    for p in printed:
+        check_png(p)
+
+
+def test_bad_bag_is_a_clear_error(tmp_path, capsys):
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(b"not a bag")
+    assert flight_plots.main([str(bad)]) == 1
+    assert "plot_flight:" in capsys.readouterr().err

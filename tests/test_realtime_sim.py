@@ -1,0 +1,165 @@
+"""gate_sim.realtime_node without ROS: the realtime drone (RealtimeSim) behind the PX4 model.
+
+The drone must fly exactly like GateFlightEnv (same start draw, tau, noise and latency for the same
+seed) while under offboard control; it holds otherwise, keeps flying after an outcome (published
+once), and never sinks below the floor.
+"""
+import numpy as np
+import pytest
+
+from gate_sim import frames, spec
+from gate_sim.config import SimConfig
+from gate_sim.env import GateFlightEnv
+from gate_sim.frames import GatePose
+from gate_sim.px4_model import OFFBOARD, PX4Model
+from gate_sim.realtime_node import RealtimeSim, start_state
+
+GATE = GatePose(1.0, -2.0, 1.5, 0.6)
+TS = spec.TS_S
+
+
+def in_control(sim, t=0.0):
+    """Stream setpoints for 1.2 s (no sim steps: the drone is disarmed), then OFFBOARD + arm."""
+    for i in range(60):
+        sim.px4.setpoint((0.0, 0.0, 0.0, 0.0), t + i * TS)
+    t += 60 * TS
+    assert sim.px4.set_mode(OFFBOARD, t) and sim.px4.arm(True, t)
+    return t
+
+
+@pytest.mark.parametrize("overrides", [
+    {"stochastic": False}, {"stochastic": True},
+    {"stochastic": True, "latency_steps_min": 1, "latency_steps_max": 3},
+])
+def test_same_trajectory_as_the_env(overrides):
+    try:
+        cfg = SimConfig.from_dict(overrides)
+    except ValueError as e:  # a core without command latency
+        pytest.skip(str(e))
+    env = GateFlightEnv(config=cfg)
+    obs, _ = env.reset(seed=7)
+    state, key = start_state(cfg, GATE, seed=7)
+    np.testing.assert_array_equal(state, env.state)
+    sim = RealtimeSim(cfg, GATE, state, key)
+    t = in_control(sim)
+    rng = np.random.default_rng(1)
+    for k in range(300):
+        action = rng.uniform(-1, 1, 4)
+        action[0] = abs(action[0]) * 0.3
+        world_cmd = frames.gate_command_to_world(spec.scale_action(action), GATE)
+        sim.px4.setpoint(world_cmd, t)
+        outcome = sim.step(t)
+        _, _, term, trunc, info = env.step(action)
+        np.testing.assert_allclose(sim.state, env.state, atol=1e-9)
+        t += TS
+        if term or trunc:
+            assert outcome == info["outcome"]
+            break
+        assert outcome is None
+
+
+def test_holds_unless_armed_and_offboard():
+    cfg = SimConfig()
+    state, key = start_state(cfg, GATE, start=[-2.0, -5.0, 1.0, 0.6])
+    sim = RealtimeSim(cfg, GATE, state, key)
+    start = sim.state.copy()
+    for i in range(100):  # disarmed, setpoints streaming: nothing moves
+        sim.px4.setpoint((1.0, 0.0, 0.0, 0.0), i * TS)
+        sim.step(i * TS)
+    np.testing.assert_array_equal(sim.state, start)
+    t = 100 * TS
+    sim.px4.arm(True, t)  # armed in MANUAL: zero command, hovers
+    for i in range(50):
+        sim.px4.setpoint((1.0, 0.0, 0.0, 0.0), t)
+        sim.step(t)
+        t += TS
+    np.testing.assert_allclose(sim.state, start, atol=1e-12)
+    sim.px4.set_mode(OFFBOARD, t)
+    for i in range(50):
+        sim.px4.setpoint((1.0, 0.0, 0.0, 0.0), t)
+        sim.step(t)
+        t += TS
+    vel_world = frames.gate_to_world_vector(sim.state[4:7], GATE)
+    assert vel_world[0] > 0.8 and abs(vel_world[1]) < 1e-9
+    # setpoints stop: after COM_OF_LOSS_T the model falls back to AUTO.LOITER and brakes
+    for i in range(150):
+        sim.step(t)
+        t += TS
+    assert sim.px4.mode == "AUTO.LOITER"
+    assert np.all(np.abs(sim.state[4:8]) < 0.01)
+
+
+def test_keeps_flying_after_success_and_reports_once():
+    cfg = SimConfig()
+    state, key = start_state(cfg, GatePose(), start=[-1.0, 0.0, 0.0, 0.0])
+    sim = RealtimeSim(cfg, GatePose(), state, key)
+    t = in_control(sim)
+    outcomes = []
+    for i in range(150):
+        sim.px4.setpoint((1.0, 0.0, 0.0, 0.0), t)
+        o = sim.step(t)
+        if o is not None:
+            outcomes.append(o)
+        t += TS
+    assert outcomes == ["success"]
+    assert sim.state[0] > 1.0  # flew on, through and past the gate
+    assert sim.outcome == "success" and sim.control_steps == 150
+
+
+def test_floor_clamp():
+    cfg = SimConfig()
+    gate = GatePose(0.0, 0.0, 1.5, 0.0)  # floor (gate-frame ground) at world z = 0
+    state, key = start_state(cfg, gate, start=[-5.0, 0.0, 0.3, 0.0])
+    sim = RealtimeSim(cfg, gate, state, key)
+    t = in_control(sim)
+    outcomes = []
+    for i in range(200):
+        sim.px4.setpoint((0.0, 0.0, -1.0, 0.0), t)
+        o = sim.step(t)
+        if o:
+            outcomes.append(o)
+        pos, _, _, _ = sim.world()
+        assert pos[2] >= -1e-12
+        t += TS
+    assert outcomes == ["ground_crash"]
+    assert sim.on_floor and sim.world()[0][2] == pytest.approx(0.0)
+    # a custom floor
+    state, key = start_state(cfg, gate, start=[-5.0, 0.0, 1.0, 0.0])
+    sim = RealtimeSim(cfg, gate, state, key, floor_z=0.8)
+    t = in_control(sim)
+    for i in range(100):
+        sim.px4.setpoint((0.0, 0.0, -1.0, 0.0), t)
+        sim.step(t)
+        t += TS
+    assert sim.world()[0][2] == pytest.approx(0.8)
+
+
+def test_start_pose_and_seeded_draw():
+    cfg = SimConfig()
+    s, _ = start_state(cfg, GATE, start=[0.0, 0.0, 1.0, 0.1])
+    np.testing.assert_allclose(frames.gate_to_world_position(s[0:3], GATE), [0.0, 0.0, 1.0],
+                               atol=1e-12)
+    assert s[3] == pytest.approx(0.1 - GATE.yaw)
+    assert np.all(s[4:] == 0)
+    a, ka = start_state(cfg, GATE, seed=3)
+    b, kb = start_state(cfg, GATE, seed=3)
+    np.testing.assert_array_equal(a, b)
+    assert ka == kb
+    region = cfg.start
+    assert np.all(a[0:4] >= region[:, 0]) and np.all(a[0:4] <= region[:, 1])
+    with pytest.raises(ValueError, match="start"):
+        start_state(cfg, GATE, start=[1.0, 2.0])
+    with pytest.raises(ValueError, match="start"):
+        start_state(cfg, GATE, start=[1.0, 2.0, float("nan"), 0.0])
+
+
+def test_markers_and_px4_defaults():
+    pytest.importorskip("visualization_msgs")
+    from gate_sim.realtime_node import _markers
+
+    arr = _markers(GATE, spec.BOUNDS_M, "world", (np.array([0.0, 0.0, 1.0]), 0.3))
+    ns = [(m.ns, m.id) for m in arr.markers]
+    assert ns == [("gate", 0), ("gate", 1), ("gate", 2), ("gate", 3), ("bounds", 0),
+                  ("drone", 0), ("drone", 1)]
+    assert len(arr.markers[4].points) == 24  # 12 edges
+    assert isinstance(PX4Model().mode, str)

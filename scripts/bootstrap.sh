@@ -56,6 +56,16 @@ PY
     fi
 fi
 
+# --- 1b. a virtual display for the render tests (Ursina's human window under Xvfb) ----------
+if ! command -v xvfb-run >/dev/null 2>&1; then
+    say "xvfb: installing with apt-get (render tests)"
+    SUDO=""
+    [[ $(id -u) -eq 0 ]] || SUDO="sudo"
+    export DEBIAN_FRONTEND=noninteractive
+    run_logged apt-get-update $SUDO apt-get update
+    run_logged apt-get-xvfb $SUDO apt-get install -y --no-install-recommends xvfb xauth
+fi
+
 # --- 2. venv ------------------------------------------------------------------------------
 if [[ ! -x "$VENV/bin/python" ]] || ! grep -qs '^include-system-site-packages *= *true' "$VENV/pyvenv.cfg"; then
     say "venv: creating .venv (/usr/bin/python3, --system-site-packages)"
@@ -65,13 +75,16 @@ PY="$VENV/bin/python"
 
 # --- 3. pip requirements ------------------------------------------------------------------
 req_stamp="$VENV/.requirements.sha256"
-req_hash="$( { sha256sum requirements.txt; "$PY" -c 'import sys; print(sys.version)'; } | sha256sum | cut -d' ' -f1)"
+req_hash="$( { sha256sum requirements.txt requirements-render.txt; "$PY" -c 'import sys; print(sys.version)'; } | sha256sum | cut -d' ' -f1)"
 if [[ $FORCE == 1 || ! -f $req_stamp || $(<"$req_stamp") != "$req_hash" ]]; then
     torch_pin="$(grep -E '^torch==' requirements.txt | head -n1 | tr -d '[:space:]')"
     [[ -n $torch_pin ]] || die "requirements.txt has no torch==... pin"
     say "pip: installing $torch_pin (CPU wheel from /opt/wheels), then requirements.txt (minutes on a fresh venv)"
     run_logged pip-torch "$PY" -m pip install --disable-pip-version-check "$torch_pin"
     run_logged pip-requirements "$PY" -m pip install --disable-pip-version-check -r requirements.txt
+    # The workstation also gets the render extras (Ursina scene, MP4 replay); the packages
+    # themselves import them only when present, so the vehicle can do without.
+    run_logged pip-render "$PY" -m pip install --disable-pip-version-check -r requirements-render.txt
     echo "$req_hash" >"$req_stamp"
 else
     say "pip: requirements up to date"

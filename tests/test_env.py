@@ -141,7 +141,7 @@ def test_render_rgb_array():
     assert render.BLUE in colours  # the drone
     assert GateFlightEnv().render() is None
     with pytest.raises(ValueError, match="render_mode"):
-        GateFlightEnv(render_mode="human")
+        GateFlightEnv(render_mode="ansi")
 
 
 # -- vectorised == single ----------------------------------------------------------------------

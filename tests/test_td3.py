@@ -345,29 +345,27 @@ def test_actor_output_range_and_obs_norm():
 
 
 def test_act_matches_actor():
-    """Small batches go through the numpy copy of the actor, large ones through torch; both
-    agree with the torch actor, also after an update changes the weights."""
+    """act() is the actor's forward pass, also after an update changes the weights."""
     agent = make_agent()
     for l in (agent.actor.l1, agent.actor.l2, agent.actor.l3):
         torch.nn.init.normal_(l.weight, 0.0, 0.2)
-    agent._actor_version += 1
     for n in (5, 300):
         obs = observations(n).numpy()
         a = agent.act(obs)
         assert a.shape == (n, 4) and a.dtype == np.float32
         ref = agent.actor(torch.as_tensor(obs)).detach().numpy()
         assert np.abs(ref).max() > 0.1  # a non-trivial output
-        np.testing.assert_allclose(a, ref, rtol=0, atol=1e-5)
+        np.testing.assert_array_equal(a, ref)
     obs = observations(64).numpy()
     before = agent.act(obs[:5])
     buf = ReplayBuffer(64, rng=np.random.default_rng(0))
     buf.add_batch(obs, np.zeros((64, 4)), np.ones(64), obs, np.zeros(64))
     agent.update(buf.sample(32))
     np.testing.assert_array_equal(agent.act(obs[:5]), before)  # critics only
-    agent.update(buf.sample(32))  # the 2nd update moves the actor: the numpy copy follows
+    agent.update(buf.sample(32))  # the 2nd update moves the actor
     after = agent.act(obs[:5])
     assert not np.array_equal(after, before)
-    np.testing.assert_allclose(after, agent.actor(torch.as_tensor(obs[:5])).detach().numpy(), atol=1e-5)
+    np.testing.assert_array_equal(after, agent.actor(torch.as_tensor(obs[:5])).detach().numpy())
 
 
 def test_targets_start_equal_to_online():

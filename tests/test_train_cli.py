@@ -114,7 +114,9 @@ def test_smoke_artifacts(smoke):
     assert doc["gate_sim"]["max_episode_steps"] == 100
 
     r = rows(d)
-    assert len(r) >= 1 and len(r) == STEPS // 20  # eval_every_s=0: one row per decision
+    # eval_every_s=0: one row per decision once learning has started (updates > 0), i.e. from
+    # decision 13 (learning_starts 50 / 4 drones) to 15
+    assert len(r) == 3
     assert {"steps", "eval_success_pct", "eval_return_mean", "critic_loss", "actor_loss", "q1",
             "steps_per_s", "train_return_mean"} <= set(r[0])
     assert int(r[-1]["steps"]) == STEPS
@@ -124,7 +126,7 @@ def test_smoke_artifacts(smoke):
     # the flags do produce TD3 updates, the actor's included
     assert summary["updates"] >= 2 and int(r[-1]["updates"]) == summary["updates"]
     assert math.isfinite(float(r[-1]["critic_loss"])) and math.isfinite(float(r[-1]["actor_loss"]))
-    assert math.isnan(float(r[0]["critic_loss"]))  # none during the demo warm-up
+    assert math.isnan(float(r[0]["actor_loss"]))  # the first row follows the first critic-only update
     assert summary["best_eval_success_pct"] == max(float(x["eval_success_pct"]) for x in r)
 
 
@@ -236,14 +238,17 @@ def test_resume_keeps_better_export(resumed):
 # NaN during training
 # ------------------------------------------------------------------------------------------------
 def test_nan_loss_stops_and_keeps_last_good_files(tmp_path, monkeypatch):
-    """The first update (after the first evaluation, export and checkpoint) turns the actor and
-    the loss NaN: exit 3 with a message; the files written before stay valid."""
+    """The second update (after the first evaluation, export and checkpoint, which follow the
+    first update) turns the actor and the loss NaN: exit 3 with a message; the files written
+    before stay valid."""
     from gate_policy.tflite_policy import TFLitePolicy
 
     orig = TD3.update
 
     def poisoned(self, batch):
         out = orig(self, batch)
+        if self.updates < 2:
+            return out
         with torch.no_grad():
             for p in self.actor.parameters():
                 p.fill_(float("nan"))
@@ -259,9 +264,9 @@ def test_nan_loss_stops_and_keeps_last_good_files(tmp_path, monkeypatch):
     assert "training stopped" in err and "non-finite loss" in err
     assert ("artifacts: %s" % d) in out.splitlines()
 
-    assert len(rows(d)) == 1  # the evaluation before the first update
+    assert len(rows(d)) == 1  # the evaluation after the first (good) update
     ck = train.load_checkpoint(str(d))
-    assert ck["trainer"]["steps"] == 20
+    assert ck["trainer"]["steps"] == 40
     for v in ck["trainer"]["agent"]["actor"].values():
         assert torch.isfinite(v).all()
     saved = torch.load(d / "actor.pt", map_location="cpu")
@@ -272,7 +277,7 @@ def test_nan_loss_stops_and_keeps_last_good_files(tmp_path, monkeypatch):
     policy = TFLitePolicy(str(d / "actor.tflite"))
     assert np.isfinite(policy(np.array([-5.0, 0.5, 0.2, 0.1, 0, 0, 0, 0], np.float32))).all()
     summary = json.loads((d / "summary.json").read_text())
-    assert summary["steps"] == 40 and summary["updates"] == 1
+    assert summary["steps"] == 60 and summary["updates"] == 2
 
 
 # ------------------------------------------------------------------------------------------------

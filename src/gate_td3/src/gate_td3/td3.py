@@ -130,8 +130,6 @@ class TD3:
         self.grad_clip = float(grad_clip)
         self.bc_weight = float(bc_weight)
         self.updates = 0  #: critic updates so far (j in Algorithm 2)
-        self._actor_version = 0  #: bumped whenever the actor's weights change
-        self._np_actor = None
 
     @classmethod
     def from_config(cls, cfg):
@@ -142,31 +140,11 @@ class TD3:
     def act(self, obs) -> np.ndarray:
         """Deterministic actor mu(s) for a batch of raw observations (N, 8) -> (N, 4).
 
-        Small batches (the ROS bridge's single drone) run through a numpy copy of the actor:
-        torch's intra-op thread pool costs milliseconds per call on a busy 2-core machine,
-        numpy tens of microseconds. Same network, float32, agreement to ~1e-6.
+        With one torch thread (the default ``torch_threads``) a single observation takes ~60 us;
+        with two, on a busy 2-core machine, milliseconds.
         """
-        o = np.asarray(obs, np.float32)
-        if o.shape[0] <= 64:
-            return self._numpy_actor()(o)
         with torch.no_grad():
-            return self.actor(torch.as_tensor(o)).numpy()
-
-    def _numpy_actor(self):
-        if self._np_actor is None or self._np_actor[0] != self._actor_version:
-            a = self.actor
-            with torch.no_grad():
-                p = [t.detach().numpy().copy() for t in (
-                    a.norm.offset, a.norm.inv_scale, a.l1.weight.T, a.l1.bias, a.l2.weight.T,
-                    a.l2.bias, a.l3.weight.T, a.l3.bias)]
-
-            def forward(o, p=p):
-                h = np.maximum(((o - p[0]) * p[1]) @ p[2] + p[3], 0.0)
-                h = np.maximum(h @ p[4] + p[5], 0.0)
-                return np.tanh(h @ p[6] + p[7])
-
-            self._np_actor = (self._actor_version, forward)
-        return self._np_actor[1]
+            return self.actor(torch.as_tensor(np.asarray(obs, np.float32))).numpy()
 
     def target(self, rew, next_obs, term) -> torch.Tensor:
         """Bellman target y(r, s', d) with target policy smoothing and clipped double-Q."""
@@ -207,7 +185,6 @@ class TD3:
             if self.grad_clip > 0:
                 torch.nn.utils.clip_grad_norm_(self.actor.parameters(), self.grad_clip)
             self.actor_opt.step()
-            self._actor_version += 1
             for p in self.critic1.parameters():
                 p.requires_grad_(True)
             polyak_update(self.critic1_targ, self.critic1, self.tau)
@@ -246,4 +223,3 @@ class TD3:
         self.actor_opt.load_state_dict(d["actor_opt"])
         self.critic_opt.load_state_dict(d["critic_opt"])
         self.updates = int(d["updates"])
-        self._actor_version += 1

@@ -24,6 +24,7 @@ import datetime
 import json
 import math
 import os
+import random
 import signal
 import sys
 import time
@@ -212,8 +213,13 @@ class RunLogger:
         meta_cfg["backend"] = self.backend
         meta_cfg["evaluation"] = {k: v for k, v in row.items() if k.startswith("eval_")}
         meta_cfg["steps"] = row["steps"]
-        with _redirect_fds(os.path.join(self.run_dir, "export.log")):
+        # the converter's first use in a process draws from the global generators: keep them out
+        # of training, so a seed gives the same run in any process
+        py_state, np_state = random.getstate(), np.random.get_state()
+        with torch.random.fork_rng(devices=[]), _redirect_fds(os.path.join(self.run_dir, "export.log")):
             export_actor(trainer.agent.actor, os.path.join(self.run_dir, "actor.tflite"), meta_cfg)
+        random.setstate(py_state)
+        np.random.set_state(np_state)
 
     def close(self):
         if self.tb is not None:

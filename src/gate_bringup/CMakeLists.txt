@@ -20,6 +20,7 @@ endif()
 # The TwistStamped -> RViz arrow relay of rviz.launch.
 catkin_install_python(PROGRAMS
   scripts/cmd_vel_marker
+  scripts/sim_flights
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

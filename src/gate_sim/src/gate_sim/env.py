@@ -20,7 +20,7 @@ from . import noise, spec
 from .config import SimConfig
 from .dynamics import advance
 from .episode import check_action, check_state, episode_init, position_noise, velocity_noise
-from .reward import NONE, OUTCOMES, TIMEOUT, reward_outcome
+from .reward import OUTCOMES, step_outcome
 
 
 def observation_space(config):
@@ -124,12 +124,8 @@ class GateFlightEnv(gym.Env):
         self._steps = k
         if self._pos_noise is not None and k % cfg.pos_noise_period_steps == 0:
             self._state[0:3] += self._pos_noise[k // cfg.pos_noise_period_steps - 1]
-        x, y, z, yaw, vx = self._state[:5].tolist()
-        reward, outcome = reward_outcome(x, y, z, yaw, vx, self._bounds)
-        terminated = outcome != NONE
-        truncated = not terminated and k >= cfg.max_episode_steps
-        if truncated:
-            outcome = TIMEOUT
+        reward, outcome, terminated, truncated = step_outcome(
+            self._state, k, cfg.max_episode_steps, self._bounds)
         info = {}
         if terminated or truncated:
             self._over = True

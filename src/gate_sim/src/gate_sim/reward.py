@@ -127,3 +127,20 @@ def reward_outcome_columns(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
     outcome[crash] = GATE_CRASH
     outcome[success] = SUCCESS
     return r, outcome
+
+
+def step_outcome(state, steps, max_steps, bounds=spec.BOUNDS_M):
+    """Reward and episode end of one step for one drone: Algorithm 1 on ``state`` (the gate-frame
+    state after the step, 8 values) plus the time limit.
+
+    :param steps: steps taken in the episode, this one included.
+    :return: ``(reward, outcome, terminated, truncated)``; a timeout is ``truncated`` with
+        outcome :data:`TIMEOUT`, any other outcome ``terminated``.
+    """
+    x, y, z, yaw, vx = (float(v) for v in state[:5])
+    reward, outcome = reward_outcome(x, y, z, yaw, vx, bounds)
+    terminated = outcome != NONE
+    truncated = not terminated and steps >= max_steps
+    if truncated:
+        outcome = TIMEOUT
+    return reward, outcome, terminated, truncated

@@ -8,7 +8,7 @@ exactly as the flight node talks to the vehicle:
   on ``/mavros/setpoint_velocity/cmd_vel``;
 * ``/vrpn_client_node/<body>/pose`` + ``/mavros/local_position/velocity_local`` (paired by
   ``header.stamp``) -> gate-frame float32 observation (8,) via :mod:`gate_sim.frames`;
-* reward and outcome from :func:`gate_sim.reward.reward_outcome` on that observation (the node's
+* reward and outcome from :func:`gate_sim.reward.step_outcome` on that observation (the node's
   ``~outcome`` topic is only cross-checked; a disagreement is logged and counted in
   :attr:`GateBridgeEnv.disagreements`, or raised with ``strict=True``); truncation after
   ``config.max_episode_steps`` (:data:`gate_sim.spec.MAX_EPISODE_STEPS`) with outcome
@@ -40,7 +40,7 @@ from gate_sim.config import SimConfig
 from gate_sim.env import observation_space
 from gate_sim.episode import check_action, check_state
 from gate_sim.frames import GatePose
-from gate_sim.reward import NONE, OUTCOMES, TIMEOUT, reward_outcome
+from gate_sim.reward import NONE, OUTCOMES, step_outcome
 
 #: Default name of the gate_sim node (its service is ``<node>/reset``).
 DEFAULT_NODE = "/gate_sim"
@@ -407,12 +407,7 @@ class GateBridgeEnv(gym.Env):
         s, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
         self.last_state = s
         self._steps += 1
-        x, y, z, yaw, vx = s[:5].tolist()
-        reward, outcome = reward_outcome(x, y, z, yaw, vx, self._bounds)
-        terminated = outcome != NONE
-        truncated = not terminated and self._steps >= self._max_steps
-        if truncated:
-            outcome = TIMEOUT
+        reward, outcome, terminated, truncated = step_outcome(s, self._steps, self._max_steps, self._bounds)
         info = {}
         if terminated or truncated:
             self._over = True

@@ -55,6 +55,7 @@ from gate_sim.config import SimConfig
 from gate_sim.reward import OUTCOMES
 
 from .evaluation import run_episodes, summarize
+from .runfiles import writable_dir_problem
 
 #: Table rows: (summary key, label, format).
 METRICS = (
@@ -531,14 +532,9 @@ def _prepare_out(out):
     if not out:
         out = "eval_" + datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = os.path.abspath(os.path.expanduser(out))
-    try:
-        os.makedirs(out, exist_ok=True)
-        probe = os.path.join(out, ".write_test")
-        with open(probe, "w") as f:
-            f.write("ok")
-        os.remove(probe)
-    except OSError as e:
-        raise EvalError("output folder %s is not writable: %s" % (out, e))
+    problem = writable_dir_problem(out)
+    if problem:
+        raise EvalError("output folder %s is not writable: %s" % (out, problem))
     return out
 
 

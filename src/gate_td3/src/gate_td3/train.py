@@ -35,6 +35,7 @@ import torch
 import yaml
 
 from .config import PRESETS, TrainConfig, apply_overrides, make_config
+from .runfiles import writable_dir_problem
 from .trainer import Trainer, TrainingDiverged
 
 DEFAULT_ROOT = os.path.join(os.path.expanduser("~"), ".ros", "gate_td3")
@@ -118,14 +119,9 @@ def prepare_run_dir(run_dir: str) -> str:
         stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
         run_dir = os.path.join(DEFAULT_ROOT, stamp)
     run_dir = os.path.abspath(os.path.expanduser(run_dir))
-    try:
-        os.makedirs(run_dir, exist_ok=True)
-        probe = os.path.join(run_dir, ".write_test")
-        with open(probe, "w") as f:
-            f.write("ok")
-        os.remove(probe)
-    except OSError as e:
-        raise RunError("run_dir %s is not writable: %s" % (run_dir, e))
+    problem = writable_dir_problem(run_dir)
+    if problem:
+        raise RunError("run_dir %s is not writable: %s" % (run_dir, problem))
     if os.path.dirname(run_dir) == os.path.abspath(DEFAULT_ROOT):
         update_latest(run_dir)
     return run_dir

@@ -1,0 +1,18 @@
+"""Small file helpers shared by the trainer and the evaluator."""
+from __future__ import annotations
+
+import os
+from typing import Optional
+
+
+def writable_dir_problem(path: str) -> Optional[str]:
+    """Create ``path`` if needed and write a probe file there: None if that works, else why not."""
+    try:
+        os.makedirs(path, exist_ok=True)
+        probe = os.path.join(path, ".write_test")
+        with open(probe, "w") as f:
+            f.write("ok")
+        os.remove(probe)
+    except OSError as e:
+        return str(e)
+    return None

@@ -55,7 +55,7 @@ from gate_sim.config import SimConfig
 from gate_sim.reward import OUTCOMES
 
 from .evaluation import run_episodes, summarize
-from .runfiles import writable_dir_problem
+from .runfiles import command_line_args, writable_dir_problem
 
 #: Table rows: (summary key, label, format).
 METRICS = (
@@ -624,13 +624,7 @@ def run(args) -> int:
 
 def main(argv=None):
     if argv is None:
-        argv = sys.argv[1:]
-        try:  # strip ROS remappings (__name:=..., __log:=...) when started by roslaunch
-            import rospy
-
-            argv = rospy.myargv(sys.argv)[1:]
-        except ImportError:
-            pass
+        argv = command_line_args()
     try:
         args = parse_args(argv)
     except SystemExit as e:  # argparse: usage errors exit 2, --help exits 0

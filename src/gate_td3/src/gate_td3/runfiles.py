@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from typing import Optional
 
 
@@ -16,3 +17,12 @@ def writable_dir_problem(path: str) -> Optional[str]:
     except OSError as e:
         return str(e)
     return None
+
+
+def command_line_args():
+    """``sys.argv[1:]`` without the remappings roslaunch adds (``__name:=...``, ``__log:=...``)."""
+    try:
+        import rospy
+    except ImportError:
+        return sys.argv[1:]
+    return rospy.myargv(sys.argv)[1:]

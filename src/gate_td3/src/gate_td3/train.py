@@ -35,7 +35,7 @@ import torch
 import yaml
 
 from .config import PRESETS, TrainConfig, apply_overrides, make_config
-from .runfiles import writable_dir_problem
+from .runfiles import command_line_args, writable_dir_problem
 from .trainer import Trainer, TrainingDiverged
 
 DEFAULT_ROOT = os.path.join(os.path.expanduser("~"), ".ros", "gate_td3")
@@ -422,13 +422,7 @@ def _finite_or_none(obj):
 
 def main(argv=None):
     if argv is None:
-        argv = sys.argv[1:]
-        try:  # strip ROS remappings (__name:=..., __log:=...) when started by roslaunch
-            import rospy
-
-            argv = rospy.myargv(sys.argv)[1:]
-        except ImportError:
-            pass
+        argv = command_line_args()
     args = parse_args(argv)
     try:
         return run(args)

@@ -12,3 +12,11 @@ seed: 0                 # the node's generator (start-up episode, resets with se
 sim_config: ""          # optional gate_sim YAML (SimConfig keys); ~stochastic overrides its key
 publish_clock: true     # lockstep: publish /clock (sim time) for /use_sim_time
 frame_id: world         # header.frame_id of pose and velocity
+# --- realtime mode only (the OptiTrack + PX4 stand-in, gate_sim/realtime_node.py) -------------
+pose_rate: 100.0              # Hz, /vrpn_client_node/<body>/pose (the VRPN client's default)
+state_rate: 2.0               # Hz, /mavros/state (also at once on every arming / mode change)
+marker_rate: 10.0             # Hz, ~markers (RViz)
+offboard_loss_timeout: 1.0    # s without setpoints before the OFFBOARD failsafe (PX4 COM_OF_LOSS_T)
+# start: [-5.0, 0.0, 0.5, 0.0]  # world [x, y, z, yaw] (m, rad); unset: a seeded draw from the
+#                               # start region in front of the gate (gate_sim.launch start:=...)
+# floor_z: 0.0                  # world floor height, m; unset: the gate frame's ground (z = -1.5)

@@ -118,7 +118,7 @@ PRESETS: Dict[str, Dict[str, Any]] = {
     ),
     "default": dict(
         actor_lr=1e-3, critic_lr=1e-3, polyak_tau=5e-3, target_noise=0.2, gamma=0.99,
-        total_steps=6_000_000, num_envs=32, action_repeat=5, updates_per_decision=0.25,
+        total_steps=1_000_000, num_envs=32, action_repeat=5, updates_per_decision=0.25,
         learning_starts=20_000, demo_decisions=20_000, bc_weight=1.0, reward_scale=0.01,
         batch_size=256, stop_at_success=0.0,
     ),

@@ -412,3 +412,16 @@ def test_bench_pipeline_runs():
 
     r = bench_pipeline(n=300, warmup=20)
     assert r["n"] == 300 and 0 < r["p50_ms"] <= r["p99_ms"] <= r["max_ms"]
+
+
+def test_stop_is_final_for_pose_faults_but_not_for_the_estop():
+    """After STOP (the run is over, zero + LOITER) a stale pose does not relabel the flight as a
+    safety HOLD; an e-stop still does."""
+    loop = Loop()
+    loop.run_until(STOP, timeout_s=20.0)
+    loop.pose_ok = False
+    for _ in range(30):  # 0.6 s without poses
+        out = loop.step()
+    assert out.state == STOP and np.all(out.command == 0)
+    loop.core.on_estop(loop.t)
+    assert loop.step().state == HOLD

@@ -22,7 +22,8 @@ pose (none for more than stale_pose_s), a pose with NaN / inf or one that jumps 
 max_pose_jump_m from the previous one, a stale velocity (velocity_source "mavros"), leaving the
 geofence, a controller error (exception or non-finite action), or the FCU leaving OFFBOARD /
 disarming (pilot override: then no mode is requested),
-whenever the node is in control (FLY, PASSED, STOP) or the FCU is armed and in OFFBOARD. Before
+whenever the node is in control (FLY, PASSED) or the FCU is armed and in OFFBOARD. STOP stays STOP
+(only an e-stop turns it into HOLD): it already commands zero and requests stop_mode. Before
 that (pre-flight), pose faults only send the node back to WAIT_POSE, and a drone outside the
 geofence is not handed to the controller (no OFFBOARD request, no FLY).
 
@@ -357,6 +358,8 @@ class FlightCore(object):
 
         if self._estop and self.state != HOLD:
             self._goto(t, HOLD, "e-stop")
+        elif self.state == STOP:
+            pass  # the run is over and already stopping (zero + stop_mode): a later pose gap is no fault
         elif self.state in IN_CONTROL_STATES or (self.state in PRE_FLIGHT_STATES
                                                  and self.fcu_offboard):
             if fault is not None:

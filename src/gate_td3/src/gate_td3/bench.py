@@ -248,6 +248,8 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--max-minutes", type=float, default=15.0)
     p.add_argument("--list", action="store_true", help="list the registered rows and exit")
+    p.add_argument("--no-ros", action="store_true",
+                   help="do not start a private roscore + gate_sim node for the bridge rows")
     args = p.parse_args(argv)
     register_rows(args.train, args.train_ros, args.seeds, args.max_minutes)
     if args.list:
@@ -260,8 +262,35 @@ def main(argv=None):
     print(simbench.header(seconds))
     print()
     sys.stdout.flush()
-    print(simbench.format_table(simbench.run(seconds, args.only)))
+    graph = _private_graph(args.no_ros)
+    try:
+        results = simbench.run(seconds, args.only)
+    finally:
+        if graph is not None:
+            graph.stop()
+    print(simbench.format_table(results))
     return 0
+
+
+def _private_graph(disabled):
+    """The bridge rows need a lockstep gate_sim node: start a private roscore + node for the
+    run when none is reachable (``--no-ros`` skips those rows instead)."""
+    if disabled:
+        return None
+    try:
+        from . import bench_bridge
+
+        if bench_bridge._node_reachable():
+            return None
+        graph = bench_bridge.PrivateGraph().start()
+        from .bridge_env import ensure_ros_node
+
+        ensure_ros_node("gate_bench")
+        print("(bridge rows: started roscore %s and a lockstep gate_sim node)" % graph.uri)
+        return graph
+    except Exception as e:  # no ROS here: the rows say they were skipped
+        print("(bridge rows: no ROS graph: %s)" % e)
+        return None
 
 
 if __name__ == "__main__":

@@ -20,9 +20,6 @@ def writable_dir_problem(path: str) -> Optional[str]:
 
 
 def command_line_args():
-    """``sys.argv[1:]`` without the remappings roslaunch adds (``__name:=...``, ``__log:=...``)."""
-    try:
-        import rospy
-    except ImportError:
-        return sys.argv[1:]
-    return rospy.myargv(sys.argv)[1:]
+    """``sys.argv[1:]`` without the remappings roslaunch adds (``__name:=...``, ``__log:=...``):
+    the same rule as ``rospy.myargv``, which drops every argument containing ``:=``."""
+    return [a for a in sys.argv[1:] if ":=" not in a]

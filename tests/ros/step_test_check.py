@@ -8,12 +8,13 @@ checks the bag (zero setpoints before OFFBOARD, every setpoint inside the test's
 ``~tolerance`` (relative) of ``~tau``, delay in ``[~min_delay, ~max_delay]`` samples, the YAML
 loads with SimConfig.from_yaml and the plot exists. The bag and the outputs are removed on success.
 
-Why 10 % rather than the 5 % of the offline tests: here the simulator runs on a wall-clock timer
+Why a looser tolerance than the 5 % of the offline tests (step_test.test sets 25 %): here the
+simulator runs on a wall-clock timer
 (rospy.Timer, 100 Hz pose ticks) and the setpoints come from another process on their own 50 Hz
 loop, so a setpoint reaches the simulated PX4 anywhere within a period of when it was stamped,
 and either timer can slip by a period under load (2 shared cores). The recorded stamps then
-jitter by up to one sample against the simulator's steps; that timing noise, not the model, sets
-the tolerance.
+jitter by up to one sample against the simulator's steps, and this VM's scheduler now and then
+stalls a process for up to ~0.3 s; that timing noise, not the model, sets the tolerance.
 """
 import os
 import shutil

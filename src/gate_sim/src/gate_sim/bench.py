@@ -148,7 +148,9 @@ class _Tally:
 # -- single env rows ---------------------------------------------------------------------------
 
 
-def _single_rate(env, policy, seconds):
+def _single_rate(env, policy, seconds, warmup=0.05):
+    """Steps/s of a single (gymnasium-style) env flown by ``policy`` ("steer" or "random"),
+    resets inside the timed loop: ``(rate, note)``."""
     tally = _Tally()
     obs, _ = env.reset(seed=0)
     pool = _action_pool(1)[:, 0].astype(np.float32)
@@ -171,7 +173,7 @@ def _single_rate(env, policy, seconds):
         state["obs"] = obs
         return 1
 
-    return _time_loop(step, seconds), tally.note()
+    return _time_loop(step, seconds, warmup=warmup), tally.note()
 
 
 def _need_gymnasium():

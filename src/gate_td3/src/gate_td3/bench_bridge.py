@@ -20,7 +20,6 @@ import sys
 import time
 
 from gate_sim import bench as simbench
-from gate_sim.reward import OUTCOMES, SUCCESS
 
 NODE = "/gate_sim"
 
@@ -56,27 +55,11 @@ def bridge_env_rate(seconds):
     """GateBridgeEnv.step round trips (one command, one pose + velocity) per second."""
     _need_node()
     env = _bridge()
-    tally = simbench._Tally()
-    obs, _ = env.reset(seed=0)
-    st = {"obs": obs, "len": 0}
-
-    def step():
-        obs, _, term, trunc, info = env.step(simbench.steer_action(st["obs"]))
-        st["len"] += 1
-        if term or trunc:
-            tally.episodes += 1
-            tally.successes += info.get("outcome") == OUTCOMES[SUCCESS]
-            tally.steps += st["len"]
-            st["len"] = 0
-            obs, _ = env.reset()
-        st["obs"] = obs
-        return 1
-
-    rate = simbench._time_loop(step, seconds, warmup=0.2)
+    rate, note = simbench._single_rate(env, "steer", seconds, warmup=0.2)
     env.close()
     kind = "stochastic" if env.config.stochastic else "deterministic"
     return ("ROS bridge GateBridgeEnv.step (lockstep, %s, steer, /clock)" % kind, rate, "steps/s",
-            tally.note() + "; %d outcome mismatches" % env.disagreements)
+            note + "; %d outcome mismatches" % env.disagreements)
 
 
 def bridge_vec_rate(seconds, repeat=5):

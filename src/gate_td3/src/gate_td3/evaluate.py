@@ -55,7 +55,7 @@ from gate_sim.config import SimConfig
 from gate_sim.reward import OUTCOMES
 
 from .evaluation import run_episodes, summarize
-from .runfiles import command_line_args, writable_dir_problem
+from .runfiles import command_line_args, parse_key_values, writable_dir_problem
 
 #: Table rows: (summary key, label, format).
 METRICS = (
@@ -513,14 +513,10 @@ def parse_args(argv=None):
 
 
 def _sim_overrides(items, stochastic):
-    import yaml
-
-    out = {}
-    for item in items:
-        if "=" not in item:
-            raise EvalError("--sim expects KEY=VALUE, got %r" % item)
-        k, v = item.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
+    try:
+        out = parse_key_values(items, "--sim")
+    except ValueError as e:
+        raise EvalError(str(e))
     try:
         SimConfig.from_dict(out, base=SimConfig(stochastic=stochastic))
     except (TypeError, ValueError) as e:

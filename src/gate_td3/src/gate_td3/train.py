@@ -35,7 +35,7 @@ import torch
 import yaml
 
 from .config import PRESETS, TrainConfig, apply_overrides, make_config
-from .runfiles import command_line_args, writable_dir_problem
+from .runfiles import command_line_args, parse_key_values, writable_dir_problem
 from .trainer import Trainer, TrainingDiverged
 
 DEFAULT_ROOT = os.path.join(os.path.expanduser("~"), ".ros", "gate_td3")
@@ -72,13 +72,10 @@ def parse_args(argv=None):
 
 
 def _parse_sets(items):
-    out = {}
-    for item in items:
-        if "=" not in item:
-            raise RunError("--set expects KEY=VALUE, got %r" % item)
-        k, v = item.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v)
-    return out
+    try:
+        return parse_key_values(items, "--set")
+    except ValueError as e:
+        raise RunError(str(e))
 
 
 def resolve_config(args) -> TrainConfig:

@@ -18,11 +18,13 @@ train: bootstrap
 	@$(ENV); echo "+ roslaunch gate_bringup sim_train.launch $(ARGS)"; \
 	roslaunch gate_bringup sim_train.launch $(ARGS)
 
-# pytest over tests/ (tests/ros holds rostest files and their nodes, so pytest skips it), then
+# ruff check (ruff.toml), pytest over tests/ (tests/ros holds rostest files and their nodes, so pytest skips it), then
 # every tests/ros/*.test through rostest (each starts its own master). tests/ros is outside any
 # ROS package, so rostest files its results under gate_bringup. Fails if any test fails.
 test: bootstrap
 	@$(ENV); status=0; \
+	echo "+ ruff check ."; \
+	ruff check . || status=1; \
 	echo "+ python -m pytest -q tests"; \
 	python -m pytest -q --ignore=tests/ros tests $(PYTEST_ARGS) || status=1; \
 	shopt -s nullglob; rostests=(tests/ros/*.test); \

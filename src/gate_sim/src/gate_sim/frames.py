@@ -131,6 +131,19 @@ def world_command_to_gate(command_world, gate):
     return out
 
 
+def action_to_world_command(action, gate):
+    """The one gate-frame command function: a normalised actor action ``[vx, vy, vz, yaw_rate]``
+    to a world ENU SI command.
+
+    It **clamps**: the action is clipped to [-1, 1] per axis before scaling
+    (:func:`gate_sim.spec.scale_action`), so the gate-frame command never exceeds
+    ``+-spec.ACTION_SCALE``, the trained limits. Used by the flight node and the training bridge.
+    """
+    from .spec import scale_action
+
+    return gate_command_to_world(scale_action(action), gate)
+
+
 def yaw_to_quaternion(yaw):
     """Yaw (rad) about z to a quaternion ``(x, y, z, w)`` with zero roll and pitch."""
     half = 0.5 * float(yaw)

@@ -1,0 +1,149 @@
+"""The one controller loader: ``"pd"`` or an exported ``actor.tflite`` -> :class:`Controller`.
+
+Used by the flight node, replay and (extended with ``actor.pt`` by :mod:`gate_td3.controllers`)
+the evaluator. Also the one reader of ``actor.json``'s ``training_config.action_repeat``.
+numpy only (Python 3.8, the vehicle); no torch.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import warnings
+
+import numpy as np
+
+from gate_sim import spec
+
+from .tflite_policy import PolicyLoadError
+
+_log = logging.getLogger(__name__)
+
+#: Controller kinds this module loads (gate_td3 adds "torch").
+KINDS = ("tflite", "pd")
+
+
+class ControllerError(ValueError):
+    """A controller spec or PD gains that cannot be used (not a file problem)."""
+
+
+def action_repeat_from_metadata(metadata, source="actor.json"):
+    """``training_config.action_repeat`` of an actor.json dict: setpoint periods per decision.
+
+    A missing field (older exports, ``export --random``) means 1, with a warning naming
+    ``source``; a malformed value (not an integer >= 1) raises ValueError.
+    """
+    cfg = (metadata or {}).get("training_config")
+    if cfg is not None and not isinstance(cfg, dict):
+        raise ValueError("%s: training_config must be a mapping, got %r" % (source, cfg))
+    if not cfg or "action_repeat" not in cfg:
+        msg = "%s has no training_config.action_repeat; using 1 (one decision per period)" % source
+        warnings.warn(msg, stacklevel=2)
+        _log.warning(msg)
+        return 1
+    value = cfg["action_repeat"]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value \
+            or int(value) < 1:
+        raise ValueError("%s: training_config.action_repeat must be an integer >= 1, got %r"
+                         % (source, value))
+    return int(value)
+
+
+class Controller(object):
+    """A loaded controller: ``controller(obs (8,)) -> (4,)`` normalised action in [-1, 1].
+
+    :ivar label: name for logs and tables. :ivar kind: ``"tflite"``, ``"pd"`` (or ``"torch"``).
+    :ivar action_repeat: setpoint periods each decision is held (the trained value).
+    :ivar info: extra facts (sha256, runtime, gains, where action_repeat came from).
+    :ivar batched: True when ``policy`` accepts (N, 8) at once.
+    """
+
+    def __init__(self, label, kind, policy, action_repeat=1, info=None, batched=False):
+        repeat = int(action_repeat)
+        if repeat < 1 or repeat != action_repeat:
+            raise ControllerError("%s: action_repeat must be an integer >= 1, got %r"
+                                  % (label, action_repeat))
+        self.label, self.kind, self.policy = label, kind, policy
+        self.action_repeat = repeat
+        self.info = dict(info or {})
+        self.batched = bool(batched)
+
+    def __call__(self, obs):
+        return self.policy(obs)
+
+    def act_batch(self, obs):
+        """(N, 8) observations -> (N, 4) actions (one call per row where not batched)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if self.batched:
+            return np.asarray(self.policy(obs), dtype=np.float64)
+        out = np.empty((obs.shape[0], spec.ACTION_DIM))
+        for i in range(obs.shape[0]):
+            out[i] = self.policy(obs[i])
+        return out
+
+    def describe(self):
+        extra = ", ".join("%s %s" % kv for kv in sorted(self.info.items()) if kv[0] != "gains")
+        return "%s [%s, action_repeat %d%s]" % (self.label, self.kind, self.action_repeat,
+                                               ", " + extra if extra else "")
+
+
+def load_pd(gains=None, label="pd", action_repeat=1):
+    """The PD baseline; ``gains``: None (defaults), a mapping, or a YAML path
+    (:meth:`gate_policy.pd.PDGains.from_yaml`). Bad gains raise :class:`ControllerError`."""
+    from .pd import PDController, PDGains
+
+    try:
+        if gains is None or gains == {}:
+            g = PDGains()
+        elif isinstance(gains, dict):
+            g = PDGains.from_dict(gains)
+        else:
+            if not os.path.isfile(str(gains)):
+                raise ControllerError("PD gains file not found: %s" % gains)
+            g = PDGains.from_yaml(str(gains))
+    except (TypeError, ValueError) as e:
+        if isinstance(e, ControllerError):
+            raise
+        raise ControllerError("PD gains: %s" % e)
+    return Controller(label, "pd", PDController(g), action_repeat, {"gains": g.to_dict()},
+                      batched=True)
+
+
+def load_tflite(path, label=None, action_repeat=None):
+    """An exported actor through :class:`gate_policy.tflite_policy.TFLitePolicy`.
+
+    ``action_repeat`` None: from its actor.json. Refuses an actor exported with another action
+    scale than :data:`gate_sim.spec.ACTION_SCALE`.
+    :raises PolicyLoadError: missing, corrupt or mismatched files.
+    """
+    from .tflite_policy import TFLitePolicy
+
+    policy = TFLitePolicy(path)
+    if action_repeat is None:
+        try:
+            action_repeat = action_repeat_from_metadata(policy.metadata, policy.path_json)
+        except ValueError as e:
+            raise PolicyLoadError(str(e))
+    if not np.allclose(policy.action_scale, spec.ACTION_SCALE):
+        raise PolicyLoadError("policy %s was exported with action_scale %s, this workspace flies "
+                              "%s" % (policy.path, policy.action_scale.tolist(),
+                                      spec.ACTION_SCALE.tolist()))
+    info = {"sha256": policy.sha256[:12], "interpreter": policy.interpreter_module}
+    return Controller(label or policy.path, "tflite", policy, action_repeat, info)
+
+
+def load_controller(spec_str, pd_gains=None, action_repeat=None, label=None):
+    """``"pd"`` or a ``*.tflite`` path -> :class:`Controller`.
+
+    :param action_repeat: None: the trained value (actor.json; 1 for PD).
+    :raises ControllerError: an unknown spec or bad PD gains.
+    :raises PolicyLoadError: a missing or corrupt policy file.
+    """
+    s = str(spec_str).strip()
+    if s.lower() == "pd":
+        return load_pd(pd_gains, label=label or "pd", action_repeat=action_repeat or 1)
+    if os.path.splitext(s)[1].lower() != ".tflite":
+        raise ControllerError("unknown controller %r: expected 'pd' or an actor .tflite file" % s)
+    path = os.path.abspath(os.path.expanduser(s))
+    if not os.path.isfile(path):
+        raise PolicyLoadError("policy file not found: %s" % path)
+    return load_tflite(path, label=label, action_repeat=action_repeat)

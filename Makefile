@@ -25,8 +25,8 @@ test: bootstrap
 	@$(ENV); status=0; \
 	echo "+ ruff check ."; \
 	ruff check . || status=1; \
-	echo "+ python -m pytest -q tests"; \
-	python -m pytest -q --ignore=tests/ros tests $(PYTEST_ARGS) || status=1; \
+	echo "+ python -m pytest -q -rs tests"; \
+	python -m pytest -q -rs --ignore=tests/ros tests $(PYTEST_ARGS) || status=1; \
 	shopt -s nullglob; rostests=(tests/ros/*.test); \
 	if [ $${#rostests[@]} -eq 0 ]; then echo "rostest: no tests/ros/*.test files, skipped"; fi; \
 	for t in "$${rostests[@]}"; do \

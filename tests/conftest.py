@@ -9,3 +9,22 @@ from pathlib import Path
 for _src in sorted((Path(__file__).resolve().parents[1] / "src").glob("*/src")):
     if str(_src) not in sys.path:
         sys.path.append(str(_src))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Say which Python 3.8 check of the vehicle-side code ran (tests/test_python38.py)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "_py38", str(Path(__file__).parent / "test_python38.py"))
+    mod = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(mod)
+    except Exception as e:  # pytest missing pieces etc.: say so rather than hide it
+        terminalreporter.write_line("python3.8 check: unknown (%s)" % e)
+        return
+    if mod.PYTHON38:
+        line = "static (vermin) + runtime with %s" % mod.PYTHON38
+    else:
+        line = "static only (vermin); no Python 3.8 interpreter found"
+    terminalreporter.write_line("python3.8 check of gate_sim / gate_policy: " + line)

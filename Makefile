@@ -36,11 +36,11 @@ test: bootstrap
 	if [ $$status -ne 0 ]; then echo "make test: FAILED"; fi; \
 	exit $$status
 
-# The whole stack (gate_td3.bench includes the gate_sim rows): sim steps/s, TD3 updates/s, TFLite
+# The whole stack (benchmarks/, from the repo root): sim steps/s, TD3 updates/s, TFLite
 # inference, bridge steps/s and node latency (skipped when they cannot run here), and with
 # ARGS=--train the time for the default preset to reach 95 % success.
 bench: bootstrap
-	@$(ENV); echo "+ python -m gate_td3.bench $(ARGS)"; python -m gate_td3.bench $(ARGS)
+	@$(ENV); cd "$(CURDIR)"; echo "+ python -m benchmarks $(ARGS)"; python -m benchmarks $(ARGS)
 
 # Build outputs and caches; the venvs stay (delete .venv by hand to rebuild it).
 clean:

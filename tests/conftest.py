@@ -28,3 +28,9 @@ def pytest_terminal_summary(terminalreporter):
     else:
         line = "static only (vermin); no Python 3.8 interpreter found"
     terminalreporter.write_line("python3.8 check of gate_sim / gate_policy: " + line)
+
+
+# The repository root, for the top-level ``benchmarks`` package (tests/test_benchmarks.py).
+_root = str(Path(__file__).resolve().parents[1])
+if _root not in sys.path:
+    sys.path.append(_root)

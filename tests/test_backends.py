@@ -46,7 +46,8 @@ def test_make_backend_unknown_name():
 @pytest.mark.parametrize("stochastic", [False, True])
 @pytest.mark.parametrize("repeat", [1, 5])
 def test_bridge_vec_env_matches_vec_gate_flight(stochastic, repeat):
-    """Same seed and actions: the adapter over one env equals VecGateFlight(1), autoresets included."""
+    """Same seed and actions: the adapter over one env equals VecGateFlight(1), autoresets
+    included."""
     overrides = {"max_episode_steps": 300}
     venv = VecGateFlight(1, stochastic=stochastic, **overrides)
     bvec = BridgeVecEnv(GateFlightEnv(stochastic=stochastic, **overrides))
@@ -103,7 +104,7 @@ def test_bridge_vec_env_reset_with_state():
 # -- gate_sim node parameters --------------------------------------------------------------------
 
 def _params(**kw):
-    from gate_sim.ros_node import read_params
+    from gate_sim.sim_params import read_params
 
     return read_params(lambda name, default: kw.get(name, default))
 
@@ -130,14 +131,14 @@ def test_node_params_values_and_sim_config(tmp_path):
     ("gate_z", True), ("stochastic", "maybe"), ("seed", 1.5), ("sim_config", "/no/such/file.yaml"),
 ])
 def test_node_params_errors_name_the_param(name, value):
-    from gate_sim.ros_node import ParamError
+    from gate_sim.interface import ParamError
 
     with pytest.raises(ParamError, match="~" + name):
         _params(**{name: value})
 
 
 def test_node_params_bad_sim_config_content(tmp_path):
-    from gate_sim.ros_node import ParamError
+    from gate_sim.interface import ParamError
 
     path = tmp_path / "bad.yaml"
     path.write_text("no_such_key: 1\n")

@@ -149,7 +149,8 @@ def test_render_rgb_array():
 
 # per-drone aim point (y, z) in the gate plane: the centre (success), a post or the top bar
 # (gate_crash), and points outside the box (out_of_bounds, ground_crash)
-_AIM = np.array([[0.0, 0.0], [0.9, 0.0], [0.0, 0.0], [0.0, 0.6], [3.5, 0.0], [0.0, -2.0], [-0.9, 0.0], [0.0, 0.0]])
+_AIM = np.array([[0.0, 0.0], [0.9, 0.0], [0.0, 0.0], [0.0, 0.6], [3.5, 0.0], [0.0, -2.0],
+                 [-0.9, 0.0], [0.0, 0.0]])
 
 
 def _policy(obs, rng):
@@ -277,32 +278,3 @@ def test_constructor_overrides_applied():
     np.testing.assert_allclose(info["tau"], 0.3)
     assert env.config.ts_s == 0.01
     assert math.isclose(env.config.ts_s, 0.01)
-
-
-# -- bench smoke test ------------------------------------------------------------------------------
-
-
-def test_bench_rows_run_and_register():
-    from gate_sim import bench
-
-    res = bench.run(0.03, only="N=64 stochastic steer") + bench.run(0.03, only="single make deterministic")
-    assert [r.unit for r in res] == ["drone-steps/s", "steps/s"]
-    assert all(r.value > 0 and r.skipped is None for r in res)
-
-    def extra(seconds):
-        return "extra row", 1.5, "things/s"
-
-    def missing(seconds):
-        raise bench.SkipRow("no such thing")
-
-    rows = [bench.Row(extra, "extra"), bench.Row(missing, "missing")]
-    out = bench.run(0.01, rows=rows)
-    table = bench.format_table(out)
-    assert "| extra row | 1.5 | things/s |" in table
-    assert "skipped: no such thing" in table
-    n = len(bench.ROWS)
-    bench.register(extra, name="registered extra", group="test")
-    try:
-        assert bench.ROWS[-1].name == "registered extra" and len(bench.ROWS) == n + 1
-    finally:
-        bench.ROWS.pop()

@@ -1,4 +1,5 @@
-"""The evaluator CLI (gate_td3.evaluate, ``rosrun gate_td3 evaluate``) and the PD baseline.
+"""The evaluator CLI (gate_td3.evaluate, ``rosrun gate_td3 evaluate``), its policy loader
+(gate_td3.controllers) and the PD baseline.
 
 Small runs (a few episodes) of the CLI on ``pd``, an exported random actor (.tflite) and the same
 actor as a trainer-style ``actor.pt``; the sweeps at tiny scale; bad inputs exit 2 with a
@@ -15,23 +16,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
+import yaml
+
+from gate_policy.pd import PDController, PDGains
+from gate_sim.reward import SUCCESS
+from gate_td3 import evaluate as ev
+from gate_td3.controllers import load_controller
+from gate_td3.networks import Actor
+from gate_td3.report import METRICS
+from gate_td3.rollouts import SWEEPS, build_sweeps, run_episodes, summarize
 
 REPO = Path(__file__).resolve().parents[1]
-for _sub in ("src/gate_sim/src", "src/gate_td3/src", "src/gate_policy/src"):
-    if str(REPO / _sub) not in sys.path:  # normally tests/conftest.py has appended them already
-        sys.path.append(str(REPO / _sub))
-
-import torch  # noqa: E402
-import yaml  # noqa: E402
-
-from gate_sim.reward import SUCCESS  # noqa: E402
-from gate_td3 import evaluate as ev  # noqa: E402
-from gate_td3.evaluation import run_episodes, summarize  # noqa: E402
-from gate_td3.networks import Actor  # noqa: E402
-from gate_policy.pd import PDController, PDGains  # noqa: E402
-
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-METRIC_NAMES = [name for _, name, _ in ev.METRICS]
+METRIC_NAMES = [name for _, name, _ in METRICS]
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +83,8 @@ def test_cli_pd_tflite_and_pt(actors, tmp_path, capsys):
     assert float(table["success %"][0]) == 100.0  # the PD baseline
     # the same actor through TFLite and torch: the same outcomes and (almost) the same return
     assert [table[n][1] for n in METRIC_NAMES[:5]] == [table[n][2] for n in METRIC_NAMES[:5]]
-    assert float(table["return, mean"][1]) == pytest.approx(float(table["return, mean"][2]), rel=1e-3)
+    assert float(table["return, mean"][1]) == pytest.approx(float(table["return, mean"][2]),
+                                                            rel=1e-3)
 
     md = (out_dir / "results.md").read_text()
     assert md.splitlines()[0] == "| metric | " + " | ".join(labels) + " |"
@@ -105,13 +104,16 @@ def test_action_repeat_sources(actors, tmp_path):
     bare = tmp_path / "bare" / "actor.pt"
     bare.parent.mkdir()
     torch.save(Actor().state_dict(), bare)
-    assert ev.load_policy(str(bare)).action_repeat == 1  # nothing beside it
+    with pytest.warns(UserWarning, match="action_repeat 1"):
+        assert load_controller(str(bare)).action_repeat == 1  # nothing beside it
     (bare.parent / "actor.json").write_text(json.dumps({"training_config": {"action_repeat": 3}}))
-    assert ev.load_policy(str(bare)).action_repeat == 3  # actor.json
+    assert load_controller(str(bare)).action_repeat == 3  # actor.json
     (bare.parent / "config.yaml").write_text(yaml.safe_dump({"train": {"action_repeat": 4}}))
-    assert ev.load_policy(str(bare)).action_repeat == 4  # config.yaml first
-    assert ev.load_policy(actors["tflite"]).action_repeat == 5
-    assert ev.load_policy("pd").action_repeat == 1
+    assert load_controller(str(bare)).action_repeat == 4  # config.yaml first
+    assert load_controller(actors["tflite"]).action_repeat == 5
+    assert load_controller("pd").action_repeat == 1
+    torch_ctl = load_controller(str(bare))
+    assert (torch_ctl.kind, torch_ctl.batched, torch_ctl.label) == ("torch", True, str(bare))
 
 
 def test_sweeps_tiny(tmp_path, capsys):
@@ -125,7 +127,7 @@ def test_sweeps_tiny(tmp_path, capsys):
     assert not (out_dir / "trajectories.png").exists()
     with open(out_dir / "sweeps.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    n_settings = sum(len(s) for _, s in ev.SWEEPS.values())
+    n_settings = sum(len(s) for _, s in SWEEPS.values())
     assert n_settings == 5 + 6 + 4
     assert len(rows) == 2 * n_settings
     assert {r["policy"] for r in rows} == {"pd", "pd #2"}
@@ -136,16 +138,16 @@ def test_sweeps_tiny(tmp_path, capsys):
     assert got == want
     assert all(r["episodes"] == "4" and 0 <= float(r["success_pct"]) <= 100 for r in rows)
     md = (out_dir / "sweeps.md").read_text()
-    for sweep in ev.SWEEPS:
+    for sweep in SWEEPS:
         assert "### %s" % sweep in md
     assert "| 60 ms |" in md and "Robustness sweeps" in out
     assert (out_dir / "sweeps.png").read_bytes()[:8] == PNG_MAGIC
     summary = json.loads((out_dir / "summary.json").read_text())
     assert summary["policies"][0]["gains"]["kp_yaw"] == 1.5
     # the latency setting is the number of 20 ms periods, min = max
-    lat = dict((x, o) for _, x, o in ev.SWEEPS["latency_ms"][1])
+    lat = dict((x, o) for _, x, o in SWEEPS["latency_ms"][1])
     assert lat[60] == {"latency_steps_min": 3, "latency_steps_max": 3}
-    custom = ev.build_sweeps({"latency_ms": (0, 200), "tau_scale": (4.0,)})
+    custom = build_sweeps({"latency_ms": (0, 200), "tau_scale": (4.0,)})
     assert [x for _, x, _ in custom["latency_ms"][1]] == [0, 200]
     assert custom["latency_ms"][1][1][2]["latency_steps_max"] == 10
     assert custom["tau_scale"][1] == [("x4", 4.0, {"tau_scale": 4.0})]
@@ -268,35 +270,3 @@ def test_robust_preset_randomises_tau_latency_and_noise():
     # the randomised range covers the sweep's tau x0.5 ... x2 of the paper's range
     assert np.all(sim.tau_low_s <= 0.5 * spec.TAU_LOW_S + 1e-12)
     assert np.all(sim.tau_high_s >= 2.0 * spec.TAU_HIGH_S - 1e-12)
-
-
-def test_bench_optional_rows_skip_cleanly(monkeypatch):
-    """make bench: a missing optional module or an unreachable service is a skipped row."""
-    from gate_sim import bench as simbench
-    from gate_td3 import bench
-
-    monkeypatch.setattr(simbench, "ROWS", [])
-    bench._register_module_rows("gate_td3.no_such_bench_module", "missing", "x", ("row",))
-
-    def needs_ros(seconds):
-        raise ImportError("No module named 'rosgraph'")
-
-    def offline(seconds):
-        raise ConnectionRefusedError("no master")
-
-    simbench.register(bench._guarded(needs_ros), name="needs ros")
-    simbench.register(bench._guarded(offline), name="offline")
-    simbench.register(lambda s: ("fine", 1.0, "x/s"), name="fine")
-    res = simbench.run(0.01)
-    assert [r.skipped is not None for r in res] == [True, True, True, False]
-    assert "no_such_bench_module" in res[0].skipped and "rosgraph" in res[1].skipped
-    assert "ConnectionRefusedError" in res[2].skipped
-    table = simbench.format_table(res)
-    assert table.count("skipped:") == 3 and "| fine | 1 | x/s |" in table
-    # the registered set of the real benchmark: sim, td3, tflite, bridge and node latency rows
-    bench.register_rows()
-    names = [r.name for r in simbench.ROWS]
-    for want in ("td3 updates", "tflite inference"):
-        assert want in names
-    assert any(n.startswith("bridge") for n in names)
-    assert any(n.startswith("node latency") for n in names)

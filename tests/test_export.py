@@ -1,4 +1,5 @@
-"""TFLite export of the actor (gate_td3.export) and the flight-side loader (gate_policy.tflite_policy).
+"""TFLite export of the actor (gate_td3.export) and the flight-side loader
+(gate_policy.tflite_policy).
 
 The conversion takes a few seconds, so one export is shared by the module. The last tests build
 (once, cached at ``<repo>/.venv-tflite``) a venv with the Raspberry Pi's runtime,
@@ -11,26 +12,21 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
+from torch import nn
+
+from gate_policy import tflite_policy
+from gate_policy.tflite_policy import PolicyLoadError, TFLitePolicy, bench_inference
+from gate_sim import spec
+from gate_td3 import export as export_mod
+from gate_td3.export import ExportError, export_actor, metadata_path, sample_observations
+from gate_td3.networks import Actor
 
 REPO = Path(__file__).resolve().parents[1]
-for _sub in ("src/gate_sim/src", "src/gate_td3/src", "src/gate_policy/src"):
-    if str(REPO / _sub) not in sys.path:  # normally tests/conftest.py has appended them already
-        sys.path.append(str(REPO / _sub))
-
-import torch  # noqa: E402
-from torch import nn  # noqa: E402
-
-from gate_sim import spec  # noqa: E402
-from gate_td3 import export as export_mod  # noqa: E402
-from gate_td3.export import ExportError, export_actor, metadata_path, sample_observations  # noqa: E402,E501
-from gate_td3.networks import Actor  # noqa: E402
-from gate_policy import tflite_policy  # noqa: E402
-from gate_policy.tflite_policy import PolicyLoadError, TFLitePolicy, bench_inference  # noqa: E402
 
 TOL = 1e-5
 TRAIN_CONFIG = {"preset": "test", "actor_lr": 1e-3, "hidden": [400, 300],
@@ -157,7 +153,7 @@ def test_export_of_mismatching_model_keeps_previous_export(exported, tmp_path, m
     model, meta = copy_export(exported, tmp_path)
     before = (model.read_bytes(), meta.read_bytes())
     good_bytes = before[0]
-    monkeypatch.setattr(export_mod, "_write_tflite",
+    monkeypatch.setattr(export_mod, "write_tflite",
                         lambda actor, sample, path: Path(path).write_bytes(good_bytes))
     with pytest.raises(ExportError, match=r"max \|tflite - torch\|"):
         export_actor(make_actor(99), model, {})
@@ -167,7 +163,7 @@ def test_export_of_mismatching_model_keeps_previous_export(exported, tmp_path, m
 
 def test_export_fails_on_unrunnable_or_failed_conversion(exported, tmp_path, monkeypatch):
     out = tmp_path / "actor.tflite"
-    monkeypatch.setattr(export_mod, "_write_tflite",
+    monkeypatch.setattr(export_mod, "write_tflite",
                         lambda actor, sample, path: Path(path).write_bytes(b"garbage" * 100))
     with pytest.raises(ExportError, match="cannot be run"):
         export_actor(exported["actor"], out, {}, n_check=5)
@@ -175,7 +171,7 @@ def test_export_fails_on_unrunnable_or_failed_conversion(exported, tmp_path, mon
 
     def boom(actor, sample, path):
         raise RuntimeError("converter exploded")
-    monkeypatch.setattr(export_mod, "_write_tflite", boom)
+    monkeypatch.setattr(export_mod, "write_tflite", boom)
     with pytest.raises(ExportError, match="converter exploded"):
         export_actor(exported["actor"], out, {}, n_check=5)
     assert list(tmp_path.iterdir()) == []
@@ -361,7 +357,8 @@ def tflite_venv_python():
 PI_SCRIPT = r"""
 import json, sys
 req = json.load(sys.stdin)
-from gate_policy.tflite_policy import TFLitePolicy, PolicyLoadError, bench_inference
+from gate_policy.tflite_policy import (TFLitePolicy, PolicyLoadError, bench_inference,
+                                       load_interpreter_class)
 import numpy, tflite_runtime
 policy = TFLitePolicy(req["model"])
 outputs = [policy(o).tolist() for o in req["obs"]]
@@ -379,7 +376,7 @@ except ImportError:
     has_litert = False
 print(json.dumps({
     "interpreter_module": policy.interpreter_module,
-    "interpreter_class_module": type(policy._interpreter).__module__,
+    "interpreter_class_module": load_interpreter_class()[0].__module__,
     "tflite_runtime": tflite_runtime.__version__,
     "numpy": numpy.__version__,
     "python": sys.version.split()[0],

@@ -9,9 +9,19 @@ import numpy as np
 import pytest
 
 from gate_policy import flight
-from gate_policy.flight import (FLY, HOLD, PASSED, STOP, STREAM_ZERO, WAIT_OFFBOARD, WAIT_POSE,
-                                FlightCore, FlightParams, LowPassFilter, PoseDiffVelocity,
-                                action_repeat_from_metadata)
+from gate_policy.flight import (
+    FLY,
+    HOLD,
+    PASSED,
+    STOP,
+    STREAM_ZERO,
+    WAIT_OFFBOARD,
+    WAIT_POSE,
+    FlightCore,
+    FlightParams,
+    LowPassFilter,
+    PoseDiffVelocity,
+)
 from gate_policy.pd import PDController
 from gate_sim import frames, spec
 from gate_sim.frames import GatePose
@@ -27,6 +37,7 @@ class Loop(object):
                  **params):
         params.setdefault("auto_offboard", True)
         params.setdefault("auto_arm", True)
+        params.setdefault("sim", True)
         self.gate = gate
         self.core = FlightCore(controller or PDController(), gate, FlightParams(**params))
         self.px4 = PX4Model()
@@ -47,6 +58,9 @@ class Loop(object):
             self.core.on_pose(t, pos, self.yaw)
         self.core.on_velocity(t, self.vel, self.rate)
         self.core.on_fcu_state(t, self.px4.connected, self.px4.armed, self.px4.mode)
+        # the policy node's master checks: no other cmd_vel publisher, mav_frame absent
+        self.core.on_cmd_publishers(t, [])
+        self.core.on_mav_frame(t, None)
         out = self.core.step(t)
         for kind, value in out.requests:
             if kind == "mode":
@@ -346,72 +360,8 @@ def test_params_validation():
     assert np.allclose(FlightParams().geofence_gate, spec.BOUNDS_M)
 
 
-def test_action_repeat_from_metadata():
-    assert action_repeat_from_metadata({}) == 1
-    assert action_repeat_from_metadata({"training_config": {"source": "random_init"}}) == 1
-    assert action_repeat_from_metadata({"training_config": {"action_repeat": 5}}) == 5
-    with pytest.raises(ValueError):
-        action_repeat_from_metadata({"training_config": {"action_repeat": 0}})
-    with pytest.raises(ValueError):
-        action_repeat_from_metadata({"training_config": {"action_repeat": "x"}})
-    with pytest.raises(ValueError):
-        action_repeat_from_metadata({"training_config": {"action_repeat": 2.5}})
-
-
 def test_states_are_listed():
     assert set(flight.STATES) == {WAIT_POSE, STREAM_ZERO, WAIT_OFFBOARD, FLY, PASSED, STOP, HOLD}
-
-
-# -- the node's parameter handling and the latency bench (no ROS master needed) ----------------
-
-def test_node_params_defaults_and_errors():
-    from gate_policy import policy_node
-    from gate_policy.tflite_policy import PolicyLoadError
-
-    s = policy_node.read_params({}.get)
-    assert s["controller"] == "tflite" and s["policy"].endswith(".ros/gate_td3/latest/actor.tflite")
-    assert s["pose_topic"] == "/vrpn_client_node/drone/pose"
-    assert s["velocity_topic"] == "/mavros/local_position/velocity_local"
-    assert s["rate"] == 50.0 and s["trigger"] == "pose" and s["action_repeat"] is None
-    assert FlightParams(**s["flight"]).auto_offboard is False
-    s = policy_node.read_params({"body": "quad7", "geofence_world": [], "auto_offboard": "true",
-                                 "controller": "pd", "pd_gains": {"kp_x": 0.5}}.get)
-    assert s["pose_topic"] == "/vrpn_client_node/quad7/pose"
-    assert s["flight"]["geofence_world"] is None and s["flight"]["auto_offboard"] is True
-    ctrl, repeat, text = policy_node.make_controller(s)
-    assert repeat == 1 and "PD" in text and ctrl.gains.kp_x == 0.5
-    for bad, word in [({"controller": "nn"}, "controller"), ({"rate": 0.0}, "rate"),
-                      ({"trigger": "x"}, "trigger"), ({"stale_pose_s": -1.0}, "stale_pose_s"),
-                      ({"gate_yaw": "a"}, "gate_yaw"), ({"action_repeat": -1}, "action_repeat"),
-                      ({"velocity_source": "gps"}, "velocity_source")]:
-        with pytest.raises(policy_node.ParamError, match=word):
-            policy_node.read_params(bad.get)
-    with pytest.raises(policy_node.ParamError, match="pd_gains"):
-        policy_node.make_controller(policy_node.read_params(
-            {"controller": "pd", "pd_gains": {"nope": 1.0}}.get))
-    with pytest.raises(PolicyLoadError, match="not found"):
-        policy_node.make_controller(policy_node.read_params(
-            {"policy": "/nonexistent/actor.tflite"}.get))
-
-
-def test_latency_summary():
-    from gate_policy.policy_node import Latency
-
-    lat = Latency(n=100)
-    assert lat.summary_ms() == [0.0, 0.0, 0.0, 0.0]
-    for i in range(200):
-        lat.add(i * 1e-5)
-    p50, p99, mx, n = lat.summary_ms()
-    assert n == 100 and lat.count == 200 and mx == pytest.approx(1.99)
-    assert p50 == pytest.approx(1.495) and p99 < mx
-
-
-def test_bench_pipeline_runs():
-    pytest.importorskip("geometry_msgs")
-    from gate_policy.bench_latency import bench_pipeline
-
-    r = bench_pipeline(n=300, warmup=20)
-    assert r["n"] == 300 and 0 < r["p50_ms"] <= r["p99_ms"] <= r["max_ms"]
 
 
 def test_stop_is_final_for_pose_faults_but_not_for_the_estop():

@@ -11,7 +11,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 
 from gate_policy import flight_plots  # noqa: E402
-from gate_sim import frames  # noqa: E402
+from gate_sim import frames, interface  # noqa: E402
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -42,11 +42,11 @@ def write_bag(path, gate_frame_topics=True, seconds=4.0, rate=50.0):
             vel = TwistStamped()
             vel.header.stamp = stamp
             vel.twist.linear.x = v
-            bag.write(flight_plots.VELOCITY_TOPIC, vel, stamp)
+            bag.write(interface.VELOCITY_TOPIC, vel, stamp)
             sp = TwistStamped()
             sp.header.stamp = stamp
             sp.twist.linear.x = cmd
-            bag.write(flight_plots.CMD_TOPIC, sp, stamp)
+            bag.write(interface.CMD_TOPIC, sp, stamp)
             if gate_frame_topics:
                 bag.write("/gate_policy/observation",
                           Float64MultiArray(data=[x, 0.0, 0.05 * math.sin(ts), 0.1, v, 0, 0, 0]),

@@ -231,7 +231,8 @@ def test_step_test_core_sequence_and_limits():
                                                                    == p.step[j])))
         assert abs(n_plus * TS - p.step_s[j]) <= 2 * TS, (a, n_plus)
     assert st.duration_s(p) == pytest.approx(core.total_s)
-    assert core.total_s == pytest.approx(0.5 + 2 * (1.5 + 1 + 1.5 + 1 + 1) + 2 * (1 + 1 + 1 + 1 + 1))
+    assert core.total_s == pytest.approx(0.5 + 2 * (1.5 + 1 + 1.5 + 1 + 1)
+                                         + 2 * (1 + 1 + 1 + 1 + 1))
     # the vehicle came back: the last position near the start
     p0, _ = core.start
     pos = frames.gate_to_world_position(np.asarray(START[:3]), GATE)

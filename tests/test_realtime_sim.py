@@ -1,4 +1,4 @@
-"""gate_sim.realtime_node without ROS: the realtime drone (RealtimeSim) behind the PX4 model.
+"""gate_sim.realtime_sim without ROS: the realtime drone (RealtimeSim) behind the PX4 model.
 
 The drone must fly exactly like GateFlightEnv (same start draw, tau, noise and latency for the same
 seed) while under offboard control; it holds otherwise, keeps flying after an outcome (published
@@ -12,7 +12,7 @@ from gate_sim.config import SimConfig
 from gate_sim.env import GateFlightEnv
 from gate_sim.frames import GatePose
 from gate_sim.px4_model import OFFBOARD, PX4Model
-from gate_sim.realtime_node import RealtimeSim, start_state
+from gate_sim.realtime_sim import RealtimeSim, start_state
 
 GATE = GatePose(1.0, -2.0, 1.5, 0.6)
 TS = spec.TS_S
@@ -155,9 +155,9 @@ def test_start_pose_and_seeded_draw():
 
 def test_markers_and_px4_defaults():
     pytest.importorskip("visualization_msgs")
-    from gate_sim.realtime_node import _markers
+    from gate_sim.markers import marker_array
 
-    arr = _markers(GATE, spec.BOUNDS_M, "world", (np.array([0.0, 0.0, 1.0]), 0.3))
+    arr = marker_array(GATE, spec.BOUNDS_M, "world", (np.array([0.0, 0.0, 1.0]), 0.3))
     ns = [(m.ns, m.id) for m in arr.markers]
     assert ns == [("gate", 0), ("gate", 1), ("gate", 2), ("gate", 3), ("bounds", 0),
                   ("drone", 0), ("drone", 1)]

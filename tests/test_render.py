@@ -1,13 +1,11 @@
-"""Rendering: the light renderer, the Ursina scene (offscreen; the human window under Xvfb), the
-replay command, and the RViz view (gate.rviz, rviz.launch, the cmd_vel_marker relay).
+"""Rendering: the light renderer, the Ursina scene (offscreen; the human window under Xvfb), and
+the RViz view (gate.rviz, rviz.launch, the cmd_vel_marker relay); replay: tests/test_replay.py.
 
 The Ursina parts are skipped where ursina is not installed (it is optional:
 requirements-render.txt); the light renderer is always checked. The human-window test needs
 ``xvfb-run`` (Debian: apt-get install xvfb) and runs in a subprocess, since panda3d allows one
 window or buffer per process and this process may already hold the offscreen one.
 """
-import importlib.machinery
-import importlib.util
 import math
 import os
 import shutil
@@ -21,14 +19,15 @@ import numpy as np
 import pytest
 import yaml
 
-from gate_sim import render, render_ursina, replay, spec
+from gate_sim import render, render_ursina, spec
 from gate_sim.env import GateFlightEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 BRINGUP = ROOT / "src" / "gate_bringup"
 HAS_URSINA = render_ursina.available()
 needs_ursina = pytest.mark.skipif(
-    not HAS_URSINA, reason="ursina not installed (optional: pip install -r requirements-render.txt)")
+    not HAS_URSINA,
+    reason="ursina not installed (optional: pip install -r requirements-render.txt)")
 
 #: A drone state well away from the gate (gate frame: x, y, z, yaw, velocities).
 STATE = np.array([-6.0, 1.2, 0.6, 0.3, 0.0, 0.0, 0.0, 0.0])
@@ -45,9 +44,7 @@ def _close(pixel, rgb, tol=2):
 
 def _light_panels(width=800, height=300, bounds=spec.BOUNDS_M):
     """The light renderer's two panels (same construction as render.render_rgb)."""
-    dummy = np.zeros((height, width, 3), np.uint8)
-    b = np.asarray(bounds)
-    return render._Panel(dummy, 0, width // 2, b[0], b[1]), render._Panel(dummy, width // 2, width // 2, b[0], b[2])
+    return render.panels(np.zeros((height, width, 3), np.uint8), bounds)
 
 
 def test_light_renderer_gate_and_drone_where_they_are():
@@ -73,7 +70,8 @@ def test_env_light_renderer_and_renderer_choice():
     env = GateFlightEnv(render_mode="rgb_array", renderer="light")
     env.reset(seed=0, options={"state": STATE})
     img = env.render()
-    np.testing.assert_array_equal(img, render.render_rgb(STATE, env.config.bounds, trail=np.array([STATE[:3]])))
+    np.testing.assert_array_equal(
+        img, render.render_rgb(STATE, env.config.bounds, trail=np.array([STATE[:3]])))
     with pytest.raises(ValueError, match="renderer"):
         GateFlightEnv(render_mode="rgb_array", renderer="opengl")
     with pytest.raises(ValueError, match="human"):
@@ -108,7 +106,8 @@ def test_human_mode_errors_are_clear(monkeypatch):
 def test_scene_coordinates():
     # gate frame (x fwd, y left, z up) -> Ursina (X right, Y up, Z fwd)
     np.testing.assert_array_equal(render_ursina.gate_to_scene([1.0, 2.0, 3.0]), [-2.0, 3.0, 1.0])
-    np.testing.assert_array_equal(render_ursina.gate_size_to_scene([0.15, 1.8, 1.22]), [1.8, 1.22, 0.15])
+    np.testing.assert_array_equal(render_ursina.gate_size_to_scene([0.15, 1.8, 1.22]),
+                                  [1.8, 1.22, 0.15])
     assert render_ursina.gate_yaw_to_scene_deg(math.pi / 2) == pytest.approx(-90.0)
 
 
@@ -165,7 +164,8 @@ def test_ursina_drone_follows_state_and_yaw():
 
 @needs_ursina
 @pytest.mark.skipif(shutil.which("xvfb-run") is None,
-                    reason="xvfb-run not installed (apt-get install xvfb): no display for the human window")
+                    reason="xvfb-run not installed (apt-get install xvfb): no display for the "
+                           "human window")
 def test_human_window_under_xvfb():
     code = textwrap.dedent("""
         import numpy as np
@@ -190,66 +190,12 @@ def test_human_window_under_xvfb():
     assert proc.returncode == 0 and "HUMAN_OK" in proc.stdout, proc.stdout[-3000:]
 
 
-# -- replay ---------------------------------------------------------------------------------------
-
-def _gif_frames(path):
-    from PIL import Image
-
-    with Image.open(path) as im:
-        n = im.n_frames
-        im.seek(n // 2)
-        return n, np.asarray(im.convert("RGB"))
-
-
-@pytest.mark.parametrize("renderer", ["light", pytest.param("ursina", marks=needs_ursina)])
-def test_replay_writes_a_gif(tmp_path, renderer, capsys):
-    out = tmp_path / "episode.gif"
-    rc = replay.main(["--policy", "pd", "--seed", "1", "--out", str(out), "--renderer", renderer,
-                      "--max-steps", "60"])
-    assert rc == 0, capsys.readouterr()
-    assert out.stat().st_size > 1000
-    n, frame = _gif_frames(out)
-    assert n >= 3
-    assert np.any(np.all(np.abs(frame.astype(int) - render.MAROON) <= 3, axis=-1))
-    assert "wrote" in capsys.readouterr().out
-
-
-def test_replay_episode_to_the_end_and_action_repeat():
-    seen = []
-    res = replay.run_episode(lambda obs: np.array([1.0, 0.0, 0.0, 0.0]), action_repeat=5, seed=2,
-                             renderer="light", frame_every=25, on_frame=seen.append)
-    assert res["outcome"] in ("success", "gate_crash", "ground_crash", "out_of_bounds", "timeout")
-    assert res["frames"] == len(seen) >= 2 and res["steps"] > 0
-
-
-@pytest.mark.skipif(importlib.util.find_spec("imageio_ffmpeg") is None,
-                    reason="imageio-ffmpeg not installed (optional, requirements-render.txt): GIF only")
-def test_replay_writes_an_mp4(tmp_path):
-    out = tmp_path / "episode.mp4"
-    assert replay.main(["--policy", "pd", "--out", str(out), "--renderer", "light",
-                        "--max-steps", "40"]) == 0
-    assert out.stat().st_size > 1000 and out.read_bytes()[4:8] == b"ftyp"
-
-
-def test_replay_errors(tmp_path, capsys):
-    assert replay.main(["--policy", str(tmp_path / "nope.tflite"), "--out",
-                        str(tmp_path / "x.gif")]) == replay.EXIT_POLICY
-    assert "not found" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        replay.main(["--policy", "pd", "--out", str(tmp_path / "x.avi")])
-
-
-def test_replay_is_installed():
-    node = ROOT / "src" / "gate_sim" / "nodes" / "replay"
-    assert os.access(node, os.X_OK)
-    assert "nodes/replay" in (ROOT / "src" / "gate_sim" / "CMakeLists.txt").read_text()
-
-
 # -- RViz ----------------------------------------------------------------------------------------
 
 def _rviz_topics(doc):
     return {d.get("Topic") or d.get("Marker Topic"): d["Class"]
-            for d in doc["Visualization Manager"]["Displays"] if d.get("Topic") or d.get("Marker Topic")}
+            for d in doc["Visualization Manager"]["Displays"]
+            if d.get("Topic") or d.get("Marker Topic")}
 
 
 def _launch_default(launch, arg):
@@ -273,7 +219,7 @@ def test_rviz_config_parses_and_shows_the_topics():
 
 
 def test_rviz_launch_static_checks():
-    roslaunch = pytest.importorskip("roslaunch")
+    pytest.importorskip("roslaunch")
     import roslaunch.config
     import roslaunch.rlutil
     import roslaunch.xmlloader
@@ -288,24 +234,16 @@ def test_rviz_launch_static_checks():
     assert ("gate_bringup", "cmd_vel_marker") in nodes
     assert cfg.params["/cmd_vel_marker/body"].value == "quad"
     cfg2 = roslaunch.config.ROSLaunchConfig()
-    roslaunch.xmlloader.XmlLoader().load(str(launch), cfg2, argv=["cmd_vel_marker:=false"], verbose=False)
+    roslaunch.xmlloader.XmlLoader().load(str(launch), cfg2, argv=["cmd_vel_marker:=false"],
+                                         verbose=False)
     assert [n.type for n in cfg2.nodes] == ["rviz"]
     # roslaunch-check: only RViz itself may be reported (not installed on headless machines,
     # and deliberately not a package.xml dependency: the vehicle image stays without it)
     err = roslaunch.rlutil.check_roslaunch(str(launch))
     if err:
-        lines = [l for l in err.splitlines() if l.strip()]
-        unexpected = [l for l in lines if "rviz" not in l and not l.startswith("ROS path")]
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        unexpected = [ln for ln in lines if "rviz" not in ln and not ln.startswith("ROS path")]
         assert not unexpected, err
-
-
-def _load_cmd_vel_marker():
-    path = BRINGUP / "scripts" / "cmd_vel_marker"
-    loader = importlib.machinery.SourceFileLoader("cmd_vel_marker", str(path))
-    spec_ = importlib.util.spec_from_loader("cmd_vel_marker", loader)
-    mod = importlib.util.module_from_spec(spec_)
-    loader.exec_module(mod)
-    return mod
 
 
 def test_cmd_vel_marker_arrow():
@@ -313,17 +251,18 @@ def test_cmd_vel_marker_arrow():
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from visualization_msgs.msg import Marker
 
-    mod = _load_cmd_vel_marker()
+    from gate_policy.cmd_vel_marker import make_marker
+
     assert os.access(BRINGUP / "scripts" / "cmd_vel_marker", os.X_OK)
     assert "scripts/cmd_vel_marker" in (BRINGUP / "CMakeLists.txt").read_text()
     pose, twist = PoseStamped(), TwistStamped()
     pose.header.frame_id = "world"
     pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = -5.0, 1.0, 1.5
     twist.twist.linear.x, twist.twist.linear.z = 2.0, -0.5
-    m = mod.make_marker(pose, twist, scale=0.5)
+    m = make_marker(pose, twist, scale=0.5)
     assert m.type == Marker.ARROW and m.action == Marker.ADD and m.header.frame_id == "world"
     (a, b) = m.points
     assert (a.x, a.y, a.z) == (-5.0, 1.0, 1.5)
     assert (b.x, b.y, b.z) == pytest.approx((-4.0, 1.0, 1.25))
     twist.twist.linear.x = twist.twist.linear.z = 0.0
-    assert mod.make_marker(pose, twist).action == Marker.DELETE
+    assert make_marker(pose, twist).action == Marker.DELETE

@@ -1,5 +1,6 @@
-"""The training entry point ``gate_td3.train``: a short smoke run (in process, and the same flags
-once as ``python -m gate_td3.train``), resume, NaN handling and bad input.
+"""The training entry point ``gate_td3.train`` (with its run folder, checkpoints and logs): a
+short smoke run (in process, and the same flags once as ``python -m gate_td3.train``), resume, NaN
+handling and bad input.
 
 Runs are tiny (4 drones, 300 simulator steps, 10 evaluation episodes of at most 100 steps) and
 the smoke runs are shared by the module: each TFLite export costs about 2 s.
@@ -24,7 +25,8 @@ import pytest
 import torch
 import yaml
 
-from gate_td3 import train
+from gate_td3 import run_folder, train
+from gate_td3.checkpoints import CHECKPOINT_FORMAT, load_checkpoint
 from gate_td3.networks import Actor
 from gate_td3.td3 import TD3
 from gate_td3.trainer import Trainer
@@ -101,7 +103,8 @@ def test_smoke_artifacts(smoke):
     d = smoke.run_dir
     for name in ("config.yaml", "checkpoint.pt", "progress.csv", "learning_curve.png", "actor.pt",
                  "actor.tflite", "actor.json", "summary.json"):
-        assert os.path.isfile(os.path.join(d, name)) and os.path.getsize(os.path.join(d, name)) > 0, name
+        path = os.path.join(d, name)
+        assert os.path.isfile(path) and os.path.getsize(path) > 0, name
     assert glob.glob(os.path.join(d, "tb", "events.out.tfevents.*"))
     assert Path(d, "learning_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     leftovers = [f for f in os.listdir(d) if "tmp" in f or f.startswith(".")]
@@ -126,7 +129,8 @@ def test_smoke_artifacts(smoke):
     # the flags do produce TD3 updates, the actor's included
     assert summary["updates"] >= 2 and int(r[-1]["updates"]) == summary["updates"]
     assert math.isfinite(float(r[-1]["critic_loss"])) and math.isfinite(float(r[-1]["actor_loss"]))
-    assert math.isnan(float(r[0]["actor_loss"]))  # the first row follows the first critic-only update
+    # the first row follows the first critic-only update
+    assert math.isnan(float(r[0]["actor_loss"]))
     assert summary["best_eval_success_pct"] == max(float(x["eval_success_pct"]) for x in r)
 
 
@@ -157,8 +161,8 @@ def test_smoke_exported_actor(smoke):
 
 
 def test_smoke_checkpoint(smoke):
-    ck = train.load_checkpoint(smoke.run_dir)
-    assert ck["format"] == train.CHECKPOINT_FORMAT and ck["backend"] == "local"
+    ck = load_checkpoint(smoke.run_dir)
+    assert ck["format"] == CHECKPOINT_FORMAT and ck["backend"] == "local"
     t = ck["trainer"]
     assert t["steps"] == STEPS and t["decisions"] == STEPS // 5
     assert len(t["buffer"]["rew"]) == STEPS // 5
@@ -220,7 +224,7 @@ def test_resume_continues(resumed):
     r = rows(d)
     assert len(r) == len(resumed.before["rows"]) + 1
     assert r[:-1] == resumed.before["rows"] and int(r[-1]["steps"]) == 400
-    ck = train.load_checkpoint(d)
+    ck = load_checkpoint(d)
     assert ck["trainer"]["steps"] == 400 and ck["trainer"]["decisions"] == 80
     assert len(ck["trainer"]["buffer"]["rew"]) == 80  # the replay buffer came back and grew
     assert ck["trainer"]["config"]["eval_every_s"] == 1e9  # --set applies on resume
@@ -265,7 +269,7 @@ def test_nan_loss_stops_and_keeps_last_good_files(tmp_path, monkeypatch):
     assert ("artifacts: %s" % d) in out.splitlines()
 
     assert len(rows(d)) == 1  # the evaluation after the first (good) update
-    ck = train.load_checkpoint(str(d))
+    ck = load_checkpoint(str(d))
     assert ck["trainer"]["steps"] == 40
     for v in ck["trainer"]["agent"]["actor"].values():
         assert torch.isfinite(v).all()
@@ -308,7 +312,8 @@ def test_sim_config_file(tmp_path):
     bad.write_text("tau_typo: 1\n")
     rc, out, err = run_main(smoke_flags(tmp_path / "run") + ["--sim-config", str(bad)])
     assert rc == 2 and "tau_typo" in err
-    rc, out, err = run_main(smoke_flags(tmp_path / "run") + ["--sim-config", str(tmp_path / "nope.yaml")])
+    rc, out, err = run_main(smoke_flags(tmp_path / "run")
+                            + ["--sim-config", str(tmp_path / "nope.yaml")])
     assert rc == 2 and "nope.yaml" in err
     assert not (tmp_path / "run").exists()
 
@@ -345,15 +350,16 @@ def test_resume_corrupt_checkpoint(tmp_path):
     assert "Traceback" not in err
 
 
-@pytest.mark.parametrize("content", [{"format": 999, "trainer": {}}, {"something": "else"}, [1, 2, 3]])
+@pytest.mark.parametrize("content", [{"format": 999, "trainer": {}}, {"something": "else"},
+                                     [1, 2, 3]])
 def test_resume_incompatible_checkpoint(tmp_path, content):
     torch.save(content, tmp_path / "checkpoint.pt")
     rc, out, err = run_main(["--resume", str(tmp_path)])
-    assert rc == 2 and "format %d" % train.CHECKPOINT_FORMAT in err
+    assert rc == 2 and "format %d" % CHECKPOINT_FORMAT in err
 
 
 def test_resume_checkpoint_without_config(tmp_path):
-    torch.save({"format": train.CHECKPOINT_FORMAT, "trainer": {}}, tmp_path / "checkpoint.pt")
+    torch.save({"format": CHECKPOINT_FORMAT, "trainer": {}}, tmp_path / "checkpoint.pt")
     rc, out, err = run_main(["--resume", str(tmp_path)])
     assert rc == 2 and "cannot resume" in err
 
@@ -387,8 +393,8 @@ def test_default_run_dir_and_latest_link(tmp_path, monkeypatch):
     home = tmp_path / "home"
     root = home / ".ros" / "gate_td3"
     monkeypatch.setenv("HOME", str(home))
-    monkeypatch.setattr(train, "DEFAULT_ROOT", str(root))
-    d = train.prepare_run_dir("")
+    monkeypatch.setattr(run_folder, "DEFAULT_ROOT", str(root))
+    d = run_folder.prepare_run_dir("")
     assert os.path.isdir(d) and os.path.dirname(d) == str(root)
     assert len(os.path.basename(d)) == len("20260101-120000")
     link = root / "latest"
@@ -398,11 +404,11 @@ def test_default_run_dir_and_latest_link(tmp_path, monkeypatch):
 
     other = root / "other"
     other.mkdir()
-    train.update_latest(str(other))
+    run_folder.update_latest(str(other))
     assert os.path.realpath(link) == os.path.realpath(other)
     assert not [f for f in os.listdir(root) if ".tmp" in f]
 
     real = tmp_path / "elsewhere"
     (real / "latest").mkdir(parents=True)  # a real folder called latest is left alone
-    train.update_latest(str(real / "run"))
+    run_folder.update_latest(str(real / "run"))
     assert (real / "latest").is_dir() and not (real / "latest").is_symlink()

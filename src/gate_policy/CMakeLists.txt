@@ -14,6 +14,7 @@ catkin_package(
 catkin_install_python(PROGRAMS
   nodes/gate_policy_node
   nodes/plot_flight
+  nodes/replay
   nodes/step_test
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )

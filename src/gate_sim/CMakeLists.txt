@@ -29,7 +29,6 @@ catkin_package(
 catkin_install_python(PROGRAMS
   nodes/gate_sim_node
   nodes/identify
-  nodes/replay
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

@@ -16,7 +16,8 @@ def test_defaults_follow_the_paper():
     np.testing.assert_array_equal(c.tau_low_s, [0.35, 0.35, 0.08, 0.08])
     np.testing.assert_array_equal(c.tau_high_s, [0.45, 0.45, 0.13, 0.13])
     np.testing.assert_array_equal(c.bounds, [[-10, 2], [-3, 3], [-1.5, 2.5]])
-    np.testing.assert_allclose(c.start, [[-9.5, -3], [-2.5, 2.5], [-1, 2], [-math.pi / 4, math.pi / 4]])
+    np.testing.assert_allclose(c.start,
+                               [[-9.5, -3], [-2.5, 2.5], [-1, 2], [-math.pi / 4, math.pi / 4]])
     assert c.max_episode_steps == 2000
     assert c.pos_noise_period_steps == 25
     std, clip = c.vel_noise()
@@ -69,7 +70,8 @@ def test_bad_parameter_refused_naming_it(name, value):
 
 
 def test_zero_noise_allowed():
-    c = SimConfig(stochastic=True, vel_noise_std=(0.0,) * 4, vel_noise_clip=(0.0,) * 4, noise_scale=0.0)
+    c = SimConfig(stochastic=True, vel_noise_std=(0.0,) * 4, vel_noise_clip=(0.0,) * 4,
+                  noise_scale=0.0)
     std, clip = c.vel_noise()
     np.testing.assert_array_equal(std, 0.0)
 

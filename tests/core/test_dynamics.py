@@ -19,7 +19,8 @@ ONE_MINUS_INV_E = 1.0 - math.exp(-1.0)  # 63.2 %
 
 def test_action_scale_values():
     np.testing.assert_array_equal(spec.ACTION_SCALE, [2.0, 2.0, 1.0, math.pi / 2.0])
-    np.testing.assert_array_equal(spec.scale_action([1, -1, 0.5, -0.5]), [2.0, -2.0, 0.5, -math.pi / 4])
+    np.testing.assert_array_equal(spec.scale_action([1, -1, 0.5, -0.5]),
+                                  [2.0, -2.0, 0.5, -math.pi / 4])
 
 
 def test_scale_action_clips_and_broadcasts():
@@ -28,7 +29,8 @@ def test_scale_action_clips_and_broadcasts():
     assert out.shape == (2, 4) and out.dtype == np.float64
     np.testing.assert_array_equal(out[0], [2.0, -2.0, 1.0, -math.pi / 2])
     np.testing.assert_array_equal(out[1], 0.0)
-    np.testing.assert_allclose(spec.unscale_command(spec.scale_action([0.3, -0.2, 0.9, -1])), [0.3, -0.2, 0.9, -1])
+    np.testing.assert_allclose(spec.unscale_command(spec.scale_action([0.3, -0.2, 0.9, -1])),
+                               [0.3, -0.2, 0.9, -1])
 
 
 def test_wrap_angle_half_open_interval():
@@ -128,7 +130,8 @@ def test_step_response_reaches_63_percent_after_tau(axis):
     if tau >= 0.4:
         assert v[k - 1] == pytest.approx(ONE_MINUS_INV_E, rel=0.02)
     # settles to the command (unit DC gain)
-    assert _step_response(axis, int(8 * tau / TS), amplitude=0.5)[-1] == pytest.approx(1.0, abs=1e-3)
+    end = _step_response(axis, int(8 * tau / TS), amplitude=0.5)[-1]
+    assert end == pytest.approx(1.0, abs=1e-3)
 
 
 # -- steady state at reset, position integration, yaw wrap ---------------------------------------
@@ -177,7 +180,8 @@ def test_position_integration_matches_reference_recursion():
         venv.step(act[None, :])
         np.testing.assert_allclose(venv.state[0, 4:], v, rtol=0, atol=1e-12)
         np.testing.assert_allclose(venv.state[0, :4], p, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(venv.state[0, :4] - p_before, venv.state[0, 4:] * TS, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(venv.state[0, :4] - p_before, venv.state[0, 4:] * TS, rtol=0,
+                                   atol=1e-12)
 
 
 def test_yaw_wraps_to_half_open_interval():

@@ -18,12 +18,16 @@ GATES = [
 
 def test_known_answer_gate_at_1_2_0_facing_north():
     g = GatePose(1.0, 2.0, 0.0, math.pi / 2)
-    np.testing.assert_allclose(frames.world_to_gate_position([1.0, 3.0, 0.0], g), [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(frames.world_to_gate_position([1.0, 3.0, 0.0], g), [1.0, 0.0, 0.0],
+                               atol=1e-12)
     # a point west of the gate is on the gate's left (+y); above it is +z
-    np.testing.assert_allclose(frames.world_to_gate_position([0.0, 2.0, 0.5], g), [0.0, 1.0, 0.5], atol=1e-12)
-    np.testing.assert_allclose(frames.gate_to_world_position([1.0, 0.0, 0.0], g), [1.0, 3.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(frames.world_to_gate_position([0.0, 2.0, 0.5], g), [0.0, 1.0, 0.5],
+                               atol=1e-12)
+    np.testing.assert_allclose(frames.gate_to_world_position([1.0, 0.0, 0.0], g), [1.0, 3.0, 0.0],
+                               atol=1e-12)
     # flying north in the world is flying along the gate normal
-    np.testing.assert_allclose(frames.world_to_gate_vector([0.0, 2.0, -0.5], g), [2.0, 0.0, -0.5], atol=1e-12)
+    np.testing.assert_allclose(frames.world_to_gate_vector([0.0, 2.0, -0.5], g), [2.0, 0.0, -0.5],
+                               atol=1e-12)
     assert float(frames.world_to_gate_yaw(math.pi / 2, g)) == pytest.approx(0.0, abs=1e-12)
     assert float(frames.world_to_gate_yaw(0.0, g)) == pytest.approx(-math.pi / 2, abs=1e-12)
 
@@ -38,16 +42,20 @@ def test_identity_gate_is_identity():
 def test_position_and_vector_round_trip(gate):
     rng = np.random.default_rng(1)
     p = rng.uniform(-10, 10, (50, 3))
-    np.testing.assert_allclose(frames.gate_to_world_position(frames.world_to_gate_position(p, gate), gate), p, atol=1e-12)
-    np.testing.assert_allclose(frames.world_to_gate_position(frames.gate_to_world_position(p, gate), gate), p, atol=1e-12)
+    np.testing.assert_allclose(
+        frames.gate_to_world_position(frames.world_to_gate_position(p, gate), gate), p, atol=1e-12)
+    np.testing.assert_allclose(
+        frames.world_to_gate_position(frames.gate_to_world_position(p, gate), gate), p, atol=1e-12)
     v = rng.uniform(-2, 2, (50, 3))
-    np.testing.assert_allclose(frames.gate_to_world_vector(frames.world_to_gate_vector(v, gate), gate), v, atol=1e-12)
+    np.testing.assert_allclose(
+        frames.gate_to_world_vector(frames.world_to_gate_vector(v, gate), gate), v, atol=1e-12)
     # rotations preserve length and leave z alone
     w = frames.world_to_gate_vector(v, gate)
     np.testing.assert_allclose(np.linalg.norm(w, axis=1), np.linalg.norm(v, axis=1), atol=1e-12)
     np.testing.assert_array_equal(w[:, 2], v[:, 2])
     # the 3x3 rotation agrees with the vector functions
-    np.testing.assert_allclose(frames.gate_to_world_vector(v, gate), v @ gate.rotation().T, atol=1e-12)
+    np.testing.assert_allclose(frames.gate_to_world_vector(v, gate), v @ gate.rotation().T,
+                               atol=1e-12)
 
 
 @pytest.mark.parametrize("gate", GATES)
@@ -100,7 +108,8 @@ def test_command_round_trip(gate):
 def test_command_known_answer():
     g = GatePose(1.0, 2.0, 0.0, math.pi / 2)
     # forward through a north-facing gate is north in the world
-    np.testing.assert_allclose(frames.gate_command_to_world([2.0, 0.0, 0.5, 0.1], g), [0.0, 2.0, 0.5, 0.1], atol=1e-12)
+    np.testing.assert_allclose(frames.gate_command_to_world([2.0, 0.0, 0.5, 0.1], g),
+                               [0.0, 2.0, 0.5, 0.1], atol=1e-12)
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.3, -0.3, 1.5, -1.5, 3.0, -3.0, math.pi - 1e-9, -math.pi])

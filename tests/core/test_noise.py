@@ -35,7 +35,8 @@ def test_normal_table():
 
 
 def test_uniforms_range_and_moments():
-    u = noise.uniforms(KEYS[:, None], noise.STREAM_START, np.arange(20000, dtype=np.uint64)[None, :])
+    counters = np.arange(20000, dtype=np.uint64)[None, :]
+    u = noise.uniforms(KEYS[:, None], noise.STREAM_START, counters)
     assert u.shape == (5, 20000) and u.dtype == np.float64
     assert u.min() >= 0.0 and u.max() < 1.0
     assert u.mean() == pytest.approx(0.5, abs=0.005)
@@ -56,11 +57,13 @@ def test_determinism_and_independence():
     assert not np.any(a1 == b)
     assert len(np.unique(a1)) == a1.size
     np.testing.assert_array_equal(
-        noise.normals4(KEYS, noise.STREAM_VEL, np.uint64(7)), noise.normals4(KEYS, noise.STREAM_VEL, np.uint64(7))
+        noise.normals4(KEYS, noise.STREAM_VEL, np.uint64(7)),
+        noise.normals4(KEYS, noise.STREAM_VEL, np.uint64(7))
     )
     # broadcasting a single key against counters equals per-element calls
     row = noise.normals4(KEYS[2:3], noise.STREAM_VEL, c)
-    each = np.stack([noise.normals4(KEYS[2:3], noise.STREAM_VEL, np.uint64(k))[0] for k in range(100)])
+    each = np.stack([noise.normals4(KEYS[2:3], noise.STREAM_VEL, np.uint64(k))[0]
+                     for k in range(100)])
     np.testing.assert_array_equal(row, each)
 
 

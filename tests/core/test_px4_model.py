@@ -1,10 +1,10 @@
-"""gate_sim.px4_model: the PX4-like offboard state machine of the realtime simulator (stdlib only)."""
+"""gate_sim.px4_model: the realtime simulator's PX4-like offboard state machine (stdlib only)."""
 import math
 
 import pytest
 
 from gate_sim import px4_model
-from gate_sim.px4_model import AUTO_LOITER, MANUAL, OFFBOARD, PX4Model, ZERO_COMMAND
+from gate_sim.px4_model import AUTO_LOITER, MANUAL, OFFBOARD, ZERO_COMMAND, PX4Model
 
 CMD = (1.0, -0.5, 0.2, 0.3)
 

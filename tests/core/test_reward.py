@@ -41,9 +41,9 @@ def test_outcome_names():
 
 def test_geometry_constants():
     np.testing.assert_allclose(spec.GATE_OPENING_M, [1.56, 0.98], atol=1e-12)
-    np.testing.assert_allclose(reward._OVERLAP, [0.375, 1.2, 0.71], atol=1e-12)
-    assert reward._SY == pytest.approx(0.48, abs=1e-12)
-    assert reward._SZ == pytest.approx(0.39, abs=1e-12)
+    np.testing.assert_allclose(reward.OVERLAP_M, [0.375, 1.2, 0.71], atol=1e-12)
+    assert reward.SUCCESS_Y_M == pytest.approx(0.48, abs=1e-12)
+    assert reward.SUCCESS_Z_M == pytest.approx(0.39, abs=1e-12)
 
 
 # -- dense branches --------------------------------------------------------------------------
@@ -145,10 +145,12 @@ def test_gate_crash_penalty():
     x, y, z, yaw, vx = -0.3, 0.9, 0.1, 0.1, 1.0
     r, o = reward_outcome(x, y, z, yaw, vx)
     assert o == GATE_CRASH
-    assert r == pytest.approx(3e-4 * (Q - 0.1) + 0.04 * (1 - (0.09 + 0.81 + 0.01) / 15) - 20, abs=1e-12)
+    want = 3e-4 * (Q - 0.1) + 0.04 * (1 - (0.09 + 0.81 + 0.01) / 15) - 20
+    assert r == pytest.approx(want, abs=1e-12)
 
 
-@pytest.mark.parametrize("x,expected", [(-0.374, SUCCESS), (-0.376, NONE), (0.374, SUCCESS), (0.376, NONE)])
+@pytest.mark.parametrize("x,expected",
+                         [(-0.374, SUCCESS), (-0.376, NONE), (0.374, SUCCESS), (0.376, NONE)])
 def test_gate_overlap_in_x(x, expected):
     assert reward_outcome(x, 0.0, 0.0, 0.0, 1.0)[1] == expected
 
@@ -177,7 +179,8 @@ def test_out_of_bounds(x, y, z, vx, dense_term):
 
 
 def test_on_the_bounds_is_inside():
-    for x, y, z in ((-10.0, 0, 0), (2.0, 0, 0), (-3, 3.0, 0), (-3, -3.0, 0), (-3, 0, 2.5), (-3, 0, -1.5)):
+    for x, y, z in ((-10.0, 0, 0), (2.0, 0, 0), (-3, 3.0, 0), (-3, -3.0, 0), (-3, 0, 2.5),
+                    (-3, 0, -1.5)):
         assert reward_outcome(x, y, z, 0.0, 0.0)[1] == NONE
 
 

@@ -270,7 +270,8 @@ def test_vec_steps_match_independent_single_drone_vecs():
     big = VecGateFlight(n, stochastic=True)
     smalls = [VecGateFlight(1, stochastic=True) for _ in range(n)]
     ob, _ = big.reset(seed=s)
-    os_ = [e.reset(seed=s + i)[0] for i, e in enumerate(smalls)]
+    for i, e in enumerate(smalls):
+        e.reset(seed=s + i)
     rng = np.random.default_rng(9)
     ends = 0
     for _ in range(400):
@@ -283,7 +284,8 @@ def test_vec_steps_match_independent_single_drone_vecs():
             assert inf["outcome"][0] == ib["outcome"][i]
             if te[0] or tr[0]:
                 ends += 1
-                np.testing.assert_array_equal(inf["final_observation"][0], ib["final_observation"][i])
+                np.testing.assert_array_equal(inf["final_observation"][0],
+                                              ib["final_observation"][i])
     assert ends >= 3
 
 

@@ -6,8 +6,9 @@ Checks (``~from_start`` true, the node starts with the launch): at least 1 s of 
 reach the FCU before it switches to OFFBOARD; the node goes STREAM_ZERO -> WAIT_OFFBOARD -> FLY ->
 PASSED -> STOP without HOLD; the simulator reports a gate ``success``; the FCU ends in
 AUTO.LOITER; every setpoint stays within the trained limits; the node's pose-in to setpoint-out
-latency (``/gate_policy/latency``) is reported (printed, not asserted: `make bench` measures it). With ``~from_start`` false (the
-flight may have begun before this node subscribed), only the end of the flight is checked.
+latency (``/gate_policy/latency``) is reported (printed, not asserted: `make bench` measures
+it). With ``~from_start`` false (the flight may have begun before this node subscribed), only the
+end of the flight is checked.
 """
 import sys
 import threading
@@ -21,11 +22,11 @@ from geometry_msgs.msg import TwistStamped
 from mavros_msgs.msg import State
 from std_msgs.msg import Float64MultiArray, String
 
-from gate_sim import frames, spec
+from gate_sim import frames, interface, spec
 from gate_sim.frames import GatePose
 from gate_sim.msg import EpisodeOutcome
 
-CMD_TOPIC = "/mavros/setpoint_velocity/cmd_vel"
+POLICY = "/" + interface.POLICY_NODE_NAME
 
 
 class Recorder(object):
@@ -33,11 +34,14 @@ class Recorder(object):
         self.lock = threading.Lock()
         self.states, self.fcu, self.cmds, self.outcomes, self.latency = [], [], [], [], []
         self.subs = [
-            rospy.Subscriber("/gate_policy/state", String, self._add(self.states, "data")),
-            rospy.Subscriber("/mavros/state", State, self._add(self.fcu, None), tcp_nodelay=True),
-            rospy.Subscriber(CMD_TOPIC, TwistStamped, self._add(self.cmds, None), tcp_nodelay=True),
-            rospy.Subscriber("/gate_sim/outcome", EpisodeOutcome, self._add(self.outcomes, None)),
-            rospy.Subscriber("/gate_policy/latency", Float64MultiArray,
+            rospy.Subscriber(POLICY + "/state", String, self._add(self.states, "data")),
+            rospy.Subscriber(interface.STATE_TOPIC, State, self._add(self.fcu, None),
+                             tcp_nodelay=True),
+            rospy.Subscriber(interface.CMD_TOPIC, TwistStamped, self._add(self.cmds, None),
+                             tcp_nodelay=True),
+            rospy.Subscriber("/%s/outcome" % interface.SIM_NODE_NAME, EpisodeOutcome,
+                             self._add(self.outcomes, None)),
+            rospy.Subscriber(POLICY + "/latency", Float64MultiArray,
                              self._add(self.latency, "data")),
         ]
 
@@ -69,11 +73,13 @@ class FlightCheck(unittest.TestCase):
     def test_flight(self):
         timeout = float(rospy.get_param("~timeout", 40.0))
         from_start = bool(rospy.get_param("~from_start", True))
-        gate = GatePose(*(float(rospy.get_param("~gate_" + k, 0.0)) for k in ("x", "y", "z", "yaw")))
+        gate = GatePose(*(float(rospy.get_param("~gate_" + k, 0.0))
+                          for k in ("x", "y", "z", "yaw")))
         rec = REC
         ok = rec.wait(lambda: rec.states and rec.states[-1][1] in ("STOP", "HOLD"), timeout)
         seq = rec.state_sequence()
-        self.assertTrue(ok, "the flight did not reach STOP within %.0f s: states %s" % (timeout, seq))
+        self.assertTrue(ok, "the flight did not reach STOP within %.0f s: states %s"
+                        % (timeout, seq))
         self.assertEqual(seq[-1], "STOP", "flight ended in %s: states %s" % (seq[-1], seq))
         self.assertNotIn("HOLD", seq)
         if from_start:

@@ -34,10 +34,9 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from mavros_msgs.msg import State
 from std_msgs.msg import Empty, String
 
-from gate_sim import frames, spec
+from gate_sim import frames, interface, spec
 from gate_sim.frames import GatePose
 
-CMD_TOPIC = "/mavros/setpoint_velocity/cmd_vel"
 REPO = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
 GATE = GatePose()
 COMMON = ["_controller:=pd", "_auto_offboard:=true", "_auto_arm:=true"]
@@ -58,9 +57,9 @@ class World(object):
             warnings.simplefilter("ignore", SyntaxWarning)
             self.relay_pub = rospy.Publisher("/test/pose", PoseStamped, queue_size=None,
                                              tcp_nodelay=True)
-        rospy.Subscriber("/mavros/state", State, self._on_fcu, tcp_nodelay=True)
-        rospy.Subscriber(CMD_TOPIC, TwistStamped, self._on_cmd, tcp_nodelay=True)
-        rospy.Subscriber("/vrpn_client_node/drone/pose", PoseStamped, self._on_pose,
+        rospy.Subscriber(interface.STATE_TOPIC, State, self._on_fcu, tcp_nodelay=True)
+        rospy.Subscriber(interface.CMD_TOPIC, TwistStamped, self._on_cmd, tcp_nodelay=True)
+        rospy.Subscriber(interface.pose_topic("drone"), PoseStamped, self._on_pose,
                          tcp_nodelay=True)
         self._state_subs = []
 
@@ -268,8 +267,8 @@ class FlightSafety(unittest.TestCase):
             self.assertTrue(zeros)
             rospy.loginfo("flight_safety: e-stop -> zero velocity after %.3f s",
                           zeros[0] - t_stop)
-            # the next setpoint is zero (typically 2-3 ms); the bound allows for this VM's
-            # occasional scheduler stalls of up to ~0.3 s
+            # the next setpoint is zero (typically 2-3 ms); the bound allows for scheduler
+            # stalls on a loaded machine
             self.assertLessEqual(zeros[0] - t_stop, 0.5)
             self.assertTrue(all(np.all(c == 0) for t, c in after if t >= zeros[0]))
             w.wait(lambda: w.mode()[0] == "AUTO.LOITER", 2.0, "AUTO.LOITER after the e-stop")
@@ -278,7 +277,7 @@ class FlightSafety(unittest.TestCase):
         self.assertIn("e-stop", out)
         self.assertIn("TFLite", out)
 
-    # -- 6: geofence --------------------------------------------------------------------------------
+    # -- 6: geofence -------------------------------------------------------------------------------
     def check_geofence(self, w):
         name = "gp_fence"
         w.watch_node(name)

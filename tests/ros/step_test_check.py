@@ -9,12 +9,10 @@ checks the bag (zero setpoints before OFFBOARD, every setpoint inside the test's
 loads with SimConfig.from_yaml and the plot exists. The bag and the outputs are removed on success.
 
 Why a looser tolerance than the 5 % of the offline tests (step_test.test sets 25 %): here the
-simulator runs on a wall-clock timer
-(rospy.Timer, 100 Hz pose ticks) and the setpoints come from another process on their own 50 Hz
-loop, so a setpoint reaches the simulated PX4 anywhere within a period of when it was stamped,
-and either timer can slip by a period under load (2 shared cores). The recorded stamps then
-jitter by up to one sample against the simulator's steps, and this VM's scheduler now and then
-stalls a process for up to ~0.3 s; that timing noise, not the model, sets the tolerance.
+simulator runs on a wall-clock timer (rospy.Timer, 100 Hz pose ticks) and the setpoints come from
+another process on their own 50 Hz loop, so a setpoint reaches the simulated PX4 anywhere within
+a period of when it was stamped, and either timer can slip under load; that timing noise, not the
+model, sets the tolerance.
 """
 import os
 import shutil
@@ -30,12 +28,15 @@ import rospy
 import rostest
 from std_msgs.msg import String
 
+from gate_policy import step_test_node
+from gate_sim import interface
+
 
 class StepTestIdentify(unittest.TestCase):
     def setUp(self):
         self.lock = threading.Lock()
         self.status = []
-        rospy.Subscriber("/step_test/status", String, self._on_status)
+        rospy.Subscriber("/%s/status" % step_test_node.NODE_NAME, String, self._on_status)
 
     def _on_status(self, msg):
         with self.lock:
@@ -101,8 +102,8 @@ class StepTestIdentify(unittest.TestCase):
         cmds, states = [], []
         with rosbag.Bag(bag) as b:
             for topic, msg, t in b.read_messages(
-                    topics=["/mavros/setpoint_velocity/cmd_vel", "/mavros/state"]):
-                if topic == "/mavros/state":
+                    topics=[interface.CMD_TOPIC, interface.STATE_TOPIC]):
+                if topic == interface.STATE_TOPIC:
                     states.append((t.to_sec(), msg.armed, msg.mode))
                 else:
                     tw = msg.twist

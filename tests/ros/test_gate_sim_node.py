@@ -26,8 +26,8 @@ from rosgraph_msgs.msg import Clock
 from gate_sim import frames, spec
 from gate_sim import ros_conversions as rc
 from gate_sim.env import GateFlightEnv
+from gate_sim.interface import CMD_TOPIC, VELOCITY_TOPIC
 from gate_sim.msg import EpisodeOutcome
-from gate_sim.ros_node import CMD_TOPIC, VELOCITY_TOPIC
 from gate_sim.srv import Reset, ResetRequest
 from gate_td3.bridge_env import BridgeTimeout, GateBridgeEnv
 
@@ -57,7 +57,8 @@ class RawClient:
         self.reset_srv = rospy.ServiceProxy(NODE + "/reset", Reset)
         deadline = time.monotonic() + WAIT_S
         while time.monotonic() < deadline and (
-                self.pub.get_num_connections() < 1 or any(s.get_num_connections() < 1 for s in self.subs[:2])):
+                self.pub.get_num_connections() < 1
+                or any(s.get_num_connections() < 1 for s in self.subs[:2])):
             time.sleep(0.01)
 
     def _add(self, store):
@@ -199,8 +200,9 @@ class TestGateSimNode(unittest.TestCase):
             np.testing.assert_allclose(got, core.state, atol=1e-9)
         # and the node keeps going normally
         pose, vel = self.raw.command([0.5, 0.0, 0.0, 0.0])
-        core.step(spec.unscale_command(frames.world_command_to_gate([0.5, 0, 0, 0], self.bridge.gate)))
-        np.testing.assert_allclose(rc.msgs_to_gate_state(pose, vel, self.bridge.gate), core.state, atol=1e-9)
+        gate = self.bridge.gate
+        core.step(spec.unscale_command(frames.world_command_to_gate([0.5, 0, 0, 0], gate)))
+        np.testing.assert_allclose(rc.msgs_to_gate_state(pose, vel, gate), core.state, atol=1e-9)
 
     def test_07_outcome_on_success_then_hold(self):
         n_out = len(self.raw.outcomes)
@@ -225,7 +227,8 @@ class TestGateSimNode(unittest.TestCase):
         final = self.bridge.state
         for _ in range(3):
             pose, vel = self.raw.command([1.0, 1.0, 0.5, 0.3])
-            np.testing.assert_allclose(rc.msgs_to_gate_state(pose, vel, self.bridge.gate), final, atol=1e-9)
+            np.testing.assert_allclose(rc.msgs_to_gate_state(pose, vel, self.bridge.gate), final,
+                                       atol=1e-9)
         self.assertGreater(rc.stamp_nsec(pose), rc.stamp_nsec(out))
         self.assertEqual(len(self.raw.outcomes), n_out + 1)
         time.sleep(0.2)
@@ -264,7 +267,8 @@ class TestGateSimNode(unittest.TestCase):
             env.reset(seed=0)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", SyntaxWarning)
-                env._cmd_pub = rospy.Publisher("/nobody_listens/cmd_vel", TwistStamped, queue_size=None)
+                env._cmd_pub = rospy.Publisher("/nobody_listens/cmd_vel", TwistStamped,
+                                               queue_size=None)
             t0 = time.monotonic()
             with self.assertRaises(BridgeTimeout) as ctx:
                 env.step(np.zeros(4, np.float32))
@@ -276,10 +280,6 @@ class TestGateSimNode(unittest.TestCase):
 
     def test_11_bad_params_exit_non_zero(self):
         cases = [("_gate_x:=abc", "~gate_x"), ("_mode:=bogus", "~mode"), ("_body:=a/b", "~body")]
-        try:
-            import gate_sim.realtime_node  # noqa: F401
-        except ImportError:
-            cases.append(("_mode:=realtime", "realtime_node"))
         procs = []
         for i, (arg, _) in enumerate(cases):
             procs.append(subprocess.Popen(
@@ -291,7 +291,8 @@ class TestGateSimNode(unittest.TestCase):
             except subprocess.TimeoutExpired:
                 p.kill()
                 self.fail("gate_sim_node %s did not exit" % arg)
-            self.assertEqual(p.returncode, 2, "%s: status %s, output:\n%s" % (arg, p.returncode, out))
+            self.assertEqual(p.returncode, 2,
+                             "%s: status %s, output:\n%s" % (arg, p.returncode, out))
             self.assertIn(needle, out, arg)
 
 

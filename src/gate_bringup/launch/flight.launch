@@ -82,6 +82,7 @@
   <node pkg="gate_policy" type="gate_policy_node" name="gate_policy" output="$(arg output)"
         required="true">
     <rosparam command="load" file="$(find gate_policy)/config/gate_policy.yaml"/>
+    <param name="sim" value="$(arg sim)"/>
     <param name="controller" value="$(arg controller)"/>
     <param name="policy" value="$(arg policy)"/>
     <param name="body" value="$(arg body)"/>

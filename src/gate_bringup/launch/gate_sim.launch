@@ -9,7 +9,7 @@
   Lockstep mode publishes /clock: set /use_sim_time true in the including launch file
   (sim_train.launch does). Topics: /mavros/setpoint_velocity/cmd_vel in,
   /vrpn_client_node/<body>/pose and /mavros/local_position/velocity_local out; service
-  /<node_name>/reset; /<node_name>/outcome at each episode end (see gate_sim/ros_node.py).
+  /<node_name>/reset; /<node_name>/outcome at each episode end (see gate_sim/lockstep_node.py).
 -->
 <launch>
   <arg name="node_name" default="gate_sim" doc="node name; the bridge expects /gate_sim"/>

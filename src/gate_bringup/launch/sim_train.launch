@@ -9,7 +9,7 @@
 
   The trainer node is required: the launch ends when training ends. The run folder (printed as
   "artifacts: DIR" at the end) holds config.yaml, progress.csv, checkpoint.pt, actor.pt,
-  actor.tflite + actor.json, learning_curve.png and summary.json (see gate_td3/train.py).
+  actor.tflite + actor.json, learning_curve.png and summary.json (see docs/training.md).
   rviz:=true adds the RViz view (rviz.launch: mocap pose and commanded velocity; the lockstep
   node publishes no markers), at the speed of training.
 

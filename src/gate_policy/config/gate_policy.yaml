@@ -1,4 +1,4 @@
-# Defaults of the gate_policy node's private parameters (gate_policy/policy_node.py); loaded by
+# Defaults of the gate_policy node's private parameters (gate_policy/node_params.py); loaded by
 # gate_bringup/launch/flight.launch with <rosparam>, whose args override some of them. Every value
 # here is the node's own built-in default too, so the node is safe to start without this file.
 # Units: SI (m, s, rad, m/s, rad/s). World frame: ENU.
@@ -9,7 +9,8 @@ policy: ""                # actor.tflite path (its actor.json beside it); "" = ~
                           # missing / corrupt / sha256 mismatch: the node exits (status 3) before
                           # it advertises anything, so nothing is ever armed or switched
 action_repeat: 0          # setpoint periods each actor decision is held; 0 = actor.json
-                          # training_config.action_repeat (default 1); the PD decides every period
+                          # training_config.action_repeat (missing: 1, with a warning; malformed:
+                          # the node exits, status 3); the PD decides every period
 pd_gains: {}              # PD gain overrides (gate_policy.pd.PDGains: kp_x, kp_y, kd_y, kp_z, kd_z,
                           # kp_yaw, kd_yaw, v_forward_max, v_forward_min, align_m)
 
@@ -17,7 +18,8 @@ pd_gains: {}              # PD gain overrides (gate_policy.pd.PDGains: kp_x, kp_
 gate_x: 0.0
 gate_y: 0.0
 gate_z: 0.0
-gate_yaw: 0.0             # gate normal (direction of passage), counter-clockwise from east
+gate_yaw: 0.0             # gate normal (direction of passage), counter-clockwise from east;
+                          # in [-pi, pi] (a value outside is an error: degrees are a common slip)
 
 # --- topics and timing ---------------------------------------------------------------------------
 body: drone               # mocap body: pose topic /vrpn_client_node/<body>/pose
@@ -32,20 +34,35 @@ velocity_source: mavros   # mavros: /mavros/local_position/velocity_local
                           # pose_diff: low-pass filtered finite difference of the mocap pose
 pose_diff_tau_s: 0.05     # pose_diff low-pass time constant, s (0 = unfiltered)
 
+# --- simulator or vehicle -----------------------------------------------------------------------
+sim: ""                   # true: the realtime gate_sim (a missing battery / local pose is a warning,
+                          # auto_offboard needs no IN_AIR, no world floor / ceiling); false: the
+                          # vehicle, strict (each of those refuses FLY); "": ask the master (sim
+                          # only when /gate_sim alone serves /mavros/cmd/arming); flight.launch
+                          # sets it from its sim arg
+
 # --- sequence ------------------------------------------------------------------------------------
 stream_zero_s: 1.5        # zero setpoints streamed (with valid poses) before any OFFBOARD request
                           # (PX4 accepts OFFBOARD only after > 1 s of > 2 Hz setpoints); >= 1
-auto_offboard: false      # request OFFBOARD after the zero stream (false: the pilot switches)
+auto_offboard: false      # request OFFBOARD after the zero stream (false: the pilot switches),
+                          # only when armed and (vehicle) landed_state IN_AIR, every pre-flight
+                          # check passes, and never again once the pilot left OFFBOARD
 auto_arm: false           # request arming after the zero stream (simulation; never on the vehicle)
 request_interval_s: 1.0   # minimum time between two identical FCU requests, s
 passed_hover_s: 2.0       # after the gate (gate-frame x > spec.GATE_PASSED_X_M): hover (zero
                           # setpoints) this long, then STOP: request stop_mode
-stop_mode: AUTO.LOITER    # PX4 mode requested at STOP
+stop_mode: AUTO.LOITER    # PX4 mode requested at STOP (again every request_interval_s while
+                          # the FCU stays in OFFBOARD, logged)
+max_fly_s: 40.0           # FLY longer than this without passing the gate -> HOLD (training horizon)
 hold_mode: AUTO.LOITER    # PX4 mode requested on a safety HOLD (while the FCU is in OFFBOARD)
 
 # --- safety: any of these while in control -> HOLD (zero velocity + hold_mode), final ----------
-stale_pose_s: 0.2         # no pose for longer than this
-max_pose_jump_m: 0.5      # consecutive poses further apart than this (a NaN pose always holds)
+stale_pose_s: 0.2         # no pose for longer than this (ages from header stamps where set and
+                          # not in the future, else arrival times; the node logs which)
+max_pose_jump_m: 0.5      # consecutive poses further apart than max(this, 1.5 * 3 m/s * dt) (a
+                          # NaN pose or an all-zero quaternion always holds)
+max_yaw_jump_rad: 0.3     # consecutive yaws further apart than max(this, 1.5 * pi/2 rad/s * dt)
+frozen_pose_frames: 25    # more identical poses in a row than this while commanded to move: stale
 stale_velocity_s: 0.5     # no mavros velocity for longer than this (velocity_source: mavros)
 geofence_gate:            # box in the gate frame, rows x, y, z: [min, max] (m); default the
   - [-10.0, 2.0]          # simulation bounds (gate_sim.spec.BOUNDS_M), i.e. the bounds mapped into
@@ -53,5 +70,18 @@ geofence_gate:            # box in the gate frame, rows x, y, z: [min, max] (m);
   - [-1.5, 2.5]
 geofence_world: []        # optional extra box in the world frame, same layout ([] = none),
                           # e.g. the lab's walls: [[-4, 4], [-3, 3], [0.2, 2.8]]
-# E-stop: publish std_msgs/Empty on ~estop (rostopic pub -1 /gate_policy/estop std_msgs/Empty).
+world_floor_z_m: 0.3      # vehicle (sim: false): world floor and ceiling of the fence, m; HOLD
+world_ceiling_z_m: 2.5    # when z -/+ |vz| * (fence_brake_tau_s + fence_latency_s) crosses them
+fence_brake_tau_s: 0.4    # a zero command stops within about v * tau (first-order response)
+fence_latency_s: 0.1      # plus v * the pose-to-setpoint latency
+min_battery_fraction: 0.25  # /mavros/battery percentage (0-1) below this: no FLY, HOLD if flying
+min_battery_voltage_v: 0.0  # battery voltage below this (V; 0 = off): the same
+frame_yaw_tol_rad: 0.0872664626  # before FLY: mocap yaw vs /mavros/local_position/pose yaw (5 deg)
+frame_velocity_tol_mps: 0.3  # before FLY: mavros velocity vs pose-difference velocity, m/s
+# Before FLY the node also refuses: the drone outside the trained start region (actor.json
+# training_config start_region, else gate_sim.spec.START_REGION), another publisher of
+# /mavros/setpoint_velocity/cmd_vel, mavros setpoint_velocity/mav_frame other than LOCAL_NED
+# (absent: mavros's default LOCAL_NED; read at start-up and every second).
+# E-stop: publish std_msgs/Empty on ~estop (rostopic pub -1 /gate_policy/estop std_msgs/Empty)
+# or on the global /estop.
 # The FCU leaving OFFBOARD or disarming (pilot override) also holds, without a mode request.

@@ -1,5 +1,5 @@
 # Defaults of the gate_sim node's private parameters (loaded by gate_bringup/launch/gate_sim.launch
-# with <rosparam>; the launch file's args override the ones it sets). See gate_sim/ros_node.py.
+# with <rosparam>; the launch file's args override the ones it sets). See gate_sim/sim_params.py.
 mode: lockstep          # lockstep (one Ts per command, publishes /clock) | realtime
 body: drone             # pose topic /vrpn_client_node/<body>/pose
 # Gate pose in the world ENU frame (m, rad): at the origin, facing +x (east).

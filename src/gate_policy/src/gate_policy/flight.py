@@ -1,41 +1,14 @@
-"""The flight node's logic without ROS: state machine, safety checks and command computation.
+"""The flight node's logic without ROS: state machine, safety checks, commands (Python 3.8).
 
-Pure numpy + :mod:`gate_sim` core (Python 3.8-compatible). Every input carries its time ``t``
-(seconds on one monotonic clock, the node passes ``time.monotonic()``), so the whole behaviour is
-unit-testable; :mod:`gate_policy.policy_node` only moves ROS messages in and out.
-
-States (``FlightCore.state``)::
-
-    WAIT_POSE     no valid, fresh pose yet: zero setpoints
-    STREAM_ZERO   valid poses: zero setpoints for stream_zero_s (PX4 needs a live stream
-                  before it accepts OFFBOARD)
-    WAIT_OFFBOARD zero setpoints; requests OFFBOARD / arming (auto_offboard / auto_arm) or waits
-                  for the pilot to switch; FLY once the FCU reports armed and OFFBOARD
-    FLY           the controller's commands (only while the FCU says armed + OFFBOARD)
-    PASSED        the gate is passed (gate-frame x > spec.GATE_PASSED_X_M): zero setpoints
-                  (hover) for passed_hover_s, then STOP
-    STOP          end of the run: zero setpoints, requests stop_mode (AUTO.LOITER) while OFFBOARD
-    HOLD          a safety stop: zero setpoints, requests hold_mode (AUTO.LOITER) while OFFBOARD
-
-STOP and HOLD are final (restart the node to fly again). HOLD is entered on: an e-stop; a stale
-pose (none for more than stale_pose_s), a pose with NaN / inf or one that jumps more than
-max_pose_jump_m from the previous one, a stale velocity (velocity_source "mavros"), leaving the
-geofence, a controller error (exception or non-finite action), or the FCU leaving OFFBOARD /
-disarming (pilot override: then no mode is requested),
-whenever the node is in control (FLY, PASSED) or the FCU is armed and in OFFBOARD. STOP stays STOP
-(only an e-stop turns it into HOLD): it already commands zero and requests stop_mode. Before
-that (pre-flight), pose faults only send the node back to WAIT_POSE, and a drone outside the
-geofence is not handed to the controller (no OFFBOARD request, no FLY).
-
-Commands are world ENU ``[vx, vy, vz, yaw_rate]`` (m/s, rad/s): the controller's normalised
-gate-frame action, :func:`gate_sim.spec.scale_action`, :func:`gate_sim.spec.clamp_command`, then
-rotated into the world by the gate yaw.
+Every input carries its time ``t`` (one monotonic clock), so the behaviour is unit-testable.
+States and HOLD causes: :class:`FlightCore` and docs/flight.md; commands go through
+:func:`gate_sim.frames.action_to_world_command`; the ROS wiring: :mod:`gate_policy.policy_node`.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, List, Optional, Tuple
 
 import numpy as np
 
@@ -57,13 +30,52 @@ PRE_FLIGHT_STATES = (WAIT_POSE, STREAM_ZERO, WAIT_OFFBOARD)
 OFFBOARD = "OFFBOARD"
 VELOCITY_SOURCES = ("mavros", "pose_diff")
 ZERO = np.zeros(4)
+#: mavros_msgs/ExtendedState.LANDED_STATE_IN_AIR.
+LANDED_STATE_IN_AIR = 2
+#: The only mavros ``setpoint_velocity/mav_frame`` the node flies with (mavros's default).
+LOCAL_NED = "LOCAL_NED"
+#: Largest trained speed (m/s) and yaw rate (rad/s): the jump limits scale with them.
+V_MAX = float(np.linalg.norm(spec.ACTION_SCALE[0:3]))
+YAW_RATE_MAX = float(spec.ACTION_SCALE[3])
+#: The node's master checks (cmd_vel publishers, mav_frame) must be this recent at takeover, s.
+NODE_CHECK_MAX_AGE_S = 3.0
+#: Tolerance of the start-region comparison (rounding of the frame transforms).
+_REGION_TOL = 1e-6
 
 
-def _box(value, name):
+def _box(value, name, rows=3, what="x, y, z"):
     b = np.asarray(value, dtype=np.float64)
-    if b.shape != (3, 2) or not np.all(np.isfinite(b)) or np.any(b[:, 0] >= b[:, 1]):
-        raise ValueError("%s must be 3 finite [min, max] rows (x, y, z), got %r" % (name, value))
+    if b.shape != (rows, 2) or not np.all(np.isfinite(b)) or np.any(b[:, 0] >= b[:, 1]):
+        raise ValueError("%s must be %d finite [min, max] rows (%s), got %r"
+                         % (name, rows, what, value))
     return b
+
+
+def quaternion_fault(x, y, z, w):
+    """Text of a pose quaternion's fault (non-finite, all-zero, not normalisable), or None."""
+    q = np.array([x, y, z, w], dtype=np.float64)
+    if not np.all(np.isfinite(q)):
+        return "pose quaternion has NaN/inf: %s" % q.tolist()
+    n = float(np.linalg.norm(q))
+    if n < 1e-3:
+        return "pose quaternion is not normalisable (norm %.3g): %s" % (n, q.tolist())
+    return None
+
+
+def sample_time(arrival, now, stamp):
+    """When a message was measured, on the clock of ``arrival`` (the node's monotonic clock).
+
+    ``now`` and ``stamp`` are on the ROS clock (s): a set stamp (> 0, not in the future) gives
+    ``arrival - (now - stamp)``; a zero or future stamp falls back to the arrival time.
+
+    :return: ``(t, source)``, source ``"stamp"`` or ``"arrival"``.
+    """
+    if stamp is None or not stamp > 0.0 or not math.isfinite(stamp):
+        return float(arrival), "arrival"
+    age = float(now) - float(stamp)
+    if age < -1e-3:  # a future stamp: the clocks disagree
+        return float(arrival), "arrival"
+    return float(arrival) - max(age, 0.0), "stamp"
 
 
 @dataclass
@@ -100,10 +112,38 @@ class FlightParams:
     stop_mode: str = "AUTO.LOITER"
     #: setpoint periods each actor decision is held (actor.json training_config.action_repeat)
     action_repeat: int = 1
+    #: True: the realtime gate_sim (missing battery / local pose: a warning; auto_offboard needs
+    #: no IN_AIR; no world floor / ceiling); False: the vehicle (each of those refuses FLY)
+    sim: bool = False
+    #: trained start region, gate frame, rows x, y, z (m), yaw (rad): [min, max]; FLY is refused
+    #: outside it (the node sets it from actor.json, else gate_sim.spec.START_REGION)
+    start_region: Tuple[Tuple[float, float], ...] = tuple(
+        tuple(r) for r in spec.START_REGION.tolist())
+    #: consecutive poses whose yaw differs more than this are a jump, rad; both jump limits grow
+    #: with the time between the poses: max(limit, 1.5 * trained maximum rate * dt)
+    max_yaw_jump_rad: float = 0.3
+    #: more identical poses in a row than this while commanded to move: the pose is frozen (stale)
+    frozen_pose_frames: int = 25
+    #: vehicle geofence floor and ceiling, world z (m): HOLD when z -/+ the braking margin
+    #: |vz| * (fence_brake_tau_s + fence_latency_s) crosses them (not in sim)
+    world_floor_z_m: float = 0.3
+    world_ceiling_z_m: float = 2.5
+    fence_brake_tau_s: float = 0.4
+    fence_latency_s: float = 0.1
+    #: FLY longer than this without passing the gate -> HOLD, s (the training horizon)
+    max_fly_s: float = spec.MAX_EPISODE_STEPS * spec.TS_S
+    #: battery below either -> FLY refused, HOLD when flying: fraction (0-1), voltage (V, 0 = off)
+    min_battery_fraction: float = 0.25
+    min_battery_voltage_v: float = 0.0
+    #: frames agree before FLY: mocap vs /mavros/local_position/pose yaw (rad), mavros vs
+    #: pose-difference velocity (m/s)
+    frame_yaw_tol_rad: float = math.radians(5.0)
+    frame_velocity_tol_mps: float = 0.3
 
     def __post_init__(self):
         for name in ("stream_zero_s", "request_interval_s", "stale_pose_s", "max_pose_jump_m",
-                     "stale_velocity_s", "passed_hover_s"):
+                     "stale_velocity_s", "passed_hover_s", "max_yaw_jump_rad", "max_fly_s",
+                     "frame_yaw_tol_rad", "frame_velocity_tol_mps"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0):
                 raise ValueError("%s must be finite and > 0, got %r" % (name, v))
@@ -130,6 +170,29 @@ class FlightParams:
         self.action_repeat = int(self.action_repeat)
         self.auto_offboard = bool(self.auto_offboard)
         self.auto_arm = bool(self.auto_arm)
+        self.sim = bool(self.sim)
+        self.start_region = tuple(tuple(r) for r in _box(self.start_region, "start_region", 4,
+                                                         "x, y, z, yaw"))
+        for name in ("fence_brake_tau_s", "fence_latency_s", "min_battery_fraction",
+                     "min_battery_voltage_v"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError("%s must be finite and >= 0, got %r" % (name, v))
+            setattr(self, name, v)
+        if self.min_battery_fraction >= 1.0:
+            raise ValueError("min_battery_fraction is a fraction in [0, 1), got %r"
+                             % (self.min_battery_fraction,))
+        for name in ("world_floor_z_m", "world_ceiling_z_m"):
+            setattr(self, name, float(getattr(self, name)))
+        if not (math.isfinite(self.world_floor_z_m) and math.isfinite(self.world_ceiling_z_m)
+                and self.world_floor_z_m < self.world_ceiling_z_m):
+            raise ValueError("world_floor_z_m must be below world_ceiling_z_m (finite), got %r, %r"
+                             % (self.world_floor_z_m, self.world_ceiling_z_m))
+        if (isinstance(self.frozen_pose_frames, bool) or int(self.frozen_pose_frames)
+                != self.frozen_pose_frames or int(self.frozen_pose_frames) < 1):
+            raise ValueError("frozen_pose_frames must be an integer >= 1, got %r"
+                             % (self.frozen_pose_frames,))
+        self.frozen_pose_frames = int(self.frozen_pose_frames)
         for name in ("hold_mode", "stop_mode"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError("%s must be a PX4 mode name, got %r" % (name, getattr(self, name)))
@@ -235,13 +298,24 @@ class StepOutput:
     decided: bool = False
     #: the current pose / velocity / geofence fault (None when all is well)
     fault: Optional[str] = None
+    #: the state and why it is there or what blocks the next one (``~status``)
+    status: str = ""
 
 
 class FlightCore(object):
-    """The flight state machine.
+    """The flight state machine: WAIT_POSE -> STREAM_ZERO (zero setpoints, stream_zero_s) ->
+    WAIT_OFFBOARD -> FLY (the controller, only while the FCU is armed + OFFBOARD) -> PASSED (hover
+    passed_hover_s) -> STOP; HOLD on a safety fault while in control (e-stop, stale / bad pose or
+    velocity, geofence, controller error, pilot override, low battery, max_fly_s). STOP and HOLD
+    are final; STOP turns into HOLD only on an e-stop.
+
+    Takeover is edge-triggered: WAIT_OFFBOARD -> FLY only on a change seen on ``/mavros/state``
+    while in WAIT_OFFBOARD (into OFFBOARD while armed, or arming in OFFBOARD), with every
+    pre-flight check passing (:meth:`preflight_checks`); an FCU found armed + OFFBOARD gets zeros
+    until the pilot leaves OFFBOARD and re-enters. :attr:`status` says why (docs/flight.md).
 
     :param controller: callable, gate-frame observation (8,) -> normalised action (4,) in [-1, 1]
-        (:class:`gate_policy.tflite_policy.TFLitePolicy` or :class:`gate_policy.pd.PDController`).
+        (a :class:`gate_policy.controllers.Controller`).
     :param gate: :class:`gate_sim.frames.GatePose` in the world.
     :param params: :class:`FlightParams`.
     """
@@ -254,56 +328,147 @@ class FlightCore(object):
         self._fence_gate = np.asarray(p.geofence_gate, dtype=np.float64)
         self._fence_world = (None if p.geofence_world is None
                              else np.asarray(p.geofence_world, dtype=np.float64))
+        self._start_region = np.asarray(p.start_region, dtype=np.float64)
         self._pose_diff = PoseDiffVelocity(p.pose_diff_tau_s)
         self.state = WAIT_POSE
-        self.reason = ""  # why the last HOLD / WAIT_POSE happened
+        self.reason = ""  # why the last transition happened
+        self.blocker = None  # pre-flight: what keeps the node from the next state (None: nothing)
         self.state_since = None
         self.transitions = []  # (t, state, reason)
         # inputs
         self._pose = None  # (t, position (3,), yaw)
         self._pose_fault = None  # text of a pose fault not yet handled
-        self._vel = None  # (t, velocity (3,), yaw_rate)
+        self._frozen = 0  # identical poses in a row while commanded to move
+        self._vel = None  # (t, velocity (3,), yaw_rate) of the observation
+        self._mavros_vel = None  # (t, velocity (3,), yaw_rate) from mavros
+        self._diff_vel = None  # (t, velocity (3,), yaw_rate) from the pose difference
+        self._local_pose = None  # (t, position (3,), yaw) from /mavros/local_position/pose
+        self._landed = None  # (t, landed_state)
+        self._battery = None  # (t, voltage or None, fraction or None)
+        self._mav_frame = None  # (t, frame name)
+        self._cmd_publishers = None  # (t, [other node names])
         self._fcu = {"connected": False, "armed": False, "mode": ""}
+        self._fcu_seen = False
         self._estop = False
+        # takeover
+        self._edge = None  # text of an OFFBOARD edge seen in WAIT_OFFBOARD, not yet handled
+        self._had_offboard = False  # the FCU was in OFFBOARD while the node streamed
+        self._pilot_left = None  # the mode the pilot chose after that: no more OFFBOARD requests
+        self._refused = False  # a takeover edge was refused; the FCU is still in OFFBOARD
         # control
         self._stream_since = None
         self._last_request = {}
+        self._stop_requests = 0
         self._action = np.zeros(4)
         self._repeat_left = 0
+        self._moving = False
+        self._warned = set()
         self._events = []
 
     # -- inputs --------------------------------------------------------------------------------
-    def on_pose(self, t, position, yaw):
-        """A mocap pose (world ENU position in m, yaw in rad) arrived at ``t``."""
-        p = np.asarray(position, dtype=np.float64).reshape(3)
-        if not _finite(p, yaw):
-            self._pose_fault = "pose has NaN/inf: %s yaw %r" % (p.tolist(), yaw)
-            return
-        if self._pose is not None:
-            jump = float(np.linalg.norm(p - self._pose[1]))
-            if jump > self.params.max_pose_jump_m:
-                self._pose_fault = ("pose jumped %.3f m between consecutive poses (limit %.3g m)"
-                                    % (jump, self.params.max_pose_jump_m))
-                self._pose = (float(t), p, float(yaw))  # the next one compares with this one
-                self._pose_diff.reset()
+    def on_pose(self, t, position, yaw, quaternion=None):
+        """A mocap pose (world ENU position in m, yaw in rad) measured at ``t``; ``quaternion``
+        (x, y, z, w), when given, is checked first (see :func:`quaternion_fault`)."""
+        p = self.params
+        if quaternion is not None:
+            fault = quaternion_fault(*quaternion)
+            if fault is not None:
+                self._pose_fault = fault
                 return
-        self._pose = (float(t), p, float(yaw))
-        if self.params.velocity_source == "pose_diff":
-            v = self._pose_diff.update(t, p, yaw)
-            if v is not None:
-                self._vel = (float(t), v[0], v[1])
+        pos = np.asarray(position, dtype=np.float64).reshape(3)
+        if not _finite(pos, yaw):
+            self._pose_fault = "pose has NaN/inf: %s yaw %r" % (pos.tolist(), yaw)
+            return
+        t, yaw = float(t), float(yaw)
+        if self._pose is not None:
+            dt = max(t - self._pose[0], 0.0)
+            jump = float(np.linalg.norm(pos - self._pose[1]))
+            limit = max(p.max_pose_jump_m, 1.5 * V_MAX * dt)
+            yaw_jump = abs(float(spec.wrap_angle(yaw - self._pose[2])))
+            yaw_limit = max(p.max_yaw_jump_rad, 1.5 * YAW_RATE_MAX * dt)
+            fault = None
+            if jump > limit:
+                fault = ("pose jumped %.3f m between consecutive poses (limit %.3g m)"
+                         % (jump, limit))
+            elif yaw_jump > yaw_limit:
+                fault = ("pose yaw jumped %.3f rad between consecutive poses (limit %.3g rad)"
+                         % (yaw_jump, yaw_limit))
+            if fault is not None:
+                self._pose_fault = fault
+                self._pose = (t, pos, yaw)  # the next one compares with this one
+                self._pose_diff.reset()
+                self._frozen = 0
+                return
+            if jump == 0.0 and yaw == self._pose[2]:
+                self._frozen = self._frozen + 1 if self._moving else 0
+                if self._frozen > p.frozen_pose_frames:
+                    self._pose_fault = ("pose frozen: %d identical poses in a row while commanded "
+                                        "to move (limit %d)" % (self._frozen, p.frozen_pose_frames))
+                    return  # the frozen pose does not refresh the pose age
+            else:
+                self._frozen = 0
+        self._pose = (t, pos, yaw)
+        v = self._pose_diff.update(t, pos, yaw)
+        if v is not None:
+            self._diff_vel = (t, v[0], v[1])
+            if p.velocity_source == "pose_diff":
+                self._vel = self._diff_vel
 
     def on_velocity(self, t, velocity, yaw_rate):
-        """A world ENU velocity (m/s) and yaw rate (rad/s) from mavros arrived at ``t``."""
-        if self.params.velocity_source != "mavros":
-            return
+        """A world ENU velocity (m/s) and yaw rate (rad/s) from mavros measured at ``t``."""
         v = np.asarray(velocity, dtype=np.float64).reshape(3)
         if _finite(v, yaw_rate):
-            self._vel = (float(t), v, float(yaw_rate))
+            self._mavros_vel = (float(t), v, float(yaw_rate))
+            if self.params.velocity_source == "mavros":
+                self._vel = self._mavros_vel
+
+    def on_local_pose(self, t, position, yaw):
+        """``/mavros/local_position/pose`` (PX4's estimate): compared with the mocap yaw."""
+        pos = np.asarray(position, dtype=np.float64).reshape(3)
+        if _finite(pos, yaw):
+            self._local_pose = (float(t), pos, float(yaw))
+
+    def on_extended_state(self, t, landed_state):
+        """``/mavros/extended_state`` landed_state (:data:`LANDED_STATE_IN_AIR` = airborne)."""
+        self._landed = (float(t), int(landed_state))
+
+    def on_battery(self, t, voltage, percentage):
+        """``/mavros/battery``: voltage (V) and remaining fraction (0-1); NaN / negative =
+        unknown."""
+        def known(x):
+            return None if x is None or not math.isfinite(float(x)) or float(x) < 0 else float(x)
+        self._battery = (float(t), known(voltage), known(percentage))
+
+    def on_mav_frame(self, t, frame):
+        """mavros's ``setpoint_velocity/mav_frame`` as read at ``t`` (None: the param is absent,
+        i.e. mavros's default LOCAL_NED)."""
+        self._mav_frame = (float(t), LOCAL_NED if frame is None else str(frame))
+
+    def on_cmd_publishers(self, t, others):
+        """Other nodes publishing the velocity setpoint topic, as the master listed them at
+        ``t``."""
+        self._cmd_publishers = (float(t), sorted(others))
 
     def on_fcu_state(self, t, connected, armed, mode):
         """``/mavros/state``: connection, arming and the PX4 custom mode string."""
+        prev, seen = self._fcu, self._fcu_seen
         self._fcu = {"connected": bool(connected), "armed": bool(armed), "mode": str(mode)}
+        self._fcu_seen = True
+        now = self._fcu
+        if now["mode"] == OFFBOARD and self.state != WAIT_POSE:
+            self._had_offboard = True
+        elif (self._had_offboard and self._pilot_left is None and prev["mode"] == OFFBOARD
+              and now["mode"] != OFFBOARD):
+            self._pilot_left = now["mode"]
+        if not (seen and now["connected"] and self.state == WAIT_OFFBOARD):
+            return
+        if now["armed"] and now["mode"] == OFFBOARD:
+            if prev["mode"] != OFFBOARD:
+                self._edge = "FCU switched to OFFBOARD while armed"
+            elif not prev["armed"]:
+                self._edge = "FCU armed in OFFBOARD"
+        else:
+            self._edge = None
 
     def on_estop(self, t):
         """E-stop: HOLD now (latched)."""
@@ -314,6 +479,12 @@ class FlightCore(object):
     def fcu_offboard(self):
         f = self._fcu
         return f["connected"] and f["armed"] and f["mode"] == OFFBOARD
+
+    @property
+    def status(self):
+        """``STATE: why`` (the blocker before FLY, else the last transition's reason)."""
+        detail = self.blocker if self.state in PRE_FLIGHT_STATES and self.blocker else self.reason
+        return "%s: %s" % (self.state, detail) if detail else self.state
 
     def observation(self, t=None):
         """Gate-frame observation from the latest pose and velocity (zero velocity if none)."""
@@ -326,15 +497,83 @@ class FlightCore(object):
             vel, rate = self._vel[1], self._vel[2]
         return frames.world_to_gate_state(pos, yaw, vel, rate, self.gate)
 
-    def inside_geofence(self, obs, position):
+    def geofence_fault(self, obs, position, velocity=None):
+        """Text of the geofence violation (gate box, world box, vehicle floor / ceiling with the
+        braking margin), or None."""
         b = self._fence_gate
         x = obs[0:3]
         if np.any(x < b[:, 0]) or np.any(x > b[:, 1]):
-            return False
+            return "outside the geofence: gate-frame position %s" % np.round(x, 3).tolist()
         w = self._fence_world
         if w is not None and (np.any(position < w[:, 0]) or np.any(position > w[:, 1])):
-            return False
-        return True
+            return "outside the geofence: world position %s" % np.round(position, 3).tolist()
+        p = self.params
+        if p.sim:
+            return None
+        vz = 0.0 if velocity is None else float(velocity[2])
+        lead = p.fence_brake_tau_s + p.fence_latency_s
+        z = float(position[2])
+        if z - max(-vz, 0.0) * lead < p.world_floor_z_m:
+            return ("outside the geofence: world z %.3f m, braking margin %.3f m (vz %.2f m/s), "
+                    "floor %.3f m" % (z, max(-vz, 0.0) * lead, vz, p.world_floor_z_m))
+        if z + max(vz, 0.0) * lead > p.world_ceiling_z_m:
+            return ("outside the geofence: world z %.3f m, braking margin %.3f m (vz %.2f m/s), "
+                    "ceiling %.3f m" % (z, max(vz, 0.0) * lead, vz, p.world_ceiling_z_m))
+        return None
+
+    def inside_geofence(self, obs, position):
+        vel = None if self._vel is None else self._vel[1]
+        return self.geofence_fault(obs, position, vel) is None
+
+    def preflight_checks(self, t, obs):
+        """Pre-flight checks before a takeover: ``(refusals, warnings)``, lists of texts."""
+        p = self.params
+        refuse, warn = [], []
+        soft = warn if p.sim else refuse  # missing data: a warning in sim, a refusal on the vehicle
+        pubs = self._cmd_publishers
+        if pubs is None or t - pubs[0] > NODE_CHECK_MAX_AGE_S:
+            refuse.append("cmd_vel publishers not checked on the master yet")
+        elif pubs[1]:
+            refuse.append("another node publishes the velocity setpoints: %s" % ", ".join(pubs[1]))
+        mf = self._mav_frame
+        if mf is None or t - mf[0] > NODE_CHECK_MAX_AGE_S:
+            refuse.append("mavros setpoint_velocity/mav_frame not read yet")
+        elif mf[1] != LOCAL_NED:
+            refuse.append("mavros setpoint_velocity/mav_frame is %r, must be %s (else the "
+                          "commands are flown in another frame)" % (mf[1], LOCAL_NED))
+        region = self._start_region
+        for i, name in enumerate(("x", "y", "z", "yaw")):
+            v = float(obs[i])
+            if v < region[i, 0] - _REGION_TOL or v > region[i, 1] + _REGION_TOL:
+                refuse.append("outside the trained start region: gate-frame %s %.3f not in "
+                              "[%.3f, %.3f]" % (name, v, region[i, 0], region[i, 1]))
+        bat = self._battery
+        if bat is None or (bat[1] is None and bat[2] is None):
+            soft.append("no battery state on /mavros/battery")
+        else:
+            low = self._battery_low()
+            if low:
+                refuse.append(low)
+        lp = self._local_pose
+        if lp is None or t - lp[0] > p.stale_velocity_s:
+            soft.append("frames check: no recent /mavros/local_position/pose")
+        else:
+            d = abs(float(spec.wrap_angle(self._pose[2] - lp[2])))
+            if d > p.frame_yaw_tol_rad:
+                refuse.append("frames check: mocap yaw and mavros local yaw differ by %.1f deg "
+                              "(limit %.1f deg)"
+                              % (math.degrees(d), math.degrees(p.frame_yaw_tol_rad)))
+        mv, dv = self._mavros_vel, self._diff_vel
+        if mv is None or t - mv[0] > p.stale_velocity_s or dv is None:
+            soft.append("frames check: no recent mavros velocity and pose-difference velocity")
+        else:
+            d = float(np.linalg.norm(mv[1] - dv[1]))
+            if d > p.frame_velocity_tol_mps:
+                refuse.append("frames check: mavros velocity %s and pose-difference velocity %s "
+                              "differ by %.2f m/s (limit %.2f m/s)"
+                              % (np.round(mv[1], 2).tolist(), np.round(dv[1], 2).tolist(), d,
+                                 p.frame_velocity_tol_mps))
+        return refuse, warn
 
     # -- the step ------------------------------------------------------------------------------
     def step(self, t):
@@ -350,24 +589,30 @@ class FlightCore(object):
         obs = self.observation(t)
         if obs is not None and not _finite(obs):
             obs = None
-        if fault is None and obs is not None and not self.inside_geofence(obs, self._pose[1]):
-            fault = "outside the geofence: gate-frame position %s" % np.round(obs[0:3], 3).tolist()
-            geofence = True
-        else:
-            geofence = False
+        geofence = False
+        if fault is None and obs is not None:
+            fault = self.geofence_fault(obs, self._pose[1],
+                                        None if self._vel is None else self._vel[1])
+            geofence = fault is not None
 
         if self._estop and self.state != HOLD:
             self._goto(t, HOLD, "e-stop")
         elif self.state == STOP:
-            pass  # the run is over and already stopping (zero + stop_mode): a later pose gap is no fault
+            pass  # the run is over and stopping (zero + stop_mode): a pose gap is no fault
         elif self.state in IN_CONTROL_STATES or (self.state in PRE_FLIGHT_STATES
                                                  and self.fcu_offboard):
+            low = self._battery_low() if self.state in (FLY, PASSED) else None
             if fault is not None:
                 self._goto(t, HOLD, fault)
             elif self.state in (FLY, PASSED) and not self.fcu_offboard:
                 f = self._fcu
                 self._goto(t, HOLD, "FCU left OFFBOARD or disarmed (armed=%s mode=%r connected=%s)"
                            % (f["armed"], f["mode"], f["connected"]))
+            elif low:
+                self._goto(t, HOLD, low)
+            elif self.state == FLY and t - self.state_since > p.max_fly_s:
+                self._goto(t, HOLD, "gate not passed within %.1f s of FLY (max_fly_s)"
+                           % p.max_fly_s)
         elif self.state in PRE_FLIGHT_STATES and fault is not None and not geofence:
             if self.state != WAIT_POSE:
                 self._goto(t, WAIT_POSE, fault)
@@ -381,16 +626,11 @@ class FlightCore(object):
         if self.state == STREAM_ZERO and t - self._stream_since >= p.stream_zero_s:
             self._goto(t, WAIT_OFFBOARD, "zero setpoints streamed for %.2f s"
                        % (t - self._stream_since))
-        if self.state == WAIT_OFFBOARD and not geofence:
-            if self.fcu_offboard:
-                self._goto(t, FLY, "FCU armed and OFFBOARD")
-                self._repeat_left = 0
-            else:
-                f = self._fcu
-                if p.auto_offboard and f["mode"] != OFFBOARD:
-                    self._request(t, requests, "mode", OFFBOARD)
-                if p.auto_arm and not f["armed"]:
-                    self._request(t, requests, "arm", True)
+            self._edge = None  # only changes seen from now on hand over
+        if self.state == WAIT_OFFBOARD:
+            self._wait_offboard(t, obs, fault if geofence else None, requests)
+        else:
+            self.blocker = None
         if self.state == FLY and obs[0] > spec.GATE_PASSED_X_M:
             self._goto(t, PASSED, "gate passed: gate-frame x %.3f m > %.3f m"
                        % (obs[0], spec.GATE_PASSED_X_M))
@@ -405,19 +645,92 @@ class FlightCore(object):
                 self._goto(t, HOLD, "controller error: %s: %s" % (type(e).__name__, e))
         if self.state == FLY:
             self._repeat_left -= 1
-            gate_cmd = spec.clamp_command(spec.scale_action(self._action))
-            command = frames.gate_command_to_world(gate_cmd, self.gate)
+            command = frames.action_to_world_command(self._action, self.gate)
         if self.state in (STOP, HOLD):
             mode = p.stop_mode if self.state == STOP else p.hold_mode
-            if self._fcu["mode"] == OFFBOARD:
-                self._request(t, requests, "mode", mode)
+            if self._fcu["mode"] == OFFBOARD and self._request(t, requests, "mode", mode):
+                if self.state == STOP:
+                    self._stop_requests += 1
+                    if self._stop_requests > 1:
+                        self._events.append("STOP: the FCU is still in OFFBOARD, %s requested "
+                                            "again (request %d)" % (mode, self._stop_requests))
         if not _finite(command):  # never publish NaN
             command = ZERO
+        self._moving = bool(np.any(command != 0.0))
         return StepOutput(command=np.array(command, dtype=np.float64), state=self.state,
                           observation=obs, requests=requests, events=list(self._events),
-                          decided=decided, fault=fault)
+                          decided=decided, fault=fault, status=self.status)
 
     # -- helpers -------------------------------------------------------------------------------
+    def _wait_offboard(self, t, obs, fence_fault, requests):
+        """WAIT_OFFBOARD: hand over on an edge when every check passes; else say why not."""
+        p = self.params
+        refuse, warn = self.preflight_checks(t, obs)
+        if fence_fault is not None:
+            refuse.insert(0, fence_fault)
+        for text in warn:
+            if text not in self._warned:
+                self._warned.add(text)
+                self._events.append("warning (%s): %s" % ("sim" if p.sim else "vehicle", text))
+        edge, self._edge = self._edge, None
+        if edge is not None and self.fcu_offboard:
+            if not refuse:
+                self._goto(t, FLY, edge)
+                self._repeat_left = 0
+                self.blocker = None
+                return
+            self._say(t, "takeover refused (%s): %s; leave OFFBOARD and switch back to retry"
+                      % (edge, "; ".join(refuse)))
+            self._refused = True
+            return
+        f = self._fcu
+        if self.fcu_offboard:
+            if not self._refused:
+                self._say(t, "the FCU was armed and in OFFBOARD before the node was ready: "
+                          "streaming zeros; leave OFFBOARD and switch back to take over")
+            return
+        self._refused = False
+        if refuse:
+            self._say(t, "not ready: " + "; ".join(refuse))
+            return
+        waiting = []
+        if p.auto_arm and not f["armed"]:
+            self._request(t, requests, "arm", True)
+            waiting.append("arming requested")
+        if p.auto_offboard and f["mode"] != OFFBOARD:
+            airborne = self._landed is not None and self._landed[1] == LANDED_STATE_IN_AIR
+            if self._pilot_left is not None:
+                waiting.append("auto_offboard off: the pilot switched to %s after OFFBOARD"
+                               % self._pilot_left)
+            elif not f["armed"]:
+                waiting.append("auto_offboard waits for arming")
+            elif not (p.sim or airborne):
+                waiting.append("auto_offboard waits for landed_state IN_AIR")
+            else:
+                self._request(t, requests, "mode", OFFBOARD)
+                waiting.append("OFFBOARD requested")
+        self._say(t, "ready: waiting for the pilot (OFFBOARD while armed)" if not waiting
+                  else "; ".join(waiting), log=False)
+
+    def _say(self, t, text, log=True):
+        """Set the pre-flight blocker; log it when it changes."""
+        if text != self.blocker and log:
+            self._events.append("%s: %s" % (self.state, text))
+        self.blocker = text
+
+    def _battery_low(self):
+        """Text when the battery is below the params, else None (also with no battery data)."""
+        p, bat = self.params, self._battery
+        if bat is None:
+            return None
+        _, volt, frac = bat
+        if frac is not None and frac < p.min_battery_fraction:
+            return "battery low: %.0f %% (minimum %.0f %%)" % (frac * 100.0,
+                                                               p.min_battery_fraction * 100.0)
+        if volt is not None and volt < p.min_battery_voltage_v:
+            return "battery low: %.2f V (minimum %.2f V)" % (volt, p.min_battery_voltage_v)
+        return None
+
     def _decide(self, obs):
         action = np.asarray(self.controller(obs), dtype=np.float64).reshape(4)
         if not _finite(action):
@@ -447,6 +760,8 @@ class FlightCore(object):
         if last is None or t - last >= self.params.request_interval_s:
             self._last_request[(kind, value)] = t
             requests.append((kind, value))
+            return True
+        return False
 
     def _goto(self, t, state, reason):
         if state == self.state:
@@ -455,18 +770,5 @@ class FlightCore(object):
         self.state = state
         self.state_since = t
         self.reason = reason
+        self._edge = None
         self.transitions.append((t, state, reason))
-
-
-def action_repeat_from_metadata(metadata, default=1):
-    """``training_config.action_repeat`` of an actor.json dict (default 1); validated."""
-    cfg = (metadata or {}).get("training_config") or {}
-    value = cfg.get("action_repeat", default) if isinstance(cfg, dict) else default
-    try:
-        n = int(value)
-    except (TypeError, ValueError):
-        raise ValueError("actor.json training_config.action_repeat %r is not an integer" % (value,))
-    if n != value or n < 1:
-        raise ValueError("actor.json training_config.action_repeat must be an integer >= 1, "
-                         "got %r" % (value,))
-    return n

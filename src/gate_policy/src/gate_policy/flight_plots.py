@@ -1,15 +1,8 @@
-"""Plots of a recorded flight (a rosbag of ``flight.launch record:=PATH``), like the paper's
-flight-test figures: commanded vs actual velocity per axis, and position vs the gate-centre target,
-with vertical lines where the policy took control (FLY), reached the gate (PASSED), stopped (STOP)
-or was held by a safety stop (HOLD), taken from the node's ``~state`` topic.
+"""Plots of a recorded flight (``flight.launch record:=PATH``), like the paper's flight figures.
 
-``rosrun gate_policy plot_flight BAG [--out DIR] [--node /gate_policy]`` writes
-``<DIR>/<bag name>_velocity.png`` and ``<DIR>/<bag name>_position.png``.
-
-The gate-frame signals come from the node's ``~observation`` (the 8-vector the controller saw) and
-``~command`` (gate-frame command) topics. A bag without them (another node, or a plain mavros
-log) is plotted in the world frame from the pose, ``velocity_local`` and ``cmd_vel`` topics
-instead, without a target unless the gate pose is given (``--gate X Y Z YAW``).
+``rosrun gate_policy plot_flight BAG``: commanded vs actual velocity and position vs the gate
+centre, gate frame from the node's ``~observation`` / ``~command`` (else world frame from the
+mavros topics), with the node's state changes marked; docs/flight.md.
 """
 from __future__ import annotations
 
@@ -19,10 +12,9 @@ import sys
 
 import numpy as np
 
-from gate_sim import frames, spec
+from gate_sim import frames, interface, spec
 
-CMD_TOPIC = "/mavros/setpoint_velocity/cmd_vel"
-VELOCITY_TOPIC = "/mavros/local_position/velocity_local"
+DEFAULT_NODE = "/" + interface.POLICY_NODE_NAME
 #: State names marked in the plots, with their labels and colours.
 MARKED_STATES = (
     ("FLY", "policy in control", "tab:green"),
@@ -40,7 +32,7 @@ def _series(samples, width):
     return t, v
 
 
-def load_flight(bag_path, node="/gate_policy", pose_topic=None):
+def load_flight(bag_path, node=DEFAULT_NODE, pose_topic=None):
     """Read the flight topics of a bag into numpy arrays (times in s from the first message).
 
     :param node: the gate_policy node's name (its ``~state``, ``~observation``, ``~command``).
@@ -53,13 +45,14 @@ def load_flight(bag_path, node="/gate_policy", pose_topic=None):
 
     node = "/" + node.strip("/")
     topics = {node + "/state": "state", node + "/observation": "observation",
-              node + "/command": "command", CMD_TOPIC: "cmd_vel", VELOCITY_TOPIC: "velocity"}
+              node + "/command": "command", interface.CMD_TOPIC: "cmd_vel",
+              interface.VELOCITY_TOPIC: "velocity"}
     with rosbag.Bag(bag_path, "r") as bag:
         info = bag.get_type_and_topic_info().topics
         if pose_topic is None:
-            poses = sorted(t for t in info if t.startswith("/vrpn_client_node/")
-                           and t.endswith("/pose"))
-            pose_topic = poses[0] if poses else "/mavros/local_position/pose"
+            prefix, suffix = interface.POSE_TOPIC_FMT.split("%s")
+            poses = sorted(t for t in info if t.startswith(prefix) and t.endswith(suffix))
+            pose_topic = poses[0] if poses else interface.LOCAL_POSE_TOPIC
         topics[pose_topic] = "pose"
         data = {k: [] for k in ("observation", "command", "cmd_vel", "velocity", "pose")}
         states = []
@@ -107,7 +100,7 @@ def _mark(ax, transitions, labels):
                 labels.add(label)
 
 
-def plot_flight(bag_path, out_dir=None, node="/gate_policy", pose_topic=None, gate=None,
+def plot_flight(bag_path, out_dir=None, node=DEFAULT_NODE, pose_topic=None, gate=None,
                 prefix=None):
     """Write the velocity and position PNGs of a flight bag; returns their paths.
 
@@ -195,7 +188,7 @@ def main(argv=None):
         prog="plot_flight", description="Velocity and position plots of a recorded gate flight.")
     parser.add_argument("bag", help="rosbag of the flight (flight.launch record:=PATH)")
     parser.add_argument("--out", default=None, help="output folder (default: beside the bag)")
-    parser.add_argument("--node", default="/gate_policy", help="name of the gate_policy node")
+    parser.add_argument("--node", default=DEFAULT_NODE, help="name of the gate_policy node")
     parser.add_argument("--pose-topic", default=None, help="mocap pose topic (default: found)")
     parser.add_argument("--gate", type=float, nargs=4, metavar=("X", "Y", "Z", "YAW"),
                         default=None, help="gate pose for the world-frame fallback's target")

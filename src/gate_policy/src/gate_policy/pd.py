@@ -1,10 +1,8 @@
-"""PD baseline controller: gate-frame velocity commands from position / yaw errors.
+"""PD baseline controller: gate-frame velocity commands from position / yaw errors (Python 3.8).
 
-Pure numpy (Python 3.8 compatible), vectorised over drones. It flies the same pipeline as the
-learned actor: gate-frame observation in, normalised action in [-1, 1]^4 out (then
-:func:`gate_sim.spec.scale_action`). The target is the gate centre; forward speed is reduced while
-the lateral / vertical error is large compared with the remaining distance, so the drone lines up
-before it reaches the gate plane.
+Same pipeline as the actor (observation in, normalised action in [-1, 1]^4 out), vectorised over
+drones. Target: the gate centre; forward speed drops while the lateral / vertical error is large
+compared with the remaining distance, so the drone lines up before the gate plane.
 """
 from __future__ import annotations
 

@@ -1,68 +1,46 @@
-"""The gate_policy ROS node: flies the trained actor (or the PD baseline) through mavros.
+"""The flight node's ROS wiring: mocap pose and mavros in, velocity setpoints out.
 
-``rosrun gate_policy gate_policy_node`` (``nodes/gate_policy_node`` calls :func:`main`). All the
-decisions live in :class:`gate_policy.flight.FlightCore` (ROS-free, unit-tested); this module
-reads parameters, converts messages (:mod:`gate_sim.ros_conversions`) and talks to mavros.
-
-Topics and services (world frame ENU; ``tcp_nodelay`` on the hot topics):
-
-* subscribes ``~pose_topic`` (``geometry_msgs/PoseStamped``, default
-  ``/vrpn_client_node/<body>/pose``, the OptiTrack pose through vrpn_client_ros),
-  ``~velocity_topic`` (``geometry_msgs/TwistStamped``, ``/mavros/local_position/velocity_local``;
-  unused with ``~velocity_source: pose_diff``), ``/mavros/state`` (``mavros_msgs/State``) and
-  ``~estop`` (``std_msgs/Empty``: HOLD now, latched);
-* publishes ``/mavros/setpoint_velocity/cmd_vel`` (``geometry_msgs/TwistStamped``: linear = world
-  velocity, ``angular.z`` = yaw rate) at ``~rate`` (50 Hz), ``~state`` (``std_msgs/String``, the
-  FlightCore state name, on change and at 2 Hz), ``~observation`` (``std_msgs/Float64MultiArray``,
-  the gate-frame 8-vector the controller sees), ``~command`` (``Float64MultiArray``, the
-  gate-frame command ``[vx, vy, vz, yaw_rate]``) and ``~latency`` (``Float64MultiArray``
-  ``[p50, p99, max, n]``, pose-in to setpoint-out in ms, every 2 s);
-* calls ``/mavros/set_mode`` (``mavros_msgs/SetMode``) and ``/mavros/cmd/arming``
-  (``mavros_msgs/CommandBool``) from a worker thread, so the control loop never blocks.
-
-Timing (``~trigger``): ``pose`` (default) computes a setpoint in the pose callback, on the first
-pose after each setpoint period boundary, so a setpoint is never older than the pose it is based
-on; a fallback timer keeps the zero / hold setpoints flowing when poses stop. ``timer`` computes
-on a fixed-rate timer from the latest pose.
-
-A missing or corrupt policy file (:class:`gate_policy.tflite_policy.PolicyLoadError`) or a bad
-parameter is fatal before anything is advertised: the node logs the reason and exits with status
-:data:`EXIT_POLICY` (3) or :data:`EXIT_BAD_PARAM` (2). Parameter defaults and comments:
-``config/gate_policy.yaml``.
+``rosrun gate_policy gate_policy_node``. Decisions: :mod:`gate_policy.flight` (ROS-free);
+parameters: :mod:`gate_policy.node_params`; topics, parameters and exit codes: docs/flight.md.
+Message times come from header stamps where set and plausible (:func:`gate_policy.flight.
+sample_time`; the mocap and onboard clocks must be synchronised, e.g. chrony).
 """
 from __future__ import annotations
 
 import collections
-import math
-import os
-import queue
 import sys
 import threading
 import time
 
 import numpy as np
 
-from gate_sim import frames, spec
-from gate_sim.frames import GatePose
+from gate_sim import frames, interface
+from gate_sim.interface import ParamError
 
-from .flight import FINAL_STATES, FlightCore, FlightParams, action_repeat_from_metadata
+from .fcu_requests import FcuRequests
+from .flight import FINAL_STATES, LOCAL_NED, FlightCore, FlightParams, sample_time
+from .node_params import (
+    ESTOP_TOPIC,
+    MAV_FRAME_PARAM,
+    controller_start_region,
+    load_node_controller,
+    read_params,
+)
 from .tflite_policy import PolicyLoadError
 
-NODE_NAME = "gate_policy"
-EXIT_BAD_PARAM = 2
-EXIT_POLICY = 3
-CMD_TOPIC = "/mavros/setpoint_velocity/cmd_vel"
-VELOCITY_TOPIC = "/mavros/local_position/velocity_local"
-STATE_TOPIC = "/mavros/state"
-ARMING_SERVICE = "/mavros/cmd/arming"
-SET_MODE_SERVICE = "/mavros/set_mode"
-DEFAULT_POLICY = "~/.ros/gate_td3/latest/actor.tflite"
-CONTROLLERS = ("tflite", "pd")
-TRIGGERS = ("pose", "timer")
+#: Zero setpoints the node sends when it shuts down.
+SHUTDOWN_ZEROS = 3
+#: Period of the master checks (mav_frame, other cmd_vel publishers), s.
+CHECK_PERIOD_S = 1.0
 
 
-class ParamError(ValueError):
-    """A bad node parameter; the message names it."""
+def other_publishers(publishers, topic, own_name):
+    """Nodes other than ``own_name`` that publish ``topic``, from the master's
+    ``getSystemState()[0]`` list of ``[topic, [node, ...]]``."""
+    for name, nodes in publishers:
+        if name == topic:
+            return sorted(n for n in nodes if n != own_name)
+    return []
 
 
 class Latency(object):
@@ -85,130 +63,22 @@ class Latency(object):
                 float(a.size)]
 
 
-# -- parameters ------------------------------------------------------------------------------------
-
-
-def _number(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise ParamError("~%s must be a finite number, got %r" % (name, v))
-    return float(v)
-
-
-def _bool(name, v):
-    if isinstance(v, bool):
-        return v
-    if isinstance(v, str) and v.strip().lower() in ("true", "false"):
-        return v.strip().lower() == "true"
-    raise ParamError("~%s must be true or false, got %r" % (name, v))
-
-
-def read_params(get):
-    """Validated node settings from ``get(name, default)`` (private names without ``~``).
-
-    :return: dict with ``controller``, ``policy``, ``pd_gains``, ``gate``, ``pose_topic``,
-        ``velocity_topic``, ``rate``, ``trigger``, ``frame_id``, ``action_repeat`` (None = from
-        the policy metadata), ``flight`` (a dict of :class:`FlightParams` keys).
-    :raises ParamError: naming the bad parameter.
-    """
-    out = {}
-    controller = get("controller", "tflite")
-    if controller not in CONTROLLERS:
-        raise ParamError("~controller must be one of %s, got %r" % ("|".join(CONTROLLERS),
-                                                                    controller))
-    out["controller"] = controller
-    policy = get("policy", "") or DEFAULT_POLICY
-    if not isinstance(policy, str):
-        raise ParamError("~policy must be a path, got %r" % (policy,))
-    out["policy"] = os.path.abspath(os.path.expanduser(policy))
-    gains = get("pd_gains", {}) or {}
-    if not isinstance(gains, dict):
-        raise ParamError("~pd_gains must be a mapping of PD gains, got %r" % (gains,))
-    out["pd_gains"] = gains
-    try:
-        out["gate"] = GatePose(*(_number("gate_" + k, get("gate_" + k, 0.0))
-                                 for k in ("x", "y", "z", "yaw")))
-    except ValueError as e:
-        raise ParamError(str(e))
-    body = get("body", "drone")
-    if not isinstance(body, str) or not body:
-        raise ParamError("~body must be a non-empty name, got %r" % (body,))
-    out["pose_topic"] = get("pose_topic", "") or "/vrpn_client_node/%s/pose" % body
-    out["velocity_topic"] = get("velocity_topic", "") or VELOCITY_TOPIC
-    rate = _number("rate", get("rate", 1.0 / spec.TS_S))
-    if not 1.0 <= rate <= 500.0:
-        raise ParamError("~rate must be in [1, 500] Hz, got %r" % rate)
-    out["rate"] = rate
-    trigger = get("trigger", "pose")
-    if trigger not in TRIGGERS:
-        raise ParamError("~trigger must be one of %s, got %r" % ("|".join(TRIGGERS), trigger))
-    out["trigger"] = trigger
-    out["frame_id"] = get("frame_id", "map") or "map"
-    repeat = get("action_repeat", 0)
-    if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 0:
-        raise ParamError("~action_repeat must be an integer >= 0 (0 = from actor.json), got %r"
-                         % (repeat,))
-    out["action_repeat"] = repeat or None
-    defaults = FlightParams().to_dict()
-    flight = {}
-    for key, default in defaults.items():
-        if key == "action_repeat":
-            continue
-        v = get(key, default)
-        if isinstance(default, bool):
-            v = _bool(key, v)
-        elif isinstance(default, float):
-            v = _number(key, v)
-        if key == "geofence_world" and v in ("", [], None):
-            v = None
-        flight[key] = v
-    try:
-        FlightParams(**flight)
-    except (TypeError, ValueError) as e:
-        raise ParamError("flight parameter: %s" % e)
-    out["flight"] = flight
-    return out
-
-
-def make_controller(settings):
-    """``(controller callable, action_repeat, description)``.
-
-    :raises gate_policy.tflite_policy.PolicyLoadError: missing or corrupt policy files.
-    """
-    if settings["controller"] == "pd":
-        from .pd import PDController, PDGains
-
-        try:
-            gains = PDGains.from_dict(settings["pd_gains"])
-        except (TypeError, ValueError) as e:
-            raise ParamError("~pd_gains: %s" % e)
-        return PDController(gains), settings["action_repeat"] or 1, "PD %s" % gains.to_dict()
-    from .tflite_policy import TFLitePolicy
-
-    policy = TFLitePolicy(settings["policy"])
-    repeat = settings["action_repeat"]
-    if repeat is None:
-        try:
-            repeat = action_repeat_from_metadata(policy.metadata)
-        except ValueError as e:
-            raise PolicyLoadError("%s: %s" % (policy.path_json, e))
-    # the actor must agree with the node on the action scale (spec.ACTION_SCALE)
-    if not np.allclose(policy.action_scale, spec.ACTION_SCALE):
-        raise PolicyLoadError("policy %s was exported with action_scale %s, this node flies %s"
-                              % (policy.path, policy.action_scale.tolist(),
-                                 spec.ACTION_SCALE.tolist()))
-    return policy, repeat, "TFLite %s (sha256 %s..., %s)" % (policy.path, policy.sha256[:12],
-                                                             policy.interpreter_module)
-
-
 # -- the node --------------------------------------------------------------------------------------
 
 
 class PolicyNode(object):
-    """ROS wiring around :class:`FlightCore` (create after ``rospy.init_node``)."""
+    """ROS wiring around :class:`FlightCore` (create after ``rospy.init_node``).
 
-    def __init__(self, settings, controller, action_repeat):
+    ``~trigger`` pose: a setpoint is computed in the pose callback, on the first pose after each
+    period boundary (a fallback timer keeps zero / hold setpoints flowing without poses); timer:
+    on a fixed-rate timer from the latest pose. FCU requests go through a worker thread.
+    """
+
+    def __init__(self, settings, controller, action_repeat, start_region=None):
         self.settings = settings
         flight = dict(settings["flight"], action_repeat=int(action_repeat))
+        if start_region is not None:
+            flight["start_region"] = start_region
         self.core = FlightCore(controller, settings["gate"], FlightParams(**flight))
         self.period = 1.0 / settings["rate"]
         self._lock = threading.Lock()
@@ -217,8 +87,12 @@ class PolicyNode(object):
         self._last_state_pub = 0.0
         self._last_latency_pub = time.monotonic()
         self.latency = Latency()
-        self._requests = queue.Queue(maxsize=16)
+        self._requests = None
         self._stopping = False
+        self._last_status = None
+        self._last_fcu = None
+        self._time_sources = {}
+        self._checks = {}
         self.setpoints = 0
 
     def start(self):
@@ -226,7 +100,7 @@ class PolicyNode(object):
 
         import rospy
         from geometry_msgs.msg import PoseStamped, TwistStamped
-        from mavros_msgs.msg import State
+        from mavros_msgs.msg import ExtendedState, State
         from std_msgs.msg import Empty, Float64MultiArray, String
 
         self._rospy = rospy
@@ -235,41 +109,70 @@ class PolicyNode(object):
         self._obs_msg, self._gcmd_msg = Float64MultiArray(), Float64MultiArray()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SyntaxWarning)  # queue_size=None: synchronous
-            self._cmd_pub = rospy.Publisher(CMD_TOPIC, TwistStamped, queue_size=None,
+            self._cmd_pub = rospy.Publisher(interface.CMD_TOPIC, TwistStamped, queue_size=None,
                                             tcp_nodelay=True)
         self._state_pub = rospy.Publisher("~state", String, queue_size=10, latch=True)
+        self._status_pub = rospy.Publisher("~status", String, queue_size=10, latch=True)
         self._obs_pub = rospy.Publisher("~observation", Float64MultiArray, queue_size=10,
                                         tcp_nodelay=True)
         self._gcmd_pub = rospy.Publisher("~command", Float64MultiArray, queue_size=10,
                                          tcp_nodelay=True)
         self._lat_pub = rospy.Publisher("~latency", Float64MultiArray, queue_size=1, latch=True)
-        self._worker = threading.Thread(target=self._request_worker, name="fcu_requests")
-        self._worker.daemon = True
-        self._worker.start()
+        self._requests = FcuRequests("gate_policy", maxsize=16)
         s = self.settings
         self._subs = [
             rospy.Subscriber(s["pose_topic"], PoseStamped, self._on_pose, queue_size=1,
                              tcp_nodelay=True),
             rospy.Subscriber(s["velocity_topic"], TwistStamped, self._on_velocity, queue_size=1,
                              tcp_nodelay=True),
-            rospy.Subscriber(STATE_TOPIC, State, self._on_fcu_state, queue_size=10,
+            rospy.Subscriber(interface.LOCAL_POSE_TOPIC, PoseStamped, self._on_local_pose,
+                             queue_size=1, tcp_nodelay=True),
+            rospy.Subscriber(interface.STATE_TOPIC, State, self._on_fcu_state, queue_size=10,
                              tcp_nodelay=True),
+            rospy.Subscriber(interface.EXTENDED_STATE_TOPIC, ExtendedState,
+                             self._on_extended_state, queue_size=10),
             rospy.Subscriber("~estop", Empty, self._on_estop, queue_size=10, tcp_nodelay=True),
+            rospy.Subscriber(ESTOP_TOPIC, Empty, self._on_estop, queue_size=10, tcp_nodelay=True),
         ]
+        try:
+            from sensor_msgs.msg import BatteryState
+        except ImportError:
+            rospy.logerr("gate_policy: sensor_msgs is not installed (apt install "
+                         "python3-sensor-msgs or ros-noetic-sensor-msgs): %s is not monitored; "
+                         "%s", interface.BATTERY_TOPIC,
+                         "a warning in sim" if self.core.params.sim else "FLY is refused")
+        else:
+            self._subs.append(rospy.Subscriber(interface.BATTERY_TOPIC, BatteryState,
+                                               self._on_battery, queue_size=1))
+        self._on_checks(None)
+        self._check_timer = rospy.Timer(rospy.Duration(CHECK_PERIOD_S), self._on_checks)
         timer_period = self.period if s["trigger"] == "timer" else self.period / 2.0
         self._timer = rospy.Timer(rospy.Duration(timer_period), self._on_timer)
         rospy.on_shutdown(self._on_shutdown)
         return self
 
     # -- callbacks ---------------------------------------------------------------------------------
+    def _stamp_time(self, what, msg, arrival):
+        """:func:`sample_time` of a message; logs which time the node uses, when it changes."""
+        stamp = msg.header.stamp
+        t, source = sample_time(arrival, self._rospy.get_time(), stamp.secs + 1e-9 * stamp.nsecs)
+        if self._time_sources.get(what) != source:
+            self._time_sources[what] = source
+            self._rospy.loginfo("gate_policy: %s ages from %s", what,
+                                "header stamps" if source == "stamp"
+                                else "arrival times (stamp zero or in the future)")
+        return t
+
     def _on_pose(self, msg):
         t0 = time.perf_counter()
         t = time.monotonic()
         from gate_sim.ros_conversions import pose_to_numpy
 
+        q = msg.pose.orientation
         position, yaw = pose_to_numpy(msg)
+        t_pose = self._stamp_time("mocap pose", msg, t)
         with self._lock:
-            self.core.on_pose(t, position, yaw)
+            self.core.on_pose(t_pose, position, yaw, quaternion=(q.x, q.y, q.z, q.w))
             if self.settings["trigger"] == "pose" and (self._next_due is None
                                                        or t >= self._next_due):
                 self._tick_locked(t, t0)
@@ -278,12 +181,68 @@ class PolicyNode(object):
         from gate_sim.ros_conversions import twist_to_numpy
 
         v, rate = twist_to_numpy(msg)
+        t = self._stamp_time("mavros velocity", msg, time.monotonic())
         with self._lock:
-            self.core.on_velocity(time.monotonic(), v, rate)
+            self.core.on_velocity(t, v, rate)
+
+    def _on_local_pose(self, msg):
+        from gate_sim.ros_conversions import pose_to_numpy
+
+        position, yaw = pose_to_numpy(msg)
+        t = self._stamp_time("mavros local pose", msg, time.monotonic())
+        with self._lock:
+            self.core.on_local_pose(t, position, yaw)
+
+    def _on_extended_state(self, msg):
+        with self._lock:
+            self.core.on_extended_state(time.monotonic(), msg.landed_state)
+
+    def _on_battery(self, msg):
+        with self._lock:
+            self.core.on_battery(time.monotonic(), msg.voltage, msg.percentage)
 
     def _on_fcu_state(self, msg):
+        key = (msg.connected, msg.armed, msg.mode)
         with self._lock:
             self.core.on_fcu_state(time.monotonic(), msg.connected, msg.armed, msg.mode)
+            if self._last_fcu is not None and key != self._last_fcu:
+                self._requests.invalidate("FCU state %s -> %s" % (self._last_fcu, key))
+            self._last_fcu = key
+
+    def _on_checks(self, event):
+        """The master checks: mavros's mav_frame param and other cmd_vel publishers."""
+        rospy = self._rospy
+        t = time.monotonic()
+        try:
+            frame = rospy.get_param(MAV_FRAME_PARAM, None)
+        except Exception as e:  # the master is unreachable: no fresh result, FLY is refused
+            rospy.logwarn_throttle(5.0, "gate_policy: cannot read %s: %s" % (MAV_FRAME_PARAM, e))
+        else:
+            text = ("%s (param absent: the mavros default)" % LOCAL_NED if frame is None
+                    else repr(frame))
+            if self._checks.get("frame") != text:
+                self._checks["frame"] = text
+                (rospy.loginfo if frame in (None, LOCAL_NED) else rospy.logwarn)(
+                    "gate_policy: %s is %s", MAV_FRAME_PARAM, text)
+            with self._lock:
+                self.core.on_mav_frame(t, frame)
+        try:
+            import rosgraph
+
+            pubs, _, _ = rosgraph.Master(rospy.get_name()).getSystemState()
+        except Exception as e:
+            rospy.logwarn_throttle(5.0, "gate_policy: cannot ask the master for publishers of "
+                                   "%s: %s" % (interface.CMD_TOPIC, e))
+        else:
+            others = other_publishers(pubs, interface.CMD_TOPIC, rospy.get_name())
+            if self._checks.get("publishers") != others:
+                self._checks["publishers"] = others
+                if others:
+                    rospy.logwarn("gate_policy: other node(s) publish %s: %s; no OFFBOARD "
+                                  "request or takeover while they do", interface.CMD_TOPIC,
+                                  ", ".join(others))
+            with self._lock:
+                self.core.on_cmd_publishers(t, others)
 
     def _on_estop(self, msg):
         self._rospy.logwarn("gate_policy: e-stop received")
@@ -332,12 +291,10 @@ class PolicyNode(object):
                 rospy.logwarn("gate_policy: %s", text)
             else:
                 rospy.loginfo("gate_policy: %s", text)
-        for req in out.requests:
-            try:
-                self._requests.put_nowait(req)
-            except queue.Full:
-                rospy.logwarn_throttle(1.0, "gate_policy: FCU request queue full, %s dropped"
-                                       % (req,))
+        if out.state != self._last_state:
+            self._requests.invalidate("state %s -> %s" % (self._last_state, out.state))
+        for kind, value in out.requests:
+            self._requests.put(kind, value)
         if out.fault is not None and out.state not in FINAL_STATES:
             if out.fault.startswith("no pose yet"):
                 rospy.loginfo_throttle(5.0, "gate_policy: waiting for poses on %s"
@@ -352,84 +309,108 @@ class PolicyNode(object):
         if out.state != self._last_state or t - self._last_state_pub >= 0.5:
             self._state_pub.publish(self._String(data=out.state))
             self._last_state, self._last_state_pub = out.state, t
+        if out.status != self._last_status:
+            self._status_pub.publish(self._String(data=out.status))
+            self._last_status = out.status
 
     def _publish_latency(self, t):
         if t - self._last_latency_pub >= 2.0 and self.latency.values:
             self._last_latency_pub = t
             self._lat_pub.publish(self._Array(data=self.latency.summary_ms()))
 
-    # -- FCU requests (worker thread) -------------------------------------------------------------
-    def _request_worker(self):
-        rospy = self._rospy
-        from mavros_msgs.srv import CommandBool, SetMode
-
-        proxies = {"arm": (ARMING_SERVICE, CommandBool), "mode": (SET_MODE_SERVICE, SetMode)}
-        cache = {}
-        while not rospy.is_shutdown() and not self._stopping:
-            try:
-                kind, value = self._requests.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            name, srv_type = proxies[kind]
-            try:
-                if kind not in cache:
-                    rospy.wait_for_service(name, timeout=1.0)
-                    cache[kind] = rospy.ServiceProxy(name, srv_type)
-                if kind == "arm":
-                    resp = cache[kind](value=bool(value))
-                    rospy.loginfo("gate_policy: %s(%s) -> success=%s result=%d", name, value,
-                                  resp.success, resp.result)
-                else:
-                    resp = cache[kind](base_mode=0, custom_mode=str(value))
-                    rospy.loginfo("gate_policy: %s(%s) -> mode_sent=%s", name, value,
-                                  resp.mode_sent)
-            except (rospy.ROSException, rospy.ServiceException) as e:
-                cache.pop(kind, None)
-                rospy.logwarn("gate_policy: %s(%s) failed: %s", name, value, e)
-
     def _on_shutdown(self):
         with self._lock:
             if self._stopping:
                 return
-            # one last zero setpoint: PX4's offboard-loss failsafe takes it from here
+            # zero setpoints: PX4's offboard-loss failsafe takes it from here
+            sent = 0
             try:
                 from gate_sim.ros_conversions import command_to_twist_stamped
 
-                command_to_twist_stamped(np.zeros(4), self._rospy.Time.now(),
-                                         self.settings["frame_id"], self._cmd_msg)
-                self._cmd_pub.publish(self._cmd_msg)
-            except Exception:  # shutting down: the publisher may be gone already
-                pass
+                for _ in range(SHUTDOWN_ZEROS):
+                    command_to_twist_stamped(np.zeros(4), self._rospy.Time.now(),
+                                             self.settings["frame_id"], self._cmd_msg)
+                    self._cmd_pub.publish(self._cmd_msg)
+                    sent += 1
+            except Exception as e:  # shutting down: the publisher may be gone already
+                self._rospy.logwarn("gate_policy: shutdown: zero setpoint failed: %s", e)
+            self._rospy.loginfo("gate_policy: shutting down in %s: sent %d zero setpoint(s) on "
+                                "%s", self.core.state, sent, interface.CMD_TOPIC)
             self._stopping = True
+            self._requests.stop()
         s = self.latency.summary_ms()
         if s[3]:
             self._rospy.loginfo("gate_policy: pose-in to setpoint-out latency p50 %.3f ms, p99 "
                                 "%.3f ms, max %.3f ms over %d setpoints", s[0], s[1], s[2], s[3])
 
 
+def simulated_fcu(services):
+    """Whether the FCU is the realtime gate_sim: the master's ``getSystemState()[2]`` (``[service,
+    [node, ...]]``) lists the simulator node as the only provider of the arming service."""
+    for name, nodes in services:
+        if name == interface.ARMING_SERVICE:
+            return list(nodes) == ["/" + interface.SIM_NODE_NAME]
+    return False
+
+
+def detect_sim(rospy, wait_s=3.0):
+    """``~sim`` unset: :func:`simulated_fcu`, asking the master for up to ``wait_s`` until the
+    arming service exists (none: the vehicle)."""
+    import rosgraph
+
+    master = rosgraph.Master(rospy.get_name())
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            services = master.getSystemState()[2]
+        except Exception:  # no answer: the vehicle, strict
+            return False
+        if any(name == interface.ARMING_SERVICE for name, _ in services) \
+                or time.monotonic() >= deadline:
+            return simulated_fcu(services)
+        time.sleep(0.2)
+
+
+def describe(controller):
+    """The controller's part of the node's start-up log line."""
+    if controller.kind == "pd":
+        return "PD %s" % controller.info["gains"]
+    return "TFLite %s (sha256 %s..., %s)" % (controller.policy.path, controller.info["sha256"],
+                                             controller.info["interpreter"])
+
+
 def main(argv=None):
     """Entry point of ``nodes/gate_policy_node``; returns the exit status."""
     import rospy
 
-    rospy.init_node(NODE_NAME, argv=sys.argv if argv is None else argv)
+    rospy.init_node(interface.POLICY_NODE_NAME, argv=sys.argv if argv is None else argv)
     try:
-        settings = read_params(lambda name, default: rospy.get_param("~" + name, default))
-        controller, repeat, description = make_controller(settings)
+        settings = read_params(interface.private_getter())
+        controller = load_node_controller(settings)
+        start_region, region_source = controller_start_region(controller)
     except ParamError as e:
         rospy.logfatal("gate_policy: bad parameter: %s", e)
-        return EXIT_BAD_PARAM
+        return interface.EXIT_BAD_PARAM
     except PolicyLoadError as e:
         rospy.logfatal("gate_policy: cannot load the policy, refusing to fly (nothing was "
                        "armed or switched): %s", e)
-        return EXIT_POLICY
-    node = PolicyNode(settings, controller, repeat).start()
+        return interface.EXIT_POLICY
+    if settings["flight"]["sim"] is None:
+        settings["flight"]["sim"] = detect_sim(rospy)
+        rospy.logwarn("gate_policy: ~sim is not set: %s", "the arming service is the realtime "
+                      "gate_sim's: sim mode" if settings["flight"]["sim"] else
+                      "vehicle mode (strict checks)")
+    node = PolicyNode(settings, controller, controller.action_repeat, start_region).start()
     g = settings["gate"]
     p = node.core.params
     rospy.loginfo(
         "gate_policy: %s, action_repeat %d; gate (%.3f, %.3f, %.3f) m yaw %.3f rad; pose %s, "
-        "velocity %s; %.1f Hz setpoints (%s-triggered); auto_offboard %s, auto_arm %s",
-        description, p.action_repeat, g.x, g.y, g.z, g.yaw, settings["pose_topic"],
+        "velocity %s; %.1f Hz setpoints (%s-triggered); auto_offboard %s, auto_arm %s; %s; "
+        "start region %s (%s)",
+        describe(controller), p.action_repeat, g.x, g.y, g.z, g.yaw, settings["pose_topic"],
         "pose_diff" if p.velocity_source == "pose_diff" else settings["velocity_topic"],
-        settings["rate"], settings["trigger"], p.auto_offboard, p.auto_arm)
+        settings["rate"], settings["trigger"], p.auto_offboard, p.auto_arm,
+        "sim" if p.sim else "vehicle (strict checks)", [list(r) for r in p.start_region],
+        region_source)
     rospy.spin()
     return 0

@@ -1,41 +1,8 @@
-"""The paper's step-input test, in the air, without ROS: schedule, safety checks, commands.
+"""The paper's step-input test for system identification, without ROS (Python 3.8).
 
-The paper's first flight failed because the simulator's response times were wrong; the authors
-found the right ones from the vehicle's response to step inputs. This core flies that test so
-``rosrun gate_sim identify`` can fit tau and the delay per axis from the recorded bag
-(``roslaunch gate_bringup step_test.launch``; the ROS node is ``gate_policy/nodes/step_test``).
-
-Pure numpy + :mod:`gate_sim` core (Python 3.8-compatible); every input carries its time ``t`` (s,
-one monotonic clock), so the behaviour is unit-testable.
-
-The test (world ENU commands ``[vx, vy, vz, yaw_rate]``, m/s and rad/s), from the pose at which
-the FCU first reports armed + OFFBOARD (the *start*):
-
-1. ``settle_s`` of position hold at the start;
-2. per axis in ``axes`` (``repeat`` times): ``+step`` for ``step_s``, zero for ``zero_s``,
-   ``-step`` for ``step_s``, zero for ``zero_s`` (open loop: only that axis is commanded, the
-   others are zero), then ``hold_s`` of position hold back to the start.
-
-Position hold is a P controller to the start: ``v = clip(kp_pos (p0 - p), +-hold_max_speed)``
-and ``yaw_rate = clip(kp_yaw wrap(yaw0 - yaw), +-hold_max_yaw_rate)``. A first-order response to
-a pulse of height ``s`` and length ``T`` moves the vehicle by ``s T``, which the ``-step`` pulse
-takes back; the parameters are refused if ``s T`` exceeds ``0.8 box_m`` on any axis.
-
-States (``StepTestCore.state``)::
-
-    WAIT_POSE      no valid, fresh pose yet: zero setpoints
-    STREAM_ZERO    zero setpoints for stream_zero_s (PX4 needs a stream before OFFBOARD)
-    WAIT_OFFBOARD  zero setpoints; requests OFFBOARD / arming (auto_offboard / auto_arm) or waits
-                   for the pilot; TEST once the FCU reports armed and OFFBOARD
-    TEST           the schedule above (commands only while the FCU says armed + OFFBOARD)
-    DONE           schedule finished: zero setpoints, requests hold_mode (AUTO.LOITER)
-    ABORT          safety stop: zero setpoints, requests hold_mode while OFFBOARD
-
-ABORT is entered during TEST when the pose leaves the safety box (``box_m`` half sizes around the
-start), goes stale (none for more than ``stale_pose_s``) or is not finite, or when the FCU leaves
-OFFBOARD or disarms (pilot override: then no mode is requested). DONE and ABORT are final;
-:attr:`StepTestCore.finished` turns true once the FCU is no longer armed + OFFBOARD (the node
-then exits, which ends the launch and closes the bag).
+Schedule, safety checks and commands; every input carries its time ``t`` (one monotonic clock).
+The bag it records is fitted by ``rosrun gate_sim identify``; the test, its states and limits:
+docs/sysid.md. The ROS node: :mod:`gate_policy.step_test_node`.
 """
 from __future__ import annotations
 
@@ -156,7 +123,8 @@ class StepTestParams:
                     "of the safety box half size %.2f m: shorten the step or widen box_m"
                     % (a, self.step[j] * self.step_s[j], box[j]))
         if not isinstance(self.hold_mode, str) or not self.hold_mode or self.hold_mode == OFFBOARD:
-            raise ValueError("hold_mode must be a non-OFFBOARD PX4 mode, got %r" % (self.hold_mode,))
+            raise ValueError("hold_mode must be a non-OFFBOARD PX4 mode, got %r"
+                             % (self.hold_mode,))
 
     @classmethod
     def from_dict(cls, d: Optional[Dict[str, Any]] = None):
@@ -188,7 +156,9 @@ class Segment:
 
 
 def schedule(params: StepTestParams) -> List[Segment]:
-    """The test's segments, times from the start of TEST."""
+    """The test's segments, times from the start of TEST: ``settle_s`` of position hold, then per
+    axis (``repeat`` times) ``+step`` for ``step_s``, zero for ``zero_s``, ``-step``, zero (open
+    loop, other axes zero) and ``hold_s`` of position hold back to the start."""
     segs = []
     t = 0.0
 
@@ -234,8 +204,15 @@ class TickOutput:
 
 
 class StepTestCore(object):
-    """The step test's logic (see the module doc); feed it poses and FCU states, call
-    :meth:`tick` once per setpoint period."""
+    """The step test's logic; feed it poses and FCU states, call :meth:`tick` once per period.
+
+    WAIT_POSE -> STREAM_ZERO (zero setpoints, stream_zero_s) -> WAIT_OFFBOARD (requests or the
+    pilot) -> TEST (the :func:`schedule`, from the pose where the FCU first reports armed +
+    OFFBOARD; hold segments: P control to that start, clipped) -> DONE. ABORT during TEST: the
+    pose leaves the box (``box_m``), goes stale or is not finite, or the pilot takes over (then no
+    mode request). DONE and ABORT request ``hold_mode`` and are final; :attr:`finished` turns true
+    once the FCU is no longer armed + OFFBOARD.
+    """
 
     def __init__(self, params: Optional[StepTestParams] = None):
         self.params = params or StepTestParams()

@@ -1,15 +1,9 @@
 """Loads and runs the exported TFLite actor on the vehicle (Python 3.8, Raspberry Pi).
 
-The model contract is written by :func:`gate_td3.export.export_actor`: the ``.tflite`` file takes
-the raw float32 ``[1, 8]`` gate-frame observation (SI units; order and units in the metadata)
-and returns the float32 ``[1, 4]`` normalised action in [-1, 1] (vx, vy, vz, yaw rate), before
-scaling by the action scale. The metadata file (``actor.json`` beside ``actor.tflite``: the
-model path with its extension replaced by ``.json``) holds the sha256 of the model file, which
-is checked here before the interpreter ever sees the bytes.
-
-Only the standard library, numpy and a TFLite interpreter are imported: ``tflite_runtime``
-(the Pi's runtime) when importable, else ``ai_edge_litert``. Never torch, nor other workspace
-packages, so the flight node can load a policy with nothing else installed.
+Contract (written by ``gate_td3.export``): float32 ``[1, 8]`` gate-frame observation in, float32
+``[1, 4]`` normalised action out; ``actor.json`` beside the model holds its sha256 (checked
+before the interpreter sees the bytes). Imports only numpy and a TFLite runtime
+(``tflite_runtime``, else ``ai_edge_litert``), so the vehicle needs nothing else.
 """
 import hashlib
 import json

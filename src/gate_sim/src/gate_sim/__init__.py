@@ -1,8 +1,8 @@
 """gate_sim: the paper's gate task (point-mass quadcopter, Tustin velocity response, Algorithm 1).
 
-The core modules (:mod:`spec`, :mod:`frames`, :mod:`dynamics`, :mod:`reward`, :mod:`config`,
-:mod:`vec_env`) need only numpy. Importing the package registers the gymnasium environment
-``gate_sim/GateFlight-v0`` when gymnasium is installed (it is not needed on the vehicle).
+The core (:mod:`spec`, :mod:`frames`, :mod:`dynamics`, :mod:`sim_step`, :mod:`reward`,
+:mod:`config`, :mod:`vec_env`) needs only numpy; README "Layout" lists the rest. Importing the
+package registers ``gate_sim/GateFlight-v0`` when gymnasium is installed.
 """
 from .spec import ACTION_SCALE, scale_action  # noqa: F401
 

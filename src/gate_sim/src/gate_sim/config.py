@@ -158,7 +158,8 @@ class SimConfig:
         return d
 
     @classmethod
-    def from_dict(cls, overrides: Optional[Dict[str, Any]] = None, base: "Optional[SimConfig]" = None):
+    def from_dict(cls, overrides: Optional[Dict[str, Any]] = None,
+                  base: "Optional[SimConfig]" = None):
         """A config from ``base`` (default: defaults) with ``overrides`` applied.
 
         Unknown keys raise ValueError naming them.
@@ -172,7 +173,8 @@ class SimConfig:
         d.update(overrides)
         for k, v in list(d.items()):
             if isinstance(v, (list, np.ndarray)):
-                d[k] = tuple(tuple(float(x) for x in r) if isinstance(r, (list, tuple, np.ndarray)) else float(r) for r in v)
+                d[k] = tuple(tuple(float(x) for x in r)
+                             if isinstance(r, (list, tuple, np.ndarray)) else float(r) for r in v)
         return cls(**d)
 
     @classmethod

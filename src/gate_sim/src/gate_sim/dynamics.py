@@ -1,13 +1,9 @@
 """First-order velocity response (Tustin) and pose integration, the paper's equations (1)-(6).
 
-Per axis ``i`` in (vx, vy, vz, yaw rate)::
-
-    a = Ts / (2 tau + Ts),   b = (2 tau - Ts) / (2 tau + Ts)
-    v[k+1] = a cmd[k+1] + a cmd[k] + b v[k]          (+ clipped noise, stochastic model)
-    p[k+1] = p[k] + v[k+1] Ts                          (x, y, z and yaw; yaw wrapped)
-
-These functions work elementwise on numpy arrays, so the single env (arrays of shape (4,)) and the
-vectorised env ((4, N)) share them and agree bit for bit.
+Per axis: ``a = Ts / (2 tau + Ts)``, ``b = (2 tau - Ts) / (2 tau + Ts)``,
+``v[k+1] = a (cmd[k+1] + cmd[k]) + b v[k]`` (+ clipped noise), ``p[k+1] = p[k] + v[k+1] Ts`` (yaw
+wrapped). Elementwise on numpy arrays: one drone (4,) or N drones (4, N), bit for bit alike; the
+whole period is :mod:`gate_sim.sim_step`.
 """
 from __future__ import annotations
 
@@ -17,7 +13,7 @@ from .spec import wrap_angle
 
 
 def tustin_coefficients(tau_s, ts_s):
-    """Return ``(a, b)`` of the Tustin-discretised first-order lag for response time(s) ``tau_s``."""
+    """``(a, b)`` of the Tustin-discretised first-order lag for response time(s) ``tau_s``."""
     tau = np.asarray(tau_s, dtype=np.float64)
     den = 2.0 * tau + ts_s
     return ts_s / den, (2.0 * tau - ts_s) / den

@@ -1,26 +1,20 @@
-"""``gate_sim/GateFlight-v0``: the paper's gate task as a gymnasium environment.
+"""``gate_sim/GateFlight-v0``: the paper's gate task as a gymnasium environment (one drone).
 
-Observation: float32 ``[x, y, z, yaw, vx, vy, vz, yaw_rate]`` in the gate frame (m, rad, m/s,
-rad/s), see :mod:`gate_sim.spec`. Action: ``[vx, vy, vz, yaw_rate]`` in [-1, 1], scaled by
-:func:`gate_sim.spec.scale_action`. Reward and outcomes: Algorithm 1 (:mod:`gate_sim.reward`).
-
-``reset(seed=..., options={"state": [8 values]})`` starts from a given state; otherwise from a
-uniform draw over the start region, at rest. ``info["outcome"]`` names the outcome on the last
-step ("success", "gate_crash", "ground_crash", "out_of_bounds" or "timeout"); ``info["tau"]``
-gives the episode's response times.
+Observation and action layout: :mod:`gate_sim.spec`; one period: :mod:`gate_sim.sim_step`;
+reward and outcomes (``info["outcome"]`` on the last step): :mod:`gate_sim.reward`.
+``reset(options={"state": [8 values]})`` starts from a given state, else from a draw over the
+start region, at rest.
 """
 from __future__ import annotations
-
-import collections
 
 import gymnasium as gym
 import numpy as np
 
 from . import noise, spec
 from .config import SimConfig
-from .dynamics import advance
-from .episode import check_action, check_state, episode_init, position_noise, velocity_noise
+from .episode import check_action, check_state, episode_init
 from .reward import OUTCOMES, step_outcome
+from .sim_step import CommandDelay, EpisodeNoise, advance_period
 
 
 def observation_space(config):
@@ -56,7 +50,8 @@ class GateFlightEnv(gym.Env):
         self.config = SimConfig.from_dict(overrides, base=config) if overrides else config
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
-                "render_mode must be one of %s, got %r" % (self.metadata["render_modes"], render_mode)
+                "render_mode must be one of %s, got %r"
+                % (self.metadata["render_modes"], render_mode)
             )
         from .render_ursina import human_mode_usable, select_renderer
 
@@ -71,10 +66,10 @@ class GateFlightEnv(gym.Env):
         self._state = np.zeros(spec.STATE_DIM)
         self._prev_cmd = np.zeros(4)
         self._a = self._b = self._tau = np.zeros(4)
+        self._delay = CommandDelay(self.config.latency_steps_max)
         self._steps = 0
         self._over = True  # until the first reset
-        self._vel_noise = None
-        self._pos_noise = None
+        self._noise = None
         self._bounds = self.config.bounds.tolist()
         self._trail = []
 
@@ -90,40 +85,26 @@ class GateFlightEnv(gym.Env):
         self._prev_cmd = self._state[4:8].copy()  # steady state at reset
         self._a, self._b, self._tau = a[0], b[0], tau[0]
         self._latency = int(latency[0])
-        # commands in flight (latency): steady state, i.e. the initial velocity
-        self._pending = collections.deque([self._prev_cmd.copy() for _ in range(self._latency)])
+        self._delay.start(self._latency, self._prev_cmd)
         self._steps = 0
         self._over = False
-        if cfg.stochastic:
-            counters = np.arange(1, cfg.max_episode_steps + 1, dtype=np.uint64)
-            self._vel_noise = velocity_noise(cfg, key, counters)
-            period = cfg.pos_noise_period_steps
-            kicks = np.arange(period, cfg.max_episode_steps + 1, period, dtype=np.uint64)
-            self._pos_noise = position_noise(cfg, key, kicks)
-        else:
-            self._vel_noise = self._pos_noise = None
+        self._noise = EpisodeNoise(cfg, key[0]) if cfg.stochastic else None
         self._trail = [self._state[:3].copy()]
         if self.render_mode == "human":
             self.render()
-        return self._state.astype(np.float32), {"tau": self._tau.copy(), "latency_steps": self._latency}
+        info = {"tau": self._tau.copy(), "latency_steps": self._latency}
+        return self._state.astype(np.float32), info
 
     def step(self, action):
         if self._over:
-            raise RuntimeError("the episode has ended (terminated or truncated): call reset() first")
+            raise RuntimeError(
+                "the episode has ended (terminated or truncated): call reset() first")
         act = check_action(action)
         cfg = self.config
-        k = self._steps
-        vn = None if self._vel_noise is None else self._vel_noise[k]
-        st = self._state
-        cmd = spec.scale_action(act)
-        if self._latency:
-            self._pending.append(cmd)
-            cmd = self._pending.popleft()
-        advance(st[0:4], st[4:8], cmd, self._prev_cmd, self._a, self._b, cfg.ts_s, vn)
-        k += 1
-        self._steps = k
-        if self._pos_noise is not None and k % cfg.pos_noise_period_steps == 0:
-            self._state[0:3] += self._pos_noise[k // cfg.pos_noise_period_steps - 1]
+        k = self._steps = self._steps + 1
+        vn, kick = (None, None) if self._noise is None else self._noise.at(k)
+        advance_period(self._state, self._prev_cmd, self._a, self._b, spec.scale_action(act),
+                       cfg.ts_s, self._delay, vn, kick)
         reward, outcome, terminated, truncated = step_outcome(
             self._state, k, cfg.max_episode_steps, self._bounds)
         info = {}
@@ -135,7 +116,8 @@ class GateFlightEnv(gym.Env):
             self._trail.append(self._state[:3].copy())
             if self.render_mode == "human":
                 self.render()
-        return self._state.astype(np.float32), float(reward), bool(terminated), bool(truncated), info
+        obs = self._state.astype(np.float32)
+        return obs, float(reward), bool(terminated), bool(truncated), info
 
     @property
     def state(self):

@@ -77,7 +77,8 @@ def velocity_noise(cfg: SimConfig, keys, steps, component_first=False):
     std, clip = cfg.vel_noise()
     z = noise.normals4(keys, noise.STREAM_VEL, steps, component_first)
     if component_first:
-        std, clip = std.reshape((4,) + (1,) * (z.ndim - 1)), clip.reshape((4,) + (1,) * (z.ndim - 1))
+        shape = (4,) + (1,) * (z.ndim - 1)
+        std, clip = std.reshape(shape), clip.reshape(shape)
     z *= std
     np.minimum(z, clip, out=z)
     np.maximum(z, -clip, out=z)

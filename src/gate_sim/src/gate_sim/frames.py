@@ -1,14 +1,9 @@
 """World ENU <-> gate frame conversions (REP-103), shared by the simulator, trainer and flight node.
 
-The world frame is ENU (x east, y north, z up). A gate is placed at world position
-``(gx, gy, gz)`` with yaw ``gyaw`` (rad, about world z, counter-clockwise from east). The gate
-frame has its origin at the gate centre, x along the gate normal (the direction of passage),
-y to the left, z up. A world point ``p`` maps to the gate frame as ``R(-gyaw) (p - g)``, a world
-velocity as ``R(-gyaw) v``; yaw is relative to the gate normal, and yaw rate is unchanged (both
-frames share the z axis).
-
-Body frame (FLU) yaw comes from the pose quaternion; roll and pitch are ignored because the
-policy only sees yaw.
+A gate at world ``(gx, gy, gz)`` with yaw ``gyaw`` (about z, from east) has its frame at the gate
+centre, x along the direction of passage, y left, z up: a world point maps as
+``R(-gyaw) (p - g)``, a vector as ``R(-gyaw) v``; yaw is relative to the gate normal, yaw rate
+unchanged. Only the yaw of a body orientation is used.
 """
 from __future__ import annotations
 

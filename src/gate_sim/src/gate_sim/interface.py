@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 
 #: Velocity setpoints to the autopilot (``geometry_msgs/TwistStamped``, world ENU, yaw rate in
 #: ``angular.z``).
@@ -24,7 +25,7 @@ EXTENDED_STATE_TOPIC = "/mavros/extended_state"
 BATTERY_TOPIC = "/mavros/battery"
 #: Sim time of the lockstep simulator (``rosgraph_msgs/Clock``).
 CLOCK_TOPIC = "/clock"
-#: The motion-capture pose of rigid body ``<body>`` (vrpn_client_ros), ``geometry_msgs/PoseStamped``.
+#: Motion-capture pose of rigid body ``<body>`` (vrpn_client_ros, ``geometry_msgs/PoseStamped``).
 POSE_TOPIC_FMT = "/vrpn_client_node/%s/pose"
 
 ARMING_SERVICE = "/mavros/cmd/arming"
@@ -109,11 +110,14 @@ def choice(name, value, options):
     return value
 
 
-def base_name(name, value):
-    """A non-empty legal ROS base name (letters, digits, ``_``), e.g. a mocap body."""
-    import rosgraph.names
+#: A legal ROS base name (rosgraph.names.is_legal_base_name's rule, without needing rosgraph).
+_BASE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
-    if not isinstance(value, str) or not value or not rosgraph.names.is_legal_base_name(value):
+
+def base_name(name, value):
+    """A non-empty legal ROS base name (a letter, then letters, digits, ``_``), e.g. a mocap
+    body."""
+    if not isinstance(value, str) or not _BASE_NAME.match(value):
         raise ParamError("~%s must be a non-empty ROS base name (letters, digits, _), got %r"
                          % (name, value))
     return value

@@ -1,15 +1,9 @@
-"""Counter-based random numbers for the simulator.
+"""Counter-based random numbers: every random quantity of an episode (start, tau, latency, noise
+of each step) is a pure function of a 64-bit episode key and a counter.
 
-Every random quantity inside an episode (the start state, the per-axis tau and the noise of each
-step) is a pure function of a 64-bit *episode key* and a counter. The key itself is drawn from the
-environment's ``np_random`` generator at reset (the gymnasium contract), so seeding stays in
-gymnasium's hands, while the N-drone vectorised env can draw the noise of all drones in one numpy
-call and still reproduce N single envs bit for bit.
-
-The mixer is SplitMix64's finaliser (Steele, Lea and Flood, "Fast splittable pseudorandom number
-generators", OOPSLA 2014). Standard normals come from a 65536-entry inverse-CDF table (16 bits of a
-hash each, four per hash): the same as exact normals for this purpose, since the largest table value
-is 4.3 sigma and every noise term is clipped well inside that.
+The key is drawn from the env's ``np_random`` at reset, so N vectorised drones reproduce N single
+envs bit for bit. Mixer: SplitMix64's finaliser (Steele, Lea and Flood, OOPSLA 2014); normals: a
+65536-entry inverse-CDF table (max 4.3 sigma; every noise term is clipped well inside that).
 """
 from __future__ import annotations
 

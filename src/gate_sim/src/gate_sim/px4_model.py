@@ -1,24 +1,9 @@
-"""A PX4-like offboard state machine for the realtime simulator (the PX4 + mavros stand-in).
+"""A PX4-like offboard state machine (PX4 v1.13, simplified): the realtime simulator's PX4 + mavros.
 
-Pure Python (no rospy, no numpy needed), Python 3.8-compatible; every method takes the time ``t``
-(seconds, any monotonic clock) explicitly, so it is unit-testable without a clock.
-
-What it models (PX4 v1.13 behaviour, simplified to what the flight node relies on):
-
-- ``armed`` flag and a ``mode`` string with PX4's custom-mode names as mavros reports them
-  ("MANUAL", "POSCTL", "OFFBOARD", "AUTO.LOITER", "AUTO.LAND", ...).
-- OFFBOARD is accepted only once velocity setpoints have been streaming for more than
-  ``offboard_warmup_s`` (1 s) with no gap longer than ``1 / offboard_min_rate_hz`` (0.5 s, i.e.
-  faster than 2 Hz); otherwise the mode request is rejected and the mode stays as it was.
-- In OFFBOARD, a setpoint gap longer than ``offboard_loss_timeout_s`` (PX4's ``COM_OF_LOSS_T``,
-  1.0 s) is an offboard loss: the mode falls back to ``hold_mode`` (AUTO.LOITER) with zero velocity.
-- The vehicle follows the setpoint only while armed and in OFFBOARD; otherwise the commanded
-  velocity is zero (hold position: there is no pilot in the simulation).
-- Arming while in OFFBOARD needs a live setpoint stream (PX4 refuses otherwise); disarming is
-  always accepted.
-
-Commands are world ENU velocity setpoints ``(vx, vy, vz, yaw_rate)`` in m/s and rad/s, as mavros's
-``/mavros/setpoint_velocity/cmd_vel`` carries them.
+Pure Python; every method takes the time ``t`` explicitly. OFFBOARD is accepted after
+``offboard_warmup_s`` of setpoints faster than ``offboard_min_rate_hz``; a setpoint gap over
+``offboard_loss_timeout_s`` (COM_OF_LOSS_T) falls back to ``hold_mode``; the vehicle follows the
+world ENU velocity setpoint only while armed and in OFFBOARD, else holds (README "Flight").
 """
 from __future__ import annotations
 

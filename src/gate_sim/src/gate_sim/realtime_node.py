@@ -1,71 +1,38 @@
-"""gate_sim in real time: an OptiTrack (VRPN) + PX4/mavros stand-in for the flight node.
+"""The gate_sim node in realtime mode: an OptiTrack (VRPN) + PX4/mavros stand-in for the flight
+node, :class:`gate_sim.realtime_sim.RealtimeSim` stepped at 1/Ts of wall time.
 
-``rosrun gate_sim gate_sim_node _mode:=realtime`` (``gate_sim.ros_node.main`` dispatches here).
-The simulated drone is the core's point mass (:mod:`gate_sim.dynamics`: the same Tustin response,
-noise, command latency and start draw as :class:`gate_sim.env.GateFlightEnv` for the same seed,
-checked by ``tests/test_realtime_sim.py``), stepped at 1/Ts = 50 Hz of wall time, behind a PX4-like offboard state machine (:class:`gate_sim.px4_model.PX4Model`): it follows
-the latest velocity setpoint only while armed and in OFFBOARD, and otherwise holds (zero velocity
-command; disarmed, it does not move at all).
-
-Unlike the episode env, a flight does not end on an outcome: the drone keeps flying (the flight
-node decides what to do after the gate), except that it is clamped to the floor (it never sinks
-below ``~floor_z``). The first outcome of Algorithm 1 after the drone is first under offboard
-control (success, gate_crash, ground_crash, out_of_bounds) is published once on ``~outcome``.
-
-Topics (``tcp_nodelay`` on the hot ones; world frame ENU, conversions in
-:mod:`gate_sim.ros_conversions`):
-
-* subscribes ``/mavros/setpoint_velocity/cmd_vel`` (``geometry_msgs/TwistStamped``, world ENU,
-  ``angular.z`` = yaw rate);
-* publishes ``/vrpn_client_node/<body>/pose`` (``PoseStamped``, ``~pose_rate`` = 100 Hz, the VRPN
-  client's default; between two sim steps the position is extrapolated with the velocity),
-  ``/mavros/local_position/pose`` (``PoseStamped``) and ``/mavros/local_position/velocity_local``
-  (``TwistStamped``) at 50 Hz, ``/mavros/state`` (``mavros_msgs/State``, on every change and at
-  ``~state_rate``), ``/mavros/extended_state`` (``mavros_msgs/ExtendedState``, landed state),
-  ``~outcome`` (``gate_sim/EpisodeOutcome``, once) and ``~markers``
-  (``visualization_msgs/MarkerArray``: the gate frame and its opening, the bounds, the drone);
-* services ``/mavros/cmd/arming`` (``mavros_msgs/CommandBool``) and ``/mavros/set_mode``
-  (``mavros_msgs/SetMode``, PX4 custom modes: "OFFBOARD", "AUTO.LOITER", "POSCTL", ...; like
-  mavros, ``mode_sent`` says the mode name was understood, whether PX4 then accepts it shows on
-  ``/mavros/state``).
-
-Parameters: those of :func:`gate_sim.ros_node.read_params` (``body``, ``gate_x/y/z/yaw``,
-``stochastic``, ``seed``, ``sim_config``, ``frame_id``; ``publish_clock`` is ignored: real time
-needs no ``/clock``), and
-
-* ``~start``: ``[x, y, z, yaw]`` start pose in the world (m, rad), at rest; default (empty): a
-  seeded draw (``~seed``) from the core's start region in front of the gate, mapped through the
-  gate frame;
-* ``~pose_rate`` (100 Hz, an integer multiple of 50 Hz), ``~state_rate`` (2 Hz),
-  ``~marker_rate`` (10 Hz);
-* ``~floor_z``: world height of the floor (default: the gate frame's ground,
-  ``gate_z + bounds z min`` = ``gate_z - 1.5``);
-* ``~offboard_loss_timeout``: PX4's ``COM_OF_LOSS_T`` (1.0 s).
+Publishes the mocap pose (``~pose_rate``), mavros' local pose, velocity, state and extended state,
+``~outcome`` (once) and ``~markers`` (RViz); serves mavros' arming and set_mode. Names:
+:mod:`gate_sim.interface`; parameters: :mod:`gate_sim.sim_params`; README "Flight".
 """
 from __future__ import annotations
 
-import collections
-import math
+import sys
 import threading
 import time
 
 import numpy as np
 
-from . import frames, noise, spec
-from .dynamics import advance
-from .episode import episode_init, position_noise, velocity_noise
-from .px4_model import PX4Model
-from .reward import NONE, OUTCOMES, reward_outcome
-
-CMD_TOPIC = "/mavros/setpoint_velocity/cmd_vel"
-LOCAL_POSE_TOPIC = "/mavros/local_position/pose"
-VELOCITY_TOPIC = "/mavros/local_position/velocity_local"
-STATE_TOPIC = "/mavros/state"
-EXTENDED_STATE_TOPIC = "/mavros/extended_state"
-ARMING_SERVICE = "/mavros/cmd/arming"
-SET_MODE_SERVICE = "/mavros/set_mode"
-#: mavros's local frame id.
-MAVROS_FRAME = "map"
+from .interface import (
+    ARMING_SERVICE,
+    CMD_TOPIC,
+    EXIT_BAD_PARAM,
+    EXTENDED_STATE_TOPIC,
+    LOCAL_POSE_TOPIC,
+    MAVROS_FRAME,
+    SET_MODE_SERVICE,
+    SIM_NODE_NAME,
+    STATE_TOPIC,
+    VELOCITY_TOPIC,
+    ParamError,
+    pose_topic,
+    private_getter,
+)
+from .markers import marker_array
+from .px4_model import KNOWN_MODES, PX4Model
+from .realtime_sim import RealtimeSim, start_state
+from .ros_conversions import make_pose_stamped, make_twist_stamped, twist_to_command
+from .sim_params import read_params, read_realtime_params
 
 #: MAV_RESULT codes for the CommandBool response.
 MAV_RESULT_ACCEPTED = 0
@@ -73,171 +40,6 @@ MAV_RESULT_TEMPORARILY_REJECTED = 1
 #: MAV_STATE values for State.system_status.
 MAV_STATE_STANDBY = 3
 MAV_STATE_ACTIVE = 4
-
-
-def start_state(config, gate, seed=None, start=None):
-    """``(gate-frame state (8,), episode key)`` of the flight's start.
-
-    :param start: ``[x, y, z, yaw]`` in the world (m, rad), at rest; None: a draw from
-        ``config.start_region`` (gate frame) with the episode key drawn from ``seed``.
-    """
-    rng = np.random.default_rng(None if seed is None or seed < 0 else int(seed))
-    key = noise.key_from_generator(rng)
-    if start is None or len(start) == 0:
-        s = episode_init(config, np.array([key], dtype=np.uint64))[0]
-        return s[0].copy(), key
-    w = np.asarray(start, dtype=np.float64)
-    if w.shape != (4,) or not np.all(np.isfinite(w)):
-        raise ValueError("~start must be 4 finite numbers [x, y, z, yaw] (world, m and rad), "
-                         "got %r" % (list(start),))
-    state = frames.world_to_gate_state(w[0:3], w[3], np.zeros(3), 0.0, gate)
-    return state, key
-
-
-class RealtimeSim(object):
-    """The simulated drone behind :class:`PX4Model`; no ROS (``step(t)`` once per Ts).
-
-    :param config: :class:`gate_sim.config.SimConfig`.
-    :param gate: :class:`gate_sim.frames.GatePose`.
-    :param state: gate-frame start state (8,).
-    :param key: 64-bit episode key (tau draw and noise of the stochastic model).
-    :param floor_z: world floor height (m); default the gate frame's ground.
-    :param px4: a :class:`PX4Model` (default: a fresh one).
-    """
-
-    def __init__(self, config, gate, state, key, floor_z=None, px4=None):
-        self.config = config
-        self.gate = gate
-        self.px4 = px4 if px4 is not None else PX4Model()
-        self.key = np.array([key], dtype=np.uint64)
-        init = episode_init(config, self.key, np.asarray(state, dtype=np.float64)[None])
-        s, a, b, tau = init[:4]
-        self.state = s[0].copy()
-        self.a, self.b, self.tau = a[0], b[0], tau[0]
-        #: command latency in periods (SimConfig.latency_steps_min/max), as in GateFlightEnv
-        self.latency = int(init[4][0]) if len(init) > 4 else 0
-        self.prev_cmd = self.state[4:8].copy()  # steady state at the start (at rest: zero)
-        self._pending = collections.deque([self.prev_cmd.copy() for _ in range(self.latency)])
-        self.floor_gate_z = (float(config.bounds[2, 0]) if floor_z is None
-                             else float(floor_z) - gate.z)
-        self.steps = 0  # sim steps with the vehicle armed (noise counter)
-        self.control_steps = 0  # steps under offboard control since the first one
-        self.episode_return = 0.0
-        self.outcome = None  # name of the first outcome under control, once known
-        self._bounds = config.bounds.tolist()
-        self.clamp_to_floor()
-
-    def clamp_to_floor(self):
-        if self.state[2] < self.floor_gate_z:
-            self.state[2] = self.floor_gate_z
-            self.state[6] = max(self.state[6], 0.0)
-            return True
-        return False
-
-    @property
-    def on_floor(self):
-        return self.state[2] <= self.floor_gate_z + 1e-3
-
-    def step(self, t):
-        """Advance one Ts at time ``t``; returns the outcome name when it is first determined."""
-        px4 = self.px4
-        in_control = px4.in_control(t)
-        if not px4.armed:
-            self.state[4:8] = 0.0  # disarmed: motors off, nothing moves
-            self.prev_cmd[:] = 0.0
-            for c in self._pending:
-                c[:] = 0.0
-            return None
-        cmd_world = np.asarray(px4.command(t), dtype=np.float64)
-        cmd = spec.clamp_command(frames.world_command_to_gate(cmd_world, self.gate))
-        cfg = self.config
-        self.steps += 1
-        k = self.steps
-        vn = None
-        if cfg.stochastic:
-            vn = velocity_noise(cfg, self.key, np.array([k], dtype=np.uint64))[0]
-        if self.latency:
-            self._pending.append(cmd)
-            cmd = self._pending.popleft()
-        advance(self.state[0:4], self.state[4:8], cmd, self.prev_cmd, self.a, self.b, cfg.ts_s,
-                vn)
-        if cfg.stochastic and k % cfg.pos_noise_period_steps == 0:
-            self.state[0:3] += position_noise(cfg, self.key, np.array([k], dtype=np.uint64))[0]
-        x, y, z, yaw, vx = self.state[:5].tolist()
-        self.clamp_to_floor()
-        if not (in_control or self.control_steps):
-            return None
-        self.control_steps += 1
-        reward, code = reward_outcome(x, y, z, yaw, vx, self._bounds)
-        if self.outcome is None:
-            self.episode_return += reward
-            if code != NONE:
-                self.outcome = OUTCOMES[code]
-                return self.outcome
-        return None
-
-    def world(self, dt=0.0):
-        """``(position (3,), yaw, velocity (3,), yaw_rate)`` in the world, extrapolated by ``dt``."""
-        s = self.state.copy()
-        s[0:4] += s[4:8] * dt
-        s[2] = max(s[2], self.floor_gate_z)
-        return frames.gate_to_world_state(s, self.gate)
-
-
-# -- ROS ------------------------------------------------------------------------------------------
-
-
-def _markers(gate, bounds, frame_id, drone=None):
-    """MarkerArray: gate frame (4 bars around the opening), the bounds box, the drone."""
-    from geometry_msgs.msg import Point
-    from visualization_msgs.msg import Marker, MarkerArray
-
-    arr = MarkerArray()
-    q = frames.yaw_to_quaternion(gate.yaw)
-
-    def marker(ns, mid, mtype, pos_gate, size, rgba, yaw_q=q):
-        m = Marker()
-        m.header.frame_id = frame_id
-        m.ns, m.id, m.type, m.action = ns, mid, mtype, Marker.ADD
-        p = frames.gate_to_world_position(np.asarray(pos_gate, dtype=np.float64), gate)
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in p)
-        (m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
-         m.pose.orientation.w) = yaw_q
-        m.scale.x, m.scale.y, m.scale.z = (float(v) for v in size)
-        m.color.r, m.color.g, m.color.b, m.color.a = rgba
-        return m
-
-    depth, width, height = (float(v) for v in spec.GATE_BOX_M)
-    wall = float(spec.GATE_WALL_M)
-    orange = (1.0, 0.5, 0.0, 0.9)
-    bars = [  # (centre y, centre z, size y, size z) in the gate frame
-        (0.0, (height - wall) / 2, width, wall),
-        (0.0, -(height - wall) / 2, width, wall),
-        ((width - wall) / 2, 0.0, wall, height - 2 * wall),
-        (-(width - wall) / 2, 0.0, wall, height - 2 * wall),
-    ]
-    for i, (cy, cz, sy, sz) in enumerate(bars):
-        arr.markers.append(marker("gate", i, Marker.CUBE, (0.0, cy, cz), (depth, sy, sz), orange))
-    # bounds: wireframe (LINE_LIST, points in the marker frame = gate frame at the gate pose)
-    b = np.asarray(bounds, dtype=np.float64)
-    m = marker("bounds", 0, Marker.LINE_LIST, (0.0, 0.0, 0.0), (0.02, 0.0, 0.0),
-               (0.3, 0.6, 1.0, 0.6))
-    corners = [(x, y, z) for x in b[0] for y in b[1] for z in b[2]]
-    for i in range(8):
-        for j in range(i + 1, 8):
-            if sum(corners[i][k] != corners[j][k] for k in range(3)) == 1:
-                for c in (corners[i], corners[j]):
-                    m.points.append(Point(*(float(v) for v in c)))
-    arr.markers.append(m)
-    if drone is not None:
-        pos, yaw = drone
-        gp = frames.world_to_gate_position(pos, gate)
-        arr.markers.append(marker("drone", 0, Marker.CUBE, gp, spec.DRONE_BOX_M,
-                                  (0.1, 0.9, 0.2, 0.9), frames.yaw_to_quaternion(yaw)))
-        arrow = marker("drone", 1, Marker.ARROW, gp, (0.5, 0.06, 0.06), (0.9, 0.1, 0.1, 1.0),
-                       frames.yaw_to_quaternion(yaw))
-        arr.markers.append(arrow)
-    return arr
 
 
 class RealtimeNode(object):
@@ -275,13 +77,13 @@ class RealtimeNode(object):
         from visualization_msgs.msg import MarkerArray
 
         from .msg import EpisodeOutcome
-        from .ros_node import pose_topic
 
         self._rospy = rospy
         self._State, self._ExtendedState = State, ExtendedState
         self._CommandBoolResponse, self._SetModeResponse = CommandBoolResponse, SetModeResponse
         self._EpisodeOutcome = EpisodeOutcome
-        self._pose_msg, self._local_msg, self._vel_msg = PoseStamped(), PoseStamped(), TwistStamped()
+        self._pose_msg, self._local_msg = PoseStamped(), PoseStamped()
+        self._vel_msg = TwistStamped()
         fid = self.params.frame_id
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SyntaxWarning)  # queue_size=None (synchronous)
@@ -320,8 +122,6 @@ class RealtimeNode(object):
 
     # -- callbacks ---------------------------------------------------------------------------------
     def _on_cmd(self, msg):
-        from .ros_conversions import twist_to_command
-
         cmd = twist_to_command(msg)
         with self._lock:
             if not self.px4.setpoint(cmd, time.monotonic()):
@@ -338,8 +138,6 @@ class RealtimeNode(object):
             success=ok, result=MAV_RESULT_ACCEPTED if ok else MAV_RESULT_TEMPORARILY_REJECTED)
 
     def _on_set_mode(self, req):
-        from .px4_model import KNOWN_MODES
-
         t = time.monotonic()
         mode = str(req.custom_mode).strip().upper()
         if not mode:
@@ -370,8 +168,6 @@ class RealtimeNode(object):
             sim_state = self.sim.state.copy()
             on_floor = self.sim.on_floor
         stamp = rospy.Time.now()
-        from .ros_conversions import make_pose_stamped, make_twist_stamped
-
         fid = self.params.frame_id
         make_pose_stamped(pos, yaw, stamp, fid, self._pose_msg)
         self._pose_pub.publish(self._pose_msg)
@@ -392,7 +188,7 @@ class RealtimeNode(object):
         if self._tick % self.state_every == 0:
             self._publish_state(t, on_floor)
         if self._tick % self.marker_every == 0:
-            self._marker_pub.publish(_markers(self.gate, self.config.bounds, fid, (pos, yaw)))
+            self._marker_pub.publish(marker_array(self.gate, self.config.bounds, fid, (pos, yaw)))
 
     # -- helpers ---------------------------------------------------------------------------------
     def _drain_events(self):
@@ -430,41 +226,20 @@ class RealtimeNode(object):
             self._publish_state(t)
 
 
-def _param_float(rospy, name, default, positive=True):
-    v = rospy.get_param("~" + name, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)) \
-            or (positive and float(v) <= 0):
-        raise ValueError("~%s must be a %snumber, got %r" % (name, "positive " if positive else "",
-                                                             v))
-    return float(v)
-
-
 def main(argv=None):
-    """Entry point of ``gate_sim_node`` with ``~mode: realtime``; returns the exit status."""
-    import sys
-
+    """Run the realtime node until shutdown (``nodes/gate_sim_node``, ``~mode: realtime``);
+    returns the exit status."""
     import rospy
 
-    from .ros_node import EXIT_BAD_PARAM, NODE_NAME, ParamError, read_params
-
-    rospy.init_node(NODE_NAME, argv=sys.argv if argv is None else argv)
+    rospy.init_node(SIM_NODE_NAME, argv=sys.argv if argv is None else argv)
+    get = private_getter()
     try:
-        params = read_params()
-        start = rospy.get_param("~start", [])
-        if isinstance(start, str):
-            start = [float(v) for v in start.replace(",", " ").split()] if start.strip() else []
-        floor_z = rospy.get_param("~floor_z", None)
-        if floor_z in ("", None):
-            floor_z = None
-        else:
-            floor_z = _param_float(rospy, "floor_z", 0.0, positive=False)
+        params = read_params(get)
+        rt = read_realtime_params(get)
         node = RealtimeNode(
-            params, start=start or None,
-            pose_rate=_param_float(rospy, "pose_rate", 100.0),
-            state_rate=_param_float(rospy, "state_rate", 2.0),
-            marker_rate=_param_float(rospy, "marker_rate", 10.0),
-            floor_z=floor_z,
-            offboard_loss_timeout=_param_float(rospy, "offboard_loss_timeout", 1.0))
+            params, start=rt.start, pose_rate=rt.pose_rate, state_rate=rt.state_rate,
+            marker_rate=rt.marker_rate, floor_z=rt.floor_z,
+            offboard_loss_timeout=rt.offboard_loss_timeout)
     except (ParamError, ValueError) as e:
         rospy.logfatal("gate_sim realtime: %s", e)
         return EXIT_BAD_PARAM

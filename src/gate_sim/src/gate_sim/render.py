@@ -17,7 +17,7 @@ WHITE = (255, 255, 255)
 TRAIL = (120, 150, 255)
 
 
-class _Panel:
+class Panel:
     """Maps metres to pixels for one view inside an image."""
 
     def __init__(self, img, x0, width, hrange, vrange, margin=10):
@@ -49,6 +49,13 @@ class _Panel:
             self.img[[r0, r1], c0:c1 + 1] = colour
 
 
+def panels(img, bounds=spec.BOUNDS_M):
+    """The two views of ``img``: ``(top (x-y), side (x-z))`` :class:`Panel`, left and right half."""
+    b = np.asarray(bounds, dtype=np.float64)
+    width = img.shape[1]
+    return Panel(img, 0, width // 2, b[0], b[1]), Panel(img, width // 2, width // 2, b[0], b[2])
+
+
 def render_rgb(state, bounds=spec.BOUNDS_M, trail=None, width=800, height=300):
     """Return an (height, width, 3) uint8 image of ``state`` (gate frame) within ``bounds``."""
     img = np.full((height, width, 3), WHITE, dtype=np.uint8)
@@ -56,16 +63,16 @@ def render_rgb(state, bounds=spec.BOUNDS_M, trail=None, width=800, height=300):
     x, y, z = (float(v) for v in state[:3])
     dh, gh = spec.DRONE_HALF_M, spec.GATE_HALF_M
     wall = spec.GATE_WALL_M
-    top = _Panel(img, 0, width // 2, b[0], b[1])
-    side = _Panel(img, width // 2, width // 2, b[0], b[2])
+    top, side = panels(img, b)
     # floor (side view) and bounds
     side.rect(b[0, 0], b[0, 1], b[2, 0] - 0.3, b[2, 0], GREEN)
     top.rect(b[0, 0], b[0, 1], b[1, 0], b[1, 1], GREY, fill=False)
     side.rect(b[0, 0], b[0, 1], b[2, 0], b[2, 1], GREY, fill=False)
     # gate: top view shows the two side posts, side view the top and bottom bars and posts
     for sgn in (-1.0, 1.0):
-        top.rect(-gh[0], gh[0], sgn * gh[1] - (wall if sgn > 0 else 0), sgn * gh[1] + (0 if sgn > 0 else wall), MAROON)
-        side.rect(-gh[0], gh[0], sgn * gh[2] - (wall if sgn > 0 else 0), sgn * gh[2] + (0 if sgn > 0 else wall), MAROON)
+        lo, hi = (wall, 0.0) if sgn > 0 else (0.0, wall)
+        top.rect(-gh[0], gh[0], sgn * gh[1] - lo, sgn * gh[1] + hi, MAROON)
+        side.rect(-gh[0], gh[0], sgn * gh[2] - lo, sgn * gh[2] + hi, MAROON)
     top.rect(-gh[0], gh[0], -gh[1], gh[1], MAROON, fill=False)
     side.rect(-gh[0], gh[0], -gh[2], gh[2], MAROON, fill=False)
     if trail is not None and len(trail) > 1:

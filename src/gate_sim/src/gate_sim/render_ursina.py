@@ -1,22 +1,9 @@
-"""Ursina (panda3d) scene of the gate task: the paper's ``human`` render mode, and ``rgb_array``
-frames from the same scene rendered offscreen.
+"""Ursina (panda3d) scene of the gate task, as in the paper's figure: the ``human`` render mode and
+offscreen ``rgb_array`` frames (optional dependency, ``requirements-render.txt``).
 
-Optional dependency: ``pip install -r requirements-render.txt`` (ursina, which brings panda3d).
-The scene follows the paper's figure: a blue drone, a maroon gate with its opening, grey walls at
-the bounds (the two sides and the far end; the near end is left open for the camera) and a green
-floor at the ground height. Colours are the light renderer's (:mod:`gate_sim.render`), so
-``rgb_array`` frames of either renderer can be checked the same way.
-
-Coordinates: the scene is built in the gate frame (x forward through the gate, y left, z up, see
-:mod:`gate_sim.frames`); Ursina is left-handed with y up, so a gate-frame point ``(x, y, z)`` is
-placed at Ursina ``(-y, z, x)`` (:func:`gate_to_scene`) and a gate-frame yaw ``psi``
-(counter-clockwise seen from above) is Ursina ``rotation_y = -degrees(psi)``.
-
-One panda3d ``ShowBase`` can exist per process, so there is one scene per process
-(:func:`get_scene`), shared by every env that renders with Ursina; each ``render()`` moves the
-drone to that env's state and draws. Offscreen scenes use panda3d's software renderer
-(``p3tinydisplay``: no GPU or display needed, a few ms per 640x480 frame); the human window uses
-the default display (set ``DISPLAY``, or run under ``xvfb-run``).
+Built in the gate frame; a point ``(x, y, z)`` is Ursina ``(-y, z, x)`` (:func:`gate_to_scene`).
+One panda3d ``ShowBase`` per process, so one scene (:func:`get_scene`) shared by every env;
+offscreen uses the software renderer ``p3tinydisplay``, the window needs a display (or xvfb-run).
 """
 from __future__ import annotations
 
@@ -60,7 +47,8 @@ def available():
 def require():
     """Raise a clear ImportError when ursina is not installed."""
     if not available():
-        raise ImportError("the Ursina render mode needs the optional package ursina: " + INSTALL_HINT)
+        raise ImportError("the Ursina render mode needs the optional package ursina: "
+                          + INSTALL_HINT)
 
 
 def display_available():
@@ -76,7 +64,8 @@ def human_mode_usable():
 
 
 def gate_to_scene(p):
-    """Gate-frame point(s) ``(..., 3)`` (x fwd, y left, z up) to Ursina ``(X right, Y up, Z fwd)``."""
+    """Gate-frame point(s) ``(..., 3)`` (x fwd, y left, z up) to Ursina ``(X right, Y up,
+    Z fwd)``."""
     p = np.asarray(p, dtype=np.float64)
     return np.stack([-p[..., 1], p[..., 2], p[..., 0]], axis=-1)
 
@@ -152,7 +141,8 @@ class UrsinaScene:
         self._trail_entity = None
         self._trail_len = -1
         E = Entity
-        self.drone = E(model="cube", color=_colour(BLUE), scale=tuple(gate_size_to_scene(spec.DRONE_BOX_M)))
+        self.drone = E(model="cube", color=_colour(BLUE),
+                       scale=tuple(gate_size_to_scene(spec.DRONE_BOX_M)))
         # heading marker on the drone's front face (child: moves and yaws with it)
         E(parent=self.drone, model="cube", color=_colour(NOSE), position=(0.0, 0.0, 0.55),
           scale=(0.3, 0.6, 0.1))
@@ -166,13 +156,15 @@ class UrsinaScene:
         return e
 
     def _build_gate(self):
-        """The gate frame: four bars (posts and top/bottom bars) around the opening, at the origin."""
+        """The gate frame: four bars (posts, top and bottom bars) around the opening, at the
+        origin."""
         gh, wall = spec.GATE_HALF_M, spec.GATE_WALL_M
         depth, width, height = spec.GATE_BOX_M
         self.gate = []
         for sgn in (-1.0, 1.0):
             # side posts (full height) and top / bottom bars (between the posts)
-            self.gate.append(self._box((0.0, sgn * (gh[1] - wall / 2), 0.0), (depth, wall, height), MAROON))
+            self.gate.append(self._box((0.0, sgn * (gh[1] - wall / 2), 0.0),
+                                       (depth, wall, height), MAROON))
             self.gate.append(self._box((0.0, 0.0, sgn * (gh[2] - wall / 2)),
                                        (depth, width - 2 * wall, wall), MAROON))
 
@@ -205,7 +197,8 @@ class UrsinaScene:
     def update(self, state, bounds=spec.BOUNDS_M, trail=None):
         """Move the drone to ``state`` (gate frame); rebuild walls/floor if ``bounds`` changed."""
         b = np.asarray(bounds, dtype=np.float64)
-        if self._bounds is None or self._bounds.shape != b.shape or not np.array_equal(self._bounds, b):
+        if (self._bounds is None or self._bounds.shape != b.shape
+                or not np.array_equal(self._bounds, b)):
             self._build_bounds(b)
         s = np.asarray(state, dtype=np.float64)
         self.drone.position = tuple(gate_to_scene(s[:3]))
@@ -253,8 +246,8 @@ class UrsinaScene:
         return self.grab()
 
     def project(self, p_gate):
-        """Pixel ``(col, row)`` of a gate-frame point in the current frame; None if behind the camera
-        or outside the image."""
+        """Pixel ``(col, row)`` of a gate-frame point in the current frame; None if behind the
+        camera or outside the image."""
         from panda3d.core import Point2, Point3
 
         X, Y, Z = (float(v) for v in gate_to_scene(p_gate))
@@ -288,7 +281,8 @@ def select_renderer(render_mode, renderer=None):
         raise ValueError("renderer must be one of %s, got %r" % (RENDERERS, choice))
     if render_mode == "human":
         if choice == "light":
-            raise ValueError("render_mode='human' draws with Ursina; renderer='light' has no window")
+            raise ValueError(
+                "render_mode='human' draws with Ursina; renderer='light' has no window")
         try:
             require()
         except ImportError as e:
@@ -319,8 +313,8 @@ def get_scene(offscreen=True, size=None):
         _SCENE = UrsinaScene(offscreen=offscreen, size=size)
     elif not offscreen and _SCENE.offscreen:
         raise RuntimeError(
-            "this process already renders with an offscreen Ursina scene (rgb_array); panda3d allows "
-            "one per process, so render_mode='human' needs its own process")
+            "this process already renders with an offscreen Ursina scene (rgb_array); panda3d "
+            "allows one per process, so render_mode='human' needs its own process")
     return _SCENE
 
 
@@ -341,7 +335,8 @@ def offscreen_scene(required=False):
             try:
                 return get_scene(offscreen=True)
             except Exception as e:  # a broken panda3d install, no software renderer, ...
-                _OFFSCREEN_FAILED = "Ursina could not start offscreen: %s: %s" % (type(e).__name__, e)
+                _OFFSCREEN_FAILED = ("Ursina could not start offscreen: %s: %s"
+                                     % (type(e).__name__, e))
         if not required and available():  # not installed: the light renderer, silently
             import warnings
 

@@ -1,11 +1,9 @@
-"""The paper's reward and episode outcomes (Algorithm 1), for one drone and for N drones.
+"""The paper's reward and episode outcomes (Algorithm 1), for one drone and for N drones, and the
+episode time limit (:func:`apply_timeout`).
 
-Both functions evaluate the state *after* the step, in the gate frame. ``reward_outcome`` works on
-Python floats (the single env and the ROS bridge); ``reward_outcome_batch`` on numpy arrays (the
-vectorised env). Both follow the same operation order, and a test checks that they agree.
-
-Outcome precedence: success / gate_crash, then ground_crash, then out_of_bounds (the first one
-set wins); the penalties themselves add up as in Algorithm 1.
+:func:`reward_outcome` (Python floats) and :func:`reward_outcome_columns` (numpy) evaluate the
+gate-frame state after a step in the same operation order; a test checks that they agree.
+Outcome precedence: success / gate_crash, then ground_crash, then out_of_bounds; penalties add up.
 """
 from __future__ import annotations
 
@@ -33,11 +31,13 @@ YAW_BONUS_LIMIT_RAD = math.pi / 6.0
 CRASH_PENALTY = 20.0
 OUT_OF_BOUNDS_PENALTY = 5.0
 
-# Box overlap distances (sum of half sizes) and success-region limits, from spec.
-_OVERLAP = spec.DRONE_HALF_M + spec.GATE_HALF_M
-_OX, _OY, _OZ = (float(v) for v in _OVERLAP)
-_SY = float(spec.GATE_OPENING_HALF_M[0] - spec.DRONE_HALF_M[1])  # |y| + 0.3 <= 0.78
-_SZ = float(spec.GATE_OPENING_HALF_M[1] - spec.DRONE_HALF_M[2])  # |z| + 0.1 <= 0.49
+#: Box overlap distances (x, y, z): the drone's and the gate's half sizes added, m.
+OVERLAP_M = spec.DRONE_HALF_M + spec.GATE_HALF_M
+_OX, _OY, _OZ = (float(v) for v in OVERLAP_M)
+#: Success region: the drone inside the opening, |y| <= SUCCESS_Y_M and |z| <= SUCCESS_Z_M.
+SUCCESS_Y_M = float(spec.GATE_OPENING_HALF_M[0] - spec.DRONE_HALF_M[1])  # |y| + 0.3 <= 0.78
+SUCCESS_Z_M = float(spec.GATE_OPENING_HALF_M[1] - spec.DRONE_HALF_M[2])  # |z| + 0.1 <= 0.49
+_SY, _SZ = SUCCESS_Y_M, SUCCESS_Z_M
 _QUARTER_PI = math.pi / 4.0
 
 
@@ -47,7 +47,8 @@ def reward_outcome(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
     :param x, y, z: gate-frame position after the step, m.
     :param yaw: gate-frame yaw, rad. :param vx: gate-frame x velocity, m/s.
     :param bounds: (3, 2) array of the drone-centre bounds, m.
-    :return: ``(reward, outcome)``; outcome is one of the codes above (``NONE`` if the episode goes on).
+    :return: ``(reward, outcome)``; outcome is one of the codes above (``NONE``: the episode goes
+        on).
     """
     ayaw = abs(yaw)
     r = YAW_WEIGHT * (_QUARTER_PI - ayaw)
@@ -88,7 +89,8 @@ def reward_outcome_batch(state, bounds=spec.BOUNDS_M):
 
     :return: ``(reward (N,) float64, outcome (N,) int8)``.
     """
-    return reward_outcome_columns(state[:, 0], state[:, 1], state[:, 2], state[:, 3], state[:, 4], bounds)
+    return reward_outcome_columns(state[:, 0], state[:, 1], state[:, 2], state[:, 3], state[:, 4],
+                                  bounds)
 
 
 def reward_outcome_columns(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
@@ -129,18 +131,35 @@ def reward_outcome_columns(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
     return r, outcome
 
 
+def apply_timeout(outcome, steps, max_steps):
+    """The time limit: an episode still going (``NONE``) after ``max_steps`` steps times out.
+
+    ``outcome`` is a code, or an (N,) array of codes with ``steps`` (N,) (changed in place);
+    returns the outcome(s).
+    """
+    if isinstance(outcome, np.ndarray):
+        outcome[(outcome == NONE) & (steps >= max_steps)] = TIMEOUT
+        return outcome
+    return TIMEOUT if outcome == NONE and steps >= max_steps else outcome
+
+
+def episode_end(outcome):
+    """``(terminated, truncated)`` of outcome code(s): a timeout truncates, any other outcome
+    terminates."""
+    if isinstance(outcome, np.ndarray):
+        return (outcome != NONE) & (outcome != TIMEOUT), outcome == TIMEOUT
+    return outcome != NONE and outcome != TIMEOUT, outcome == TIMEOUT
+
+
 def step_outcome(state, steps, max_steps, bounds=spec.BOUNDS_M):
     """Reward and episode end of one step for one drone: Algorithm 1 on ``state`` (the gate-frame
-    state after the step, 8 values) plus the time limit.
+    state after the step, 8 values) and the time limit (:func:`apply_timeout`).
 
     :param steps: steps taken in the episode, this one included.
-    :return: ``(reward, outcome, terminated, truncated)``; a timeout is ``truncated`` with
-        outcome :data:`TIMEOUT`, any other outcome ``terminated``.
+    :return: ``(reward, outcome, terminated, truncated)``.
     """
     x, y, z, yaw, vx = (float(v) for v in state[:5])
     reward, outcome = reward_outcome(x, y, z, yaw, vx, bounds)
-    terminated = outcome != NONE
-    truncated = not terminated and steps >= max_steps
-    if truncated:
-        outcome = TIMEOUT
+    outcome = apply_timeout(outcome, steps, max_steps)
+    terminated, truncated = episode_end(outcome)
     return reward, outcome, terminated, truncated

@@ -1,21 +1,9 @@
-"""ROS message <-> numpy conversions for the gate task (the one place that reads or builds them).
+"""ROS message <-> numpy conversions of the gate task, the one place that reads or builds them.
 
-Used by the gate_sim node (:mod:`gate_sim.ros_node`), the training bridge
-(:mod:`gate_td3.bridge_env`) and the flight node, so the simulator and the vehicle read and write
-``geometry_msgs`` exactly the same way. Conventions (REP-103, see :mod:`gate_sim.frames`):
-
-* poses (``/vrpn_client_node/<body>/pose``, ``geometry_msgs/PoseStamped``): world ENU position in
-  m; the orientation quaternion gives the yaw (roll and pitch are ignored);
-* twists (``/mavros/local_position/velocity_local`` and the setpoint
-  ``/mavros/setpoint_velocity/cmd_vel``, ``geometry_msgs/TwistStamped``): world ENU linear
-  velocity in m/s, ``angular.z`` = yaw rate in rad/s (``angular.x``/``angular.y`` are written as 0
-  and ignored on reading);
-* a *command* is the 4-vector ``[vx, vy, vz, yaw_rate]`` (m/s, rad/s), as in
-  :func:`gate_sim.frames.gate_command_to_world`.
-
-Every function accepts the stamped message or the bare ``Pose``/``Twist``. Stamps can be given as
-``rospy.Time``/``genpy.Time``, float seconds or integer nanoseconds (:func:`to_time`). Only numpy,
-geometry_msgs and genpy are needed (no gymnasium); Python 3.8 compatible.
+Poses (``PoseStamped``: world ENU position, yaw from the quaternion) and twists (``TwistStamped``:
+world ENU velocity, ``angular.z`` = yaw rate); a *command* is ``[vx, vy, vz, yaw_rate]``. Readers
+take the stamped or the bare message; stamps may be ``rospy.Time``, float s or int ns. Used by
+the gate_sim nodes, the training bridge and the flight node (REP-103, :mod:`gate_sim.frames`).
 """
 from __future__ import annotations
 
@@ -25,9 +13,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 
 from . import frames
-
-#: Default frame id of everything gate_sim publishes (the world ENU frame).
-WORLD_FRAME = "world"
+from .interface import WORLD_FRAME
 
 
 def to_time(stamp):
@@ -75,7 +61,8 @@ def twist_to_numpy(msg):
 
 
 def twist_to_command(msg):
-    """TwistStamped or Twist -> command ``[vx, vy, vz, yaw_rate]`` (4,) float64 (may be non-finite)."""
+    """TwistStamped or Twist -> command ``[vx, vy, vz, yaw_rate]`` (4,) float64 (may be
+    non-finite)."""
     tw = getattr(msg, "twist", msg)
     v = tw.linear
     return np.array([v.x, v.y, v.z, tw.angular.z], dtype=np.float64)
@@ -133,7 +120,8 @@ def command_to_twist_stamped(command, stamp=None, frame_id=WORLD_FRAME, msg=None
     return make_twist_stamped(c[0:3], c[3], stamp, frame_id, msg)
 
 
-def gate_state_to_msgs(state, gate, stamp=None, frame_id=WORLD_FRAME, pose_msg=None, twist_msg=None):
+def gate_state_to_msgs(state, gate, stamp=None, frame_id=WORLD_FRAME, pose_msg=None,
+                       twist_msg=None):
     """Gate-frame 8-state -> ``(PoseStamped, TwistStamped)`` in the world frame, same stamp."""
     position, yaw, velocity, yaw_rate = frames.gate_to_world_state(state, gate)
     t = to_time(stamp)

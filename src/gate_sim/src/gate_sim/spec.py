@@ -1,16 +1,9 @@
-"""The task's fixed numbers, in one place: timing, limits, geometry and action scaling.
+"""The task's fixed numbers, in one place: timing, limits, geometry and action scaling (SI units).
 
-Every package (simulator, trainer, flight node, evaluator) imports these; nothing else in the
-workspace may restate them. Values follow the paper (``shared/paper/td3_fpv_gate.tex``,
-section "Gymnasium Environment"). All units are SI: metres, radians, seconds.
-
-State / observation order (gate frame, see :mod:`gate_sim.frames`)::
-
-    index  0   1   2   3      4     5     6     7
-    name   x   y   z   yaw    vx    vy    vz    yaw_rate
-    unit   m   m   m   rad    m/s   m/s   m/s   rad/s
-
-Action order: ``[vx_cmd, vy_cmd, vz_cmd, yaw_rate_cmd]`` normalised to [-1, 1].
+Every package imports these; nothing else may restate them. Values: the paper
+(``shared/paper/td3_fpv_gate.tex``, "Gymnasium Environment"). State / observation (gate frame):
+``[x, y, z, yaw, vx, vy, vz, yaw_rate]`` (m, rad, m/s, rad/s); action: ``[vx, vy, vz, yaw_rate]``
+normalised to [-1, 1].
 """
 from __future__ import annotations
 
@@ -97,6 +90,9 @@ def clamp_command(command):
 
 def wrap_angle(angle):
     """Wrap angles (rad) to [-pi, pi)."""
+    if type(angle) is np.float64 or type(angle) is float:  # one angle: scalar math, same bits
+        w = (np.float64(angle) + math.pi) % (2.0 * math.pi) - math.pi
+        return np.asarray(w - 2.0 * math.pi if w >= math.pi else w)
     w = (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
     # the float remainder can round up to exactly +pi for angles just below -pi
     return np.where(w >= math.pi, w - 2.0 * math.pi, w)

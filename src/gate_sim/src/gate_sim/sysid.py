@@ -1,39 +1,9 @@
 """System identification of the velocity response: first-order tau and pure delay per axis.
 
-ROS-free and numpy-only (Python 3.8-compatible); ``rosrun gate_sim identify`` (``nodes/identify``)
-reads a bag and calls :func:`identify`.
-
-Inputs are the commanded velocity (the ``/mavros/setpoint_velocity/cmd_vel`` setpoints, world ENU
-``[vx, vy, vz, yaw_rate]``) and the measured velocity (``/mavros/local_position/velocity_local``),
-each with its own time stamps. :func:`resample` puts both on a common grid of period
-``Ts = spec.TS_S`` (50 Hz): zero-order hold for the command (a setpoint holds until the next one,
-as PX4 does; sampled half a period after each grid time, so a setpoint sent just after the
-velocity it answers counts for the same sample), linear interpolation for the measurement.
-
-The model is the simulator's own (:mod:`gate_sim.dynamics`, :func:`tustin_coefficients`) with the
-simulator's latency semantics (``SimConfig.latency_steps_min``: the command issued at step ``k``
-acts at step ``k + d``)::
-
-    u[n]   = cmd[n - d]                            (cmd before the window: steady state = v[0])
-    v[0]   = meas[0]
-    v[n+1] = a (u[n+1 - 1] + u[n - 1]) + b v[n]    i.e. v[n] = b v[n-1] + a (u[n-1] + u[n-2])
-
-so with ``d = 0`` the command at sample ``n`` first shows in the velocity at ``n + 1``, exactly as
-:class:`gate_sim.env.GateFlightEnv` steps. A fractional delay ``D = d + f`` (sub-sample refinement)
-interpolates the delayed command linearly: ``u[n] = (1 - f) cmd[n - d] + f cmd[n - d - 1]``.
-
-Fit per axis (:func:`fit_axis`): the squared error between model and measurement is minimised by a
-grid search over the integer delay ``0..max_delay`` and, for every delay, a bounded 1-D minimisation
-of tau (a coarse log-spaced grid brackets the minimum, then golden-section search on log tau;
-vectorised over all delays at once). The result is the best integer delay (the simulator's
-``latency_steps``) with its tau; optionally the delay is also refined to a fraction of a sample
-around it (reported beside the result: on fast axes a fraction of a sample trades off against
-tau, so the integer fit is the better-conditioned one). Each model evaluation is a first-order linear recurrence, computed with a
-log-depth parallel scan (exact up to rounding, no Python loop over samples).
-
-Works on step tests (:mod:`gate_policy.step_test`) or any flight segment whose command has enough
-excitation; bad inputs (NaN, mismatched lengths, too few samples, too little excitation) raise
-ValueError naming the problem.
+numpy only (Python 3.8). :func:`resample` puts setpoints (zero-order hold) and measured velocity
+(linear) on the Ts grid; :func:`fit_axis` fits the simulator's own model (Tustin lag plus the
+``latency_steps`` delay) by a grid over integer delays and a bounded search on tau, optionally
+refining the delay to a fraction of a sample. Method and caveats: docs/sysid.md.
 """
 from __future__ import annotations
 
@@ -183,7 +153,8 @@ def resample(cmd_t, cmd, meas_t, meas, ts_s=spec.TS_S, t_start=None, t_end=None,
     gap = float(gaps.max()) if gaps.size else 0.0
     if gap > max_meas_gap_s:
         raise ValueError("the measurement has a %.3f s gap inside the window (more than "
-                         "max_meas_gap_s = %.3f s); cut the window around it" % (gap, max_meas_gap_s))
+                         "max_meas_gap_s = %.3f s); cut the window around it"
+                         % (gap, max_meas_gap_s))
     # the command of sample n: the latest setpoint stamped up to half a period after t_n (the
     # measurement at t_n comes first, the setpoint computed from it a little later: in the
     # simulator both belong to the same step)

@@ -1,19 +1,9 @@
 """N drones of the gate task stepped in one numpy call (no gymnasium or ROS needed).
 
-Same equations, noise and outcomes as :class:`gate_sim.env.GateFlightEnv`: for the same seeds and
-actions, drone ``i`` follows exactly the trajectory of a single env reset with seed ``seeds[i]``.
-
-API (gymnasium's vector conventions, "same-step" autoreset)::
-
-    venv = VecGateFlight(num_envs=64, stochastic=True)
-    obs, info = venv.reset(seed=0)            # drone i seeded 0 + i
-    obs, rew, terminated, truncated, info = venv.step(actions)   # actions (N, 4) in [-1, 1]
-
-When a drone's episode ends, ``info["final_observation"][i]`` holds its last observation,
-``info["outcome"][i]`` its outcome code (:data:`gate_sim.reward.OUTCOMES`), and, with
-``autoreset=True`` (default), ``obs[i]`` is already the first observation of its next episode. With
-``autoreset=False`` a finished drone stays frozen (reward 0, outcome "none") until the next
-``reset``, which suits evaluation over a fixed number of episodes.
+For the same seeds and actions drone ``i`` follows exactly the trajectory of a
+:class:`gate_sim.env.GateFlightEnv` reset with seed ``seeds[i]``. gymnasium's vector conventions
+with "same-step" autoreset: a finished drone's ``info["final_observation"][i]`` and
+``info["outcome"][i]``; ``autoreset=False`` freezes it (reward 0, outcome "none") until ``reset``.
 """
 from __future__ import annotations
 
@@ -21,9 +11,9 @@ import numpy as np
 
 from . import noise, spec
 from .config import SimConfig
-from .dynamics import advance
-from .episode import check_action, check_state, episode_init, position_noise, velocity_noise
-from .reward import NONE, TIMEOUT, reward_outcome_columns
+from .episode import check_action, check_state, episode_init
+from .reward import NONE, apply_timeout, episode_end, reward_outcome_columns
+from .sim_step import CommandDelay, advance_period, batch_noise
 
 
 class VecGateFlight:
@@ -53,11 +43,7 @@ class VecGateFlight:
         self._b = np.zeros((4, n))
         self._tau = np.zeros((4, n))
         self._cmd = np.zeros((4, n))
-        self._latency = np.zeros(n, dtype=np.int64)
-        self._ring_len = int(self.config.latency_steps_max) + 1
-        self._ring = np.zeros((self._ring_len, 4, n)) if self._ring_len > 1 else None
-        self._ring_w = 0
-        self._cols = np.arange(n)
+        self._delay = CommandDelay(self.config.latency_steps_max, n)
         self.keys = np.zeros(n, dtype=np.uint64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.episode_return = np.zeros(n)
@@ -73,7 +59,8 @@ class VecGateFlight:
     a = property(lambda self: self._a.T, doc="(N, 4) Tustin a coefficients.")
     b = property(lambda self: self._b.T, doc="(N, 4) Tustin b coefficients.")
     prev_cmd = property(lambda self: self._prev.T, doc="(N, 4) previous SI commands.")
-    latency = property(lambda self: self._latency.copy(), doc="(N,) command latency, periods.")
+    latency = property(lambda self: self._delay.latency.copy(),
+                       doc="(N,) command latency, periods.")
 
     # ------------------------------------------------------------------------------------
     def seed_list(self, seed):
@@ -105,9 +92,7 @@ class VecGateFlight:
         self._S[:, idx] = s.T
         self._prev[:, idx] = s[:, 4:8].T  # steady state: previous command = initial velocity
         self._a[:, idx], self._b[:, idx], self._tau[:, idx] = a.T, b.T, tau.T
-        self._latency[idx] = latency
-        if self._ring is not None:  # commands in flight: steady state (initial velocity)
-            self._ring[:, :, idx] = s[:, 4:8].T[None]
+        self._delay.start(latency, s[:, 4:8].T, idx)
         self.keys[idx] = keys
         self.steps[idx] = 0
         self.episode_return[idx] = 0.0
@@ -124,18 +109,11 @@ class VecGateFlight:
         if frozen is not None:
             saved = (S[:, frozen], self._prev[:, frozen], self.steps[frozen])
         self.steps += 1
-        if self._ring is not None:  # command latency: apply the command issued d periods ago
-            w = self._ring_w = (self._ring_w + 1) % self._ring_len
-            self._ring[w] = cmd
-            cmd = self._ring[(w - self._latency) % self._ring_len, :, self._cols].T
-        vn = velocity_noise(cfg, self.keys, self.steps, component_first=True) if cfg.stochastic else None
-        advance(S[0:4], S[4:8], cmd, self._prev, self._a, self._b, cfg.ts_s, vn)
-        if cfg.stochastic:
-            kick = np.flatnonzero(self.steps % cfg.pos_noise_period_steps == 0)
-            if kick.size:
-                S[0:3, kick] += position_noise(cfg, self.keys[kick], self.steps[kick]).T
+        vn, kick, kick_cols = batch_noise(cfg, self.keys, self.steps)
+        advance_period(S, self._prev, self._a, self._b, cmd, cfg.ts_s, self._delay, vn, kick,
+                       kick_cols)
         reward, outcome = reward_outcome_columns(S[0], S[1], S[2], S[3], S[4], self._bounds)
-        outcome[(outcome == NONE) & (self.steps >= cfg.max_episode_steps)] = TIMEOUT
+        apply_timeout(outcome, self.steps, cfg.max_episode_steps)
         if frozen is not None:
             S[:, frozen], self._prev[:, frozen], self.steps[frozen] = saved
             reward[frozen] = 0.0
@@ -170,8 +148,7 @@ class VecGateFlight:
                 live &= ~ended
                 if not live.any():
                     break
-        terminated = (outcome != NONE) & (outcome != TIMEOUT)
-        truncated = outcome == TIMEOUT
+        terminated, truncated = episode_end(outcome)
         self.episode_return += total
         obs = self._observation()
         done = terminated | truncated

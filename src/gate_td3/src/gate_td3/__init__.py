@@ -1,1 +1,1 @@
-"""gate_td3: TD3 agent (actor/critic networks, replay, training) for the gate task."""
+"""gate_td3: TD3 training, evaluation and TFLite export for the gate task (docs/training.md)."""

@@ -1,15 +1,9 @@
-"""Training backends: where the trainer's transitions come from.
+"""Training backends: where the trainer's transitions come from (docs/training.md "Backends").
 
 ``make_backend(name, cfg)`` returns an object with the :class:`gate_sim.vec_env.VecGateFlight`
-interface used by :class:`gate_td3.trainer.Trainer` (``num_envs``, ``reset(seed)``,
-``step(actions, repeat)`` with same-step autoreset, ``info`` with ``outcome``, ``done_index``,
-``final_observation``, ``episode_return``, ``episode_length``):
-
-``local``
-    :class:`gate_sim.vec_env.VecGateFlight` with ``cfg.num_envs`` drones in this process.
-``ros``
-    :class:`BridgeVecEnv` over one :class:`gate_td3.bridge_env.GateBridgeEnv`: one drone flown
-    through the gate_sim node's topics (``num_envs`` = 1), configured from the node's parameters.
+interface the trainer uses: ``local`` is a ``VecGateFlight`` of ``cfg.num_envs`` drones in this
+process; ``ros`` is a :class:`BridgeVecEnv` over one :class:`gate_td3.bridge_env.GateBridgeEnv`
+(one drone flown through the gate_sim node's topics, configured from the node's parameters).
 """
 from __future__ import annotations
 
@@ -17,7 +11,8 @@ import numpy as np
 
 from gate_sim.config import SimConfig
 from gate_sim.episode import check_action
-from gate_sim.reward import NONE, OUTCOMES, TIMEOUT
+from gate_sim.repeat import step_repeated
+from gate_sim.reward import NONE, OUTCOMES, episode_end
 
 BACKENDS = ("local", "ros")
 
@@ -56,22 +51,13 @@ class BridgeVecEnv:
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
         act = check_action(actions, 1)[0]
-        if int(repeat) < 1:
-            raise ValueError("repeat must be >= 1, got %r" % (repeat,))
-        total = 0.0
-        outcome = NONE
-        for _ in range(int(repeat)):
-            obs, r, term, trunc, info = self.env.step(act)
-            total += r
-            self._length += 1
-            if term or trunc:
-                outcome = OUTCOMES.index(info["outcome"])
-                break
+        obs, total, term, trunc, info, periods = step_repeated(self.env, act, repeat)
+        self._length += periods
+        outcome = OUTCOMES.index(info["outcome"]) if term or trunc else NONE
         self._return += total
         obs = obs[None, :].astype(np.float32)
         out = np.array([outcome], dtype=np.int8)
-        terminated = np.array([outcome not in (NONE, TIMEOUT)])
-        truncated = np.array([outcome == TIMEOUT])
+        terminated, truncated = episode_end(out)
         info = {"outcome": out}
         if outcome != NONE:
             info["final_observation"] = obs.copy()
@@ -87,8 +73,16 @@ class BridgeVecEnv:
         self.env.close()
 
 
-def _ros_backend(cfg, node="/gate_sim", timeout_s=None):
-    from .bridge_env import DEFAULT_TIMEOUT_S, GateBridgeEnv, ensure_ros_node, wait_for_master
+def _ros_backend(cfg, node=None, timeout_s=None):
+    from .bridge_env import (
+        DEFAULT_NODE,
+        DEFAULT_TIMEOUT_S,
+        GateBridgeEnv,
+        ensure_ros_node,
+        wait_for_master,
+    )
+
+    node = DEFAULT_NODE if node is None else node
 
     if timeout_s is None:  # the trainer node's ~bridge_timeout (sim_train.launch sets it)
         rospy = ensure_ros_node()

@@ -1,30 +1,8 @@
-"""Training through ROS: a gymnasium env over the gate_sim node's topics (the flight interface).
+"""Training through ROS: a gymnasium env over the lockstep gate_sim node's topics, the same
+interface the flight node uses (:class:`GateBridgeEnv`; docs/training.md "Backends").
 
-:class:`GateBridgeEnv` talks to a gate_sim node in lockstep mode (:mod:`gate_sim.ros_node`)
-exactly as the flight node talks to the vehicle:
-
-* action (normalised, [-1, 1]^4) -> :func:`gate_sim.spec.scale_action` -> gate-frame SI command
-  -> world ENU (:func:`gate_sim.frames.gate_command_to_world`) -> ``geometry_msgs/TwistStamped``
-  on ``/mavros/setpoint_velocity/cmd_vel``;
-* ``/vrpn_client_node/<body>/pose`` + ``/mavros/local_position/velocity_local`` (paired by
-  ``header.stamp``) -> gate-frame float32 observation (8,) via :mod:`gate_sim.frames`;
-* reward and outcome from :func:`gate_sim.reward.step_outcome` on that observation (the node's
-  ``~outcome`` topic is only cross-checked; a disagreement is logged and counted in
-  :attr:`GateBridgeEnv.disagreements`, or raised with ``strict=True``); truncation after
-  ``config.max_episode_steps`` (:data:`gate_sim.spec.MAX_EPISODE_STEPS`) with outcome
-  ``"timeout"``; ``info["outcome"]`` on the last step as in :class:`gate_sim.env.GateFlightEnv`
-  (and, like it, ``step`` after the end raises ``RuntimeError``: call ``reset``);
-* ``reset(seed=..., options={"state": [...]})`` calls the node's ``~reset`` service with a seed
-  drawn from ``np_random`` (so the same seed gives the same episode; ``info["node_seed"]`` is
-  that seed: ``GateFlightEnv.reset(seed=info["node_seed"])`` starts the same episode in process).
-
-Nothing waits forever: if the master, the service or a topic is missing, or the node does not
-answer within ``timeout_s`` (default 5 s), :class:`BridgeTimeout` (a ``TimeoutError``) is raised,
-naming what is missing. All waits use wall time (``/use_sim_time`` is set while training, and
-sim time stands still between commands).
-
-``rospy.init_node`` is called only if this process is not a ROS node yet (anonymous
-``gate_bridge``, ``disable_signals=True``).
+Nothing waits forever: a missing master, service or topic, or a node that does not answer within
+``timeout_s``, raises :class:`BridgeTimeout` naming what is missing.
 """
 from __future__ import annotations
 
@@ -40,11 +18,16 @@ from gate_sim.config import SimConfig
 from gate_sim.env import observation_space
 from gate_sim.episode import check_action, check_state
 from gate_sim.frames import GatePose
+from gate_sim.interface import CMD_TOPIC, SIM_NODE_NAME, VELOCITY_TOPIC, WORLD_FRAME, pose_topic
 from gate_sim.reward import NONE, OUTCOMES, step_outcome
 
 #: Default name of the gate_sim node (its service is ``<node>/reset``).
-DEFAULT_NODE = "/gate_sim"
+DEFAULT_NODE = "/" + SIM_NODE_NAME
 DEFAULT_TIMEOUT_S = 5.0
+
+
+def _executor():
+    return concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="gate_bridge")
 
 
 class BridgeTimeout(TimeoutError):
@@ -79,7 +62,18 @@ def wait_for_master(timeout_s):
 
 
 class GateBridgeEnv(gym.Env):
-    """The gate task through the gate_sim node (see the module doc).
+    """The gate task through a gate_sim node in lockstep mode (:mod:`gate_sim.lockstep_node`).
+
+    * ``step(action)``: the normalised action -> :func:`gate_sim.frames.action_to_world_command`
+      (clipped, scaled, world ENU) -> one ``TwistStamped`` on ``CMD_TOPIC``; the answer is the
+      next pose + velocity pair (same ``header.stamp``) as the gate-frame float32 observation.
+    * Reward and outcome: :func:`gate_sim.reward.step_outcome` on that observation; the node's
+      ``~outcome`` is only cross-checked (:attr:`disagreements`; raised with ``strict=True``).
+      Truncation after ``config.max_episode_steps``; ``step`` after the end raises RuntimeError.
+    * ``reset(seed=..., options={"state": [...]})`` calls ``<node>/reset`` with a seed drawn from
+      ``np_random`` (``info["node_seed"]``: ``GateFlightEnv.reset(seed=...)`` gives the same
+      episode). All waits use wall time (sim time stands still between commands).
+    * ``rospy.init_node`` only if this process is not a node yet (:func:`ensure_ros_node`).
 
     :param gate_x, gate_y, gate_z, gate_yaw: gate pose in the world ENU frame (m, rad); must match
         the node's ``~gate_*`` parameters (:meth:`from_node_params` reads them).
@@ -97,7 +91,7 @@ class GateBridgeEnv(gym.Env):
 
     def __init__(self, gate_x=0.0, gate_y=0.0, gate_z=0.0, gate_yaw=0.0, body="drone",
                  node=DEFAULT_NODE, config=None, timeout_s=DEFAULT_TIMEOUT_S, strict=False,
-                 connect=True, frame_id="world"):
+                 connect=True, frame_id=WORLD_FRAME):
         self.gate = GatePose(float(gate_x), float(gate_y), float(gate_z), float(gate_yaw))
         self.body = str(body)
         self.node = "/" + str(node).strip("/")
@@ -109,8 +103,6 @@ class GateBridgeEnv(gym.Env):
         self.frame_id = frame_id
         self.observation_space = observation_space(self.config)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (spec.ACTION_DIM,), np.float32)
-        from gate_sim.ros_node import CMD_TOPIC, VELOCITY_TOPIC, pose_topic
-
         self.cmd_topic = CMD_TOPIC
         self.pose_topic = pose_topic(self.body)
         self.velocity_topic = VELOCITY_TOPIC
@@ -144,12 +136,13 @@ class GateBridgeEnv(gym.Env):
         if connect:
             self.connect()
 
-    # -- construction from the node's parameters ----------------------------------------------------
+    # -- construction from the node's parameters -------------------------------------------
     @classmethod
     def from_node_params(cls, node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S, **kwargs):
         """A bridge configured like the running gate_sim node ``node``: gate pose, body and its
         simulator config (``~stochastic``, ``~sim_config``), read from the parameter server."""
-        return cls(**node_params_kwargs(node, timeout_s), node=node, timeout_s=timeout_s, **kwargs)
+        return cls(**node_params_kwargs(node, timeout_s), node=node, timeout_s=timeout_s,
+                   **kwargs)
 
     # -- ROS plumbing --------------------------------------------------------------------------
     def connect(self):
@@ -197,7 +190,7 @@ class GateBridgeEnv(gym.Env):
             time.sleep(0.005)
         self._proxy = rospy.ServiceProxy(self.reset_service, Reset, persistent=True)
         if self._executor is None:
-            self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="gate_bridge")
+            self._executor = _executor()
         self._connected = True
 
     @staticmethod
@@ -308,7 +301,7 @@ class GateBridgeEnv(gym.Env):
             return self._pairs, self._pose_cnt, self._vel_cnt
 
     def _wait_pair(self, mark, what):
-        """The first pose/velocity pair completed after ``mark``: ``(gate-frame state, stamp ns)``."""
+        """The first pose/velocity pair completed after ``mark``: ``(gate-frame state, ns)``."""
         deadline = time.monotonic() + self.timeout_s
         with self._cond:
             while True:
@@ -325,8 +318,9 @@ class GateBridgeEnv(gym.Env):
                         late.append(self.velocity_topic)
                     raise BridgeTimeout(
                         "no new message on %s within %.1f s after %s (is the gate_sim node %s "
-                        "alive and in lockstep mode?)" % (" and ".join(late) or "pose/velocity (stamps do not pair)",
-                                                          self.timeout_s, what, self.node))
+                        "alive and in lockstep mode?)"
+                        % (" and ".join(late) or "pose/velocity (stamps do not pair)",
+                           self.timeout_s, what, self.node))
                 self._cond.wait(remaining)
         from gate_sim.ros_conversions import msgs_to_gate_state
 
@@ -354,10 +348,11 @@ class GateBridgeEnv(gym.Env):
         except concurrent.futures.TimeoutError:
             # the worker may stay stuck in the call: start over with a fresh one next time
             self._executor.shutdown(wait=False)
-            self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="gate_bridge")
+            self._executor = _executor()
             self._proxy = None
             self._connected = False
-            raise BridgeTimeout("service %s did not answer within %.1f s" % (self.reset_service, self.timeout_s))
+            raise BridgeTimeout("service %s did not answer within %.1f s"
+                                % (self.reset_service, self.timeout_s))
 
     # -- gymnasium API -----------------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
@@ -396,18 +391,20 @@ class GateBridgeEnv(gym.Env):
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
         if self._over:  # as GateFlightEnv (the node holds the final state until ~reset)
-            raise RuntimeError("the episode has ended (terminated or truncated): call reset() first")
+            raise RuntimeError("the episode has ended (terminated or truncated): "
+                               "call reset() first")
         act = check_action(action)
         from gate_sim.ros_conversions import command_to_twist_stamped
 
-        cmd = frames.gate_command_to_world(spec.scale_action(act), self.gate)
+        cmd = frames.action_to_world_command(act, self.gate)
         command_to_twist_stamped(cmd, max(self._last_ns, 0), self.frame_id, self._cmd_msg)
         mark = self._mark()
         self._cmd_pub.publish(self._cmd_msg)
         s, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
         self.last_state = s
         self._steps += 1
-        reward, outcome, terminated, truncated = step_outcome(s, self._steps, self._max_steps, self._bounds)
+        reward, outcome, terminated, truncated = step_outcome(s, self._steps, self._max_steps,
+                                                              self._bounds)
         info = {}
         if terminated or truncated:
             self._over = True
@@ -429,7 +426,7 @@ def node_params_kwargs(node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S):
     """Constructor keywords (gate pose, body, config) from the gate_sim node's parameters."""
     rospy = ensure_ros_node()
     wait_for_master(timeout_s)
-    from gate_sim.ros_node import read_params
+    from gate_sim.sim_params import read_params
 
     prefix = "/" + str(node).strip("/") + "/"
     p = read_params(lambda name, default: rospy.get_param(prefix + name, default))

@@ -1,30 +1,7 @@
-"""Training hyperparameters: one documented dataclass (CleanRL ``Args`` style) with presets and a
-YAML overlay.
-
-Presets
--------
-``paper``
-    The paper's recipe (section "Training Results"): alpha = 1e-5 (actor), beta = 2e-5 (critics),
-    tau = 1e-3, target noise 0.2 (clip 0.5), OU exploration (sigma 0.15, theta 0.2), one critic
-    update per env step at 50 Hz, 2.5e6 steps, one drone. Takes hours here.
-``default``
-    Tuned for this 2-core machine (see README "Training"): many drones on the vectorised env,
-    decisions at 10 Hz (each action held for 5 periods; the flight node does the same), rewards
-    scaled by 0.01 for learning (evaluation reports the paper's reward), larger learning rates,
-    and demonstrations: the first 20k decisions are flown by the PD baseline with OU noise, kept in
-    the replay buffer, and a Q-filtered behaviour-cloning term pulls the actor toward the PD action
-    only where the critic rates it higher than the actor's own (so RL can and does surpass it).
-    The 8-400-300-4 actor is unchanged: it is the deployment contract.
-``robust``
-    ``default`` plus domain randomisation for sim-to-real (README "Evaluation"): the per-axis
-    tau range is widened to 0.5x the paper's lower and 2x its upper stochastic bounds
-    (tau_low_s = 0.5 x [0.35, 0.35, 0.08, 0.08], tau_high_s = 2 x [0.45, 0.45, 0.13, 0.13] s,
-    drawn per episode), a command latency of 0-3 periods (0-60 ms) is drawn per episode, and the
-    velocity / position noise is scaled by ``noise_scale`` 1.5. The trainer's evaluations (and so
-    the choice of the exported best actor) run on the same randomised model.
-
-Any field can be overridden from YAML (``--config FILE``) or the command line (``--set key=value``).
-Unknown keys and unknown presets raise ``ValueError`` naming them.
+"""Training hyperparameters: one documented dataclass (:class:`TrainConfig`), the presets
+``paper`` (the paper's recipe), ``default`` (tuned: many drones, 10 Hz decisions, PD
+demonstrations) and ``robust`` (``default`` plus domain randomisation), and YAML / KEY=VALUE
+overlays. Unknown keys and presets raise ``ValueError`` naming them. Presets: docs/training.md.
 """
 from __future__ import annotations
 
@@ -48,7 +25,7 @@ class TrainConfig:
     # --- TD3 (paper symbols) ---
     actor_lr: float = 1e-5  #: alpha, Adam learning rate of the actor
     critic_lr: float = 2e-5  #: beta, Adam learning rate of both critics
-    polyak_tau: float = 1e-3  #: tau of the Polyak target update, theta' <- tau theta + (1-tau) theta'
+    polyak_tau: float = 1e-3  #: tau of Polyak averaging, theta' <- tau theta + (1-tau) theta'
     gamma: float = 0.99  #: discount per decision
     batch_size: int = 256
     buffer_size: int = 1_000_000
@@ -61,8 +38,9 @@ class TrainConfig:
     learning_starts: int = 10_000  #: decisions (all drones) of random-policy warm-up
     updates_per_decision: float = 1.0  #: critic updates per stored transition
     grad_clip: float = 0.0  #: max grad norm (0 = off)
-    demo_decisions: int = 0  #: decisions (all drones) flown by a noisy PD controller first; stored
-    #: as demonstrations with the clean PD action as label (0 = plain TD3 warm-up with random actions)
+    #: decisions (all drones) flown by a noisy PD controller first, stored as demonstrations with
+    #: the clean PD action as label (0 = plain TD3 warm-up with random actions)
+    demo_decisions: int = 0
     bc_weight: float = 0.0  #: weight of the Q-filtered behaviour-cloning term on demonstrations
     pd_gains: Dict[str, Any] = field(default_factory=dict)  #: PD demonstrator gain overrides
 
@@ -74,7 +52,8 @@ class TrainConfig:
     target_success: float = 0.95  #: success rate at which the run is "solved" (logged)
     stop_at_success: float = 0.0  #: stop early once eval success >= this (0 = never)
     checkpoint_every_s: float = 120.0
-    torch_threads: int = 1  #: intra-op threads; 1 is robust: with 2, one update took 30x longer (230 ms) when the gate_sim node and other work shared the 2 cores
+    #: torch intra-op threads (1 keeps update times steady when other processes share the cores)
+    torch_threads: int = 1
 
     def __post_init__(self):
         self.validate()
@@ -91,10 +70,11 @@ class TrainConfig:
         for n in ("actor_lr", "critic_lr", "polyak_tau", "reward_scale"):
             pos(n)
         if self.eval_screen_episodes < 0:
-            raise ValueError("eval_screen_episodes must be >= 0, got %r" % (self.eval_screen_episodes,))
+            raise ValueError("eval_screen_episodes must be >= 0, got %r"
+                             % (self.eval_screen_episodes,))
         for n in ("target_noise", "target_noise_clip", "ou_sigma", "ou_theta", "learning_starts",
-                  "updates_per_decision", "grad_clip", "demo_decisions", "bc_weight", "eval_every_s", "checkpoint_every_s",
-                  "stop_at_success"):
+                  "updates_per_decision", "grad_clip", "demo_decisions", "bc_weight",
+                  "eval_every_s", "checkpoint_every_s", "stop_at_success"):
             pos(n, strict=False)
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError("gamma must be in (0, 1], got %r" % (self.gamma,))
@@ -110,6 +90,9 @@ class TrainConfig:
         return apply_overrides(self, overrides)
 
 
+#: ``paper``: the paper's recipe (section "Training Results"). ``default``: many drones, decisions
+#: at 10 Hz (action repeat 5, as the flight node), rewards x0.01 for learning, larger learning
+#: rates, and PD demonstrations with Q-filtered behaviour cloning; the actor is unchanged.
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": dict(
         actor_lr=1e-5, critic_lr=2e-5, polyak_tau=1e-3, target_noise=0.2, total_steps=2_500_000,
@@ -123,7 +106,9 @@ PRESETS: Dict[str, Dict[str, Any]] = {
         batch_size=256, stop_at_success=0.0,
     ),
 }
-#: Domain randomisation on top of ``default`` (see the module docstring).
+#: ``default`` plus domain randomisation, drawn per episode: tau from 0.5x the paper's lower to
+#: 2x its upper stochastic bound, 0-3 periods (0-60 ms) of command latency, noise x1.5. The
+#: trainer's evaluations (and so the exported best actor) use the same randomised model.
 PRESETS["robust"] = dict(
     PRESETS["default"],
     sim=dict(
@@ -140,15 +125,18 @@ def apply_overrides(base: TrainConfig, overrides: Optional[Dict[str, Any]]) -> T
     known = {f.name: f for f in fields(TrainConfig)}
     unknown = sorted(set(overrides) - set(known))
     if unknown:
-        raise ValueError("unknown config key(s): %s (known: %s)" % (", ".join(unknown), ", ".join(sorted(known))))
+        raise ValueError("unknown config key(s): %s (known: %s)"
+                         % (", ".join(unknown), ", ".join(sorted(known))))
     d = base.to_dict()
     for k, v in overrides.items():
         default = d[k]
         if isinstance(default, bool) and isinstance(v, str):
             v = v.lower() in ("1", "true", "yes", "on")
-        elif isinstance(default, (int, float)) and not isinstance(default, bool) and isinstance(v, str):
+        elif isinstance(default, (int, float)) and not isinstance(default, bool) \
+                and isinstance(v, str):
             v = type(default)(float(v)) if isinstance(default, int) else float(v)
-        elif isinstance(default, int) and not isinstance(default, bool) and isinstance(v, float) and v.is_integer():
+        elif isinstance(default, int) and not isinstance(default, bool) \
+                and isinstance(v, float) and v.is_integer():
             v = int(v)
         d[k] = v
     return TrainConfig(**d)

@@ -1,20 +1,10 @@
 """Export the trained actor to TFLite (litert-torch), verified, with its ``actor.json`` beside it.
 
-The exported model's contract (see :mod:`gate_td3.networks`): input the raw float32 ``[1, 8]``
-gate-frame observation in SI units, order :data:`gate_sim.spec.STATE_NAMES`; output the float32
-``[1, 4]`` normalised action in [-1, 1], order :data:`gate_sim.spec.ACTION_NAMES`, before
-scaling by :data:`gate_sim.spec.ACTION_SCALE`. The vehicle loads it with
-:class:`gate_policy.tflite_policy.TFLitePolicy`.
-
-Every export is checked before it is published: the converted file is loaded with the LiteRT
-interpreter and compared with the torch actor on ``n_check`` random observations; the export
-raises :class:`ExportError` if the maximum absolute difference exceeds ``tol``. The model and its
-metadata are written to temporary files in the target directory and moved into place
-(``os.replace``) only after the check, so a failed export never leaves a file at the target.
-
-Command line (a freshly initialised actor, for tests and benchmarks)::
-
-    python -m gate_td3.export --random --out /tmp/actor.tflite [--seed 0]
+The model's contract (raw float32 [1, 8] gate-frame observation in, [1, 4] normalised action
+out, before ``spec.ACTION_SCALE``) is :mod:`gate_td3.networks`; the vehicle loads it with
+:class:`gate_policy.tflite_policy.TFLitePolicy`. An export is checked against torch before it is
+moved into place, so a failed one never leaves a file at the target.
+``python -m gate_td3.export --random --out actor.tflite`` exports a fresh actor (tests, benches).
 """
 from __future__ import annotations
 
@@ -99,7 +89,7 @@ def _torch_reference(actor):
     return ref
 
 
-def _write_tflite(actor, sample, path):
+def write_tflite(actor, sample, path):
     """Convert ``actor`` with litert-torch and write the flatbuffer to ``path``."""
     import litert_torch
 
@@ -210,7 +200,7 @@ def export_actor(actor, out_path, config, n_check=DEFAULT_N_CHECK, tol=DEFAULT_T
     try:
         t_convert = time.perf_counter()
         try:
-            _write_tflite(ref, sample, tmp_model)
+            write_tflite(ref, sample, tmp_model)
         except Exception as e:
             raise ExportError("litert-torch conversion of the actor failed: %s: %s"
                               % (type(e).__name__, e)) from e

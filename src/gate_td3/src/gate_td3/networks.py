@@ -1,15 +1,9 @@
-"""Actor and critic networks of the paper (section "Training Results").
+"""Actor and critic networks of the paper (section "Training Results"; docs/training.md).
 
-* Actor: 8 -> 400 -> 300 -> 4, ReLU hidden layers, tanh output in (-1, 1). This shape is the
-  deployment contract: the exported TFLite model takes the raw float32 [1, 8] gate-frame
-  observation (SI units) and returns the [1, 4] normalised action, before
-  :func:`gate_sim.spec.scale_action`.
-* Critics: (s, a) -> 400 -> 300 -> 1, ReLU.
-* Initialisation: Glorot (Xavier) normal weights and zero biases everywhere, except the actor's
-  output layer, drawn from U[-1e-3, 1e-3] (weights and biases) to keep initial actions small.
-
-The observation is normalised *inside* the network by a fixed affine layer (``obs_scale``), so
-the model's input stays raw SI units while the hidden layers see values of order one.
+Actor 8-400-300-4 (ReLU, tanh output): the deployment contract, raw float32 [1, 8] gate-frame
+observation (SI units) in, [1, 4] normalised action out (before :func:`gate_sim.spec.scale_action`).
+Critics (s, a)-400-300-1. Glorot-normal weights, zero biases; the actor's output layer from
+U[-1e-3, 1e-3]. A fixed affine layer inside the networks scales the raw observation.
 """
 from __future__ import annotations
 

@@ -1,11 +1,8 @@
-"""TD3 (Fujimoto et al. 2018) as Algorithm 2 of the paper, in PyTorch.
+"""TD3 (Fujimoto et al. 2018) as Algorithm 2 of the paper, in PyTorch; OU noise; replay buffer.
 
-* Clipped double-Q: ``y = r + gamma (1 - d) min_i Q'_i(s', a'(s'))``.
-* Target policy smoothing: ``a'(s') = clip(mu'(s') + clip(eps, -c, c), -1, 1)``, eps ~ N(0, sigma).
-* Delayed updates: actor and all targets every ``policy_delay`` critic updates.
-* Polyak averaging: ``theta' <- tau theta + (1 - tau) theta'`` (the paper's rho = 1 - tau).
-* Exploration: Ornstein-Uhlenbeck noise (sigma 0.15, theta 0.2), reset at each episode start.
-
+Clipped double-Q target ``y = r + gamma (1 - d) min_i Q'_i(s', a')`` with smoothing
+``a' = clip(mu'(s') + clip(eps, -c, c), -1, 1)``; actor and targets every ``policy_delay``
+critic updates; Polyak ``theta' <- tau theta + (1 - tau) theta'`` (the paper's rho = 1 - tau).
 ``d`` is *terminated*, never *truncated*: a timeout bootstraps from ``s'``.
 """
 from __future__ import annotations
@@ -42,7 +39,8 @@ class OUNoise:
             self.x[idx] = self.mu
 
     def sample(self):
-        self.x += self.theta * (self.mu - self.x) + self.sigma * self.rng.standard_normal(self.x.shape)
+        self.x += self.theta * (self.mu - self.x) \
+            + self.sigma * self.rng.standard_normal(self.x.shape)
         return self.x.copy()
 
 
@@ -93,7 +91,8 @@ class ReplayBuffer:
     def load_state_dict(self, d):
         n = len(d["rew"])
         if n > self.capacity:
-            raise ValueError("replay buffer in checkpoint (%d) exceeds capacity %d" % (n, self.capacity))
+            raise ValueError("replay buffer in checkpoint (%d) exceeds capacity %d"
+                             % (n, self.capacity))
         self.obs[:n], self.act[:n], self.rew[:n] = d["obs"], d["act"], d["rew"]
         self.next_obs[:n], self.term[:n] = d["next_obs"], d["term"]
         self.expert[:n], self.demo[:n] = d["expert"], d["demo"]
@@ -154,7 +153,8 @@ class TD3:
                 eps = (torch.randn_like(a_next) * self.target_noise).clamp(
                     -self.target_noise_clip, self.target_noise_clip)
                 a_next = (a_next + eps).clamp(-1.0, 1.0)
-            q_next = torch.min(self.critic1_targ(next_obs, a_next), self.critic2_targ(next_obs, a_next))
+            q_next = torch.min(self.critic1_targ(next_obs, a_next),
+                               self.critic2_targ(next_obs, a_next))
             return rew.unsqueeze(-1) + self.gamma * (1.0 - term.unsqueeze(-1)) * q_next
 
     def update(self, batch) -> Dict[str, float]:
@@ -179,7 +179,8 @@ class TD3:
             q_pi = self.critic1(obs, pi)
             actor_loss = -q_pi.mean()
             if self.bc_weight > 0 and len(batch) > 5:
-                actor_loss = actor_loss + self.bc_weight * self.bc_loss(obs, pi, q_pi, batch[5], batch[6], out)
+                actor_loss = actor_loss + self.bc_weight * self.bc_loss(
+                    obs, pi, q_pi, batch[5], batch[6], out)
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             if self.grad_clip > 0:

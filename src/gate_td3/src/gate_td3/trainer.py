@@ -1,9 +1,9 @@
-"""The TD3 training loop, independent of the backend (local vectorised env or the ROS bridge).
+"""The TD3 training loop (Algorithm 2), independent of the backend (docs/training.md).
 
 A backend is any object with the :class:`gate_sim.vec_env.VecGateFlight` interface:
 ``num_envs``, ``reset(seed) -> (obs, info)`` and ``step(actions, repeat) -> (obs, reward,
 terminated, truncated, info)`` with same-step autoreset and ``info["final_observation"]`` /
-``info["done_index"]`` for finished drones.
+``info["done_index"]`` for finished drones (:mod:`gate_td3.backends`).
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import torch
 from gate_sim.reward import OUTCOMES
 
 from .config import TrainConfig
-from .evaluation import evaluate
+from .rollouts import evaluate
 from .td3 import TD3, OUNoise, ReplayBuffer
 
 
@@ -58,12 +58,13 @@ class Trainer:
 
     # ------------------------------------------------------------------------------------
     def evaluate(self, episodes=None, seed=None):
+        """:func:`gate_td3.rollouts.evaluate` of the current actor (the configured model)."""
         cfg = self.cfg
         return evaluate(self.agent.act, episodes or cfg.eval_episodes,
                         seed=cfg.seed + 1_000_003 if seed is None else seed,
                         stochastic=cfg.stochastic, action_repeat=cfg.action_repeat, sim=cfg.sim)
 
-    def _explore(self, obs):
+    def explore(self, obs):
         """Exploration action and, while demonstrating, the demonstrator's clean action."""
         n = self.env.num_envs
         if self.decisions < self.cfg.demo_decisions:
@@ -85,7 +86,7 @@ class Trainer:
         next_eval = self.elapsed_s + cfg.eval_every_s
         steps_at_log, t_at_log = self.steps, time.monotonic()
         while self.steps < total and not (stop and stop()):
-            act, expert = self._explore(obs)
+            act, expert = self.explore(obs)
             next_obs, rew, term, trunc, info = env.step(act, cfg.action_repeat)
             if not np.all(np.isfinite(next_obs)):
                 raise TrainingDiverged("non-finite observation from the environment")
@@ -146,7 +147,8 @@ class Trainer:
             "train_return_mean": float(np.mean(rec["ret"])) if len(rec["ret"]) else float("nan"),
         }
         for code, name in enumerate(OUTCOMES[1:], start=1):
-            row["train_%s_pct" % name] = 100.0 * float(np.mean(outs == code)) if outs.size else float("nan")
+            row["train_%s_pct" % name] = \
+                100.0 * float(np.mean(outs == code)) if outs.size else float("nan")
         for k in ("critic_loss", "actor_loss", "q1", "q2", "bc_share"):
             row[k] = self._last_losses.get(k, float("nan"))
         row.update({"eval_" + k: v for k, v in ev.items() if k != "episodes"})
@@ -167,7 +169,8 @@ class Trainer:
     def state_dict(self, with_buffer=True):
         d = {
             "agent": self.agent.state_dict(), "steps": self.steps, "decisions": self.decisions,
-            "episodes": self.episodes, "elapsed_s": self.elapsed_s, "best_success": self.best_success,
+            "episodes": self.episodes, "elapsed_s": self.elapsed_s,
+            "best_success": self.best_success,
             "first_solved_s": self.first_solved_s, "history": self.history,
             "rng": self.rng.bit_generator.state, "config": self.cfg.to_dict(),
         }
@@ -177,7 +180,8 @@ class Trainer:
 
     def load_state_dict(self, d):
         self.agent.load_state_dict(d["agent"])
-        for k in ("steps", "decisions", "episodes", "elapsed_s", "best_success", "first_solved_s", "history"):
+        for k in ("steps", "decisions", "episodes", "elapsed_s", "best_success", "first_solved_s",
+                  "history"):
             setattr(self, k, d[k])
         self.rng.bit_generator.state = d["rng"]
         if "buffer" in d:

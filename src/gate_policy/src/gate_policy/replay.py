@@ -1,25 +1,9 @@
-"""Replay one evaluation episode to a GIF or MP4.
+"""Replay one evaluation episode of the gate task to a GIF or MP4 (``rosrun gate_policy replay``).
 
-``rosrun gate_sim replay --policy actor.tflite|pd --seed S --out episode.gif|episode.mp4``
-
-Flies one episode of :class:`gate_sim.env.GateFlightEnv` (the paper's stochastic model unless
-``--deterministic``; ``render_mode="rgb_array"``) with
-
-* a trained actor: ``--policy DIR/actor.tflite`` (its ``actor.json`` beside it), run by
-  :class:`gate_policy.tflite_policy.TFLitePolicy`, each decision held for the
-  ``training_config.action_repeat`` periods it was trained with;
-* the PD baseline: ``--policy pd`` (:class:`gate_policy.pd.PDController`, one decision per period).
-
-Frames: ``--renderer auto`` (default) uses the Ursina scene offscreen when ursina is installed
-(``requirements-render.txt``), else the light top/side view (:mod:`gate_sim.render`). GIFs are
-written with Pillow (a matplotlib dependency, always present); MP4s need imageio-ffmpeg
-(``requirements-render.txt``), otherwise write a GIF.
-
-gate_policy is imported at run time only (it depends on gate_sim, not the other way round), so
-this tool needs a workspace with both packages, as the workstation image has.
-
-Exit status: 0 written, 2 bad arguments, 3 the policy cannot be loaded, 4 MP4 without
-imageio-ffmpeg.
+The controller comes from :func:`gate_policy.controllers.load_controller` (each decision held its
+trained ``action_repeat``), frames from :mod:`gate_sim.render` / the Ursina scene. Usage: ``-h``
+and docs/flight.md "Images, rendering and RViz". Exit status: 0 written, 2 bad arguments, 3 the
+policy cannot be loaded, 4 MP4 without imageio-ffmpeg.
 """
 from __future__ import annotations
 
@@ -29,10 +13,12 @@ import sys
 
 import numpy as np
 
-from . import spec
+from gate_sim import spec
+from gate_sim.interface import EXIT_BAD_PARAM, EXIT_POLICY
+from gate_sim.repeat import step_repeated
 
-EXIT_BAD_ARGS = 2
-EXIT_POLICY = 3
+from .controllers import ControllerError, PolicyLoadError, load_controller
+
 EXIT_NO_MP4 = 4
 
 #: Default frame rates of the written file (frames are taken every round(50 / fps) periods).
@@ -45,33 +31,12 @@ class ReplayError(RuntimeError):
         self.status = status
 
 
-def load_policy(policy):
-    """``(callable obs -> normalised action, action_repeat, description)`` for ``--policy``."""
-    if policy == "pd":
-        from gate_policy.pd import PDController
-
-        return PDController(), 1, "PD baseline (gate_policy.pd)"
-    from gate_policy.tflite_policy import PolicyLoadError, TFLitePolicy
-
+def load_policy(spec_str):
+    """The :class:`gate_policy.controllers.Controller` for ``--policy`` (``pd`` or a .tflite)."""
     try:
-        actor = TFLitePolicy(policy)
-    except PolicyLoadError as e:
+        return load_controller(spec_str)
+    except (ControllerError, PolicyLoadError) as e:
         raise ReplayError("cannot load the policy: %s" % e, EXIT_POLICY) from e
-    repeat = action_repeat_from_metadata(actor.metadata)
-    return actor, repeat, "%s (%s, action_repeat %d)" % (actor.path, actor.interpreter_module, repeat)
-
-
-def action_repeat_from_metadata(metadata):
-    """``training_config.action_repeat`` of an actor.json (1 if absent); see gate_policy.flight."""
-    try:
-        from gate_policy.flight import action_repeat_from_metadata as from_meta
-    except ImportError:  # pragma: no cover - older gate_policy without flight.py
-        cfg = (metadata or {}).get("training_config") or {}
-        return int(cfg.get("action_repeat", 1))
-    try:
-        return from_meta(metadata)
-    except ValueError as e:
-        raise ReplayError(str(e), EXIT_POLICY) from e
 
 
 class GifWriter:
@@ -131,38 +96,40 @@ def run_episode(policy, action_repeat=1, seed=0, stochastic=True, renderer=None,
                 max_steps=None, on_frame=None):
     """Fly one episode with rendering; call ``on_frame(rgb)`` every ``frame_every`` periods (and
     on the first and last state). Returns a summary dict (outcome, steps, return, frames)."""
-    from .env import GateFlightEnv
+    from gate_sim.env import GateFlightEnv
 
     env = GateFlightEnv(stochastic=stochastic, render_mode="rgb_array", renderer=renderer)
     obs, info = env.reset(seed=seed)
-    frames, steps, ret, outcome = 0, 0, 0.0, "none"
+    counts = {"frames": 0, "steps": 0}
+    ret, outcome = 0.0, "none"
     limit = env.config.max_episode_steps if max_steps is None else int(max_steps)
 
     def emit():
-        nonlocal frames
         if on_frame is not None:
             on_frame(env.render())
-        frames += 1
+        counts["frames"] += 1
+
+    def on_step(obs, reward, terminated, truncated, info):
+        counts["steps"] += 1
+        steps = counts["steps"]
+        if not (terminated or truncated) and steps < limit and steps % frame_every == 0:
+            emit()
 
     emit()
     done = False
-    while not done and steps < limit:
+    while not done and counts["steps"] < limit:
         action = np.asarray(policy(obs), dtype=np.float32).reshape(spec.ACTION_DIM)
-        for _ in range(action_repeat):
-            obs, reward, term, trunc, step_info = env.step(action)
-            steps += 1
-            ret += reward
-            done = term or trunc
-            if done:
-                outcome = step_info.get("outcome", outcome)
-            if done or steps >= limit:
-                break
-            if steps % frame_every == 0:
-                emit()
+        repeat = min(action_repeat, limit - counts["steps"])
+        obs, reward, term, trunc, step_info, _ = step_repeated(env, action, repeat, on_step)
+        ret += reward
+        done = term or trunc
+        if done:
+            outcome = step_info.get("outcome", outcome)
     emit()  # the final state
     env.close()
+    steps = counts["steps"]
     return {"outcome": outcome if done else "stopped (--max-steps)", "steps": steps,
-            "time_s": steps * env.config.ts_s, "return": ret, "frames": frames,
+            "time_s": steps * env.config.ts_s, "return": ret, "frames": counts["frames"],
             "tau": info.get("tau")}
 
 
@@ -172,7 +139,8 @@ def parse_args(argv=None):
     p.add_argument("--policy", required=True,
                    help="actor.tflite (its actor.json beside it) or 'pd' for the PD baseline")
     p.add_argument("--seed", type=int, default=0, help="reset seed of the episode (default 0)")
-    p.add_argument("--out", required=True, help="output file: .gif (Pillow) or .mp4 (imageio-ffmpeg)")
+    p.add_argument("--out", required=True,
+                   help="output file: .gif (Pillow) or .mp4 (imageio-ffmpeg)")
     p.add_argument("--fps", type=float, default=None,
                    help="frame rate of the file (default 10 for GIF, 25 for MP4; <= 50)")
     p.add_argument("--renderer", choices=("auto", "ursina", "light"), default=None,
@@ -199,25 +167,23 @@ def parse_args(argv=None):
 def main(argv=None):
     args = parse_args(argv)
     try:
-        policy, repeat, what = load_policy(args.policy)
+        controller = load_policy(args.policy)
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if not os.path.isdir(out_dir):
-            raise ReplayError("output folder %s does not exist" % out_dir, EXIT_BAD_ARGS)
+            raise ReplayError("output folder %s does not exist" % out_dir, EXIT_BAD_PARAM)
         writer = (GifWriter if args.ext == ".gif" else Mp4Writer)(args.out, args.fps)
-        summary = run_episode(policy, repeat, seed=args.seed, stochastic=not args.deterministic,
-                              renderer=args.renderer, frame_every=args.frame_every,
-                              max_steps=args.max_steps, on_frame=writer.add)
+        summary = run_episode(controller, controller.action_repeat, seed=args.seed,
+                              stochastic=not args.deterministic, renderer=args.renderer,
+                              frame_every=args.frame_every, max_steps=args.max_steps,
+                              on_frame=writer.add)
         writer.close()
     except ReplayError as e:
         print("replay: error: %s" % e, file=sys.stderr)
         return e.status
     print("replay: %s, seed %d, %s model: %s after %d steps (%.2f s), return %.1f"
-          % (what, args.seed, "deterministic" if args.deterministic else "stochastic",
-             summary["outcome"], summary["steps"], summary["time_s"], summary["return"]))
+          % (controller.describe(), args.seed,
+             "deterministic" if args.deterministic else "stochastic", summary["outcome"],
+             summary["steps"], summary["time_s"], summary["return"]))
     print("replay: wrote %s (%d frames at %g fps, %d bytes)"
           % (args.out, summary["frames"], args.fps, os.path.getsize(args.out)))
     return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -1,8 +1,7 @@
-"""Unit tests of the TD3 learner (gate_td3.td3), its networks, the trainer's transition storage
-(timeouts bootstrap, crashes do not) and the training config.
+"""Unit tests of the TD3 learner (gate_td3.td3): Bellman target, delayed updates and Polyak
+averaging, Ornstein-Uhlenbeck exploration, the replay buffer and Q-filtered behaviour cloning.
 
-Everything here is small: random batches of 64, a few hundred OU samples per chain, and a
-2-drone trainer run of 80 simulator steps without learning updates.
+Everything here is small: random batches of 64 and a few hundred OU samples per chain.
 """
 import copy
 import math
@@ -12,13 +11,9 @@ import pytest
 import torch
 
 from gate_sim import spec
-from gate_sim.config import SimConfig
-from gate_sim.reward import GROUND_CRASH, TIMEOUT
-from gate_sim.vec_env import VecGateFlight
-from gate_td3.config import PRESETS, TrainConfig, apply_overrides, make_config
-from gate_td3.networks import OBS_OFFSET, OBS_SCALE, Actor, Critic
+from gate_td3.config import TrainConfig
+from gate_td3.networks import Critic
 from gate_td3.td3 import TD3, OUNoise, ReplayBuffer, polyak_update
-from gate_td3.trainer import Trainer
 
 B = 64
 
@@ -72,6 +67,8 @@ def perturb(net, scale=0.05, seed=1):
 # ------------------------------------------------------------------------------------------------
 # Bellman target
 # ------------------------------------------------------------------------------------------------
+
+
 def manual_target(agent, rew, next_obs, term, a_next=None):
     with torch.no_grad():
         if a_next is None:
@@ -162,7 +159,8 @@ def test_target_smoothing_noise_statistics(monkeypatch):
     assert seen["a"].min() >= -1.0 and seen["a"].max() <= 1.0
     assert d.abs().max() <= 0.3 + 1e-6
     assert d.abs().max() > 0.29  # the clip is reached
-    # initial actions are ~0, so the clamp to [-1, 1] is inactive: std of N(0, .2) clipped at 1.5 sigma
+    # initial actions are ~0, so the clamp to [-1, 1] is inactive: std of N(0, .2) clipped at
+    # 1.5 sigma
     assert 0.14 < float(d.std()) < 0.2
     assert abs(float(d.mean())) < 0.01
 
@@ -170,6 +168,8 @@ def test_target_smoothing_noise_statistics(monkeypatch):
 # ------------------------------------------------------------------------------------------------
 # Delayed policy update and Polyak averaging
 # ------------------------------------------------------------------------------------------------
+
+
 def test_delayed_update_and_polyak_targets():
     tau = 0.1
     agent = make_agent(polyak_tau=tau, policy_delay=2)
@@ -253,6 +253,8 @@ def test_polyak_update_rule():
 # ------------------------------------------------------------------------------------------------
 # Ornstein-Uhlenbeck exploration noise
 # ------------------------------------------------------------------------------------------------
+
+
 def test_ou_stationary_statistics():
     sigma, theta = 0.15, 0.2
     ou = OUNoise(256, 4, sigma=sigma, theta=theta, rng=np.random.default_rng(0))
@@ -296,59 +298,15 @@ def test_ou_reset_rows():
 
 
 # ------------------------------------------------------------------------------------------------
-# Networks
+# The learner's networks, act() and state
 # ------------------------------------------------------------------------------------------------
-def test_network_shapes():
-    actor, critic = Actor(), Critic()
-    assert [tuple(l.weight.shape) for l in (actor.l1, actor.l2, actor.l3)] == [(400, 8), (300, 400), (4, 300)]
-    assert [tuple(l.weight.shape) for l in (critic.l1, critic.l2, critic.l3)] == [(400, 12), (300, 400), (1, 300)]
-    obs = observations(7)
-    assert actor(obs).shape == (7, 4)
-    assert critic(obs, torch.zeros(7, 4)).shape == (7, 1)
-
-
-def test_initialisation():
-    actor, critic = Actor(), Critic()
-    out = actor.l3
-    assert out.weight.abs().max() <= 1e-3 and out.bias.abs().max() <= 1e-3
-    assert out.weight.abs().max() > 5e-4  # uniform over the range, not zeros
-    assert out.bias.abs().max() > 0
-    hidden = [actor.l1, actor.l2, critic.l1, critic.l2, critic.l3]
-    for layer in hidden:
-        layer.requires_grad_(False)
-        fan_out, fan_in = layer.weight.shape
-        expected = math.sqrt(2.0 / (fan_in + fan_out))
-        assert float(layer.weight.std()) == pytest.approx(expected, rel=0.1), layer
-        assert abs(float(layer.weight.mean())) < 0.2 * expected
-        assert torch.all(layer.bias == 0)
-    # normal, not uniform: the kurtosis of a normal is 3 (uniform 1.8)
-    w = actor.l2.weight.detach().ravel()
-    kurt = float(((w - w.mean()) ** 4).mean() / w.var() ** 2)
-    assert kurt == pytest.approx(3.0, abs=0.3)
-
-
-def test_actor_output_range_and_obs_norm():
-    actor = Actor()
-    obs = observations(2000, 3)
-    a = actor(obs)
-    assert torch.all(a > -1) and torch.all(a < 1)
-    assert a.abs().max() < 0.05  # small initial actions
-    with torch.no_grad():  # large pre-activations still map into [-1, 1]
-        actor.l3.bias[:] = torch.tensor([30.0, -30.0, 0.0, 0.0])
-    a = actor(obs)
-    assert a.min() >= -1 and a.max() <= 1
-    norm = actor.norm(obs)
-    torch.testing.assert_close(norm, (obs - torch.as_tensor(OBS_OFFSET)) / torch.as_tensor(OBS_SCALE))
-    # the normalisation is fixed: buffers, not trained parameters, and saved with the model
-    assert not any(n.startswith("norm.") for n, _ in actor.named_parameters())
-    assert {"norm.offset", "norm.inv_scale"} <= set(actor.state_dict())
 
 
 def test_act_matches_actor():
     """act() is the actor's forward pass, also after an update changes the weights."""
     agent = make_agent()
-    for l in (agent.actor.l1, agent.actor.l2, agent.actor.l3):
-        torch.nn.init.normal_(l.weight, 0.0, 0.2)
+    for layer in (agent.actor.l1, agent.actor.l2, agent.actor.l3):
+        torch.nn.init.normal_(layer.weight, 0.0, 0.2)
     for n in (5, 300):
         obs = observations(n).numpy()
         a = agent.act(obs)
@@ -394,15 +352,33 @@ def test_td3_state_dict_round_trip():
     assert o1 == o2  # optimiser state restored too
 
 
+def test_from_config_wires_hyperparameters():
+    cfg = TrainConfig(actor_lr=1e-4, critic_lr=3e-4, gamma=0.95, polyak_tau=0.02, policy_delay=3,
+                      target_noise=0.1, target_noise_clip=0.3, grad_clip=1.0, bc_weight=0.5)
+    agent = TD3.from_config(cfg)
+    assert agent.actor_opt.param_groups[0]["lr"] == 1e-4
+    assert agent.critic_opt.param_groups[0]["lr"] == 3e-4
+    assert (agent.gamma, agent.tau, agent.policy_delay) == (0.95, 0.02, 3)
+    assert (agent.target_noise, agent.target_noise_clip) == (0.1, 0.3)
+    assert (agent.grad_clip, agent.bc_weight) == (1.0, 0.5)
+    # one optimiser over both critics
+    n_critic = sum(1 for _ in agent.critic1.parameters()) \
+        + sum(1 for _ in agent.critic2.parameters())
+    assert sum(len(g["params"]) for g in agent.critic_opt.param_groups) == n_critic
+
+
 # ------------------------------------------------------------------------------------------------
 # Replay buffer
 # ------------------------------------------------------------------------------------------------
+
+
 def fill(buf, start, n, expert=False):
     obs = np.tile(np.arange(start, start + n, dtype=np.float32)[:, None], (1, 8))
     act = np.full((n, 4), 0.5, np.float32)
     rew = np.arange(start, start + n, dtype=np.float32)
     term = (np.arange(start, start + n) % 2).astype(np.float32)
-    buf.add_batch(obs, act, rew, obs + 1000, term, np.full((n, 4), -0.25, np.float32) if expert else None)
+    buf.add_batch(obs, act, rew, obs + 1000, term,
+                  np.full((n, 4), -0.25, np.float32) if expert else None)
 
 
 def test_replay_ring_wrap():
@@ -415,7 +391,8 @@ def test_replay_ring_wrap():
     np.testing.assert_array_equal(buf.obs[:, 0], [6, 2, 3, 4, 5])
     np.testing.assert_array_equal(buf.next_obs[:, 0], [1006, 1002, 1003, 1004, 1005])
     np.testing.assert_array_equal(buf.term, [0, 0, 1, 0, 1])
-    np.testing.assert_array_equal(buf.demo, [0, 1, 1, 0, 0])  # overwritten slot 0 is no longer a demo
+    # the overwritten slot 0 is no longer a demo
+    np.testing.assert_array_equal(buf.demo, [0, 1, 1, 0, 0])
     fill(buf, 7, 7)  # a batch longer than the buffer: the last 5 survive
     assert (buf.size, buf.pos) == (5, 3)
     assert sorted(buf.rew.tolist()) == [9, 10, 11, 12, 13]
@@ -458,6 +435,8 @@ def test_replay_state_dict_round_trip():
 # ------------------------------------------------------------------------------------------------
 # Q-filtered behaviour cloning
 # ------------------------------------------------------------------------------------------------
+
+
 class FixedQ(torch.nn.Module):
     def __init__(self, q):
         super().__init__()
@@ -520,195 +499,3 @@ def test_update_with_demo_batch_reports_bc_share():
     plain = make_agent(bc_weight=0.0)
     plain.update((obs, act, rew, next_obs, term, expert, demo))
     assert "bc_share" not in plain.update((obs, act, rew, next_obs, term, expert, demo))
-
-
-# ------------------------------------------------------------------------------------------------
-# Trainer: truncation bootstraps, termination does not
-# ------------------------------------------------------------------------------------------------
-class Recorder:
-    """Pass-through env that keeps what each step returned."""
-
-    def __init__(self, env):
-        self.env, self.num_envs, self.log = env, env.num_envs, []
-
-    def reset(self, seed=None, options=None):
-        obs, info = self.env.reset(seed=seed, options=options)
-        self.first = obs.copy()
-        return obs, info
-
-    def step(self, actions, repeat=1):
-        out = self.env.step(actions, repeat)
-        obs, rew, term, trunc, info = out
-        self.log.append((np.array(actions), obs.copy(), rew.copy(), term.copy(), trunc.copy(),
-                         {k: np.copy(v) for k, v in info.items()}))
-        return out
-
-
-@pytest.mark.parametrize("repeat", [1, 3])
-def test_trainer_stores_timeouts_as_nonterminal(repeat):
-    """Drone 0 hovers (zero action) until the 20-step timeout; drone 1 starts low and descends
-    into the ground. Timeouts must be stored with term = 0 and the final (not the reset)
-    observation as s'; the crash with term = 1."""
-    sim = {"max_episode_steps": 20,
-           "start_region": [[-6.0, -5.0], [-1.0, 1.0], [-1.35, -1.3], [-0.3, 0.3]]}
-    cfg = TrainConfig(num_envs=2, action_repeat=repeat, stochastic=False, sim=sim,
-                      total_steps=2 * repeat * 40, learning_starts=10**6, batch_size=32,
-                      buffer_size=1000, eval_episodes=2, eval_screen_episodes=0,
-                      eval_every_s=1e9, torch_threads=1)
-    env = Recorder(VecGateFlight(2, config=SimConfig.from_dict(sim, base=SimConfig(stochastic=False))))
-    trainer = Trainer(cfg, env)
-    actions = np.array([[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0]])
-    trainer._explore = lambda obs: (actions.copy(), None)
-    trainer.train()
-    buf = trainer.buffer
-    n_steps = len(env.log)
-    assert n_steps == 40 and buf.size == 80 and trainer.agent.updates == 0
-
-    prev = env.first
-    timeouts, crashes = [], []
-    for t, (act, obs, rew, term, trunc, info) in enumerate(env.log):
-        for i in range(2):
-            row = 2 * t + i
-            np.testing.assert_array_equal(buf.obs[row], prev[i])
-            np.testing.assert_array_equal(buf.act[row], act[i])
-            assert buf.rew[row] == pytest.approx(rew[i] * cfg.reward_scale)
-            assert buf.term[row] == float(term[i])
-            if term[i] or trunc[i]:
-                assert i in info["done_index"]
-                np.testing.assert_array_equal(buf.next_obs[row], info["final_observation"][i])
-                assert not np.array_equal(buf.next_obs[row], obs[i])  # not the reset one
-                (crashes if term[i] else timeouts).append((row, int(info["outcome"][i])))
-            else:
-                np.testing.assert_array_equal(buf.next_obs[row], obs[i])
-        prev = obs
-    assert timeouts and crashes, (timeouts, crashes)
-    assert all(o == TIMEOUT for _, o in timeouts) and all(o == GROUND_CRASH for _, o in crashes)
-    assert all(buf.term[r] == 0.0 for r, _ in timeouts)
-    assert all(buf.term[r] == 1.0 for r, _ in crashes)
-    assert trainer.episodes == len(timeouts) + len(crashes)
-
-    # Bellman targets: the timeout bootstraps from its final observation, the crash does not
-    rows_t = [r for r, _ in timeouts]
-    rows_c = [r for r, _ in crashes]
-    agent = trainer.agent
-    for rows, bootstraps in ((rows_t, True), (rows_c, False)):
-        rew = torch.from_numpy(buf.rew[rows])
-        y = agent.target(rew, torch.from_numpy(buf.next_obs[rows]), torch.from_numpy(buf.term[rows]))
-        if bootstraps:
-            assert torch.all(y[:, 0] != rew)
-        else:
-            torch.testing.assert_close(y[:, 0], rew, rtol=0, atol=0)
-
-
-def test_trainer_updates_and_demo_labels():
-    """Demo decisions store the PD label; updates start once learning_starts and batch_size are met."""
-    cfg = TrainConfig(num_envs=2, action_repeat=1, stochastic=False, total_steps=40,
-                      demo_decisions=10, learning_starts=20, batch_size=16, buffer_size=1000,
-                      updates_per_decision=0.5, eval_episodes=2, eval_screen_episodes=0,
-                      eval_every_s=1e9, torch_threads=1, sim={"max_episode_steps": 20})
-    env = VecGateFlight(2, config=SimConfig.from_dict(cfg.sim, base=SimConfig(stochastic=False)))
-    trainer = Trainer(cfg, env)
-    trainer.train()
-    buf = trainer.buffer
-    assert buf.size == 40 and trainer.decisions == 40 and trainer.steps == 40
-    np.testing.assert_array_equal(buf.demo[:10], 1.0)
-    np.testing.assert_array_equal(buf.demo[10:], 0.0)
-    from gate_policy.pd import PDController
-
-    np.testing.assert_allclose(buf.expert[:10], PDController()(buf.obs[:10]), atol=1e-6)
-    # updates once 20 transitions are stored: after env steps 10..20 (11 steps of 2 drones) at
-    # 0.5 updates per decision
-    assert trainer.agent.updates == 11
-    assert len(trainer.history) == 1 and trainer.history[-1]["steps"] == 40
-
-
-# ------------------------------------------------------------------------------------------------
-# Config
-# ------------------------------------------------------------------------------------------------
-def test_unknown_preset_named():
-    with pytest.raises(ValueError, match="nonexistent_preset"):
-        make_config("nonexistent_preset")
-
-
-def test_unknown_key_named():
-    with pytest.raises(ValueError, match="no_such_key"):
-        make_config("default", overrides={"no_such_key": 1})
-    with pytest.raises(ValueError, match="also_bad"):
-        apply_overrides(TrainConfig(), {"also_bad": 1, "batch_size": 32})
-
-
-def test_yaml_overlay_and_override_precedence(tmp_path):
-    y = tmp_path / "over.yaml"
-    y.write_text("actor_lr: 0.0005\nbatch_size: 64\nsim:\n  max_episode_steps: 100\n")
-    cfg = make_config("default", str(y), {"batch_size": 32})
-    assert cfg.actor_lr == 5e-4  # YAML over the preset
-    assert cfg.batch_size == 32  # overrides over YAML
-    assert cfg.sim == {"max_episode_steps": 100}
-    assert cfg.num_envs == PRESETS["default"]["num_envs"]  # preset over the dataclass default
-    assert cfg.critic_lr == PRESETS["default"]["critic_lr"]
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("typo_key: 1\n")
-    with pytest.raises(ValueError, match="typo_key"):
-        make_config("default", str(bad))
-    notmap = tmp_path / "list.yaml"
-    notmap.write_text("- 1\n- 2\n")
-    with pytest.raises(ValueError, match="mapping"):
-        make_config("default", str(notmap))
-    empty = tmp_path / "empty.yaml"
-    empty.write_text("")
-    assert make_config("default", str(empty)) == make_config("default")
-
-
-def test_paper_preset():
-    cfg = make_config("paper")
-    assert cfg.actor_lr == 1e-5 and cfg.critic_lr == 2e-5
-    assert cfg.polyak_tau == 1e-3 and cfg.target_noise == 0.2 and cfg.target_noise_clip == 0.5
-    assert cfg.total_steps == 2_500_000 and isinstance(cfg.total_steps, int)
-    assert cfg.updates_per_decision == 1
-    assert cfg.policy_delay == 2 and cfg.ou_sigma == 0.15 and cfg.ou_theta == 0.2
-    assert cfg.num_envs == 1 and cfg.action_repeat == 1
-
-
-def test_string_overrides_are_typed():
-    cfg = apply_overrides(TrainConfig(), {"actor_lr": "3e-4", "batch_size": "64", "stochastic": "false",
-                                          "total_steps": 1e5})
-    assert cfg.actor_lr == 3e-4 and isinstance(cfg.actor_lr, float)
-    assert cfg.batch_size == 64 and isinstance(cfg.batch_size, int)
-    assert cfg.stochastic is False
-    assert cfg.total_steps == 100_000 and isinstance(cfg.total_steps, int)
-    base = TrainConfig()
-    assert base.replace(batch_size=8).batch_size == 8 and base.batch_size == 256  # copy, not in place
-
-
-@pytest.mark.parametrize("key, value", [
-    ("actor_lr", -1e-4), ("critic_lr", 0.0), ("gamma", 0.0), ("gamma", 1.5), ("polyak_tau", 2.0),
-    ("batch_size", 0), ("num_envs", -1), ("target_noise", -0.1), ("learning_starts", -1),
-    ("eval_screen_episodes", -1),
-])
-def test_invalid_values_named(key, value):
-    with pytest.raises(ValueError, match=key):
-        TrainConfig(**{key: value})
-    with pytest.raises(ValueError, match=key):
-        make_config("default", overrides={key: value})
-
-
-def test_from_config_wires_hyperparameters():
-    cfg = TrainConfig(actor_lr=1e-4, critic_lr=3e-4, gamma=0.95, polyak_tau=0.02, policy_delay=3,
-                      target_noise=0.1, target_noise_clip=0.3, grad_clip=1.0, bc_weight=0.5)
-    agent = TD3.from_config(cfg)
-    assert agent.actor_opt.param_groups[0]["lr"] == 1e-4
-    assert agent.critic_opt.param_groups[0]["lr"] == 3e-4
-    assert (agent.gamma, agent.tau, agent.policy_delay) == (0.95, 0.02, 3)
-    assert (agent.target_noise, agent.target_noise_clip) == (0.1, 0.3)
-    assert (agent.grad_clip, agent.bc_weight) == (1.0, 0.5)
-    # one optimiser over both critics
-    n_critic = sum(1 for _ in agent.critic1.parameters()) + sum(1 for _ in agent.critic2.parameters())
-    assert sum(len(g["params"]) for g in agent.critic_opt.param_groups) == n_critic
-
-
-@pytest.mark.parametrize("name", sorted(PRESETS))
-def test_every_preset_builds_a_valid_sim_config(name):
-    cfg = make_config(name)
-    sim = SimConfig.from_dict(cfg.sim, base=SimConfig(stochastic=cfg.stochastic))
-    assert sim.stochastic == cfg.stochastic
-    assert cfg.to_dict() == make_config(name).to_dict()  # presets are not mutated by use

@@ -1,14 +1,10 @@
-"""Throughput of the ROS training bridge: ``python -m gate_td3.bench_bridge [--quick]``.
+"""ROS training-bridge rows: steps/s through :class:`gate_td3.bridge_env.GateBridgeEnv` and
+:class:`gate_td3.backends.BridgeVecEnv` in lockstep mode with ``/use_sim_time`` and ``/clock``,
+as in ``sim_train.launch``, without learning (``steer`` policy, resets in the timed loop).
 
-Measures environment steps per second through :class:`gate_td3.bridge_env.GateBridgeEnv` and
-:class:`gate_td3.backends.BridgeVecEnv` in lockstep mode, without learning (the ``steer`` policy
-of :mod:`gate_sim.bench`, episode resets inside the timed loop), with ``/use_sim_time`` true and
-the node publishing ``/clock``, as in ``sim_train.launch``. Prints a :mod:`gate_sim.bench` table.
-
-If a ROS master with a lockstep gate_sim node (``/gate_sim``) is reachable it is used; otherwise
-the benchmark starts its own ``roscore`` on a free port and a gate_sim node, and stops both at
-the end. :func:`register_rows` adds the rows to :mod:`gate_sim.bench` (they raise ``SkipRow``
-when no gate_sim node is reachable).
+The rows need a lockstep gate_sim node; ``python -m benchmarks.bridge [--quick]`` (and
+``python -m benchmarks``) start a private ``roscore`` + node (:class:`PrivateGraph`) when none is
+reachable.
 """
 from __future__ import annotations
 
@@ -19,12 +15,14 @@ import subprocess
 import sys
 import time
 
-from gate_sim import bench as simbench
+from gate_sim.interface import SIM_NODE_NAME
 
-NODE = "/gate_sim"
+from . import sim, table
+
+NODE = "/" + SIM_NODE_NAME
 
 
-def _node_reachable():
+def node_reachable():
     """True if a master answers and it has a lockstep ``/gate_sim`` node with its service."""
     import rosgraph
 
@@ -40,13 +38,13 @@ def _node_reachable():
 
 
 def _need_node():
-    if not _node_reachable():
-        raise simbench.SkipRow("no lockstep gate_sim node at %s (python -m gate_td3.bench_bridge "
-                               "starts one)" % os.environ.get("ROS_MASTER_URI", "?"))
+    if not node_reachable():
+        raise table.SkipRow("no lockstep gate_sim node at %s (python -m benchmarks.bridge "
+                            "starts one)" % os.environ.get("ROS_MASTER_URI", "?"))
 
 
 def _bridge():
-    from .bridge_env import GateBridgeEnv
+    from gate_td3.bridge_env import GateBridgeEnv
 
     return GateBridgeEnv.from_node_params(NODE)
 
@@ -55,7 +53,7 @@ def bridge_env_rate(seconds):
     """GateBridgeEnv.step round trips (one command, one pose + velocity) per second."""
     _need_node()
     env = _bridge()
-    rate, note = simbench._single_rate(env, "steer", seconds, warmup=0.2)
+    rate, note = sim.single_rate(env, "steer", seconds, warmup=0.2)
     env.close()
     kind = "stochastic" if env.config.stochastic else "deterministic"
     return ("ROS bridge GateBridgeEnv.step (lockstep, %s, steer, /clock)" % kind, rate, "steps/s",
@@ -65,7 +63,7 @@ def bridge_env_rate(seconds):
 def bridge_vec_rate(seconds, repeat=5):
     """BridgeVecEnv.step(actions, repeat) as the trainer calls it: simulator periods per second."""
     _need_node()
-    from .backends import BridgeVecEnv
+    from gate_td3.backends import BridgeVecEnv
 
     env = _bridge()
     periods = [0]
@@ -82,19 +80,19 @@ def bridge_vec_rate(seconds, repeat=5):
 
     def step():
         before = periods[0]
-        st["obs"] = venv.step(simbench.steer_actions(st["obs"]), repeat)[0]
+        st["obs"] = venv.step(sim.steer_actions(st["obs"]), repeat)[0]
         return periods[0] - before
 
-    rate = simbench._time_loop(step, seconds, warmup=0.2)
+    rate = table.time_loop(step, seconds, warmup=0.2)
     venv.close()
     return ("ROS bridge BridgeVecEnv.step (repeat %d, as the trainer)" % repeat, rate, "steps/s",
             "simulator periods (one command message each)")
 
 
 def register_rows():
-    """Add the bridge rows to :mod:`gate_sim.bench` (group ``bridge``)."""
-    simbench.register(bridge_env_rate, name="bridge env", group="bridge")
-    simbench.register(bridge_vec_rate, name="bridge vec repeat 5", group="bridge")
+    """The bridge rows (group ``bridge``)."""
+    table.register(bridge_env_rate, name="bridge env", group="bridge")
+    table.register(bridge_vec_rate, name="bridge vec repeat 5", group="bridge")
 
 
 # -- a private master and node -----------------------------------------------------------------
@@ -130,9 +128,10 @@ class PrivateGraph:
         master = rosgraph.Master("/gate_bench", master_uri=self.uri)
         master.setParam("/use_sim_time", True)
         self.procs.append(subprocess.Popen(
-            ["rosrun", "gate_sim", "gate_sim_node", "_stochastic:=%s" % str(self.stochastic).lower()],
+            ["rosrun", "gate_sim", "gate_sim_node",
+             "_stochastic:=%s" % str(self.stochastic).lower()],
             stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True))
-        while not _node_reachable():
+        while not node_reachable():
             if time.monotonic() > deadline or self.procs[1].poll() is not None:
                 raise RuntimeError("the gate_sim node did not come up")
             time.sleep(0.1)
@@ -151,25 +150,26 @@ class PrivateGraph:
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="python -m gate_td3.bench_bridge", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m benchmarks.bridge",
+                                description="Throughput of the ROS training bridge.")
     p.add_argument("--quick", action="store_true", help="0.5 s per row instead of 3 s")
     p.add_argument("--seconds", type=float, default=None, help="time per row")
     p.add_argument("--deterministic", action="store_true", help="private node: deterministic model")
     args = p.parse_args(argv)
     seconds = args.seconds if args.seconds is not None else (0.5 if args.quick else 3.0)
     graph = None
-    if not _node_reachable():
+    if not node_reachable():
         graph = PrivateGraph(stochastic=not args.deterministic).start()
         print("started roscore (%s) and a lockstep gate_sim node" % graph.uri)
     try:
-        from .bridge_env import ensure_ros_node
+        from gate_td3.bridge_env import ensure_ros_node
 
         ensure_ros_node("gate_bench")
-        print(simbench.header(seconds))
+        print(table.header(seconds))
         print()
-        rows = [simbench.Row(bridge_env_rate, "bridge env", "bridge"),
-                simbench.Row(bridge_vec_rate, "bridge vec repeat 5", "bridge")]
-        print(simbench.format_table(simbench.run(seconds, rows=rows)))
+        rows = [table.Row(bridge_env_rate, "bridge env", "bridge"),
+                table.Row(bridge_vec_rate, "bridge vec repeat 5", "bridge")]
+        print(table.format_table(table.run(seconds, rows=rows)))
     finally:
         if graph is not None:
             graph.stop()

@@ -1,18 +1,10 @@
 """Pose-in to setpoint-out latency of the flight node's processing path (target: p99 <= 5 ms).
 
-Two measurements:
-
-* :func:`bench_pipeline` (no ROS master needed): the node's per-setpoint work in one thread, in
-  flight (state FLY): deserialise a ``PoseStamped`` from its wire bytes, convert it
-  (:mod:`gate_sim.ros_conversions`), ``FlightCore.on_pose`` + ``step`` (controller included),
-  build the ``TwistStamped`` setpoint and serialise it (what ``rospy.Publisher.publish`` does
-  before the socket write). Everything but the transport and the thread hand-off.
-* the running node: ``gate_policy_node`` itself times every pose-triggered setpoint from the
-  pose callback's entry to the return of ``publish`` and publishes ``[p50, p99, max, n]`` (ms)
-  on ``~latency`` every 2 s (logged at shutdown too); :func:`read_node_latency` reads it.
-
-``python -m gate_policy.bench_latency [--controller pd|tflite] [--policy PATH] [-n 5000]``
-prints the in-process numbers (and, with ``--node``, the running node's).
+:func:`bench_pipeline` (no ROS master): the node's per-setpoint work in one thread, in flight:
+deserialise a ``PoseStamped``, ``FlightCore.on_pose`` + ``step`` (controller included), build and
+serialise the ``TwistStamped`` setpoint; everything but the transport. The running node publishes
+its own numbers on ``~latency`` (:func:`read_node_latency`). ``python -m benchmarks.latency
+[--controller pd|tflite] [--policy PATH] [-n 5000] [--node /gate_policy]``; docs/benchmarks.md.
 """
 from __future__ import annotations
 
@@ -23,10 +15,12 @@ import time
 
 import numpy as np
 
+from gate_policy.flight import FLY, FlightCore, FlightParams
 from gate_sim import frames, spec
 from gate_sim.frames import GatePose
+from gate_sim.interface import MAVROS_FRAME, POLICY_NODE_NAME
 
-from .flight import FLY, FlightCore, FlightParams
+from . import table
 
 
 def _percentiles(seconds):
@@ -46,7 +40,7 @@ def bench_pipeline(controller=None, n=5000, warmup=200, gate=None, seed=0):
     from gate_sim import ros_conversions as rc
 
     if controller is None:
-        from .pd import PDController
+        from gate_policy.pd import PDController
 
         controller = PDController()
     gate = gate or GatePose()
@@ -86,7 +80,7 @@ def bench_pipeline(controller=None, n=5000, warmup=200, gate=None, seed=0):
         position, yaw = rc.pose_to_numpy(pose_msg)
         core.on_pose(t, position, yaw)
         out = core.step(t)
-        rc.command_to_twist_stamped(out.command, t, "map", cmd_msg)
+        rc.command_to_twist_stamped(out.command, t, MAVROS_FRAME, cmd_msg)
         out_buf.seek(0)
         cmd_msg.serialize(out_buf)
         dt = clock() - t0
@@ -97,7 +91,7 @@ def bench_pipeline(controller=None, n=5000, warmup=200, gate=None, seed=0):
     return _percentiles(times)
 
 
-def read_node_latency(node="/gate_policy", timeout=5.0):
+def read_node_latency(node="/" + POLICY_NODE_NAME, timeout=5.0):
     """The running node's ``[p50, p99, max, n]`` (ms) from ``<node>/latency`` (needs rospy init)."""
     import rospy
     from std_msgs.msg import Float64MultiArray
@@ -107,8 +101,50 @@ def read_node_latency(node="/gate_policy", timeout=5.0):
     return {"p50_ms": p50, "p99_ms": p99, "max_ms": mx, "n": int(n)}
 
 
+def _latency_rows(controller_kind):
+    """Two rows (p50, p99) of :func:`bench_pipeline` with the ``pd`` or ``tflite`` (a random
+    exported actor) controller, measured once."""
+    cache = {}
+
+    def measure(seconds):
+        if "r" not in cache:
+            n = max(500, int(seconds * 4000))
+            if controller_kind == "tflite":
+                import tempfile
+
+                from gate_policy.tflite_policy import TFLitePolicy
+
+                from .learning import export_random_actor
+
+                with tempfile.TemporaryDirectory() as d:
+                    cache["r"] = bench_pipeline(TFLitePolicy(export_random_actor(d)), n=n)
+            else:
+                cache["r"] = bench_pipeline(None, n=n)
+        return cache["r"]
+
+    def row(pct):
+        def f(seconds):
+            r = measure(seconds)
+            return ("node latency %s (pose in -> setpoint out, %s controller, in process)"
+                    % (pct, controller_kind), r["%s_ms" % pct], "ms",
+                    "p50 %.3f / p99 %.3f / max %.3f ms over %d setpoints"
+                    % (r["p50_ms"], r["p99_ms"], r["max_ms"], r["n"]))
+
+        return f
+
+    return row("p50"), row("p99")
+
+
+def register_rows():
+    """Node latency p50 / p99 rows for the PD and the TFLite controller (group ``policy``)."""
+    for kind in ("pd", "tflite"):
+        p50, p99 = _latency_rows(kind)
+        table.register(p50, name="node latency p50 %s" % kind, group="policy")
+        table.register(p99, name="node latency p99 %s" % kind, group="policy")
+
+
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m gate_policy.bench_latency",
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.latency",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--controller", choices=("pd", "tflite"), default="pd")
     parser.add_argument("--policy", default=None, help="actor.tflite (controller tflite)")
@@ -120,7 +156,7 @@ def main(argv=None):
     if args.controller == "tflite":
         if not args.policy:
             parser.error("--controller tflite needs --policy PATH")
-        from .tflite_policy import TFLitePolicy
+        from gate_policy.tflite_policy import TFLitePolicy
 
         controller = TFLitePolicy(args.policy)
     r = bench_pipeline(controller, n=args.n)

@@ -1,22 +1,7 @@
-"""Small file helpers shared by the trainer and the evaluator."""
+"""Command-line helpers of the trainer and the evaluator: ROS-argv stripping and KEY=VALUE items."""
 from __future__ import annotations
 
-import os
 import sys
-from typing import Optional
-
-
-def writable_dir_problem(path: str) -> Optional[str]:
-    """Create ``path`` if needed and write a probe file there: None if that works, else why not."""
-    try:
-        os.makedirs(path, exist_ok=True)
-        probe = os.path.join(path, ".write_test")
-        with open(probe, "w") as f:
-            f.write("ok")
-        os.remove(probe)
-    except OSError as e:
-        return str(e)
-    return None
 
 
 def command_line_args():

@@ -1,0 +1,131 @@
+"""Learning rows: TD3 updates/s, TFLite inference time and, behind ``--train``, the wall time
+for the ``default`` preset to first reach 95 % success over 1000 stochastic evaluation episodes
+(local backend, or ``--train-ros`` through the ROS bridge; docs/benchmarks.md).
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+import torch
+
+from . import table
+
+
+def td3_update_rate(seconds, batch_size=256):
+    """Critic updates/s (actor and targets every 2nd) on random data, paper networks."""
+    from gate_td3.td3 import TD3, ReplayBuffer
+
+    torch.set_num_threads(min(2, os.cpu_count() or 1))
+    agent = TD3(1e-3, 1e-3, 0.99, 5e-3)
+    buf = ReplayBuffer(10_000, rng=np.random.default_rng(0))
+    rng = np.random.default_rng(0)
+    n = 10_000
+    buf.add_batch(rng.normal(size=(n, 8)).astype(np.float32), rng.uniform(-1, 1, (n, 4)),
+                  rng.normal(size=n), rng.normal(size=(n, 8)).astype(np.float32), np.zeros(n))
+    for _ in range(5):
+        agent.update(buf.sample(batch_size))
+    count, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        agent.update(buf.sample(batch_size))
+        count += 1
+    dt = time.perf_counter() - t0
+    return "TD3 updates (batch %d, 400-300 nets)" % batch_size, count / dt, "updates/s", \
+        "%.1f ms per update, %d torch threads" % (1e3 * dt / count, torch.get_num_threads())
+
+
+def export_random_actor(folder):
+    """``folder/actor.tflite`` (+ json) of a seeded random actor, converter output to a log."""
+    from gate_td3.export import export_actor
+    from gate_td3.logs import redirect_fds
+    from gate_td3.networks import Actor
+
+    path = os.path.join(folder, "actor.tflite")
+    torch.manual_seed(0)
+    with redirect_fds(os.path.join(folder, "export.log")):  # the converter's progress lines
+        export_actor(Actor(), path, {"bench": True})
+    return path
+
+
+def tflite_inference(seconds):
+    """Mean time of one TFLitePolicy call on an exported actor (the flight node's path)."""
+    from gate_policy.tflite_policy import TFLitePolicy, bench_inference
+
+    with tempfile.TemporaryDirectory() as d:
+        path = export_random_actor(d)
+        n = max(200, int(seconds * 20_000))
+        us = bench_inference(path, n=n)
+        runtime = TFLitePolicy(path).interpreter_module.split(".")[0]
+    return "TFLite inference (TFLitePolicy, 1x8 -> 1x4)", us, "us/call", runtime
+
+
+def time_to_policy(backend="local", target=0.95, max_minutes=15.0, seed=0, preset="default",
+                   eval_every_s=15.0, verbose=True):
+    """Train ``preset`` until evaluation success >= target over 1000 episodes.
+
+    :return: (wall seconds to first reach target or None, steps, last evaluation row).
+    """
+    from gate_td3.backends import make_backend
+    from gate_td3.config import make_config
+    from gate_td3.trainer import Trainer
+
+    overrides = dict(seed=seed, eval_every_s=eval_every_s, eval_episodes=1000,
+                     target_success=target, stop_at_success=target)
+    if backend == "ros":
+        overrides["num_envs"] = 1
+    cfg = make_config(preset, overrides=overrides)
+    env = make_backend(backend, cfg)
+
+    def cb(tr, row):
+        if verbose:
+            print("  [%6.1f s] steps %8d  updates %6d  eval success %5.1f%%  time to gate %.2f s"
+                  % (row["wall_s"], row["steps"], row["updates"], row["eval_success_pct"],
+                     row["eval_time_to_gate_mean_s"]), file=sys.stderr, flush=True)
+
+    tr = Trainer(cfg, env, callbacks=[cb])
+    deadline = time.monotonic() + 60.0 * max_minutes
+    tr.train(stop=lambda: time.monotonic() > deadline)
+    if hasattr(env, "close"):
+        env.close()
+    return tr.first_solved_s, tr.steps, (tr.history[-1] if tr.history else {})
+
+
+def _ttp_row(backend, seed, max_minutes):
+    def row(seconds):
+        if backend == "ros":
+            try:
+                import rosgraph
+
+                if not rosgraph.is_master_online():
+                    raise table.SkipRow("no ROS master (start sim_train.launch's gate_sim first)")
+            except ImportError:
+                raise table.SkipRow("rospy not installed")
+        t, steps, last = time_to_policy(backend, seed=seed, max_minutes=max_minutes)
+        note = "seed %d, %d steps, time to gate %.2f s" % (
+            seed, steps, last.get("eval_time_to_gate_mean_s", float("nan")))
+        if t is None:
+            return "time to 95%% success (%s backend)" % backend, float("nan"), "s", \
+                "not reached in %.0f min; " % max_minutes + note
+        return "time to 95%% success (%s backend)" % backend, t, "s", note
+
+    return row
+
+
+def register_rows():
+    """TD3 updates (group ``td3``) and TFLite inference (group ``policy``)."""
+    table.register(td3_update_rate, name="td3 updates", group="td3")
+    table.register(tflite_inference, name="tflite inference", group="policy")
+
+
+def register_train_rows(train=False, train_ros=False, seeds=(0,), max_minutes=15.0):
+    """The time-to-policy rows (group ``train``) for each seed, local and / or ROS backend."""
+    for s in seeds:
+        if train:
+            table.register(_ttp_row("local", s, max_minutes), name="time to policy local",
+                           group="train")
+        if train_ros:
+            table.register(_ttp_row("ros", s, max_minutes), name="time to policy ros",
+                           group="train")

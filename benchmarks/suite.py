@@ -1,0 +1,83 @@
+"""The ``make bench`` table: ``python -m benchmarks [--quick] [--train] [--only TEXT] [--list]``.
+
+Rows in order: simulator (:mod:`.sim`), TD3 updates and TFLite inference (:mod:`.learning`), ROS
+bridge (:mod:`.bridge`; a private roscore + gate_sim node is started unless ``--no-ros``), node
+latency (:mod:`.latency`) and, with ``--train`` / ``--train-ros``, time to 95 % success. Rows that
+cannot run here are listed as skipped, with the reason (docs/benchmarks.md).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import learning, sim, table
+
+
+def register_all(train=False, train_ros=False, seeds=(0,), max_minutes=15.0):
+    """Register every row of the table (the bridge and latency rows guarded: a missing
+    dependency or an unreachable node makes them skipped rows)."""
+    sim.register_rows()
+    learning.register_rows()
+    table.register_module_rows("benchmarks.bridge", "bridge", "bridge")
+    table.register_module_rows("benchmarks.latency", "node latency", "policy")
+    learning.register_train_rows(train, train_ros, seeds, max_minutes)
+
+
+def private_graph(disabled):
+    """The bridge rows need a lockstep gate_sim node: start a private roscore + node for the
+    run when none is reachable (``--no-ros`` skips those rows instead)."""
+    if disabled:
+        return None
+    try:
+        from gate_td3.bridge_env import ensure_ros_node
+
+        from . import bridge
+
+        if bridge.node_reachable():
+            return None
+        graph = bridge.PrivateGraph().start()
+        ensure_ros_node("gate_bench")
+        print("(bridge rows: started roscore %s and a lockstep gate_sim node)" % graph.uri)
+        return graph
+    except Exception as e:  # no ROS here: the rows say they were skipped
+        print("(bridge rows: no ROS graph: %s)" % e)
+        return None
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m benchmarks",
+                                description="Benchmarks of the whole stack (make bench).")
+    p.add_argument("--quick", action="store_true", help="0.25 s per row instead of 1.5 s")
+    p.add_argument("--seconds", type=float, default=None, help="time per row (overrides --quick)")
+    p.add_argument("--only", default=None, help="run only rows whose name contains this text")
+    p.add_argument("--train", action="store_true",
+                   help="also time the default preset to 95%% success")
+    p.add_argument("--train-ros", action="store_true", help="the same through the ROS bridge")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--max-minutes", type=float, default=15.0)
+    p.add_argument("--list", action="store_true", help="list the registered rows and exit")
+    p.add_argument("--no-ros", action="store_true",
+                   help="do not start a private roscore + gate_sim node for the bridge rows")
+    args = p.parse_args(argv)
+    register_all(args.train, args.train_ros, args.seeds, args.max_minutes)
+    if args.list:
+        print("\n".join(table.list_rows()))
+        return 0
+    seconds = args.seconds if args.seconds is not None else (0.25 if args.quick else 1.5)
+    if not seconds > 0:
+        p.error("--seconds must be > 0")
+    print(table.header(seconds))
+    print()
+    sys.stdout.flush()
+    graph = private_graph(args.no_ros)
+    try:
+        results = table.run(seconds, args.only)
+    finally:
+        if graph is not None:
+            graph.stop()
+    print(table.format_table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,131 @@
+"""The flight node's private parameters, validated, and its controller (no ROS master needed).
+
+Defaults and comments: ``config/gate_policy.yaml``; the table: docs/flight.md "Flight node
+parameters".
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from gate_sim import interface, spec
+from gate_sim.interface import ParamError
+
+from .controllers import ControllerError, load_controller
+from .flight import FlightParams
+from .tflite_policy import PolicyLoadError
+
+#: ``~policy`` when empty: the trainer's latest export.
+DEFAULT_POLICY = "~/.ros/gate_td3/latest/actor.tflite"
+CONTROLLERS = ("tflite", "pd")
+TRIGGERS = ("pose", "timer")
+#: mavros's velocity setpoint frame parameter (absent: mavros's default LOCAL_NED).
+MAV_FRAME_PARAM = "/mavros/setpoint_velocity/mav_frame"
+#: The global e-stop (``std_msgs/Empty``), besides the node's own ``~estop``.
+ESTOP_TOPIC = "/estop"
+#: FlightParams fields that are not ROS parameters (the node takes them from the controller).
+NOT_PARAMS = ("action_repeat", "start_region")
+
+
+def read_params(get):
+    """Validated node settings from ``get(name, default)`` (private names without ``~``).
+
+    :return: dict with ``controller``, ``policy``, ``pd_gains``, ``gate``, ``pose_topic``,
+        ``velocity_topic``, ``rate``, ``trigger``, ``frame_id``, ``action_repeat`` (None = from
+        the policy metadata), ``flight`` (a dict of :class:`FlightParams` keys; ``sim`` None when
+        ``~sim`` is unset or "").
+    :raises ParamError: naming the bad parameter.
+    """
+    out = {"controller": interface.choice("controller", get("controller", "tflite"), CONTROLLERS)}
+    policy = interface.path("policy", get("policy", "") or DEFAULT_POLICY) or DEFAULT_POLICY
+    out["policy"] = os.path.abspath(os.path.expanduser(policy))
+    gains = get("pd_gains", {}) or {}
+    if not isinstance(gains, dict):
+        raise ParamError("~pd_gains must be a mapping of PD gains, got %r" % (gains,))
+    out["pd_gains"] = gains
+    out["gate"] = interface.gate_pose(get)
+    if not -math.pi <= out["gate"].yaw <= math.pi:
+        raise ParamError("~gate_yaw must be in [-pi, pi] rad, got %r (degrees?)" % out["gate"].yaw)
+    body = interface.base_name("body", get("body", "drone"))
+    out["pose_topic"] = get("pose_topic", "") or interface.pose_topic(body)
+    out["velocity_topic"] = get("velocity_topic", "") or interface.VELOCITY_TOPIC
+    out["rate"] = interface.number("rate", get("rate", 1.0 / spec.TS_S), minimum=1.0,
+                                   maximum=500.0)
+    out["trigger"] = interface.choice("trigger", get("trigger", "pose"), TRIGGERS)
+    out["frame_id"] = get("frame_id", interface.MAVROS_FRAME) or interface.MAVROS_FRAME
+    # 0 = the trained value from actor.json
+    out["action_repeat"] = interface.integer("action_repeat", get("action_repeat", 0),
+                                             minimum=0) or None
+    flight = {}
+    for key, default in FlightParams().to_dict().items():
+        if key in NOT_PARAMS:
+            continue
+        if key == "sim":  # "" / unset: the node asks the master (policy_node.detect_sim)
+            v = get(key, "")
+            v = None if v in ("", None) else interface.boolean(key, v)
+        else:
+            v = get(key, default)
+            if isinstance(default, bool):
+                v = interface.boolean(key, v)
+            elif isinstance(default, float):
+                v = interface.number(key, v)
+            elif isinstance(default, int):
+                v = interface.integer(key, v, minimum=1)
+        if key == "geofence_world" and v in ("", [], None):
+            v = None
+        flight[key] = v
+    try:
+        FlightParams(**flight)
+    except (TypeError, ValueError) as e:
+        raise ParamError("flight parameter: %s" % e)
+    out["flight"] = flight
+    return out
+
+
+def load_node_controller(settings):
+    """The :class:`gate_policy.controllers.Controller` the settings name.
+
+    :raises ParamError: bad ``~pd_gains`` (or a ``~policy`` that is no ``.tflite``).
+    :raises gate_policy.tflite_policy.PolicyLoadError: missing, corrupt or mismatched policy files.
+    """
+    pd = settings["controller"] == "pd"
+    try:
+        return load_controller("pd" if pd else settings["policy"], pd_gains=settings["pd_gains"],
+                               action_repeat=settings["action_repeat"])
+    except ControllerError as e:
+        raise ParamError("~%s: %s" % ("pd_gains" if pd else "policy", e))
+
+
+def start_region_from_metadata(metadata):
+    """The trained start region (4 rows x, y, z, yaw: [min, max], gate frame) of an actor.json
+    dict: ``training_config.start_region`` or ``training_config.sim.start_region``; else
+    :data:`gate_sim.spec.START_REGION`.
+
+    :return: ``(region as a tuple of rows, source text)``.
+    :raises ValueError: a malformed start region.
+    """
+    cfg = (metadata or {}).get("training_config") or {}
+    for where, d in (("training_config", cfg), ("training_config.sim", cfg.get("sim") or {})):
+        if isinstance(d, dict) and d.get("start_region") is not None:
+            region = np.asarray(d["start_region"], dtype=np.float64)
+            if region.shape != (4, 2) or not np.all(np.isfinite(region)) \
+                    or np.any(region[:, 0] >= region[:, 1]):
+                raise ValueError("actor.json %s.start_region must be 4 [min, max] rows "
+                                 "(x, y, z, yaw), got %r" % (where, d["start_region"]))
+            return tuple(tuple(r) for r in region.tolist()), "actor.json " + where
+    return tuple(tuple(r) for r in spec.START_REGION.tolist()), "gate_sim.spec.START_REGION"
+
+
+def controller_start_region(controller):
+    """:func:`start_region_from_metadata` of a TFLite controller's actor.json (PD: the spec's).
+
+    :raises gate_policy.tflite_policy.PolicyLoadError: a malformed start region.
+    """
+    metadata = getattr(controller.policy, "metadata", None) if controller.kind == "tflite" \
+        else None
+    try:
+        return start_region_from_metadata(metadata)
+    except ValueError as e:
+        raise PolicyLoadError(str(e))

@@ -1,0 +1,236 @@
+"""The gate_sim node in lockstep mode: one :class:`gate_sim.env.GateFlightEnv` behind ROS topics
+for training through :mod:`gate_td3.bridge_env` (``/use_sim_time`` true).
+
+Each command advances sim time by one Ts, steps the env and publishes ``/clock``, pose and
+velocity (one new stamp); a non-finite command counts as zero. An episode end publishes
+``~outcome`` and holds the final state until ``~reset``. Parameters: :mod:`gate_sim.sim_params`.
+"""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+import numpy as np
+
+from . import frames, spec
+from .env import GateFlightEnv
+from .interface import (
+    CLOCK_TOPIC,
+    CMD_TOPIC,
+    EXIT_BAD_PARAM,
+    SIM_NODE_NAME,
+    VELOCITY_TOPIC,
+    ParamError,
+    private_getter,
+)
+from .sim_params import NodeParams, read_params
+
+
+class _Throttle:
+    """At most one call per ``period_s`` wall seconds (sim time may stand still)."""
+
+    def __init__(self, period_s):
+        self.period_s = period_s
+        self._next = 0.0
+        self.suppressed = 0
+
+    def ready(self):
+        now = time.monotonic()
+        if now >= self._next:
+            self._next = now + self.period_s
+            return True
+        self.suppressed += 1
+        return False
+
+
+class LockstepNode:
+    """Lockstep gate_sim node over one :class:`GateFlightEnv` (see the module doc).
+
+    Create it after ``rospy.init_node``; :meth:`start` advertises the topics and the service and
+    begins the first episode (seeded with ``params.seed``).
+    """
+
+    def __init__(self, params: NodeParams):
+        self.params = params
+        self.gate = params.gate
+        self.config = params.config
+        self.env = GateFlightEnv(config=self.config)
+        self._lock = threading.Lock()
+        self._ts_ns = int(round(self.config.ts_s * 1e9))
+        self._tick = 0  # sim time = tick * Ts
+        self._holding = True
+        self._state = np.zeros(spec.STATE_DIM)
+        self._steps = 0
+        self._return = 0.0
+        self._tau = np.zeros(4)
+        self._nan_warn = _Throttle(2.0)
+        self.commands = 0  #: commands received (also while holding)
+        self.episodes = 0  #: episodes finished
+        self._started = False
+
+    # -- ROS wiring --------------------------------------------------------------------------------
+    def start(self):
+        import warnings
+
+        import rospy
+        from geometry_msgs.msg import PoseStamped, TwistStamped
+        from rosgraph_msgs.msg import Clock
+
+        from .msg import EpisodeOutcome
+        from .srv import Reset, ResetResponse
+
+        self._rospy = rospy
+        self._clock_msg = Clock()
+        self._pose_msg = PoseStamped()
+        self._twist_msg = TwistStamped()
+        with warnings.catch_warnings():
+            # queue_size=None: synchronous publishing from the callback thread, the lowest
+            # latency for lockstep (rospy warns about it)
+            warnings.simplefilter("ignore", SyntaxWarning)
+            self._pose_pub = rospy.Publisher(self.params.pose_topic, PoseStamped, queue_size=None,
+                                             tcp_nodelay=True)
+            self._vel_pub = rospy.Publisher(VELOCITY_TOPIC, TwistStamped, queue_size=None,
+                                            tcp_nodelay=True)
+            # /clock without tcp_nodelay: Nagle batches it, so its subscribers (every node of a
+            # sim-time graph, this one included) wake up far less often than once per step;
+            # nobody pairs on /clock (pose and velocity carry the stamps)
+            self._clock_pub = (rospy.Publisher(CLOCK_TOPIC, Clock, queue_size=None)
+                               if self.params.publish_clock else None)
+        self._outcome_pub = rospy.Publisher("~outcome", EpisodeOutcome, queue_size=10,
+                                            tcp_nodelay=True)
+        self._outcome_cls = EpisodeOutcome
+        self._response_cls = ResetResponse
+        with self._lock:
+            self._begin(self.params.seed if self.params.seed >= 0 else None, None)
+        self._service = rospy.Service("~reset", Reset, self._on_reset)
+        self._sub = rospy.Subscriber(CMD_TOPIC, TwistStamped, self._on_cmd, queue_size=10,
+                                     tcp_nodelay=True)
+        self._started = True
+        rospy.loginfo(
+            "gate_sim lockstep: body %s (pose %s), gate at (%.3f, %.3f, %.3f) m yaw %.3f rad, %s, "
+            "seed %d%s, Ts %.3f s", self.params.body, self.params.pose_topic, self.gate.x,
+            self.gate.y, self.gate.z, self.gate.yaw,
+            "stochastic" if self.config.stochastic else "deterministic", self.params.seed,
+            ", sim_config %s" % self.params.sim_config if self.params.sim_config else "",
+            self.config.ts_s)
+        return self
+
+    def shutdown(self):
+        if not self._started:
+            return
+        self._sub.unregister()
+        self._service.shutdown("gate_sim node shutting down")
+        for pub in (self._pose_pub, self._vel_pub, self._clock_pub, self._outcome_pub):
+            if pub is not None:
+                pub.unregister()
+        self._started = False
+
+    # -- time and publishing -----------------------------------------------------------------------
+    def _advance_clock(self):
+        self._tick += 1
+        secs, nsecs = divmod(self._tick * self._ts_ns, 1000000000)
+        stamp = self._rospy.Time(secs, nsecs)
+        if self._clock_pub is not None:
+            self._clock_msg.clock = stamp
+            self._clock_pub.publish(self._clock_msg)
+        return stamp
+
+    def _publish_state(self, stamp):
+        from .ros_conversions import gate_state_to_msgs
+
+        gate_state_to_msgs(self._state, self.gate, stamp, self.params.frame_id,
+                           self._pose_msg, self._twist_msg)
+        self._pose_pub.publish(self._pose_msg)
+        self._vel_pub.publish(self._twist_msg)
+
+    @property
+    def sim_time_ns(self):
+        return self._tick * self._ts_ns
+
+    # -- episode logic (call with the lock held) -------------------------------------------------
+    def _begin(self, seed, state):
+        opts = None if state is None else {"state": state}
+        _, info = self.env.reset(seed=seed, options=opts)
+        self._state = self.env.state
+        self._tau = np.asarray(info["tau"], dtype=np.float64)
+        self._steps = 0
+        self._return = 0.0
+        self._holding = False
+        self._publish_state(self._advance_clock())
+
+    def _step(self, command_world):
+        stamp = self._advance_clock()
+        if not self._holding:
+            action = spec.unscale_command(frames.world_command_to_gate(command_world, self.gate))
+            _, reward, terminated, truncated, info = self.env.step(action)
+            self._state = self.env.state
+            self._steps += 1
+            self._return += reward
+            if terminated or truncated:
+                self._holding = True
+                self.episodes += 1
+                self._publish_state(stamp)
+                self._publish_outcome(stamp, info["outcome"])
+                return
+        self._publish_state(stamp)
+
+    def _publish_outcome(self, stamp, outcome):
+        m = self._outcome_cls()
+        m.header.stamp = stamp
+        m.header.frame_id = self.params.frame_id
+        m.outcome = outcome
+        m.steps = self._steps
+        m.episode_return = self._return
+        m.final_state = self._state.tolist()
+        self._outcome_pub.publish(m)
+
+    # -- callbacks ---------------------------------------------------------------------------------
+    def _on_cmd(self, msg):
+        from .ros_conversions import twist_to_command
+
+        cmd = twist_to_command(msg)
+        if not np.isfinite(cmd).all():
+            if self._nan_warn.ready():
+                self._rospy.logwarn(
+                    "gate_sim: non-finite command %s on %s treated as zero velocity "
+                    "(%d more suppressed)", cmd.tolist(), CMD_TOPIC, self._nan_warn.suppressed)
+                self._nan_warn.suppressed = 0
+            cmd = np.zeros(4)
+        with self._lock:
+            self.commands += 1
+            self._step(cmd)
+
+    def _on_reset(self, req):
+        state = None
+        if req.use_state:
+            state = np.asarray(req.state, dtype=np.float64)
+            if state.shape != (spec.STATE_DIM,) or not np.isfinite(state).all():
+                raise self._rospy.ServiceException(
+                    "reset: state must be 8 finite values [x, y, z, yaw, vx, vy, vz, yaw_rate], "
+                    "got %s" % state.tolist())
+        seed = int(req.seed) if req.seed >= 0 else None
+        with self._lock:
+            self._begin(seed, state)
+            out_state, tau = self._state.tolist(), self._tau.tolist()
+        return self._response_cls(state=out_state, tau=tau)
+
+
+def main(argv=None):
+    """Run the lockstep node until shutdown (``nodes/gate_sim_node``, ``~mode: lockstep``);
+    returns the exit status."""
+    import rospy
+
+    rospy.init_node(SIM_NODE_NAME, argv=sys.argv if argv is None else argv)
+    try:
+        params = read_params(private_getter())
+    except ParamError as e:
+        rospy.logfatal("gate_sim: %s", e)
+        return EXIT_BAD_PARAM
+    if params.mode != "lockstep":
+        rospy.logfatal("gate_sim: ~mode is %r; this entry point runs lockstep only", params.mode)
+        return EXIT_BAD_PARAM
+    node = LockstepNode(params).start()
+    rospy.spin()
+    node.shutdown()
+    return 0

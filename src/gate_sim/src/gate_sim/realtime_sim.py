@@ -1,0 +1,118 @@
+"""The realtime simulator's drone, without ROS: the core's point mass behind the PX4 model.
+
+Same start draw, tau, noise, latency and period (:mod:`gate_sim.sim_step`) as
+:class:`gate_sim.env.GateFlightEnv` for the same seed; it follows setpoints only while
+:class:`gate_sim.px4_model.PX4Model` has control, never ends a flight (the first outcome is
+reported once) and stays above the floor. The ROS node is :mod:`gate_sim.realtime_node`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import frames, noise, spec
+from .episode import episode_init
+from .px4_model import PX4Model
+from .reward import NONE, OUTCOMES, reward_outcome
+from .sim_step import CommandDelay, EpisodeNoise, advance_period
+
+
+def start_state(config, gate, seed=None, start=None):
+    """``(gate-frame state (8,), episode key)`` of the flight's start.
+
+    :param start: ``[x, y, z, yaw]`` in the world (m, rad), at rest; None: a draw from
+        ``config.start_region`` (gate frame) with the episode key drawn from ``seed``.
+    """
+    rng = np.random.default_rng(None if seed is None or seed < 0 else int(seed))
+    key = noise.key_from_generator(rng)
+    if start is None or len(start) == 0:
+        s = episode_init(config, np.array([key], dtype=np.uint64))[0]
+        return s[0].copy(), key
+    w = np.asarray(start, dtype=np.float64)
+    if w.shape != (4,) or not np.all(np.isfinite(w)):
+        raise ValueError("~start must be 4 finite numbers [x, y, z, yaw] (world, m and rad), "
+                         "got %r" % (list(start),))
+    state = frames.world_to_gate_state(w[0:3], w[3], np.zeros(3), 0.0, gate)
+    return state, key
+
+
+class RealtimeSim(object):
+    """The simulated drone behind :class:`PX4Model`; ``step(t)`` once per Ts.
+
+    :param config: :class:`gate_sim.config.SimConfig`.
+    :param gate: :class:`gate_sim.frames.GatePose`.
+    :param state: gate-frame start state (8,).
+    :param key: 64-bit episode key (tau draw and noise of the stochastic model).
+    :param floor_z: world floor height (m); default the gate frame's ground.
+    :param px4: a :class:`PX4Model` (default: a fresh one).
+    """
+
+    def __init__(self, config, gate, state, key, floor_z=None, px4=None):
+        self.config = config
+        self.gate = gate
+        self.px4 = px4 if px4 is not None else PX4Model()
+        self.key = np.array([key], dtype=np.uint64)
+        s, a, b, tau, latency = episode_init(config, self.key,
+                                             np.asarray(state, dtype=np.float64)[None])
+        self.state = s[0].copy()
+        self.a, self.b, self.tau = a[0], b[0], tau[0]
+        #: command latency in periods (SimConfig.latency_steps_min/max), as in GateFlightEnv
+        self.latency = int(latency[0])
+        self.prev_cmd = self.state[4:8].copy()  # steady state at the start (at rest: zero)
+        self.delay = CommandDelay(config.latency_steps_max)
+        self.delay.start(self.latency, self.prev_cmd)
+        self._noise = EpisodeNoise(config, key) if config.stochastic else None
+        self.floor_gate_z = (float(config.bounds[2, 0]) if floor_z is None
+                             else float(floor_z) - gate.z)
+        self.steps = 0  # sim steps with the vehicle armed (noise counter)
+        self.control_steps = 0  # steps under offboard control since the first one
+        self.episode_return = 0.0
+        self.outcome = None  # name of the first outcome under control, once known
+        self._bounds = config.bounds.tolist()
+        self.clamp_to_floor()
+
+    def clamp_to_floor(self):
+        if self.state[2] < self.floor_gate_z:
+            self.state[2] = self.floor_gate_z
+            self.state[6] = max(self.state[6], 0.0)
+            return True
+        return False
+
+    @property
+    def on_floor(self):
+        return self.state[2] <= self.floor_gate_z + 1e-3
+
+    def step(self, t):
+        """Advance one Ts at time ``t``; returns the outcome name when it is first determined."""
+        px4 = self.px4
+        in_control = px4.in_control(t)
+        if not px4.armed:
+            self.state[4:8] = 0.0  # disarmed: motors off, nothing moves
+            self.prev_cmd[:] = 0.0
+            self.delay.clear()
+            return None
+        cmd_world = np.asarray(px4.command(t), dtype=np.float64)
+        cmd = spec.clamp_command(frames.world_command_to_gate(cmd_world, self.gate))
+        self.steps += 1
+        vn, kick = (None, None) if self._noise is None else self._noise.at(self.steps)
+        advance_period(self.state, self.prev_cmd, self.a, self.b, cmd, self.config.ts_s,
+                       self.delay, vn, kick)
+        x, y, z, yaw, vx = self.state[:5].tolist()
+        self.clamp_to_floor()
+        if not (in_control or self.control_steps):
+            return None
+        self.control_steps += 1
+        reward, code = reward_outcome(x, y, z, yaw, vx, self._bounds)
+        if self.outcome is None:
+            self.episode_return += reward
+            if code != NONE:
+                self.outcome = OUTCOMES[code]
+                return self.outcome
+        return None
+
+    def world(self, dt=0.0):
+        """``(position (3,), yaw, velocity (3,), yaw_rate)`` in the world, extrapolated by
+        ``dt``."""
+        s = self.state.copy()
+        s[0:4] += s[4:8] * dt
+        s[2] = max(s[2], self.floor_gate_z)
+        return frames.gate_to_world_state(s, self.gate)

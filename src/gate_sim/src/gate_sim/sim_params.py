@@ -1,0 +1,123 @@
+"""Private parameters of the gate_sim node (defaults in ``config/gate_sim.yaml``): the set both
+modes share (:func:`read_params`), the realtime mode's own (:func:`read_realtime_params`) and
+``~mode`` before the node starts (:func:`read_mode`).
+
+ROS-free: the readers take ``get(name, default)`` (``gate_sim.interface.private_getter()`` in a
+node, a dict's ``get`` in tests) and raise :class:`gate_sim.interface.ParamError` naming ``~name``.
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+from . import interface
+from .config import SimConfig
+from .frames import GatePose
+from .interface import ParamError
+
+MODES = ("lockstep", "realtime")
+
+
+@dataclass
+class NodeParams:
+    """Parameters of both modes: ``mode``, ``body`` (pose topic ``/vrpn_client_node/<body>/pose``),
+    ``gate`` (from ``gate_x/y/z/yaw``, world ENU, m and rad), ``stochastic``, ``seed`` (the node's
+    generator; < 0: random), ``sim_config`` (a gate_sim YAML; ``stochastic`` overrides its key),
+    ``publish_clock`` (lockstep), ``frame_id``; ``config`` is the resulting :class:`SimConfig`."""
+
+    mode: str = "lockstep"
+    body: str = "drone"
+    gate: GatePose = field(default_factory=GatePose)
+    stochastic: bool = False
+    seed: int = 0
+    sim_config: str = ""
+    publish_clock: bool = True
+    frame_id: str = interface.WORLD_FRAME
+    config: SimConfig = field(default_factory=SimConfig)
+
+    @property
+    def pose_topic(self):
+        return interface.pose_topic(self.body)
+
+
+def read_params(get):
+    """Read and validate the parameters both modes share; :raises ParamError: the first bad one."""
+    d = NodeParams()
+    mode = interface.choice("mode", get("mode", d.mode), MODES)
+    body = interface.base_name("body", get("body", d.body))
+    gate = interface.gate_pose(get)
+    stochastic = interface.boolean("stochastic", get("stochastic", d.stochastic))
+    seed = interface.integer("seed", get("seed", d.seed))
+    sim_config = interface.path("sim_config", get("sim_config", ""), must_exist=True)
+    config = SimConfig()
+    if sim_config:
+        try:
+            config = SimConfig.from_yaml(sim_config)
+        except Exception as e:  # yaml errors, unknown keys, validation
+            raise ParamError("~sim_config %r is not a valid gate_sim config: %s" % (sim_config, e))
+    config = SimConfig.from_dict({"stochastic": stochastic}, base=config)
+    publish_clock = interface.boolean("publish_clock", get("publish_clock", d.publish_clock))
+    frame_id = get("frame_id", d.frame_id)
+    if not isinstance(frame_id, str) or not frame_id:
+        raise ParamError("~frame_id must be a non-empty string, got %r" % (frame_id,))
+    return NodeParams(mode, body, gate, stochastic, seed, sim_config, publish_clock, frame_id,
+                      config)
+
+
+@dataclass
+class RealtimeParams:
+    """The realtime mode's own parameters: ``start`` (world ``[x, y, z, yaw]``, m and rad; None: a
+    seeded draw in front of the gate), ``pose_rate``, ``state_rate``, ``marker_rate`` (Hz),
+    ``floor_z`` (world floor height, m; None: the gate frame's ground) and
+    ``offboard_loss_timeout`` (s, PX4's COM_OF_LOSS_T)."""
+
+    start: Optional[List[float]] = None
+    pose_rate: float = 100.0
+    state_rate: float = 2.0
+    marker_rate: float = 10.0
+    floor_z: Optional[float] = None
+    offboard_loss_timeout: float = 1.0
+
+
+def read_realtime_params(get):
+    """Read the realtime parameters; ``~start`` may also be a string ``"x, y, z, yaw"``.
+
+    :raises ValueError: (or :class:`ParamError`) naming the bad parameter.
+    """
+    d = RealtimeParams()
+    start = get("start", [])
+    if isinstance(start, str):
+        start = [float(v) for v in start.replace(",", " ").split()] if start.strip() else []
+    floor_z = get("floor_z", None)
+    floor_z = None if floor_z in ("", None) else interface.number("floor_z", floor_z)
+    rates = [interface.number(name, get(name, getattr(d, name)), positive=True)
+             for name in ("pose_rate", "state_rate", "marker_rate", "offboard_loss_timeout")]
+    return RealtimeParams(start or None, rates[0], rates[1], rates[2], floor_z, rates[3])
+
+
+def read_mode(argv=None, node_name=interface.SIM_NODE_NAME):
+    """``~mode`` before ``rospy.init_node``: a ``_mode:=...`` argument, else the parameter server
+    (the node's name resolved from ``__name:=``, ``__ns:=``, ``ROS_NAMESPACE``); default lockstep.
+
+    :raises ParamError: not one of :data:`MODES`.
+    :raises RuntimeError: the master cannot be reached.
+    """
+    import rosgraph
+    import rosgraph.names
+
+    argv = sys.argv if argv is None else argv
+    for arg in argv[1:]:
+        if arg.startswith("_mode:="):
+            return interface.choice("mode", arg.split(":=", 1)[1], MODES)
+    mappings = rosgraph.names.load_mappings(argv)
+    name = mappings.get("__name", node_name)
+    full = rosgraph.names.ns_join(rosgraph.names.get_ros_namespace(argv=argv), name)
+    master = rosgraph.Master(full)
+    try:
+        key = rosgraph.names.ns_join(full, "mode")
+        mode = master.getParam(key) if master.hasParam(key) else "lockstep"
+    except Exception as e:  # socket errors, master errors
+        raise RuntimeError("cannot read %s/mode from the ROS master at %s: %s"
+                           % (full, rosgraph.get_master_uri(), e))
+    return interface.choice("mode", mode, MODES)

@@ -1,0 +1,172 @@
+"""The trainer's per-evaluation outputs: console line, progress.csv, TensorBoard, learning curve,
+best-actor export and periodic checkpoints (:class:`RunLogger`); fd redirection for the converter.
+
+File layout of a run folder: docs/training.md.
+"""
+from __future__ import annotations
+
+import csv
+import datetime
+import math
+import os
+import random
+import sys
+import time
+from typing import Dict, List, Optional
+
+import numpy as np
+import torch
+
+from .checkpoints import save_checkpoint
+
+
+class redirect_fds:
+    """Send fd 1 and 2 (the converter's progress lines and C++ logs) to a file for a while."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        self.log = open(self.path, "a")
+        self.saved = [os.dup(1), os.dup(2)]
+        os.dup2(self.log.fileno(), 1)
+        os.dup2(self.log.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        for fd, saved in zip((1, 2), self.saved):
+            os.dup2(saved, fd)
+            os.close(saved)
+        self.log.close()
+        return False
+
+
+def _fmt_eta(seconds):
+    if not math.isfinite(seconds):
+        return "?"
+    return str(datetime.timedelta(seconds=int(max(seconds, 0))))
+
+
+class RunLogger:
+    """Trainer callback: progress.csv, TensorBoard scalars, the learning curve, best-actor export
+    (by evaluation success, then mean return) and checkpoints every ``checkpoint_every_s``."""
+
+    def __init__(self, run_dir: str, cfg, backend: str, quiet=False):
+        self.run_dir, self.cfg, self.backend, self.quiet = run_dir, cfg, backend, quiet
+        self.csv_path = os.path.join(run_dir, "progress.csv")
+        self._fields: Optional[List[str]] = None
+        self.best_key = (-1.0, -math.inf)
+        self.last_ckpt = time.monotonic()
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.tb = SummaryWriter(os.path.join(run_dir, "tb"))
+        except Exception as e:  # tensorboard missing: keep training, say so
+            print("[train] TensorBoard disabled: %s" % e, file=sys.stderr)
+            self.tb = None
+
+    def __call__(self, trainer, row: Dict):
+        self._write_csv(row)
+        if self.tb is not None:
+            for k, v in row.items():
+                if isinstance(v, (int, float)) and math.isfinite(v):
+                    self.tb.add_scalar(k, v, row["steps"])
+            self.tb.flush()
+        key = (row["eval_success_pct"], row["eval_return_mean"])
+        if key > self.best_key:
+            self.best_key = key
+            self.export_best(trainer, row)
+        if time.monotonic() - self.last_ckpt >= self.cfg.checkpoint_every_s:
+            save_checkpoint(self.run_dir, trainer, self.backend)
+            self.last_ckpt = time.monotonic()
+        plot_learning_curve(self.csv_path, os.path.join(self.run_dir, "learning_curve.png"))
+        if not self.quiet:
+            self.progress(trainer, row)
+
+    def progress(self, trainer, row):
+        total = trainer.cfg.total_steps
+        sps = row["steps_per_s"]
+        eta = (total - row["steps"]) / sps if sps > 0 else float("inf")
+        print("[train] steps %d/%d  %.0f steps/s  ETA %s  eval success %.1f%%  return %.1f  "
+              "time to gate %.2f s  (wall %.0f s)"
+              % (row["steps"], total, sps, _fmt_eta(eta), row["eval_success_pct"],
+                 row["eval_return_mean"], row["eval_time_to_gate_mean_s"], row["wall_s"]),
+              flush=True)
+
+    def _write_csv(self, row):
+        new = self._fields is None and not os.path.exists(self.csv_path)
+        if self._fields is None:
+            if not new:
+                with open(self.csv_path) as f:
+                    self._fields = next(csv.reader(f), None) or list(row)
+            else:
+                self._fields = list(row)
+        with open(self.csv_path, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self._fields, extrasaction="ignore")
+            if new:
+                w.writeheader()
+            w.writerow(row)
+
+    def export_best(self, trainer, row):
+        """``actor.pt``, ``actor.tflite`` and ``actor.json`` of the current actor."""
+        from .export import export_actor
+
+        torch.save(trainer.agent.actor.state_dict(), os.path.join(self.run_dir, "actor.pt"))
+        meta_cfg = dict(self.cfg.to_dict())
+        meta_cfg["backend"] = self.backend
+        meta_cfg["evaluation"] = {k: v for k, v in row.items() if k.startswith("eval_")}
+        meta_cfg["steps"] = row["steps"]
+        # the converter's first use in a process draws from the global generators: keep them out
+        # of training, so a seed gives the same run in any process
+        py_state, np_state = random.getstate(), np.random.get_state()
+        with torch.random.fork_rng(devices=[]), \
+                redirect_fds(os.path.join(self.run_dir, "export.log")):
+            export_actor(trainer.agent.actor, os.path.join(self.run_dir, "actor.tflite"), meta_cfg)
+        random.setstate(py_state)
+        np.random.set_state(np_state)
+
+    def close(self):
+        if self.tb is not None:
+            self.tb.close()
+
+
+def plot_learning_curve(csv_path, png_path):
+    """Training / evaluation return and evaluation success against steps (the paper's plot)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(csv_path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return
+    steps = np.array([float(r["steps"]) for r in rows])
+
+    def get(k):
+        return np.array([float(r.get(k) or "nan") for r in rows])
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.plot(steps, get("train_return_mean"), label="training episodes (mean return)",
+            color="tab:blue")
+    ax.plot(steps, get("eval_return_mean"), label="evaluation (mean return)", color="tab:orange")
+    ax.axhline(400, color="grey", lw=0.8, ls=":", label="perfect score ~400")
+    ax.set_xlabel("time steps (50 Hz, all drones)")
+    ax.set_ylabel("episode return (paper reward)")
+    ax2 = ax.twinx()
+    ax2.plot(steps, get("eval_success_pct"), color="tab:green", ls="--", label="evaluation success")
+    ax2.set_ylabel("success %")
+    ax2.set_ylim(-2, 102)
+    lines = ax.get_legend_handles_labels()
+    lines2 = ax2.get_legend_handles_labels()
+    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="lower right", fontsize=8)
+    ax.set_title("TD3 training")
+    fig.tight_layout()
+    tmp = png_path + ".tmp.png"
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    os.replace(tmp, png_path)

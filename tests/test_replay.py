@@ -1,0 +1,87 @@
+"""gate_policy.replay: one evaluation episode to a GIF / MP4 (``rosrun gate_policy replay``).
+
+The Ursina renderer is skipped where ursina is not installed (optional:
+requirements-render.txt); MP4 needs imageio-ffmpeg.
+"""
+import importlib.util
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gate_policy import replay
+from gate_sim import render, render_ursina
+
+ROOT = Path(__file__).resolve().parents[1]
+needs_ursina = pytest.mark.skipif(
+    not render_ursina.available(),
+    reason="ursina not installed (optional: pip install -r requirements-render.txt)")
+
+
+def _gif_frames(path):
+    from PIL import Image
+
+    with Image.open(path) as im:
+        n = im.n_frames
+        im.seek(n // 2)
+        return n, np.asarray(im.convert("RGB"))
+
+
+@pytest.mark.parametrize("renderer", ["light", pytest.param("ursina", marks=needs_ursina)])
+def test_replay_writes_a_gif(tmp_path, renderer, capsys):
+    out = tmp_path / "episode.gif"
+    rc = replay.main(["--policy", "pd", "--seed", "1", "--out", str(out), "--renderer", renderer,
+                      "--max-steps", "60"])
+    assert rc == 0, capsys.readouterr()
+    assert out.stat().st_size > 1000
+    n, frame = _gif_frames(out)
+    assert n >= 3
+    assert np.any(np.all(np.abs(frame.astype(int) - render.MAROON) <= 3, axis=-1))
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_replay_episode_to_the_end_and_action_repeat():
+    seen = []
+    res = replay.run_episode(lambda obs: np.array([1.0, 0.0, 0.0, 0.0]), action_repeat=5, seed=2,
+                             renderer="light", frame_every=25, on_frame=seen.append)
+    assert res["outcome"] in ("success", "gate_crash", "ground_crash", "out_of_bounds", "timeout")
+    assert res["frames"] == len(seen) >= 2 and res["steps"] > 0
+
+
+def test_replay_max_steps_cuts_a_held_action():
+    """--max-steps ends the episode at that step even in the middle of a held decision."""
+    calls = []
+
+    def hover(obs):
+        calls.append(obs)
+        return np.zeros(4)
+
+    res = replay.run_episode(hover, action_repeat=7, seed=0, renderer="light", frame_every=4,
+                             max_steps=10)
+    assert res["steps"] == 10 and res["outcome"] == "stopped (--max-steps)"
+    assert len(calls) == 2  # decisions at steps 0 and 7
+    assert res["frames"] == 4  # first, steps 4 and 8, last
+
+
+@pytest.mark.skipif(importlib.util.find_spec("imageio_ffmpeg") is None,
+                    reason="imageio-ffmpeg not installed (optional, requirements-render.txt)")
+def test_replay_writes_an_mp4(tmp_path):
+    out = tmp_path / "episode.mp4"
+    assert replay.main(["--policy", "pd", "--out", str(out), "--renderer", "light",
+                        "--max-steps", "40"]) == 0
+    assert out.stat().st_size > 1000 and out.read_bytes()[4:8] == b"ftyp"
+
+
+def test_replay_errors(tmp_path, capsys):
+    assert replay.main(["--policy", str(tmp_path / "nope.tflite"), "--out",
+                        str(tmp_path / "x.gif")]) == replay.EXIT_POLICY
+    assert "not found" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        replay.main(["--policy", "pd", "--out", str(tmp_path / "x.avi")])
+
+
+def test_replay_is_installed():
+    node = ROOT / "src" / "gate_policy" / "nodes" / "replay"
+    assert os.access(node, os.X_OK)
+    assert "nodes/replay" in (ROOT / "src" / "gate_policy" / "CMakeLists.txt").read_text()

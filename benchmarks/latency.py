@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from gate_policy.flight import FLY, FlightCore, FlightParams
+from gate_policy.flight import FLY, WAIT_OFFBOARD, FlightCore, FlightParams
 from gate_sim import frames, spec
 from gate_sim.frames import GatePose
 from gate_sim.interface import MAVROS_FRAME, POLICY_NODE_NAME
@@ -44,7 +44,8 @@ def bench_pipeline(controller=None, n=5000, warmup=200, gate=None, seed=0):
 
         controller = PDController()
     gate = gate or GatePose()
-    core = FlightCore(controller, gate, FlightParams(geofence_gate=[[-100, 100]] * 3))
+    core = FlightCore(controller, gate, FlightParams(geofence_gate=[[-100, 100]] * 3, sim=True,
+                                                     max_fly_s=1e9))
     rng = np.random.default_rng(seed)
     # poses along a slow approach, pre-serialised (the wire bytes the callback deserialises)
     m = int(n) + int(warmup)
@@ -60,10 +61,13 @@ def bench_pipeline(controller=None, n=5000, warmup=200, gate=None, seed=0):
         wires.append(buf.getvalue())
     # into FLY: poses + velocities, then an armed OFFBOARD FCU after the zero stream
     t = 0.0
-    core.on_fcu_state(t, True, True, "OFFBOARD")
     while core.state != FLY:
         core.on_pose(t, frames.gate_to_world_position(np.array([-4.0, 0.0, 0.2]), gate), 0.0)
         core.on_velocity(t, np.zeros(3), 0.0)
+        core.on_cmd_publishers(t, [])  # the node's master checks
+        core.on_mav_frame(t, None)
+        # the pilot switches to OFFBOARD once the node waits for it (takeover is edge-triggered)
+        core.on_fcu_state(t, True, True, "OFFBOARD" if core.state == WAIT_OFFBOARD else "POSCTL")
         core.step(t)
         t += spec.TS_S
         if t > 10.0:

@@ -26,6 +26,7 @@ run_logged() {
 APT_PACKAGES=(
     ros-core-dev python3-rospy python3-roslaunch python3-rostest python3-rosbag
     ros-geometry-msgs python3-geometry-msgs python3-std-msgs python3-visualization-msgs
+    python3-sensor-msgs
     catkin ros-message-generation rosbash python3-venv
 )
 
@@ -41,7 +42,7 @@ else
     /usr/bin/python3 - <<'PY' || ros_ok=0
 import importlib.util as u, sys
 mods = ("rospy", "rostest", "rosbag", "catkin_pkg", "genpy", "std_msgs", "geometry_msgs",
-        "visualization_msgs", "ensurepip")
+        "visualization_msgs", "sensor_msgs", "ensurepip")
 sys.exit(any(u.find_spec(m) is None for m in mods))
 PY
     if [[ $ros_ok == 1 ]]; then

@@ -7,6 +7,7 @@ States and HOLD causes: :class:`FlightCore` and docs/flight.md; commands go thro
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, List, Optional, Tuple
 
@@ -41,6 +42,7 @@ YAW_RATE_MAX = float(spec.ACTION_SCALE[3])
 NODE_CHECK_MAX_AGE_S = 3.0
 #: Tolerance of the start-region comparison (rounding of the frame transforms).
 _REGION_TOL = 1e-6
+_NUMBER = re.compile(r"[-+]?\d[\d.]*")
 
 
 def _box(value, name, rows=3, what="x, y, z"):
@@ -273,6 +275,11 @@ class PoseDiffVelocity(object):
         return v[0:3].copy(), float(v[3])
 
 
+def _wrap(angle):
+    """``angle`` wrapped to [-pi, pi) (a float; math, not numpy: the pose callback is hot)."""
+    return (float(angle) + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def _finite(*values):
     for v in values:
         if not np.all(np.isfinite(np.asarray(v, dtype=np.float64))):
@@ -355,6 +362,7 @@ class FlightCore(object):
         self._had_offboard = False  # the FCU was in OFFBOARD while the node streamed
         self._pilot_left = None  # the mode the pilot chose after that: no more OFFBOARD requests
         self._refused = False  # a takeover edge was refused; the FCU is still in OFFBOARD
+        self._said = (None, -math.inf)  # the last logged blocker (numbers masked) and its time
         # control
         self._stream_since = None
         self._last_request = {}
@@ -384,7 +392,7 @@ class FlightCore(object):
             dt = max(t - self._pose[0], 0.0)
             jump = float(np.linalg.norm(pos - self._pose[1]))
             limit = max(p.max_pose_jump_m, 1.5 * V_MAX * dt)
-            yaw_jump = abs(float(spec.wrap_angle(yaw - self._pose[2])))
+            yaw_jump = abs(_wrap(yaw - self._pose[2]))
             yaw_limit = max(p.max_yaw_jump_rad, 1.5 * YAW_RATE_MAX * dt)
             fault = None
             if jump > limit:
@@ -408,11 +416,13 @@ class FlightCore(object):
             else:
                 self._frozen = 0
         self._pose = (t, pos, yaw)
-        v = self._pose_diff.update(t, pos, yaw)
-        if v is not None:
-            self._diff_vel = (t, v[0], v[1])
-            if p.velocity_source == "pose_diff":
-                self._vel = self._diff_vel
+        if p.velocity_source == "pose_diff" or self.state in PRE_FLIGHT_STATES:
+            # (with mavros velocities the difference only serves the pre-flight frames check)
+            v = self._pose_diff.update(t, pos, yaw)
+            if v is not None:
+                self._diff_vel = (t, v[0], v[1])
+                if p.velocity_source == "pose_diff":
+                    self._vel = self._diff_vel
 
     def on_velocity(self, t, velocity, yaw_rate):
         """A world ENU velocity (m/s) and yaw rate (rad/s) from mavros measured at ``t``."""
@@ -513,12 +523,12 @@ class FlightCore(object):
         vz = 0.0 if velocity is None else float(velocity[2])
         lead = p.fence_brake_tau_s + p.fence_latency_s
         z = float(position[2])
-        if z - max(-vz, 0.0) * lead < p.world_floor_z_m:
+        if z - max(0.0, -vz) * lead < p.world_floor_z_m:
             return ("outside the geofence: world z %.3f m, braking margin %.3f m (vz %.2f m/s), "
-                    "floor %.3f m" % (z, max(-vz, 0.0) * lead, vz, p.world_floor_z_m))
-        if z + max(vz, 0.0) * lead > p.world_ceiling_z_m:
+                    "floor %.3f m" % (z, max(0.0, -vz) * lead, vz, p.world_floor_z_m))
+        if z + max(0.0, vz) * lead > p.world_ceiling_z_m:
             return ("outside the geofence: world z %.3f m, braking margin %.3f m (vz %.2f m/s), "
-                    "ceiling %.3f m" % (z, max(vz, 0.0) * lead, vz, p.world_ceiling_z_m))
+                    "ceiling %.3f m" % (z, max(0.0, vz) * lead, vz, p.world_ceiling_z_m))
         return None
 
     def inside_geofence(self, obs, position):
@@ -713,9 +723,13 @@ class FlightCore(object):
                   else "; ".join(waiting), log=False)
 
     def _say(self, t, text, log=True):
-        """Set the pre-flight blocker; log it when it changes."""
+        """Set the pre-flight blocker; log it when it changes (a change of numbers only: at most
+        every 2 s)."""
         if text != self.blocker and log:
-            self._events.append("%s: %s" % (self.state, text))
+            kind = _NUMBER.sub("#", text)
+            if kind != self._said[0] or t - self._said[1] >= 2.0:
+                self._events.append("%s: %s" % (self.state, text))
+                self._said = (kind, t)
         self.blocker = text
 
     def _battery_low(self):

@@ -109,7 +109,10 @@ def start_region_from_metadata(metadata):
     cfg = (metadata or {}).get("training_config") or {}
     for where, d in (("training_config", cfg), ("training_config.sim", cfg.get("sim") or {})):
         if isinstance(d, dict) and d.get("start_region") is not None:
-            region = np.asarray(d["start_region"], dtype=np.float64)
+            try:
+                region = np.asarray(d["start_region"], dtype=np.float64)
+            except (TypeError, ValueError):
+                region = np.zeros(0)
             if region.shape != (4, 2) or not np.all(np.isfinite(region)) \
                     or np.any(region[:, 0] >= region[:, 1]):
                 raise ValueError("actor.json %s.start_region must be 4 [min, max] rows "

@@ -2,8 +2,8 @@
 
 ``rosrun gate_policy gate_policy_node``. Decisions: :mod:`gate_policy.flight` (ROS-free);
 parameters: :mod:`gate_policy.node_params`; topics, parameters and exit codes: docs/flight.md.
-Message times come from header stamps where set and plausible (:func:`gate_policy.flight.
-sample_time`; the mocap and onboard clocks must be synchronised, e.g. chrony).
+Message ages come from header stamps where set and plausible (``flight.sample_time``; the mocap
+and onboard clocks must then be synchronised, e.g. chrony).
 """
 from __future__ import annotations
 
@@ -90,6 +90,7 @@ class PolicyNode(object):
         self._requests = None
         self._stopping = False
         self._last_status = None
+        self._last_status_pub = 0.0
         self._last_fcu = None
         self._time_sources = {}
         self._checks = {}
@@ -306,12 +307,14 @@ class PolicyNode(object):
             self._obs_pub.publish(self._obs_msg)
         self._gcmd_msg.data = frames.world_command_to_gate(out.command, self.core.gate).tolist()
         self._gcmd_pub.publish(self._gcmd_msg)
-        if out.state != self._last_state or t - self._last_state_pub >= 0.5:
+        state_changed = out.state != self._last_state
+        if state_changed or t - self._last_state_pub >= 0.5:
             self._state_pub.publish(self._String(data=out.state))
             self._last_state, self._last_state_pub = out.state, t
-        if out.status != self._last_status:
+        if out.status != self._last_status and (state_changed
+                                                or t - self._last_status_pub >= 0.25):
             self._status_pub.publish(self._String(data=out.status))
-            self._last_status = out.status
+            self._last_status, self._last_status_pub = out.status, t
 
     def _publish_latency(self, t):
         if t - self._last_latency_pub >= 2.0 and self.latency.values:
@@ -410,7 +413,7 @@ def main(argv=None):
         describe(controller), p.action_repeat, g.x, g.y, g.z, g.yaw, settings["pose_topic"],
         "pose_diff" if p.velocity_source == "pose_diff" else settings["velocity_topic"],
         settings["rate"], settings["trigger"], p.auto_offboard, p.auto_arm,
-        "sim" if p.sim else "vehicle (strict checks)", [list(r) for r in p.start_region],
+        "sim" if p.sim else "vehicle (strict checks)", np.round(p.start_region, 3).tolist(),
         region_source)
     rospy.spin()
     return 0

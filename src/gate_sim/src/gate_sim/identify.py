@@ -1,5 +1,5 @@
 """``rosrun gate_sim identify BAG [--out tau.yaml] [--plot fit.png] ...``: tau and command delay per
-axis from a bag of setpoints and measured velocity (README "System identification").
+axis from a bag of setpoints and measured velocity (docs/sysid.md).
 
 Reads the bag (only the longest armed + OFFBOARD stretch when it holds ``/mavros/state``), fits
 with :func:`gate_sim.sysid.identify`, prints the table, and writes a ``gate_sim:`` YAML that

@@ -3,7 +3,7 @@
 Pure Python; every method takes the time ``t`` explicitly. OFFBOARD is accepted after
 ``offboard_warmup_s`` of setpoints faster than ``offboard_min_rate_hz``; a setpoint gap over
 ``offboard_loss_timeout_s`` (COM_OF_LOSS_T) falls back to ``hold_mode``; the vehicle follows the
-world ENU velocity setpoint only while armed and in OFFBOARD, else holds (README "Flight").
+world ENU velocity setpoint only while armed and in OFFBOARD, else holds (docs/flight.md).
 """
 from __future__ import annotations
 

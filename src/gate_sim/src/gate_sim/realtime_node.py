@@ -3,7 +3,7 @@ node, :class:`gate_sim.realtime_sim.RealtimeSim` stepped at 1/Ts of wall time.
 
 Publishes the mocap pose (``~pose_rate``), mavros' local pose, velocity, state and extended state,
 ``~outcome`` (once) and ``~markers`` (RViz); serves mavros' arming and set_mode. Names:
-:mod:`gate_sim.interface`; parameters: :mod:`gate_sim.sim_params`; README "Flight".
+:mod:`gate_sim.interface`; parameters: :mod:`gate_sim.sim_params`; docs/flight.md.
 """
 from __future__ import annotations
 

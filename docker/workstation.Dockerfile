@@ -43,6 +43,7 @@ RUN apt-get update \
  && apt-get install -y --no-install-recommends \
         ros-core-dev python3-rospy python3-roslaunch python3-rostest python3-rosbag \
         ros-geometry-msgs python3-geometry-msgs python3-std-msgs python3-visualization-msgs \
+        python3-sensor-msgs \
         catkin ros-message-generation rosbash python3-venv \
         ros-message-runtime python3-rosgraph-msgs python3-genpy ros-std-msgs \
         python3-catkin-pkg python3-topic-tools \

@@ -22,9 +22,9 @@ DEFAULT_POLICY = "~/.ros/gate_td3/latest/actor.tflite"
 CONTROLLERS = ("tflite", "pd")
 TRIGGERS = ("pose", "timer")
 #: mavros's velocity setpoint frame parameter (absent: mavros's default LOCAL_NED).
-MAV_FRAME_PARAM = "/mavros/setpoint_velocity/mav_frame"
+MAV_FRAME_PARAM = interface.MAV_FRAME_PARAM
 #: The global e-stop (``std_msgs/Empty``), besides the node's own ``~estop``.
-ESTOP_TOPIC = "/estop"
+ESTOP_TOPIC = interface.ESTOP_TOPIC
 #: FlightParams fields that are not ROS parameters (the node takes them from the controller).
 NOT_PARAMS = ("action_repeat", "start_region")
 

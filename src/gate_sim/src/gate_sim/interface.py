@@ -28,6 +28,11 @@ CLOCK_TOPIC = "/clock"
 #: Motion-capture pose of rigid body ``<body>`` (vrpn_client_ros, ``geometry_msgs/PoseStamped``).
 POSE_TOPIC_FMT = "/vrpn_client_node/%s/pose"
 
+#: The global e-stop (``std_msgs/Empty``); the flight node also listens on its ``~estop``.
+ESTOP_TOPIC = "/estop"
+#: mavros's frame for velocity setpoints (must be LOCAL_NED, its default, for world commands).
+MAV_FRAME_PARAM = "/mavros/setpoint_velocity/mav_frame"
+
 ARMING_SERVICE = "/mavros/cmd/arming"
 SET_MODE_SERVICE = "/mavros/set_mode"
 

@@ -40,11 +40,15 @@ def action_repeat_from_metadata(metadata, source="actor.json"):
         warnings.warn(msg, stacklevel=2)
         _log.warning(msg)
         return 1
-    value = cfg["action_repeat"]
+    return check_action_repeat(cfg["action_repeat"], "%s: training_config.action_repeat" % source)
+
+
+def check_action_repeat(value, where):
+    """``value`` as an int >= 1 (an integral float is accepted), else ValueError naming
+    ``where``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value \
             or int(value) < 1:
-        raise ValueError("%s: training_config.action_repeat must be an integer >= 1, got %r"
-                         % (source, value))
+        raise ValueError("%s must be an integer >= 1, got %r" % (where, value))
     return int(value)
 
 

@@ -14,7 +14,12 @@ import warnings
 import numpy as np
 
 from gate_policy import controllers as base
-from gate_policy.controllers import Controller, ControllerError, PolicyLoadError
+from gate_policy.controllers import (
+    Controller,
+    ControllerError,
+    PolicyLoadError,
+    check_action_repeat,
+)
 
 _log = logging.getLogger(__name__)
 
@@ -38,12 +43,7 @@ def action_repeat_from_run_config(path_yaml):
     train = doc.get("train") if isinstance(doc, dict) else None
     if not isinstance(train, dict) or train.get("action_repeat") is None:
         return None
-    value = train["action_repeat"]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value \
-            or int(value) < 1:
-        raise ValueError("%s: train.action_repeat must be an integer >= 1, got %r"
-                         % (path_yaml, value))
-    return int(value)
+    return check_action_repeat(train["action_repeat"], "%s: train.action_repeat" % path_yaml)
 
 
 def _action_repeat_beside(path):

@@ -39,6 +39,7 @@ def smoke_flags(run_dir, steps=STEPS):
     return ["--backend", "local", "--steps", str(steps), "--seed", "0", "--run-dir", str(run_dir),
             "--set", "num_envs=4", "--set", "demo_decisions=50", "--set", "learning_starts=50",
             "--set", "batch_size=32", "--set", "eval_episodes=10", "--set", "eval_every_s=0",
+            "--set", "report_episodes=10",
             "--set", "sim={max_episode_steps: 100}", "--set", "torch_threads=1"]
 
 
@@ -132,6 +133,13 @@ def test_smoke_artifacts(smoke):
     # the first row follows the first critic-only update
     assert math.isnan(float(r[0]["actor_loss"]))
     assert summary["best_eval_success_pct"] == max(float(x["eval_success_pct"]) for x in r)
+    # the exported actor, reported on seeds disjoint from the selection's
+    from gate_td3.selection import REPORT_SEED_OFFSET
+
+    rep = summary["exported_report"]
+    assert summary["select_by"] == "time" and rep["seed"] == REPORT_SEED_OFFSET
+    assert rep["episodes"] == 10 and summary["exported_at_steps"] in [int(x["steps"]) for x in r]
+    assert "on 10 fresh episodes" in smoke.out
 
 
 def test_smoke_exported_actor(smoke):

@@ -117,3 +117,18 @@ def test_trainer_updates_and_demo_labels():
     # 0.5 updates per decision
     assert trainer.agent.updates == 11
     assert len(trainer.history) == 1 and trainer.history[-1]["steps"] == 40
+
+
+def test_trainer_evaluates_by_step_count():
+    """eval_every_steps: one evaluation at each multiple of the step grid once learning has
+    started (not by wall time), plus the final one; a resumed trainer keeps the same grid."""
+    cfg = TrainConfig(num_envs=2, action_repeat=1, stochastic=False, total_steps=130,
+                      learning_starts=10, batch_size=8, buffer_size=1000, eval_episodes=2,
+                      eval_screen_episodes=0, eval_every_s=1e9, eval_every_steps=40,
+                      torch_threads=1, sim={"max_episode_steps": 20})
+    env = VecGateFlight(2, config=SimConfig.from_dict(cfg.sim, base=SimConfig(stochastic=False)))
+    trainer = Trainer(cfg, env)
+    trainer.train(total_steps=90)
+    assert [r["steps"] for r in trainer.history] == [40, 80, 90]
+    trainer.train(total_steps=130)
+    assert [r["steps"] for r in trainer.history] == [40, 80, 90, 120, 130]

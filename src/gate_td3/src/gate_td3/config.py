@@ -9,6 +9,9 @@ import dataclasses
 from dataclasses import dataclass, field, fields
 from typing import Any, Dict, Optional
 
+#: TD3 update implementations (:class:`gate_td3.td3.TD3`): the fast default and the reference.
+UPDATE_IMPLS = ("fused", "plain")
+
 
 @dataclass
 class TrainConfig:
@@ -46,14 +49,30 @@ class TrainConfig:
 
     # --- evaluation / outputs ---
     eval_every_s: float = 30.0  #: wall seconds between evaluations
+    #: evaluate every this many simulator periods instead (0 = by wall time, ``eval_every_s``);
+    #: the ``paper`` preset evaluates by steps, as the paper's learning curve is drawn
+    eval_every_steps: int = 0
     eval_episodes: int = 1000  #: stochastic episodes per evaluation, deterministic actor
     eval_screen_episodes: int = 200  #: a cheaper first pass; the full evaluation runs only once
     #: the screen is within 5 points of ``target_success`` (0 = always the full evaluation)
     target_success: float = 0.95  #: success rate at which the run is "solved" (logged)
     stop_at_success: float = 0.0  #: stop early once eval success >= this (0 = never)
     checkpoint_every_s: float = 120.0
+    #: which evaluation's actor is exported (gate_td3.selection): "time" = success within 0.5
+    #: points of the best, then the shortest mean time to gate; "return" = (success, mean return),
+    #: the paper's ranking
+    select_by: str = "time"
+    #: episodes of the final report of the exported actor, on seeds disjoint from the selection's
+    #: (0 = no report)
+    report_episodes: int = 1000
     #: torch intra-op threads (1 keeps update times steady when other processes share the cores)
     torch_threads: int = 1
+    #: TD3 update implementation: "fused" (both critics in one batched matmul, fused Adam, in-place
+    #: Polyak; the same mathematics) or "plain" (the reference; docs/training.md, "Fast updates")
+    update_impl: str = "fused"
+    #: opt-in: forward and backward passes of the fused update in bfloat16 autocast (AMX);
+    #: weights, Adam state and losses stay float32. Not the same mathematics as float32
+    update_bf16: bool = False
 
     def __post_init__(self):
         self.validate()
@@ -80,6 +99,19 @@ class TrainConfig:
             raise ValueError("gamma must be in (0, 1], got %r" % (self.gamma,))
         if self.polyak_tau > 1.0:
             raise ValueError("polyak_tau must be <= 1, got %r" % (self.polyak_tau,))
+        if self.eval_every_steps < 0 or self.report_episodes < 0:
+            raise ValueError("eval_every_steps and report_episodes must be >= 0, got %r, %r"
+                             % (self.eval_every_steps, self.report_episodes))
+        from .selection import SELECT_MODES
+
+        if self.select_by not in SELECT_MODES:
+            raise ValueError("select_by must be one of %s, got %r"
+                             % (", ".join(SELECT_MODES), self.select_by))
+        if self.update_impl not in UPDATE_IMPLS:
+            raise ValueError("update_impl must be one of %s, got %r"
+                             % (", ".join(UPDATE_IMPLS), self.update_impl))
+        if self.update_bf16 and self.update_impl != "fused":
+            raise ValueError("update_bf16 needs update_impl 'fused', got %r" % (self.update_impl,))
         if not isinstance(self.sim, dict):
             raise ValueError("sim must be a mapping of gate_sim config keys")
 
@@ -97,7 +129,8 @@ PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": dict(
         actor_lr=1e-5, critic_lr=2e-5, polyak_tau=1e-3, target_noise=0.2, total_steps=2_500_000,
         num_envs=1, action_repeat=1, updates_per_decision=1.0, learning_starts=10_000,
-        reward_scale=1.0, batch_size=256,
+        reward_scale=1.0, batch_size=256, eval_every_steps=25_000, eval_episodes=200,
+        eval_screen_episodes=0, select_by="return",
     ),
     "default": dict(
         actor_lr=1e-3, critic_lr=1e-3, polyak_tau=5e-3, target_noise=0.2, gamma=0.99,

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from .checkpoints import save_checkpoint
+from .selection import Selector
 
 
 class redirect_fds:
@@ -53,13 +54,14 @@ def _fmt_eta(seconds):
 
 class RunLogger:
     """Trainer callback: progress.csv, TensorBoard scalars, the learning curve, best-actor export
-    (by evaluation success, then mean return) and checkpoints every ``checkpoint_every_s``."""
+    (``cfg.select_by``, :class:`gate_td3.selection.Selector`) and checkpoints every
+    ``checkpoint_every_s``."""
 
     def __init__(self, run_dir: str, cfg, backend: str, quiet=False):
         self.run_dir, self.cfg, self.backend, self.quiet = run_dir, cfg, backend, quiet
         self.csv_path = os.path.join(run_dir, "progress.csv")
         self._fields: Optional[List[str]] = None
-        self.best_key = (-1.0, -math.inf)
+        self.selector = Selector(getattr(cfg, "select_by", "time"))
         self.last_ckpt = time.monotonic()
         try:
             from torch.utils.tensorboard import SummaryWriter
@@ -76,9 +78,7 @@ class RunLogger:
                 if isinstance(v, (int, float)) and math.isfinite(v):
                     self.tb.add_scalar(k, v, row["steps"])
             self.tb.flush()
-        key = (row["eval_success_pct"], row["eval_return_mean"])
-        if key > self.best_key:
-            self.best_key = key
+        if self.selector.offer(row):
             self.export_best(trainer, row)
         if time.monotonic() - self.last_ckpt >= self.cfg.checkpoint_every_s:
             save_checkpoint(self.run_dir, trainer, self.backend)

@@ -8,7 +8,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import signal
 import sys
@@ -130,9 +129,7 @@ def run(args) -> int:
     logger = RunLogger(run_dir, cfg, backend)
     trainer.callbacks.append(logger)
     if ck is not None:
-        if trainer.history:  # the exported actor is the best of the whole run
-            logger.best_key = max((r.get("eval_success_pct", -1.0),
-                                   r.get("eval_return_mean", -math.inf)) for r in trainer.history)
+        logger.selector.replay(trainer.history)  # the exported actor is the best of the whole run
         print("[train] resumed %s at %d steps" % (run_dir, trainer.steps))
     print("[train] run folder %s  preset %s  backend %s  drones %d  steps %d"
           % (run_dir, args.preset if not args.resume else "(resumed)", backend, cfg.num_envs,
@@ -164,13 +161,25 @@ def run(args) -> int:
         logger.close()
         if hasattr(env, "close"):
             env.close()
+    best = logger.selector.best
     summary = {
         "steps": trainer.steps, "wall_s": trainer.elapsed_s, "updates": trainer.agent.updates,
         "best_eval_success_pct": trainer.best_success,
         "first_reached_target_s": trainer.first_solved_s, "target_success": cfg.target_success,
         "last_eval": trainer.history[-1] if trainer.history else None,
+        "select_by": cfg.select_by,
+        "exported_at_steps": None if best is None else best.get("steps"),
+        "exported_selection_eval": None if best is None else
+        {k: v for k, v in best.items() if k.startswith("eval_")},
+        "exported_report": report_exported(run_dir, cfg),
     }
     write_summary(run_dir, summary)
+    rep = summary["exported_report"]
+    if rep is not None:
+        print("[train] exported actor (selected by %s at %s steps) on %d fresh episodes (seeds "
+              "%d+): success %.1f%%, time to gate %.2f s"
+              % (cfg.select_by, summary["exported_at_steps"], rep["episodes"], rep["seed"],
+                 rep["success_pct"], rep["time_to_gate_mean_s"]))
     print("[train] done: %d steps in %.0f s, best eval success %.1f%%%s"
           % (trainer.steps, trainer.elapsed_s, trainer.best_success,
              "" if trainer.first_solved_s is None else
@@ -178,6 +187,25 @@ def run(args) -> int:
              % (100 * cfg.target_success, trainer.first_solved_s)))
     print("artifacts: %s" % run_dir, flush=True)
     return status
+
+
+def report_exported(run_dir, cfg):
+    """The exported ``actor.pt`` evaluated on ``cfg.report_episodes`` episodes whose seeds are
+    disjoint from the selection's (:data:`gate_td3.selection.REPORT_SEED_OFFSET`); None when
+    there is no exported actor or the report is off."""
+    path = os.path.join(run_dir, "actor.pt")
+    if cfg.report_episodes <= 0 or not os.path.isfile(path):
+        return None
+    from .controllers import load_torch
+    from .rollouts import evaluate
+    from .selection import REPORT_SEED_OFFSET
+
+    actor = load_torch(path, action_repeat=cfg.action_repeat)
+    seed = cfg.seed + REPORT_SEED_OFFSET
+    row = evaluate(actor.act_batch, cfg.report_episodes, seed=seed, stochastic=cfg.stochastic,
+                   action_repeat=cfg.action_repeat, sim=cfg.sim)
+    row["seed"] = seed
+    return row
 
 
 def main(argv=None):

@@ -18,6 +18,7 @@ from gate_sim.reward import OUTCOMES
 
 from .config import TrainConfig
 from .rollouts import evaluate
+from .selection import SELECTION_SEED_OFFSET
 from .td3 import TD3, OUNoise, ReplayBuffer
 
 
@@ -61,7 +62,7 @@ class Trainer:
         """:func:`gate_td3.rollouts.evaluate` of the current actor (the configured model)."""
         cfg = self.cfg
         return evaluate(self.agent.act, episodes or cfg.eval_episodes,
-                        seed=cfg.seed + 1_000_003 if seed is None else seed,
+                        seed=cfg.seed + SELECTION_SEED_OFFSET if seed is None else seed,
                         stochastic=cfg.stochastic, action_repeat=cfg.action_repeat, sim=cfg.sim)
 
     def explore(self, obs):
@@ -84,6 +85,10 @@ class Trainer:
         obs = self._obs
         t_start = time.monotonic() - self.elapsed_s
         next_eval = self.elapsed_s + cfg.eval_every_s
+        by_steps = cfg.eval_every_steps > 0
+        # by steps: the next multiple of eval_every_steps (a resumed run keeps the same grid)
+        next_eval_step = (self.steps // cfg.eval_every_steps + 1) * cfg.eval_every_steps \
+            if by_steps else 0
         steps_at_log, t_at_log = self.steps, time.monotonic()
         while self.steps < total and not (stop and stop()):
             act, expert = self.explore(obs)
@@ -114,7 +119,8 @@ class Trainer:
                     self._last_losses.update(losses)
             self.elapsed_s = time.monotonic() - t_start
             learning = self.agent.updates > 0  # no point evaluating the untrained actor
-            if (learning and self.elapsed_s >= next_eval) or self.steps >= total:
+            due = self.steps >= next_eval_step if by_steps else self.elapsed_s >= next_eval
+            if (learning and due) or self.steps >= total:
                 now = time.monotonic()
                 sps = (self.steps - steps_at_log) / max(now - t_at_log, 1e-9)
                 self._obs = obs
@@ -123,6 +129,9 @@ class Trainer:
                 # evaluation time counts as wall time (time to policy is wall time)
                 self.elapsed_s = time.monotonic() - t_start
                 next_eval = self.elapsed_s + cfg.eval_every_s
+                if by_steps:
+                    while next_eval_step <= self.steps:
+                        next_eval_step += cfg.eval_every_steps
                 if (cfg.stop_at_success and row["eval_episodes"] >= cfg.eval_episodes
                         and row["eval_success_pct"] >= 100.0 * cfg.stop_at_success):
                     break

@@ -1,5 +1,6 @@
-"""Simulator throughput rows: single gymnasium env (raw and through ``gymnasium.make``) and
-``VecGateFlight`` at N = 1 ... 4096, deterministic and stochastic (docs/benchmarks.md).
+"""Simulator throughput rows: single gymnasium env (raw and through ``gymnasium.make``),
+``VecGateFlight`` at N = 1 ... 4096, deterministic and stochastic, and ``VecGateCourse`` at
+N = 1024 on random 5-gate courses (docs/benchmarks.md).
 
 Policies: ``steer`` flies toward the gate centre (episodes end and reset at a realistic rate);
 ``random`` cycles pre-drawn uniform actions (the action cost is not timed). Resets are inside the
@@ -12,6 +13,8 @@ import sys
 
 import numpy as np
 
+from gate_sim.course import FINISHED
+from gate_sim.course_vec_env import VecGateCourse
 from gate_sim.reward import OUTCOMES, SUCCESS
 from gate_sim.vec_env import VecGateFlight
 
@@ -19,6 +22,8 @@ from . import table
 
 ENV_ID = "gate_sim/GateFlight-v0"
 VEC_SIZES = (1, 64, 1024, 4096)
+COURSE_SIZES = (1024,)
+COURSE_GATES = 5
 
 
 def steer_actions(obs):
@@ -155,8 +160,36 @@ def _vec(n, stochastic, policy):
     return row
 
 
+def _vec_course(n, stochastic, gates=COURSE_GATES):
+    def row(seconds):
+        venv = VecGateCourse(n, course="random:%d" % gates, stochastic=stochastic)
+        tally = Tally()
+        obs, _ = venv.reset(seed=0)
+        state = {"obs": obs, "passed": 0}
+
+        def step():
+            obs, _, term, trunc, info = venv.step(steer_actions(state["obs"][:, :8]))
+            state["passed"] += int(info["passed"].sum())
+            if "done_index" in info:
+                idx = info["done_index"]
+                tally.episodes += idx.size
+                tally.successes += int(np.count_nonzero(info["outcome"][idx] == FINISHED))
+                tally.steps += int(info["episode_length"][idx].sum())
+            state["obs"] = obs
+            return n
+
+        rate = table.time_loop(step, seconds, warmup=min(0.2, 0.1 * seconds))
+        note = tally.note().replace("success", "finished") + ", %d gates passed" % state["passed"]
+        return ("VecGateCourse N=%d, random %d-gate courses, %s, steer" % (n, gates,
+                                                                         _kind(stochastic)),
+                rate, "drone-steps/s", note)
+
+    return row
+
+
 def register_rows():
-    """Add the single-env (group ``single``) and vectorised (group ``vec``) rows."""
+    """Add the single-env (group ``single``) and vectorised (group ``vec``, the course env
+    included) rows."""
     for policy in ("steer", "random"):
         for stochastic in (False, True):
             table.register(_single_raw(stochastic, policy),
@@ -169,6 +202,9 @@ def register_rows():
             for n in VEC_SIZES:
                 table.register(_vec(n, stochastic, policy),
                                name="vec N=%d %s %s" % (n, _kind(stochastic), policy), group="vec")
+    for n in COURSE_SIZES:
+        table.register(_vec_course(n, True), name="course vec N=%d stochastic steer" % n,
+                       group="vec")
 
 
 def main(argv=None):

@@ -45,7 +45,7 @@ RUN rm -f /etc/apt/sources.list.d/ros*.list \
 RUN apt-get update \
  && apt-get install -y --no-install-recommends \
         ros-noetic-mavros ros-noetic-mavros-extras ros-noetic-mavros-msgs \
-        ros-noetic-vrpn-client-ros ros-noetic-topic-tools \
+        ros-noetic-vrpn-client-ros ros-noetic-topic-tools ros-noetic-sensor-msgs \
         ros-noetic-catkin ros-noetic-message-generation ros-noetic-message-runtime \
         ros-noetic-rospy ros-noetic-roslaunch ros-noetic-rosbag ros-noetic-rostest \
         ros-noetic-std-msgs ros-noetic-geometry-msgs ros-noetic-visualization-msgs \

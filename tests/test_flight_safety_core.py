@@ -247,6 +247,22 @@ def test_a_state_change_drops_waiting_requests():
 # -- gap 5: gate yaw, start region, floor / ceiling -----------------------------------------------
 
 
+#: The gate parameters a vehicle node needs (no defaults with ~sim false).
+VEHICLE_GATE = {"gate_x": 0.0, "gate_y": 0.0, "gate_z": 1.5, "gate_yaw": 0.0}
+
+
+def test_vehicle_gate_pose_has_no_default():
+    for missing in node_params.GATE_PARAMS:
+        get = {k: v for k, v in VEHICLE_GATE.items() if k != missing}
+        with pytest.raises(ParamError, match="~%s not set" % missing):
+            node_params.read_params(dict(get, sim=False).get)
+        with pytest.raises(ParamError, match=missing):  # an empty launch arg is missing too
+            node_params.read_params(dict(get, sim="false", **{missing: ""}).get)
+    s = node_params.read_params(dict(VEHICLE_GATE, sim=False).get)
+    assert s["gate"].z == 1.5 and s["flight"]["sim"] is False
+    assert node_params.read_params({"sim": True}.get)["gate"].z == 0.0  # sim: the origin
+
+
 def test_gate_yaw_outside_pi_is_an_error():
     with pytest.raises(ParamError, match="gate_yaw"):
         node_params.read_params({"gate_yaw": 90.0}.get)
@@ -513,11 +529,14 @@ def test_mav_frame_never_read_refuses_fly():
     assert any("publishers not checked" in r for r in refuse)
 
 
-def test_sim_detection_from_the_arming_service_provider():
-    assert policy_node.simulated_fcu([[interface.ARMING_SERVICE, ["/gate_sim"]]])
-    assert not policy_node.simulated_fcu([[interface.ARMING_SERVICE, ["/mavros"]]])
-    assert not policy_node.simulated_fcu([])
+def test_sim_must_be_set_explicitly():
+    """~sim unset is refused (exit 2 in the node: policy_node.main calls require_sim)."""
     assert node_params.read_params({}.get)["flight"]["sim"] is None
+    with pytest.raises(ParamError, match="~sim is not set"):
+        node_params.require_sim(node_params.read_params({}.get))
+    assert node_params.require_sim(node_params.read_params({"sim": "false", **VEHICLE_GATE}.get)) \
+        is False
+    assert not hasattr(policy_node, "detect_sim")  # no guessing from the master
     assert node_params.read_params({"sim": True}.get)["flight"]["sim"] is True
     with pytest.raises(ParamError, match="sim"):
         node_params.read_params({"sim": "maybe"}.get)

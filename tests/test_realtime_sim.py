@@ -163,3 +163,74 @@ def test_markers_and_px4_defaults():
                   ("drone", 0), ("drone", 1)]
     assert len(arr.markers[4].points) == 24  # 12 edges
     assert isinstance(PX4Model().mode, str)
+
+
+# -- fault injection (issue 10: battery, PX4 local frame) ----------------------------------------
+
+
+def test_battery_drains_only_while_armed():
+    from gate_sim.realtime_sim import BATTERY_EMPTY_V, BATTERY_FULL_V, SimBattery
+
+    b = SimBattery()
+    assert b.fraction == 1.0 and b.voltage == pytest.approx(BATTERY_FULL_V)
+    assert b.update(100.0, armed=True) == 1.0  # default: never drains
+    b = SimBattery(start=0.5, drain_per_s=0.1)
+    assert b.update(2.0, armed=False) == 0.5
+    assert b.update(2.0, armed=True) == pytest.approx(0.3)
+    assert b.update(10.0, armed=True) == 0.0 and b.voltage == pytest.approx(BATTERY_EMPTY_V)
+    for bad in ({"start": 1.5}, {"start": -0.1}, {"drain_per_s": -1.0},
+                {"start": float("nan")}):
+        with pytest.raises(ValueError, match="battery"):
+            SimBattery(**bad)
+
+
+def test_local_frame_rotates_pose_velocity_and_setpoints():
+    from gate_sim.realtime_sim import LocalFrame
+
+    ident = LocalFrame()
+    assert ident.identity
+    p, y = ident.pose([1.0, 2.0, 3.0], 0.4)
+    np.testing.assert_allclose(p, [1.0, 2.0, 3.0]) and y == pytest.approx(0.4)
+    f = LocalFrame(yaw_rad=np.pi / 2, offset_m=[0.0, 0.0, 1.0])
+    assert not f.identity
+    p, y = f.pose([1.0, 0.0, 0.0], 0.2)
+    np.testing.assert_allclose(p, [0.0, 1.0, 1.0], atol=1e-12)
+    assert y == pytest.approx(0.2 + np.pi / 2)
+    np.testing.assert_allclose(f.velocity([1.0, 0.0, 0.5]), [0.0, 1.0, 0.5], atol=1e-12)
+    # a setpoint "forward along local +y" is world +x: the inverse of velocity()
+    np.testing.assert_allclose(f.command_to_world([0.0, 1.0, 0.5, 0.3]), [1.0, 0.0, 0.5, 0.3],
+                               atol=1e-12)
+    with pytest.raises(ValueError, match="finite"):
+        LocalFrame(float("nan"))
+
+
+def test_fault_injection_params():
+    from gate_sim.interface import ParamError
+    from gate_sim.sim_params import read_realtime_params
+
+    d = read_realtime_params({}.get)
+    assert (d.battery_start, d.battery_drain_per_s, d.px4_frame_yaw) == (1.0, 0.0, 0.0)
+    assert d.px4_frame_offset == [0.0, 0.0, 0.0]
+    r = read_realtime_params({"battery_start": 0.2, "battery_drain_per_s": 0.01,
+                              "px4_frame_yaw": 0.3, "px4_frame_offset": "1, 2, 0"}.get)
+    assert (r.battery_start, r.battery_drain_per_s, r.px4_frame_yaw) == (0.2, 0.01, 0.3)
+    assert r.px4_frame_offset == [1.0, 2.0, 0.0]
+    for bad, name in [({"battery_start": 2.0}, "battery_start"),
+                      ({"battery_drain_per_s": -0.1}, "battery_drain_per_s"),
+                      ({"px4_frame_yaw": 30.0}, "px4_frame_yaw"),
+                      ({"px4_frame_offset": [1.0, 2.0]}, "px4_frame_offset"),
+                      ({"px4_frame_offset": "a b c"}, "px4_frame_offset")]:
+        with pytest.raises(ParamError, match=name):
+            read_realtime_params(bad.get)
+
+
+def test_gate_sim_yaml_has_the_fault_defaults():
+    from pathlib import Path
+
+    import yaml
+
+    from gate_sim.sim_params import read_realtime_params
+
+    cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "src" / "gate_sim" / "config"
+                          / "gate_sim.yaml").read_text())
+    assert read_realtime_params(cfg.get) == read_realtime_params({}.get)

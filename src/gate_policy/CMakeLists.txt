@@ -24,7 +24,9 @@ catkin_install_python(PROGRAMS
 if(CATKIN_ENABLE_TESTING)
   catkin_install_python(PROGRAMS
     ../../tests/ros/flight_check.py
+    ../../tests/ros/flight_faults_check.py
     ../../tests/ros/flight_safety_check.py
+    ../../tests/ros/flight_takeover_check.py
     ../../tests/ros/step_test_check.py
     DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
   )

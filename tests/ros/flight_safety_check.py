@@ -114,7 +114,9 @@ class World(object):
 
 
 def start_node(name, *args):
-    cmd = ["rosrun", "gate_policy", "gate_policy_node", "__name:=" + name] + list(args)
+    # ~sim must be given (the node exits with status 2 without it)
+    cmd = ["rosrun", "gate_policy", "gate_policy_node", "__name:=" + name, "_sim:=true"]
+    cmd += list(args)
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 

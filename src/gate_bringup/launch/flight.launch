@@ -1,11 +1,20 @@
 <!--
   Fly the gate policy: gate_policy_node + (sim:=true) the realtime gate_sim as OptiTrack + PX4
-  stand-in, or (sim:=false) mavros (px4.launch) and the VRPN client on the vehicle.
+  stand-in, or (sim:=false) the policy side only, on top of vehicle.launch (mavros, VRPN client,
+  vision-pose relay), which runs in its own terminal and survives policy-node restarts.
 
     roslaunch gate_bringup flight.launch                                  # sim, trained actor
     roslaunch gate_bringup flight.launch controller:=pd auto_offboard:=true rviz:=true
-    roslaunch gate_bringup flight.launch sim:=false fcu_url:=/dev/ttyACM0:921600 \
-        gate_x:=1.0 gate_z:=1.5 record:=$HOME/flights/run1.bag              # vehicle
+    roslaunch gate_bringup vehicle.launch fcu_url:=/dev/ttyACM0:921600 vision_pose:=true  # once
+    roslaunch gate_bringup flight.launch sim:=false gate_x:=1.0 gate_y:=0.0 gate_z:=1.5 \
+        gate_yaw:=0.0 record:=$HOME/flights/run1.bag                       # vehicle, per flight
+
+  sim:=false: the gate pose (gate_x, gate_y, gate_z, gate_yaw) has no default; the launch stops
+  before anything starts when one is missing (the node, started without them or without ~sim,
+  exits with status 2). vehicle:=true includes vehicle.launch here (one
+  terminal): less safe, since a Ctrl-C of this launch then also stops mavros and the mocap feed.
+  No node is required: a policy node that exits leaves the simulator / vehicle stack running
+  (the PX4 stand-in holds after COM_OF_LOSS_T); docs/real_vehicle.md, exits.
 
   Sequence (gate_policy/flight.py): zero setpoints for stream_zero_s, then OFFBOARD (pilot, or
   auto_offboard), then the controller flies until the gate is passed, hovers, and asks for
@@ -14,22 +23,24 @@
 -->
 <launch>
   <arg name="sim" default="true"
-       doc="true: realtime gate_sim (mocap + PX4/mavros stand-in); false: mavros px4.launch + mocap"/>
+       doc="true: realtime gate_sim (mocap + PX4/mavros stand-in); false: the policy side on the vehicle (vehicle.launch runs separately)"/>
+  <arg name="vehicle" default="false"
+       doc="sim:=false: also include vehicle.launch (mavros, VRPN, relay) here; one terminal, less safe: stopping this launch stops mavros too"/>
   <arg name="policy" default="$(env HOME)/.ros/gate_td3/latest/actor.tflite"
        doc="actor.tflite (its actor.json beside it); default the latest training run's"/>
   <arg name="controller" default="tflite" doc="tflite (the trained actor) | pd (PD baseline)"/>
-  <arg name="gate_x" default="0.0" doc="gate centre in the world ENU frame, m"/>
-  <arg name="gate_y" default="0.0" doc="gate centre in the world ENU frame, m"/>
-  <arg name="gate_z" default="0.0" doc="gate centre in the world ENU frame, m"/>
-  <arg name="gate_yaw" default="0.0" doc="gate normal (direction of passage), rad from east"/>
+  <arg name="gate_x" default="$(eval '0.0' if arg('sim') else '')" doc="gate centre in the world ENU frame, m (sim:=false: required)"/>
+  <arg name="gate_y" default="$(eval '0.0' if arg('sim') else '')" doc="gate centre in the world ENU frame, m (sim:=false: required)"/>
+  <arg name="gate_z" default="$(eval '0.0' if arg('sim') else '')" doc="gate centre in the world ENU frame, m (sim:=false: required)"/>
+  <arg name="gate_yaw" default="$(eval '0.0' if arg('sim') else '')" doc="gate normal (direction of passage), rad from east, in [-pi, pi] (sim:=false: required)"/>
   <arg name="body" default="drone" doc="mocap rigid body: pose on /vrpn_client_node/BODY/pose"/>
   <arg name="pose_topic" default="" doc="pose topic of the policy node (empty: /vrpn_client_node/BODY/pose)"/>
   <arg name="velocity_source" default="mavros" doc="mavros (velocity_local) | pose_diff (filtered pose difference)"/>
-  <arg name="fcu_url" default="/dev/ttyACM0:57600" doc="sim:=false: mavros FCU connection"/>
-  <arg name="gcs_url" default="" doc="sim:=false: mavros GCS bridge (e.g. udp://@192.168.1.10)"/>
-  <arg name="mocap" default="vrpn" doc="sim:=false: vrpn (vrpn_client_ros sample.launch) | none (pose from elsewhere)"/>
-  <arg name="vrpn_server" default="localhost" doc="sim:=false, mocap:=vrpn: the OptiTrack (Motive) VRPN server"/>
-  <arg name="vision_pose" default="false" doc="sim:=false: relay the mocap pose to /mavros/vision_pose/pose (topic_tools)"/>
+  <arg name="fcu_url" default="/dev/ttyACM0:57600" doc="sim:=false vehicle:=true: mavros FCU connection (vehicle.launch)"/>
+  <arg name="gcs_url" default="" doc="sim:=false vehicle:=true: mavros GCS bridge (e.g. udp://@192.168.1.10)"/>
+  <arg name="mocap" default="vrpn" doc="sim:=false vehicle:=true: vrpn (vrpn_client_ros sample.launch) | none (pose from elsewhere)"/>
+  <arg name="vrpn_server" default="localhost" doc="sim:=false vehicle:=true, mocap:=vrpn: the OptiTrack (Motive) VRPN server"/>
+  <arg name="vision_pose" default="false" doc="sim:=false vehicle:=true: relay the mocap pose to /mavros/vision_pose/pose (topic_tools)"/>
   <arg name="auto_offboard" default="false" doc="request OFFBOARD after the zero-setpoint stream (else the pilot switches)"/>
   <arg name="auto_arm" default="$(eval arg('sim') and arg('auto_offboard'))"
        doc="request arming too (default: only in the simulation with auto_offboard)"/>
@@ -53,34 +64,31 @@
       <arg name="stochastic" value="$(arg stochastic)"/>
       <arg name="seed" value="$(arg seed)"/>
       <arg name="start" value="$(arg start)"/>
-      <arg name="required" value="true"/>
+      <!-- not required: a policy node that exits leaves the PX4 stand-in holding -->
+      <arg name="required" value="false"/>
       <arg name="output" value="$(arg output)"/>
     </include>
   </group>
 
-  <!-- ================= vehicle: mavros + mocap ================================================= -->
+  <!-- ================= vehicle: the policy side; vehicle.launch runs on its own ============= -->
   <group unless="$(arg sim)">
-    <!-- evaluated while this file is read: a clear error instead of "Resource not found" -->
-    <param name="gate_flight/mavros_path"
-           command="$(find gate_bringup)/scripts/require_package mavros sim:=false starts mavros (px4.launch) to talk to the flight controller"/>
-    <include file="$(find mavros)/launch/px4.launch">
+    <!-- evaluated while this file is read: nothing starts without the gate pose -->
+    <param name="gate_flight/gate_pose"
+           command="$(find gate_bringup)/scripts/require_args 'sim:=false has no default gate pose' gate_x=$(arg gate_x) gate_y=$(arg gate_y) gate_z=$(arg gate_z) gate_yaw=$(arg gate_yaw)"/>
+    <include if="$(arg vehicle)" file="$(find gate_bringup)/launch/vehicle.launch">
       <arg name="fcu_url" value="$(arg fcu_url)"/>
       <arg name="gcs_url" value="$(arg gcs_url)"/>
+      <arg name="mocap" value="$(arg mocap)"/>
+      <arg name="vrpn_server" value="$(arg vrpn_server)"/>
+      <arg name="body" value="$(arg body)"/>
+      <arg name="vision_pose" value="$(arg vision_pose)"/>
     </include>
-    <group if="$(eval mocap == 'vrpn')">
-      <param name="gate_flight/vrpn_client_ros_path"
-             command="$(find gate_bringup)/scripts/require_package vrpn_client_ros mocap:=vrpn starts the VRPN client for the OptiTrack pose (or use mocap:=none)"/>
-      <include file="$(find vrpn_client_ros)/launch/sample.launch">
-        <arg name="server" value="$(arg vrpn_server)"/>
-      </include>
-    </group>
-    <node if="$(arg vision_pose)" pkg="topic_tools" type="relay" name="vision_pose_relay"
-          args="/vrpn_client_node/$(arg body)/pose /mavros/vision_pose/pose"/>
   </group>
 
   <!-- ================= the policy node ========================================================== -->
+  <!-- not required: its exit (crash, Ctrl-C, bad policy: status 3) takes nothing else down -->
   <node pkg="gate_policy" type="gate_policy_node" name="gate_policy" output="$(arg output)"
-        required="true">
+        required="false">
     <rosparam command="load" file="$(find gate_policy)/config/gate_policy.yaml"/>
     <param name="sim" value="$(arg sim)"/>
     <param name="controller" value="$(arg controller)"/>
@@ -88,10 +96,10 @@
     <param name="body" value="$(arg body)"/>
     <param name="pose_topic" value="$(arg pose_topic)"/>
     <param name="velocity_source" value="$(arg velocity_source)"/>
-    <param name="gate_x" value="$(arg gate_x)"/>
-    <param name="gate_y" value="$(arg gate_y)"/>
-    <param name="gate_z" value="$(arg gate_z)"/>
-    <param name="gate_yaw" value="$(arg gate_yaw)"/>
+    <param if="$(eval gate_x != '')" name="gate_x" value="$(arg gate_x)"/>
+    <param if="$(eval gate_y != '')" name="gate_y" value="$(arg gate_y)"/>
+    <param if="$(eval gate_z != '')" name="gate_z" value="$(arg gate_z)"/>
+    <param if="$(eval gate_yaw != '')" name="gate_yaw" value="$(arg gate_yaw)"/>
     <param name="auto_offboard" value="$(arg auto_offboard)"/>
     <param name="auto_arm" value="$(arg auto_arm)"/>
   </node>

@@ -13,8 +13,8 @@
   and PX4/mavros stand-in, and the node requests OFFBOARD and arming itself. sim_config:=FILE
   flies the simulator with other taus / latency (e.g. an earlier identify result, to check it).
 
-  sim:=false: mavros must already be running and connected (e.g. `roslaunch mavros px4.launch
-  fcu_url:=...`, or flight.launch's mavros part) and the mocap pose must be on
+  sim:=false: mavros must already be running and connected (`roslaunch gate_bringup
+  vehicle.launch fcu_url:=... vision_pose:=true`) and the mocap pose must be on
   /vrpn_client_node/BODY/pose (vrpn_client_ros); PX4 should fuse it (vision pose) so that
   /mavros/local_position/velocity_local is the mocap-based velocity in the same ENU frame. The
   pilot takes off and hovers in POSCTL at a safe spot with room (box, default +-1.5 m) around it,

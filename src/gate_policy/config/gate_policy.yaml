@@ -15,11 +15,11 @@ pd_gains: {}              # PD gain overrides (gate_policy.pd.PDGains: kp_x, kp_
                           # kp_yaw, kd_yaw, v_forward_max, v_forward_min, align_m)
 
 # --- gate (world ENU, m and rad): the observation is the drone's state in this gate's frame -----
-gate_x: 0.0
-gate_y: 0.0
-gate_z: 0.0
-gate_yaw: 0.0             # gate normal (direction of passage), counter-clockwise from east;
-                          # in [-pi, pi] (a value outside is an error: degrees are a common slip)
+# gate_x, gate_y, gate_z, gate_yaw: not set here on purpose. In the simulation (sim: true) they
+# default to 0 (the gate at the origin); on the vehicle (sim: false) each must be given (the node
+# exits with status 2 naming the missing ones; flight.launch sim:=false stops before anything
+# starts). gate_yaw is the gate normal (direction of passage), counter-clockwise from east, in
+# [-pi, pi] (a value outside is an error: degrees are a common slip).
 
 # --- topics and timing ---------------------------------------------------------------------------
 body: drone               # mocap body: pose topic /vrpn_client_node/<body>/pose
@@ -35,11 +35,11 @@ velocity_source: mavros   # mavros: /mavros/local_position/velocity_local
 pose_diff_tau_s: 0.05     # pose_diff low-pass time constant, s (0 = unfiltered)
 
 # --- simulator or vehicle -----------------------------------------------------------------------
-sim: ""                   # true: the realtime gate_sim (a missing battery / local pose is a warning,
-                          # auto_offboard needs no IN_AIR, no world floor / ceiling); false: the
-                          # vehicle, strict (each of those refuses FLY); "": ask the master (sim
-                          # only when /gate_sim alone serves /mavros/cmd/arming); flight.launch
-                          # sets it from its sim arg
+sim: ""                   # required: true: the realtime gate_sim (a missing battery / local pose is
+                          # a warning, auto_offboard needs no IN_AIR, no world floor / ceiling);
+                          # false: the vehicle, strict (each of those refuses FLY; the gate pose
+                          # must be given). "" (unset): the node exits with status 2 naming ~sim,
+                          # no guess; flight.launch sets it from its sim arg
 
 # --- sequence ------------------------------------------------------------------------------------
 stream_zero_s: 1.5        # zero setpoints streamed (with valid poses) before any OFFBOARD request

@@ -20,3 +20,9 @@ offboard_loss_timeout: 1.0    # s without setpoints before the OFFBOARD failsafe
 # start: [-5.0, 0.0, 0.5, 0.0]  # world [x, y, z, yaw] (m, rad); unset: a seeded draw from the
 #                               # start region in front of the gate (gate_sim.launch start:=...)
 # floor_z: 0.0                  # world floor height, m; unset: the gate frame's ground (z = -1.5)
+# --- realtime fault injection (defaults: none; docs/flight.md "Fault injection") ---------------
+battery_start: 1.0            # /mavros/battery: remaining fraction at start-up (0-1)
+battery_drain_per_s: 0.0      # fraction lost per second while armed (0: never drains)
+px4_frame_yaw: 0.0            # rad in [-pi, pi]: PX4's local frame (/mavros/local_position/*)
+px4_frame_offset: [0.0, 0.0, 0.0]  # and m: rotated / shifted against the mocap frame; the
+                              # velocity setpoints are flown in that frame, as PX4 would

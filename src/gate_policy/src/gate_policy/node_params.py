@@ -27,6 +27,8 @@ MAV_FRAME_PARAM = interface.MAV_FRAME_PARAM
 ESTOP_TOPIC = interface.ESTOP_TOPIC
 #: FlightParams fields that are not ROS parameters (the node takes them from the controller).
 NOT_PARAMS = ("action_repeat", "start_region")
+#: The gate pose parameters; on the vehicle (``~sim`` false) each must be given (no default).
+GATE_PARAMS = ("gate_x", "gate_y", "gate_z", "gate_yaw")
 
 
 def read_params(get):
@@ -35,8 +37,9 @@ def read_params(get):
     :return: dict with ``controller``, ``policy``, ``pd_gains``, ``gate``, ``pose_topic``,
         ``velocity_topic``, ``rate``, ``trigger``, ``frame_id``, ``action_repeat`` (None = from
         the policy metadata), ``flight`` (a dict of :class:`FlightParams` keys; ``sim`` None when
-        ``~sim`` is unset or "").
-    :raises ParamError: naming the bad parameter.
+        ``~sim`` is unset or "": :func:`require_sim` refuses that).
+    :raises ParamError: naming the bad parameter; on the vehicle (``~sim`` false) also a missing
+        gate parameter (:data:`GATE_PARAMS`: the gate pose has no default there).
     """
     out = {"controller": interface.choice("controller", get("controller", "tflite"), CONTROLLERS)}
     policy = interface.path("policy", get("policy", "") or DEFAULT_POLICY) or DEFAULT_POLICY
@@ -45,6 +48,15 @@ def read_params(get):
     if not isinstance(gains, dict):
         raise ParamError("~pd_gains must be a mapping of PD gains, got %r" % (gains,))
     out["pd_gains"] = gains
+    sim = get("sim", "")
+    if sim not in ("", None) and not interface.boolean("sim", sim):
+        missing = [name for name in GATE_PARAMS if get(name, None) in (None, "")]
+        if missing:
+            raise ParamError(
+                "%s not set: on the vehicle (~sim false) the gate pose has no default; give "
+                "all of %s (world ENU, m and rad; flight.launch sim:=false gate_x:=... "
+                "gate_y:=... gate_z:=... gate_yaw:=...)" % (", ".join("~" + n for n in missing),
+                                                            ", ".join(GATE_PARAMS)))
     out["gate"] = interface.gate_pose(get)
     if not -math.pi <= out["gate"].yaw <= math.pi:
         raise ParamError("~gate_yaw must be in [-pi, pi] rad, got %r (degrees?)" % out["gate"].yaw)
@@ -62,7 +74,7 @@ def read_params(get):
     for key, default in FlightParams().to_dict().items():
         if key in NOT_PARAMS:
             continue
-        if key == "sim":  # "" / unset: the node asks the master (policy_node.detect_sim)
+        if key == "sim":  # "" / unset: None, refused by require_sim
             v = get(key, "")
             v = None if v in ("", None) else interface.boolean(key, v)
         else:
@@ -82,6 +94,19 @@ def read_params(get):
         raise ParamError("flight parameter: %s" % e)
     out["flight"] = flight
     return out
+
+
+def require_sim(settings):
+    """``settings["flight"]["sim"]``, which must have been set (no guessing between the simulator
+    and the vehicle).
+
+    :raises ParamError: ``~sim`` unset or "".
+    """
+    sim = settings["flight"]["sim"]
+    if sim is None:
+        raise ParamError("~sim is not set: give _sim:=true (the realtime gate_sim) or _sim:=false "
+                         "(the vehicle: strict checks); flight.launch sets it from its sim arg")
+    return sim
 
 
 def load_node_controller(settings):

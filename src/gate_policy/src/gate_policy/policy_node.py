@@ -25,6 +25,7 @@ from .node_params import (
     controller_start_region,
     load_node_controller,
     read_params,
+    require_sim,
 )
 from .tflite_policy import PolicyLoadError
 
@@ -347,33 +348,6 @@ class PolicyNode(object):
                                 "%.3f ms, max %.3f ms over %d setpoints", s[0], s[1], s[2], s[3])
 
 
-def simulated_fcu(services):
-    """Whether the FCU is the realtime gate_sim: the master's ``getSystemState()[2]`` (``[service,
-    [node, ...]]``) lists the simulator node as the only provider of the arming service."""
-    for name, nodes in services:
-        if name == interface.ARMING_SERVICE:
-            return list(nodes) == ["/" + interface.SIM_NODE_NAME]
-    return False
-
-
-def detect_sim(rospy, wait_s=3.0):
-    """``~sim`` unset: :func:`simulated_fcu`, asking the master for up to ``wait_s`` until the
-    arming service exists (none: the vehicle)."""
-    import rosgraph
-
-    master = rosgraph.Master(rospy.get_name())
-    deadline = time.monotonic() + wait_s
-    while True:
-        try:
-            services = master.getSystemState()[2]
-        except Exception:  # no answer: the vehicle, strict
-            return False
-        if any(name == interface.ARMING_SERVICE for name, _ in services) \
-                or time.monotonic() >= deadline:
-            return simulated_fcu(services)
-        time.sleep(0.2)
-
-
 def describe(controller):
     """The controller's part of the node's start-up log line."""
     if controller.kind == "pd":
@@ -389,6 +363,7 @@ def main(argv=None):
     rospy.init_node(interface.POLICY_NODE_NAME, argv=sys.argv if argv is None else argv)
     try:
         settings = read_params(interface.private_getter())
+        require_sim(settings)
         controller = load_node_controller(settings)
         start_region, region_source = controller_start_region(controller)
     except ParamError as e:
@@ -398,11 +373,6 @@ def main(argv=None):
         rospy.logfatal("gate_policy: cannot load the policy, refusing to fly (nothing was "
                        "armed or switched): %s", e)
         return interface.EXIT_POLICY
-    if settings["flight"]["sim"] is None:
-        settings["flight"]["sim"] = detect_sim(rospy)
-        rospy.logwarn("gate_policy: ~sim is not set: %s", "the arming service is the realtime "
-                      "gate_sim's: sim mode" if settings["flight"]["sim"] else
-                      "vehicle mode (strict checks)")
     node = PolicyNode(settings, controller, controller.action_repeat, start_region).start()
     g = settings["gate"]
     p = node.core.params

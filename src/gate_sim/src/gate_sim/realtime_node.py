@@ -1,8 +1,10 @@
 """The gate_sim node in realtime mode: an OptiTrack (VRPN) + PX4/mavros stand-in for the flight
 node, :class:`gate_sim.realtime_sim.RealtimeSim` stepped at 1/Ts of wall time.
 
-Publishes the mocap pose (``~pose_rate``), mavros' local pose, velocity, state and extended state,
-``~outcome`` (once) and ``~markers`` (RViz); serves mavros' arming and set_mode. Names:
+Publishes the mocap pose (``~pose_rate``), mavros' local pose, velocity, state, extended state and
+battery, ``~outcome`` (once) and ``~markers`` (RViz); serves mavros' arming and set_mode. Fault
+injection: a draining battery, PX4's local frame rotated / shifted against the mocap frame. Ctrl-C
+closes the timer before rospy closes the topics (no publish to a closed topic). Names:
 :mod:`gate_sim.interface`; parameters: :mod:`gate_sim.sim_params`; docs/flight.md.
 """
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 
 from .interface import (
     ARMING_SERVICE,
+    BATTERY_TOPIC,
     CMD_TOPIC,
     EXIT_BAD_PARAM,
     EXTENDED_STATE_TOPIC,
@@ -30,7 +33,7 @@ from .interface import (
 )
 from .markers import marker_array
 from .px4_model import KNOWN_MODES, PX4Model
-from .realtime_sim import RealtimeSim, start_state
+from .realtime_sim import LocalFrame, RealtimeSim, SimBattery, start_state
 from .ros_conversions import make_pose_stamped, make_twist_stamped, twist_to_command
 from .sim_params import read_params, read_realtime_params
 
@@ -46,7 +49,7 @@ class RealtimeNode(object):
     """ROS wiring of :class:`RealtimeSim` (create after ``rospy.init_node``)."""
 
     def __init__(self, params, start=None, pose_rate=100.0, state_rate=2.0, marker_rate=10.0,
-                 floor_z=None, offboard_loss_timeout=1.0):
+                 floor_z=None, offboard_loss_timeout=1.0, battery=None, local_frame=None):
         self.params = params
         self.gate = params.gate
         self.config = params.config
@@ -66,6 +69,13 @@ class RealtimeNode(object):
         self._tick = 0
         self._last_step_t = None
         self._last_state = None
+        #: fault injection (default: a full battery that never drains, PX4's frame = mocap's)
+        self.battery = battery if battery is not None else SimBattery()
+        self.local_frame = local_frame if local_frame is not None else LocalFrame()
+        # held while publishing; _close() takes it and sets _closed, so no publish follows
+        self._pub_lock = threading.RLock()
+        self._closed = False
+        self._battery_pub = None
 
     def start(self):
         import warnings
@@ -100,11 +110,23 @@ class RealtimeNode(object):
         self._outcome_pub = rospy.Publisher("~outcome", EpisodeOutcome, queue_size=10,
                                             latch=True)
         self._marker_pub = rospy.Publisher("~markers", MarkerArray, queue_size=1, latch=True)
+        try:
+            from sensor_msgs.msg import BatteryState
+        except ImportError:
+            rospy.logwarn("gate_sim realtime: sensor_msgs is not installed (apt install "
+                          "python3-sensor-msgs): no %s", BATTERY_TOPIC)
+        else:
+            self._BatteryState = BatteryState
+            self._battery_pub = rospy.Publisher(BATTERY_TOPIC, BatteryState, queue_size=1,
+                                                latch=True)
+        # client shutdown hooks run before rospy closes the topics
+        rospy.on_shutdown(self._close)
         self._arming_srv = rospy.Service(ARMING_SERVICE, CommandBool, self._on_arming)
         self._mode_srv = rospy.Service(SET_MODE_SERVICE, SetMode, self._on_set_mode)
         self._sub = rospy.Subscriber(CMD_TOPIC, TwistStamped, self._on_cmd, queue_size=10,
                                      tcp_nodelay=True)
         self._publish_state(time.monotonic())
+        self._publish_battery()
         self._timer = rospy.Timer(rospy.Duration(self.pose_period), self._on_timer)
         pos, yaw, _, _ = self.sim.world()
         rospy.loginfo(
@@ -115,14 +137,28 @@ class RealtimeNode(object):
             self.sim.floor_gate_z + self.gate.z,
             "stochastic" if self.config.stochastic else "deterministic",
             1.0 / self.pose_period, 1.0 / self.ts, fid)
+        if self.battery.drain_per_s or self.battery.fraction < 1.0 or not self.local_frame.identity:
+            rospy.logwarn("gate_sim realtime: fault injection: battery %.0f %% draining %.3g %%/s "
+                          "armed; PX4 local frame rotated %.3f rad, offset %s m", 100.0
+                          * self.battery.fraction, 100.0 * self.battery.drain_per_s,
+                          self.local_frame.yaw, self.local_frame.offset.tolist())
         return self
 
     def shutdown(self):
-        self._timer.shutdown()
+        self._close()
+
+    def _close(self):
+        """Stop publishing (rospy.on_shutdown): waits for a running timer callback, then none
+        publishes again."""
+        with self._pub_lock:
+            self._closed = True
+            timer = getattr(self, "_timer", None)
+            if timer is not None:
+                timer.shutdown()
 
     # -- callbacks ---------------------------------------------------------------------------------
     def _on_cmd(self, msg):
-        cmd = twist_to_command(msg)
+        cmd = self.local_frame.command_to_world(twist_to_command(msg))  # PX4 flies local frame
         with self._lock:
             if not self.px4.setpoint(cmd, time.monotonic()):
                 self._rospy.logwarn_throttle(2.0, "gate_sim realtime: non-finite setpoint %s "
@@ -151,6 +187,16 @@ class RealtimeNode(object):
         return self._SetModeResponse(mode_sent=mode in KNOWN_MODES)
 
     def _on_timer(self, event):
+        with self._pub_lock:
+            if self._closed or self._rospy.core.is_shutdown_requested():
+                return
+            try:
+                self._timer_tick()
+            except self._rospy.ROSException:
+                if not self._rospy.core.is_shutdown_requested():
+                    raise  # shutting down: a topic closed under us is expected
+
+    def _timer_tick(self):
         rospy = self._rospy
         t = time.monotonic()
         outcome = None
@@ -158,6 +204,7 @@ class RealtimeNode(object):
             self._tick += 1
             if self._tick % self.sub_steps == 0:
                 outcome = self.sim.step(t)
+                self.battery.update(self.ts, self.px4.armed)
                 self._last_step_t = t
                 self._drain_events()
                 step = True
@@ -172,9 +219,11 @@ class RealtimeNode(object):
         make_pose_stamped(pos, yaw, stamp, fid, self._pose_msg)
         self._pose_pub.publish(self._pose_msg)
         if step:
-            make_pose_stamped(pos, yaw, stamp, MAVROS_FRAME, self._local_msg)
+            local_pos, local_yaw = self.local_frame.pose(pos, yaw)
+            make_pose_stamped(local_pos, local_yaw, stamp, MAVROS_FRAME, self._local_msg)
             self._local_pub.publish(self._local_msg)
-            make_twist_stamped(vel, rate, stamp, MAVROS_FRAME, self._vel_msg)
+            make_twist_stamped(self.local_frame.velocity(vel), rate, stamp, MAVROS_FRAME,
+                               self._vel_msg)
             self._vel_pub.publish(self._vel_msg)
         if outcome is not None:
             m = self._EpisodeOutcome()
@@ -187,6 +236,7 @@ class RealtimeNode(object):
                           m.steps, m.episode_return, np.round(sim_state, 3).tolist())
         if self._tick % self.state_every == 0:
             self._publish_state(t, on_floor)
+            self._publish_battery()
         if self._tick % self.marker_every == 0:
             self._marker_pub.publish(marker_array(self.gate, self.config.bounds, fid, (pos, yaw)))
 
@@ -196,7 +246,27 @@ class RealtimeNode(object):
             self._rospy.loginfo("gate_sim realtime (PX4): %s", text)
         del self.px4.events[:]
 
+    def _publish_battery(self):
+        if self._battery_pub is None:
+            return
+        m = self._BatteryState()
+        m.header.stamp = self._rospy.Time.now()
+        with self._lock:
+            m.percentage, m.voltage = self.battery.fraction, self.battery.voltage
+        m.present = True
+        m.power_supply_status = m.POWER_SUPPLY_STATUS_DISCHARGING
+        m.power_supply_technology = m.POWER_SUPPLY_TECHNOLOGY_LIPO
+        for name in ("current", "charge", "capacity", "design_capacity"):
+            setattr(m, name, float("nan"))  # unknown, as mavros sends them
+        self._battery_pub.publish(m)
+
     def _publish_state(self, t, on_floor=None):
+        with self._pub_lock:
+            if self._closed:
+                return
+            self._publish_state_locked(t, on_floor)
+
+    def _publish_state_locked(self, t, on_floor):
         with self._lock:
             self.px4.update(t)
             self._drain_events()
@@ -239,14 +309,16 @@ def main(argv=None):
         node = RealtimeNode(
             params, start=rt.start, pose_rate=rt.pose_rate, state_rate=rt.state_rate,
             marker_rate=rt.marker_rate, floor_z=rt.floor_z,
-            offboard_loss_timeout=rt.offboard_loss_timeout)
+            offboard_loss_timeout=rt.offboard_loss_timeout,
+            battery=SimBattery(rt.battery_start, rt.battery_drain_per_s),
+            local_frame=LocalFrame(rt.px4_frame_yaw, rt.px4_frame_offset))
     except (ParamError, ValueError) as e:
         rospy.logfatal("gate_sim realtime: %s", e)
         return EXIT_BAD_PARAM
     node.start()
     # /mavros/state changes that happen inside the model (offboard-loss failsafe) go out at once
     rate = rospy.Rate(50.0)
-    while not rospy.is_shutdown():
+    while not rospy.core.is_shutdown_requested():
         node.check_state_change(time.monotonic())
         try:
             rate.sleep()

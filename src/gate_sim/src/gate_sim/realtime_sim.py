@@ -3,9 +3,13 @@
 Same start draw, tau, noise, latency and period (:mod:`gate_sim.sim_step`) as
 :class:`gate_sim.env.GateFlightEnv` for the same seed; it follows setpoints only while
 :class:`gate_sim.px4_model.PX4Model` has control, never ends a flight (the first outcome is
-reported once) and stays above the floor. The ROS node is :mod:`gate_sim.realtime_node`.
+reported once) and stays above the floor. Fault injection: :class:`SimBattery` (a draining
+battery) and :class:`LocalFrame` (PX4's local frame rotated / shifted against the mocap frame).
+The ROS node is :mod:`gate_sim.realtime_node`.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -116,3 +120,75 @@ class RealtimeSim(object):
         s[0:4] += s[4:8] * dt
         s[2] = max(s[2], self.floor_gate_z)
         return frames.gate_to_world_state(s, self.gate)
+
+
+# -- fault injection (the realtime node's ~battery_* and ~px4_frame_* params, docs/flight.md) ------
+
+#: Voltage of the simulated 4S pack (V): empty (3.5 V per cell) and full (4.2 V per cell).
+BATTERY_EMPTY_V = 14.0
+BATTERY_FULL_V = 16.8
+
+
+class SimBattery(object):
+    """A battery that drains while the vehicle is armed (``/mavros/battery`` of the realtime node).
+
+    :param start: remaining fraction at start-up (0-1).
+    :param drain_per_s: fraction lost per second armed (>= 0; 0: never drains).
+    """
+
+    def __init__(self, start=1.0, drain_per_s=0.0):
+        start, drain = float(start), float(drain_per_s)
+        if not (math.isfinite(start) and 0.0 <= start <= 1.0):
+            raise ValueError("battery start must be a fraction in [0, 1], got %r" % (start,))
+        if not (math.isfinite(drain) and drain >= 0.0):
+            raise ValueError("battery drain must be >= 0 per s, got %r" % (drain,))
+        self.fraction = start
+        self.drain_per_s = drain
+
+    def update(self, dt_s, armed):
+        """``dt_s`` seconds passed; the pack drains only while ``armed``."""
+        if armed and dt_s > 0.0:
+            self.fraction = max(0.0, self.fraction - self.drain_per_s * float(dt_s))
+        return self.fraction
+
+    @property
+    def voltage(self):
+        """Pack voltage (V), linear between :data:`BATTERY_EMPTY_V` and :data:`BATTERY_FULL_V`."""
+        return BATTERY_EMPTY_V + (BATTERY_FULL_V - BATTERY_EMPTY_V) * self.fraction
+
+
+class LocalFrame(object):
+    """PX4's local frame against the mocap (world) frame: rotated by ``yaw_rad`` about z and
+    shifted by ``offset_m`` (a mis-set EKF2 heading or origin). Default: the same frame.
+
+    ``local = R(yaw) world + offset``; velocity setpoints arrive in the local frame (as PX4 flies
+    them) and :meth:`command_to_world` turns them into the world command the drone follows.
+    """
+
+    def __init__(self, yaw_rad=0.0, offset_m=(0.0, 0.0, 0.0)):
+        self.yaw = float(yaw_rad)
+        self.offset = np.asarray(offset_m, dtype=np.float64).reshape(3)
+        if not (math.isfinite(self.yaw) and np.all(np.isfinite(self.offset))):
+            raise ValueError("PX4 local frame yaw and offset must be finite, got %r, %r"
+                             % (yaw_rad, offset_m))
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        self._rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    @property
+    def identity(self):
+        return self.yaw == 0.0 and not np.any(self.offset)
+
+    def pose(self, position, yaw):
+        """World position (3,) and yaw -> the local frame's."""
+        p = self._rot @ np.asarray(position, dtype=np.float64) + self.offset
+        return p, float(spec.wrap_angle(float(yaw) + self.yaw))
+
+    def velocity(self, velocity):
+        """World velocity (3,) -> the local frame's (the yaw rate is the same)."""
+        return self._rot @ np.asarray(velocity, dtype=np.float64)
+
+    def command_to_world(self, command):
+        """A local-frame setpoint ``[vx, vy, vz, yaw_rate]`` -> the world command."""
+        c = np.asarray(command, dtype=np.float64).reshape(4).copy()
+        c[0:3] = self._rot.T @ c[0:3]
+        return c

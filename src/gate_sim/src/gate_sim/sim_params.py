@@ -7,6 +7,7 @@ node, a dict's ``get`` in tests) and raise :class:`gate_sim.interface.ParamError
 """
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass, field
 from typing import List, Optional
@@ -70,7 +71,12 @@ class RealtimeParams:
     """The realtime mode's own parameters: ``start`` (world ``[x, y, z, yaw]``, m and rad; None: a
     seeded draw in front of the gate), ``pose_rate``, ``state_rate``, ``marker_rate`` (Hz),
     ``floor_z`` (world floor height, m; None: the gate frame's ground) and
-    ``offboard_loss_timeout`` (s, PX4's COM_OF_LOSS_T)."""
+    ``offboard_loss_timeout`` (s, PX4's COM_OF_LOSS_T).
+
+    Fault injection (defaults: none): ``battery_start`` (fraction 0-1 at start-up),
+    ``battery_drain_per_s`` (fraction per second armed), ``px4_frame_yaw`` (rad, [-pi, pi]) and
+    ``px4_frame_offset`` (m, 3 values): PX4's local frame (/mavros/local_position/*) against the
+    mocap frame (:class:`gate_sim.realtime_sim.LocalFrame`)."""
 
     start: Optional[List[float]] = None
     pose_rate: float = 100.0
@@ -78,6 +84,10 @@ class RealtimeParams:
     marker_rate: float = 10.0
     floor_z: Optional[float] = None
     offboard_loss_timeout: float = 1.0
+    battery_start: float = 1.0
+    battery_drain_per_s: float = 0.0
+    px4_frame_yaw: float = 0.0
+    px4_frame_offset: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 def read_realtime_params(get):
@@ -93,7 +103,29 @@ def read_realtime_params(get):
     floor_z = None if floor_z in ("", None) else interface.number("floor_z", floor_z)
     rates = [interface.number(name, get(name, getattr(d, name)), positive=True)
              for name in ("pose_rate", "state_rate", "marker_rate", "offboard_loss_timeout")]
-    return RealtimeParams(start or None, rates[0], rates[1], rates[2], floor_z, rates[3])
+    faults = _fault_params(get, d)
+    return RealtimeParams(start or None, rates[0], rates[1], rates[2], floor_z, rates[3], *faults)
+
+
+def _fault_params(get, d):
+    """``(battery_start, battery_drain_per_s, px4_frame_yaw, px4_frame_offset)``, validated."""
+    battery_start = interface.number("battery_start", get("battery_start", d.battery_start),
+                                     minimum=0.0, maximum=1.0)
+    drain = interface.number("battery_drain_per_s",
+                             get("battery_drain_per_s", d.battery_drain_per_s), minimum=0.0)
+    yaw = interface.number("px4_frame_yaw", get("px4_frame_yaw", d.px4_frame_yaw),
+                           minimum=-math.pi, maximum=math.pi)
+    offset = get("px4_frame_offset", d.px4_frame_offset)
+    if isinstance(offset, str):
+        offset = offset.replace(",", " ").split()
+    try:
+        offset = [float(v) for v in offset]
+    except (TypeError, ValueError):
+        offset = None
+    if offset is None or len(offset) != 3 or not all(math.isfinite(v) for v in offset):
+        raise ParamError("~px4_frame_offset must be 3 finite numbers [x, y, z] (m), got %r"
+                         % (get("px4_frame_offset", None),))
+    return battery_start, drain, yaw, offset
 
 
 def read_mode(argv=None, node_name=interface.SIM_NODE_NAME):

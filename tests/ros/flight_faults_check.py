@@ -1,0 +1,135 @@
+#!/usr/bin/env python3
+"""rostest node of flight_faults.test: the policy node refuses FLY on the realtime gate_sim's
+injected faults, and the simulator shuts down cleanly on Ctrl-C (issue 10, gaps 8, 9, 11).
+
+Per scenario this node starts ``gate_sim_node`` (realtime, fault params) and ``gate_policy_node``
+(sim, PD, auto_offboard + auto_arm: it would take off by itself if nothing refused), waits for
+WAIT_OFFBOARD, checks for 3 s that the node neither flies nor requests anything (the FCU stays
+disarmed in MANUAL) and that ``~status`` names the check, then SIGINTs both: neither prints a
+traceback, the policy node logs its zero setpoints.
+"""
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import unittest
+
+import rospy
+import rostest
+from mavros_msgs.msg import State
+from std_msgs.msg import String
+
+from gate_sim import interface
+
+HERE = os.path.dirname(os.path.realpath(__file__))
+REPO = os.path.abspath(os.path.join(HERE, "..", ".."))
+PROBE = os.path.join(REPO, "tests", "ros", "realtime_shutdown_probe.py")
+START = "_start:=[-4.0,0.3,0.3,0.1]"
+
+
+class World(object):
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.fcu = []
+        self.nodes = {}
+        rospy.Subscriber(interface.STATE_TOPIC, State, self._on_fcu)
+
+    def _on_fcu(self, msg):
+        with self.lock:
+            self.fcu.append((time.monotonic(), msg.armed, msg.mode))
+
+    def watch(self, name):
+        self.nodes[name] = {"state": None, "status": ""}
+
+        def cb(key):
+            def f(msg):
+                with self.lock:
+                    self.nodes[name][key] = msg.data
+            return f
+        rospy.Subscriber("/%s/state" % name, String, cb("state"))
+        rospy.Subscriber("/%s/status" % name, String, cb("status"))
+
+    def get(self, name, key):
+        with self.lock:
+            return self.nodes[name][key]
+
+    def wait(self, predicate, timeout, what):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and not rospy.is_shutdown():
+            if predicate():
+                return
+            time.sleep(0.02)
+        raise AssertionError("timed out after %.1f s waiting for %s" % (timeout, what))
+
+
+def start(*cmd):
+    return subprocess.Popen(list(cmd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def ctrl_c(proc, timeout=15.0):
+    """SIGINT, like Ctrl-C; returns ``(exit status, output)``."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, proc.stdout.read()
+
+
+class FlightFaults(unittest.TestCase):
+    def test_faults_refuse_fly_and_clean_shutdown(self):
+        self.check_refused("gp_battery", ["_battery_start:=0.1"],
+                           "battery low: 10 %")
+        self.check_refused("gp_frame", ["_px4_frame_yaw:=0.5"],
+                           "frames check: mocap yaw and mavros local yaw differ by 28.")
+        self.check_probe()
+
+    def check_refused(self, name, fault_args, words):
+        w = WORLD
+        w.watch(name)
+        sim = start("rosrun", "gate_sim", "gate_sim_node", "__name:=gate_sim", "_mode:=realtime",
+                    START, *fault_args)
+        policy = None
+        try:
+            rospy.wait_for_service(interface.ARMING_SERVICE, 30.0)
+            policy = start("rosrun", "gate_policy", "gate_policy_node", "__name:=" + name,
+                           "_sim:=true", "_controller:=pd", "_auto_offboard:=true",
+                           "_auto_arm:=true")
+            w.wait(lambda: w.get(name, "state") == "WAIT_OFFBOARD", 40.0,
+                   "%s in WAIT_OFFBOARD" % name)
+            t0 = time.monotonic()
+            w.wait(lambda: words in w.get(name, "status"), 5.0, "%r in ~status (got %r)"
+                   % (words, w.get(name, "status")))
+            time.sleep(3.0)
+            self.assertEqual(w.get(name, "state"), "WAIT_OFFBOARD")
+            self.assertIn(words, w.get(name, "status"))
+            with w.lock:
+                fcu = [(a, m) for t, a, m in w.fcu if t >= t0]
+            self.assertTrue(fcu and all(f == (False, "MANUAL") for f in fcu),
+                            "the FCU was armed or switched: %s" % sorted(set(fcu)))
+            rospy.loginfo("flight_faults: %s: %s", name, w.get(name, "status"))
+        finally:
+            rc_p, out_p = ctrl_c(policy) if policy is not None else (None, "")
+            rc_s, out_s = ctrl_c(sim)
+        self.assertNotIn("Traceback", out_p)
+        self.assertIn("zero setpoint(s)", out_p)
+        self.assertEqual(rc_s, 0, out_s)
+        self.assertNotIn("Traceback", out_s)
+        self.assertIn("fault injection", out_s)
+
+    def check_probe(self):
+        proc = subprocess.run([sys.executable, PROBE], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True, timeout=60)
+        self.assertEqual(proc.returncode, 0, proc.stdout)
+        self.assertIn("hook fired 1 time(s)", proc.stdout)
+        self.assertNotIn("Traceback", proc.stdout)
+
+
+if __name__ == "__main__":
+    rospy.init_node("flight_faults_check")
+    WORLD = World()
+    rostest.rosrun("gate_bringup", "flight_faults", FlightFaults, sys.argv)

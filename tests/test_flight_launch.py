@@ -1,0 +1,164 @@
+"""flight.launch and vehicle.launch without a master and without mavros (issue 10: the launch
+split): each configuration is loaded with roslaunch's own loader (``roslaunch --dump-params``
+does the same), in a subprocess whose ROS_PACKAGE_PATH adds stand-in ``mavros`` and
+``vrpn_client_ros`` packages (a package.xml and the one launch file each, recording their args as
+params).
+
+* ``flight.launch`` (sim): the realtime gate_sim and the policy node, neither ``required`` (a
+  dying policy node leaves the PX4 stand-in running), gate at the origin, ``~sim`` true;
+* ``sim:=false``: only the policy node, ``~sim`` false; the gate pose has no default: a missing
+  one stops the launch while it is read, naming the args; ``vehicle:=true`` adds vehicle.launch;
+* ``vehicle.launch``: mavros px4.launch, the VRPN client, the relay, no policy node; without
+  mavros it stops with require_package's explanation.
+"""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("roslaunch")
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / "src" / "gate_bringup" / "launch"
+GATE = ["gate_x:=1.0", "gate_y:=-0.5", "gate_z:=1.5", "gate_yaw:=0.3"]
+
+LOAD = r"""
+import json, sys
+import roslaunch.config
+path, args = sys.argv[1], sys.argv[2:]
+cfg = roslaunch.config.load_config_default([(path, args)], None)
+print(json.dumps({
+    "nodes": [{"name": n.namespace + n.name, "package": n.package, "type": n.type,
+               "required": bool(n.required), "args": n.args} for n in cfg.nodes],
+    "params": {k: v.value for k, v in cfg.params.items()},
+}))
+"""
+
+STANDINS = {
+    "mavros": ("px4.launch", """<launch>
+  <arg name="fcu_url"/> <arg name="gcs_url" default=""/>
+  <param name="/standin/mavros/fcu_url" value="$(arg fcu_url)"/>
+  <param name="/standin/mavros/gcs_url" value="$(arg gcs_url)"/>
+  <node pkg="mavros" type="mavros_node" name="mavros"/>
+</launch>"""),
+    "vrpn_client_ros": ("sample.launch", """<launch>
+  <arg name="server" default="localhost"/>
+  <node pkg="vrpn_client_ros" type="vrpn_client_node" name="vrpn_client_node">
+    <param name="server" value="$(arg server)"/>
+  </node>
+</launch>"""),
+}
+
+
+@pytest.fixture(scope="module")
+def standins(tmp_path_factory):
+    base = tmp_path_factory.mktemp("standin_pkgs")
+    for pkg, (launch, text) in STANDINS.items():
+        d = base / pkg
+        (d / "launch").mkdir(parents=True)
+        (d / "package.xml").write_text(
+            '<?xml version="1.0"?><package format="2"><name>%s</name><version>0.0.0</version>'
+            '<description>stand-in</description><maintainer email="a@b.c">t</maintainer>'
+            '<license>BSD</license><buildtool_depend>catkin</buildtool_depend></package>' % pkg)
+        (d / "launch" / launch).write_text(text)
+    return base
+
+
+def load(launch, args, standins=None):
+    """``(returncode, dict or None, stderr)`` of loading ``launch`` with ``args``."""
+    env = dict(os.environ)
+    if standins is not None:
+        env["ROS_PACKAGE_PATH"] = "%s:%s" % (standins, env.get("ROS_PACKAGE_PATH", ""))
+    proc = subprocess.run([sys.executable, "-c", LOAD, str(LAUNCH / launch)] + list(args),
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                          timeout=120)
+    data = json.loads(proc.stdout) if proc.returncode == 0 else None
+    return proc.returncode, data, proc.stderr
+
+
+def names(data):
+    return {n["name"]: n for n in data["nodes"]}
+
+
+def test_sim_defaults_start_the_sim_and_the_policy_node_none_required():
+    rc, data, err = load("flight.launch", [])
+    assert rc == 0, err
+    nodes = names(data)
+    assert set(nodes) == {"/gate_sim", "/gate_policy"}
+    assert not any(n["required"] for n in nodes.values()), nodes
+    p = data["params"]
+    assert p["/gate_policy/sim"] is True and p["/gate_sim/mode"] == "realtime"
+    assert [p["/gate_policy/" + k] for k in ("gate_x", "gate_y", "gate_z", "gate_yaw")] == [0.0] * 4
+    rc, data, err = load("flight.launch", GATE + ["controller:=pd", "auto_offboard:=true"])
+    assert rc == 0, err
+    p = data["params"]
+    assert p["/gate_policy/gate_yaw"] == 0.3 and p["/gate_sim/gate_z"] == 1.5
+    assert p["/gate_policy/auto_arm"] is True  # default: sim and auto_offboard
+
+
+def test_vehicle_policy_side_only(standins):
+    rc, data, err = load("flight.launch", ["sim:=false"] + GATE, standins)
+    assert rc == 0, err
+    nodes = names(data)
+    assert set(nodes) == {"/gate_policy"}, nodes  # no mavros, no VRPN: vehicle.launch has them
+    assert not nodes["/gate_policy"]["required"]
+    p = data["params"]
+    assert p["/gate_policy/sim"] is False and p["/gate_policy/gate_z"] == 1.5
+    assert p["/gate_policy/auto_arm"] is False
+    # it does not need mavros at all
+    rc, data, err = load("flight.launch", ["sim:=false"] + GATE)
+    assert rc == 0, err
+
+
+@pytest.mark.parametrize("missing", ["gate_x", "gate_y", "gate_z", "gate_yaw"])
+def test_vehicle_gate_pose_must_be_given(missing, standins):
+    args = ["sim:=false"] + [a for a in GATE if not a.startswith(missing + ":=")]
+    rc, data, err = load("flight.launch", args, standins)
+    assert rc != 0 and data is None
+    assert "sim:=false has no default gate pose: missing %s" % missing in err, err
+    rc, _, err = load("flight.launch", ["sim:=false"], standins)
+    assert rc != 0 and "missing gate_x gate_y gate_z gate_yaw" in err, err
+
+
+def test_vehicle_true_includes_vehicle_launch(standins):
+    rc, data, err = load("flight.launch", ["sim:=false", "vehicle:=true", "fcu_url:=/dev/x:921",
+                                           "vrpn_server:=10.0.0.5", "vision_pose:=true",
+                                           "body:=quad"] + GATE, standins)
+    assert rc == 0, err
+    nodes = names(data)
+    assert set(nodes) == {"/gate_policy", "/mavros", "/vrpn_client_node", "/vision_pose_relay"}
+    assert data["params"]["/standin/mavros/fcu_url"] == "/dev/x:921"
+    assert data["params"]["/vrpn_client_node/server"] == "10.0.0.5"
+    assert nodes["/vision_pose_relay"]["args"].split() == ["/vrpn_client_node/quad/pose",
+                                                           "/mavros/vision_pose/pose"]
+
+
+def test_vehicle_launch_alone(standins):
+    rc, data, err = load("vehicle.launch", ["fcu_url:=udp://:14540", "gcs_url:=udp://@10.0.0.9",
+                                            "mocap:=none"], standins)
+    assert rc == 0, err
+    nodes = names(data)
+    assert set(nodes) == {"/mavros"}  # mocap:=none, vision_pose false: no VRPN client, no relay
+    assert data["params"]["/standin/mavros/gcs_url"] == "udp://@10.0.0.9"
+    rc, data, err = load("vehicle.launch", ["vision_pose:=true"], standins)
+    assert rc == 0 and set(names(data)) == {"/mavros", "/vrpn_client_node", "/vision_pose_relay"}
+
+
+def test_vehicle_launch_without_mavros_explains():
+    rc, _, err = load("vehicle.launch", [])
+    assert rc != 0 and "ROS package 'mavros' is not installed" in err, err
+
+
+def test_every_vehicle_arg_of_flight_launch_reaches_vehicle_launch():
+    import xml.etree.ElementTree as ET
+
+    flight = {a.get("name") for a in ET.parse(LAUNCH / "flight.launch").getroot().findall("arg")}
+    vehicle = {a.get("name")
+               for a in ET.parse(LAUNCH / "vehicle.launch").getroot().findall("arg")}
+    assert vehicle <= flight, vehicle - flight
+    inc = [i for i in ET.parse(LAUNCH / "flight.launch").getroot().iter("include")
+           if i.get("file", "").endswith("vehicle.launch")]
+    assert len(inc) == 1 and {a.get("name") for a in inc[0].iter("arg")} == vehicle

@@ -1,6 +1,7 @@
-"""Learning rows: TD3 updates/s, TFLite inference time and, behind ``--train``, the wall time
-for the ``default`` preset to first reach 95 % success over 1000 stochastic evaluation episodes
-(local backend, or ``--train-ros`` through the ROS bridge; docs/benchmarks.md).
+"""Learning rows: TD3 updates/s (plain and fused paths at the trainer's thread count), TFLite
+inference time and, behind ``--train``, the wall time for the ``default`` preset to first reach
+95 % success over 1000 stochastic evaluation episodes (local backend, or ``--train-ros`` through
+the ROS bridge; docs/benchmarks.md).
 """
 from __future__ import annotations
 
@@ -15,26 +16,50 @@ import torch
 from . import table
 
 
-def td3_update_rate(seconds, batch_size=256):
-    """Critic updates/s (actor and targets every 2nd) on random data, paper networks."""
+def td3_update_rate(seconds, impl="fused", bf16=False, threads=None, batch_size=256):
+    """Critic updates/s (actor and targets every 2nd) on random data, paper networks, with
+    ``threads`` torch threads (default: the trainer's ``TrainConfig.torch_threads``)."""
+    from gate_td3.config import TrainConfig
     from gate_td3.td3 import TD3, ReplayBuffer
 
-    torch.set_num_threads(min(2, os.cpu_count() or 1))
-    agent = TD3(1e-3, 1e-3, 0.99, 5e-3)
-    buf = ReplayBuffer(10_000, rng=np.random.default_rng(0))
-    rng = np.random.default_rng(0)
-    n = 10_000
-    buf.add_batch(rng.normal(size=(n, 8)).astype(np.float32), rng.uniform(-1, 1, (n, 4)),
-                  rng.normal(size=n), rng.normal(size=(n, 8)).astype(np.float32), np.zeros(n))
-    for _ in range(5):
-        agent.update(buf.sample(batch_size))
-    count, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        agent.update(buf.sample(batch_size))
-        count += 1
-    dt = time.perf_counter() - t0
-    return "TD3 updates (batch %d, 400-300 nets)" % batch_size, count / dt, "updates/s", \
-        "%.1f ms per update, %d torch threads" % (1e3 * dt / count, torch.get_num_threads())
+    threads = int(threads or TrainConfig().torch_threads)
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        torch.manual_seed(0)
+        agent = TD3(1e-3, 1e-3, 0.99, 5e-3, update_impl=impl, bf16=bf16)
+        buf = ReplayBuffer(10_000, rng=np.random.default_rng(0))
+        rng = np.random.default_rng(0)
+        n = 10_000
+        buf.add_batch(rng.normal(size=(n, 8)).astype(np.float32), rng.uniform(-1, 1, (n, 4)),
+                      rng.normal(size=n), rng.normal(size=(n, 8)).astype(np.float32),
+                      np.zeros(n))
+        batches = [buf.sample(batch_size) for _ in range(16)]
+        it = iter(())
+
+        def step():
+            nonlocal it
+            b = next(it, None)
+            if b is None:
+                it = iter(batches)
+                b = next(it)
+            agent.update(b)
+            return 1
+
+        rate = table.time_loop(step, seconds, warmup=0.2)
+    finally:
+        torch.set_num_threads(before)
+    name = "TD3 updates %s%s (batch %d, 400-300 nets)" % (impl, " bf16" if bf16 else "",
+                                                          batch_size)
+    return name, rate, "updates/s", "%.2f ms per update, %d torch thread%s" % (
+        1e3 / rate, threads, "" if threads == 1 else "s")
+
+
+def _td3_row(impl, bf16=False, threads=None):
+    def row(seconds):
+        return td3_update_rate(seconds, impl, bf16, threads)
+
+    return row
 
 
 def export_random_actor(folder):
@@ -115,8 +140,14 @@ def _ttp_row(backend, seed, max_minutes):
 
 
 def register_rows():
-    """TD3 updates (group ``td3``) and TFLite inference (group ``policy``)."""
-    table.register(td3_update_rate, name="td3 updates", group="td3")
+    """TD3 updates, plain and fused (group ``td3``), and TFLite inference (group ``policy``)."""
+    # plain (the reference) and fused (the default) at the trainer's thread count; bf16 (opt-in)
+    # and two threads for comparison (docs/training.md, "Fast updates")
+    table.register(_td3_row("plain"), name="td3 updates plain", group="td3")
+    table.register(_td3_row("fused"), name="td3 updates fused", group="td3")
+    table.register(_td3_row("fused", bf16=True), name="td3 updates fused bf16", group="td3")
+    table.register(_td3_row("fused", threads=2), name="td3 updates fused 2 threads",
+                   group="td3")
     table.register(tflite_inference, name="tflite inference", group="policy")
 
 

@@ -1,9 +1,13 @@
 """Unit tests of the TD3 learner (gate_td3.td3): Bellman target, delayed updates and Polyak
-averaging, Ornstein-Uhlenbeck exploration, the replay buffer and Q-filtered behaviour cloning.
+averaging, Ornstein-Uhlenbeck exploration, the replay buffer and Q-filtered behaviour cloning;
+the fused update path against the plain reference (same mathematics, checkpoints of either
+layout), bf16 opt-in, and the 12-input (course) learner.
 
-Everything here is small: random batches of 64 and a few hundred OU samples per chain.
+Everything here is small: random batches of 64 (256 for the equivalence tests) and a few hundred
+OU samples per chain.
 """
 import copy
+import io
 import math
 
 import numpy as np
@@ -11,9 +15,11 @@ import pytest
 import torch
 
 from gate_sim import spec
-from gate_td3.config import TrainConfig
+from gate_td3.config import UPDATE_IMPLS, TrainConfig
 from gate_td3.networks import Critic
 from gate_td3.td3 import TD3, OUNoise, ReplayBuffer, polyak_update
+
+NETS = ("actor", "critic1", "critic2", "actor_targ", "critic1_targ", "critic2_targ")
 
 B = 64
 
@@ -25,10 +31,29 @@ def _seed():
 
 
 def make_agent(**kw):
+    """A learner; the plain reference path unless ``update_impl`` says otherwise."""
     args = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.9, polyak_tau=0.1, policy_delay=2,
-                target_noise=0.0, target_noise_clip=0.5)
+                target_noise=0.0, target_noise_clip=0.5, update_impl="plain")
     args.update(kw)
     return TD3(**args)
+
+
+def net_params(agent, name):
+    """Parameters of one net (NETS) in the plain (Critic / Actor) layout, on either path."""
+    return [v.detach().clone() for k, v in agent.state_dict()[name].items()
+            if not k.startswith("norm.")]
+
+
+def online_critic_params(agent):
+    if agent.update_impl == "fused":
+        return list(agent.critics.parameters())
+    return list(agent.critic1.parameters()) + list(agent.critic2.parameters())
+
+
+def target_net_params(agent):
+    nets = [agent.actor_targ] + ([agent.critics_targ] if agent.update_impl == "fused"
+                                 else [agent.critic1_targ, agent.critic2_targ])
+    return [p for n in nets for p in n.parameters()]
 
 
 def observations(n, seed=0):
@@ -170,62 +195,65 @@ def test_target_smoothing_noise_statistics(monkeypatch):
 # ------------------------------------------------------------------------------------------------
 
 
-def test_delayed_update_and_polyak_targets():
+@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+def test_delayed_update_and_polyak_targets(impl):
     tau = 0.1
-    agent = make_agent(polyak_tau=tau, policy_delay=2)
+    agent = make_agent(polyak_tau=tau, policy_delay=2, update_impl=impl)
     batch = make_batch()
     names = ("actor_targ", "critic1_targ", "critic2_targ")
-    t0 = {n: params(getattr(agent, n)) for n in names}
-    actor0, c1_0, c2_0 = params(agent.actor), params(agent.critic1), params(agent.critic2)
+    t0 = {n: net_params(agent, n) for n in names}
+    actor0, c1_0, c2_0 = (net_params(agent, n) for n in ("actor", "critic1", "critic2"))
 
     out1 = agent.update(batch)
     assert agent.updates == 1
     assert "actor_loss" not in out1 and math.isfinite(out1["critic_loss"])
-    assert same(params(agent.actor), actor0), "actor changed on a non-delayed update"
+    assert same(net_params(agent, "actor"), actor0), "actor changed on a non-delayed update"
     for n in names:
-        assert same(params(getattr(agent, n)), t0[n]), "%s changed on update 1" % n
-    assert not same(params(agent.critic1), c1_0) and not same(params(agent.critic2), c2_0)
+        assert same(net_params(agent, n), t0[n]), "%s changed on update 1" % n
+    assert not same(net_params(agent, "critic1"), c1_0)
+    assert not same(net_params(agent, "critic2"), c2_0)
 
     obs = batch[0]
     with torch.no_grad():
         pi_before = agent.actor(obs).clone()
     out2 = agent.update(batch)
     assert agent.updates == 2 and "actor_loss" in out2
-    assert not same(params(agent.actor), actor0), "actor not updated on update 2"
-    for n, online in (("actor_targ", agent.actor), ("critic1_targ", agent.critic1),
-                      ("critic2_targ", agent.critic2)):
-        for old, new, src in zip(t0[n], getattr(agent, n).parameters(), online.parameters()):
-            torch.testing.assert_close(new.detach(), (1 - tau) * old + tau * src.detach(),
-                                       rtol=1e-6, atol=1e-7)
+    assert not same(net_params(agent, "actor"), actor0), "actor not updated on update 2"
+    for n, online in (("actor_targ", "actor"), ("critic1_targ", "critic1"),
+                      ("critic2_targ", "critic2")):
+        for old, new, src in zip(t0[n], net_params(agent, n), net_params(agent, online)):
+            torch.testing.assert_close(new, (1 - tau) * old + tau * src, rtol=1e-6, atol=1e-7)
     # gradient *ascent* on Q1 (with the critic of this update): the actor's new action scores higher
     with torch.no_grad():
-        q_new = agent.critic1(obs, agent.actor(obs)).mean()
-        q_old = agent.critic1(obs, pi_before).mean()
+        q_new = agent.q1(obs, agent.actor(obs)).mean()
+        q_old = agent.q1(obs, pi_before).mean()
     assert q_new > q_old
     # the critic was frozen only for the actor step
-    assert all(p.requires_grad for p in agent.critic1.parameters())
-    assert not any(p.requires_grad for n in names for p in getattr(agent, n).parameters())
+    assert all(p.requires_grad for p in online_critic_params(agent))
+    assert not any(p.requires_grad for p in target_net_params(agent))
 
-    t2 = {n: params(getattr(agent, n)) for n in names}
-    actor2 = params(agent.actor)
+    t2 = {n: net_params(agent, n) for n in names}
+    actor2 = net_params(agent, "actor")
     assert "actor_loss" not in agent.update(batch)  # update 3: targets and actor still
-    assert same(params(agent.actor), actor2)
+    assert same(net_params(agent, "actor"), actor2)
     for n in names:
-        assert same(params(getattr(agent, n)), t2[n])
+        assert same(net_params(agent, n), t2[n])
     assert "actor_loss" in agent.update(batch)  # update 4
-    assert not same(params(agent.actor_targ), t2["actor_targ"])
+    assert not same(net_params(agent, "actor_targ"), t2["actor_targ"])
 
 
-def test_policy_delay_three():
-    agent = make_agent(policy_delay=3)
+@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+def test_policy_delay_three(impl):
+    agent = make_agent(policy_delay=3, update_impl=impl)
     batch = make_batch()
     got = ["actor_loss" in agent.update(batch) for _ in range(6)]
     assert got == [False, False, True, False, False, True]
 
 
-def test_update_critic_regresses_to_target():
+@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+def test_update_critic_regresses_to_target(impl):
     """Repeated critic steps on one batch reduce the critic loss (sign of the critic step)."""
-    agent = make_agent(critic_lr=1e-3, policy_delay=10_000)
+    agent = make_agent(critic_lr=1e-3, policy_delay=10_000, update_impl=impl)
     batch = make_batch()
     first = agent.update(batch)["critic_loss"]
     for _ in range(30):
@@ -326,25 +354,27 @@ def test_act_matches_actor():
     np.testing.assert_array_equal(after, agent.actor(torch.as_tensor(obs[:5])).detach().numpy())
 
 
-def test_targets_start_equal_to_online():
-    agent = make_agent()
-    for online, targ in ((agent.actor, agent.actor_targ), (agent.critic1, agent.critic1_targ),
-                         (agent.critic2, agent.critic2_targ)):
-        assert same(params(online), params(targ))
-        assert targ is not online
-    assert not same(params(agent.critic1), params(agent.critic2))  # independent twins
+@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+def test_targets_start_equal_to_online(impl):
+    agent = make_agent(update_impl=impl)
+    for online in ("actor", "critic1", "critic2"):
+        assert same(net_params(agent, online), net_params(agent, online + "_targ"))
+    assert agent.actor_targ is not agent.actor
+    assert not same(net_params(agent, "critic1"), net_params(agent, "critic2"))  # twins
+    assert not set(map(id, online_critic_params(agent))) & set(map(id, target_net_params(agent)))
 
 
-def test_td3_state_dict_round_trip():
-    a1 = make_agent()
+@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+def test_td3_state_dict_round_trip(impl):
+    a1 = make_agent(update_impl=impl)
     batch = make_batch()
     for _ in range(2):
         a1.update(batch)
-    a2 = make_agent()
+    a2 = make_agent(update_impl=impl)
     a2.load_state_dict(copy.deepcopy(a1.state_dict()))
     assert a2.updates == 2
-    for n in ("actor", "critic1", "critic2", "actor_targ", "critic1_targ", "critic2_targ"):
-        assert same(params(getattr(a1, n)), params(getattr(a2, n))), n
+    for n in NETS:
+        assert same(net_params(a1, n), net_params(a2, n)), n
     torch.manual_seed(5)
     o1 = a1.update(batch)
     torch.manual_seed(5)
@@ -352,19 +382,22 @@ def test_td3_state_dict_round_trip():
     assert o1 == o2  # optimiser state restored too
 
 
-def test_from_config_wires_hyperparameters():
+@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+def test_from_config_wires_hyperparameters(impl):
     cfg = TrainConfig(actor_lr=1e-4, critic_lr=3e-4, gamma=0.95, polyak_tau=0.02, policy_delay=3,
-                      target_noise=0.1, target_noise_clip=0.3, grad_clip=1.0, bc_weight=0.5)
+                      target_noise=0.1, target_noise_clip=0.3, grad_clip=1.0, bc_weight=0.5,
+                      update_impl=impl)
     agent = TD3.from_config(cfg)
+    assert agent.update_impl == impl and agent.obs_dim == 8 and not agent.bf16
     assert agent.actor_opt.param_groups[0]["lr"] == 1e-4
     assert agent.critic_opt.param_groups[0]["lr"] == 3e-4
     assert (agent.gamma, agent.tau, agent.policy_delay) == (0.95, 0.02, 3)
     assert (agent.target_noise, agent.target_noise_clip) == (0.1, 0.3)
     assert (agent.grad_clip, agent.bc_weight) == (1.0, 0.5)
     # one optimiser over both critics
-    n_critic = sum(1 for _ in agent.critic1.parameters()) \
-        + sum(1 for _ in agent.critic2.parameters())
-    assert sum(len(g["params"]) for g in agent.critic_opt.param_groups) == n_critic
+    opt_params = [p for g in agent.critic_opt.param_groups for p in g["params"]]
+    assert set(map(id, opt_params)) == set(map(id, online_critic_params(agent)))
+    assert agent.critic_opt.param_groups[0]["fused"] is (True if impl == "fused" else None)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -489,8 +522,9 @@ def test_bc_scale_floor():
     assert float(loss.detach()) == pytest.approx(1e-3 * 1.0)  # mean|Q| clamped at 1e-3
 
 
-def test_update_with_demo_batch_reports_bc_share():
-    agent = make_agent(bc_weight=1.0)
+@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+def test_update_with_demo_batch_reports_bc_share(impl):
+    agent = make_agent(bc_weight=1.0, update_impl=impl)
     obs, act, rew, next_obs, term = make_batch()
     expert, demo = torch.zeros(B, 4), torch.ones(B)
     agent.update((obs, act, rew, next_obs, term, expert, demo))
@@ -499,3 +533,267 @@ def test_update_with_demo_batch_reports_bc_share():
     plain = make_agent(bc_weight=0.0)
     plain.update((obs, act, rew, next_obs, term, expert, demo))
     assert "bc_share" not in plain.update((obs, act, rew, next_obs, term, expert, demo))
+
+
+# ------------------------------------------------------------------------------------------------
+# The fused update path: the plain path's mathematics, and checkpoints of either layout
+# ------------------------------------------------------------------------------------------------
+
+
+def demo_batch(n=256, seed=0, obs_dim=8):
+    """A batch as the replay buffer samples it, with half of it demonstrations."""
+    g = torch.Generator().manual_seed(seed)
+    obs = observations(n, seed)
+    next_obs = observations(n, seed + 100)
+    if obs_dim > 8:
+        extra = torch.randn((n, obs_dim - 8), generator=g)
+        obs, next_obs = torch.cat([obs, extra], 1), torch.cat([next_obs, extra], 1)
+    act = torch.rand((n, 4), generator=g) * 2 - 1
+    rew = torch.randn(n, generator=g)
+    term = (torch.rand(n, generator=g) < 0.1).float()
+    expert = torch.rand((n, 4), generator=g) * 2 - 1
+    demo = (torch.rand(n, generator=g) < 0.5).float()
+    return obs, act, rew, next_obs, term, expert, demo
+
+
+def equivalence_pair(**kw):
+    """A plain and a fused learner with identical initial weights (same seed)."""
+    args = dict(target_noise=0.2, polyak_tau=5e-3, gamma=0.99)
+    args.update(kw)
+    torch.manual_seed(3)
+    plain = make_agent(update_impl="plain", **args)
+    torch.manual_seed(3)
+    fused = make_agent(update_impl="fused", **args)
+    return plain, fused
+
+
+def run_both(plain, fused, seeds):
+    """One update per seed on both learners (the same batch and the same smoothing noise)."""
+    for i in seeds:
+        batch = demo_batch(seed=i)
+        torch.manual_seed(1000 + i)
+        out_p = plain.update(batch)
+        torch.manual_seed(1000 + i)
+        out_f = fused.update(batch)
+        assert out_p.keys() == out_f.keys()
+        for k in out_p:
+            assert out_f[k] == pytest.approx(out_p[k], abs=1e-5), (i, k)
+
+
+def assert_learners_close(plain, fused, atol=1e-5):
+    sp, sf = plain.state_dict(), fused.state_dict()
+    assert sp["updates"] == sf["updates"]
+    for n in NETS:
+        assert sp[n].keys() == sf[n].keys(), n
+        for k in sp[n]:
+            torch.testing.assert_close(sf[n][k], sp[n][k], rtol=0, atol=atol, msg=n + "." + k)
+    for opt in ("actor_opt", "critic_opt"):  # Adam moments in the same (plain) layout
+        assert sp[opt]["state"].keys() == sf[opt]["state"].keys()
+        for j, st in sp[opt]["state"].items():
+            for k, v in st.items():
+                torch.testing.assert_close(sf[opt]["state"][j][k], v, rtol=1e-4,
+                                           atol=atol if k == "exp_avg" else 1e-8,
+                                           msg="%s %s %s" % (opt, j, k))
+
+
+@pytest.mark.parametrize("kw", [{}, {"bc_weight": 1.0}, {"grad_clip": 0.5},
+                                {"bc_weight": 1.0, "grad_clip": 0.5}],
+                         ids=["td3", "bc", "clip", "bc+clip"])
+def test_fused_update_matches_plain(kw):
+    """Six consecutive updates (three actor / target steps) on batches of 256 at Adam 1e-4:
+    losses and every parameter, target and Adam moment within 1e-5 of the plain path."""
+    plain, fused = equivalence_pair(actor_lr=1e-4, critic_lr=1e-4, **kw)
+    assert_learners_close(plain, fused, atol=0)  # the same initial weights
+    start = net_params(plain, "critic1")
+    run_both(plain, fused, range(6))
+    assert_learners_close(plain, fused)
+    assert not same(net_params(plain, "critic1"), start)  # the updates did move the weights
+    if kw.get("grad_clip"):  # the clip was active: without it the run ends elsewhere
+        unclipped, _ = equivalence_pair(actor_lr=1e-4, critic_lr=1e-4,
+                                        bc_weight=kw.get("bc_weight", 0.0))
+        for i in range(6):
+            torch.manual_seed(1000 + i)
+            unclipped.update(demo_batch(seed=i))
+        assert max(float((a - b).abs().max()) for a, b in zip(
+            net_params(plain, "critic1"), net_params(unclipped, "critic1"))) > 1e-4
+
+
+def test_fused_update_matches_plain_at_default_lr():
+    """At the default preset's Adam 1e-3 the paths agree to 1e-4 (0.1 lr): Adam's normalised
+    step makes any 1-ulp change grow to ~lr (docs/training.md, "Fast updates"): a reward
+    changed by one ulp moves the plain path itself further than the fused path does."""
+    plain, fused = equivalence_pair(actor_lr=1e-3, critic_lr=1e-3, bc_weight=1.0)
+    run_both(plain, fused, range(6))
+    assert_learners_close(plain, fused, atol=1e-4)
+
+
+def test_fused_target_matches_plain():
+    """Clipped double-Q from the target nets (perturbed away from the online nets)."""
+    plain, fused = equivalence_pair()
+    perturb(plain.actor_targ, seed=1)
+    perturb(plain.critic1_targ, seed=2)
+    perturb(plain.critic2_targ, seed=3)
+    fused.load_state_dict(plain.state_dict())
+    obs, act, rew, next_obs, term = demo_batch()[:5]
+    torch.manual_seed(7)
+    y_p = plain.target(rew, next_obs, term)
+    torch.manual_seed(7)
+    y_f = fused.target(rew, next_obs, term)
+    torch.testing.assert_close(y_f, y_p, rtol=0, atol=1e-5)
+    q = fused.q_targets(next_obs, act)
+    torch.testing.assert_close(q, plain.q_targets(next_obs, act), rtol=0, atol=1e-5)
+    assert (q[0] < q[1]).any() and (q[1] < q[0]).any()  # the min picks either critic
+    torch.manual_seed(7)
+    fresh = make_agent(update_impl="fused", target_noise=0.2, polyak_tau=5e-3, gamma=0.99)
+    assert not torch.allclose(fresh.target(rew, next_obs, term), y_p, atol=1e-3)
+
+
+def strip_to_old_layout(state):
+    """A learner state as checkpoints before the fused path held it (no obs_dim, no impl)."""
+    d = copy.deepcopy(state)
+    del d["obs_dim"], d["update_impl"]
+    for opt in ("actor_opt", "critic_opt"):  # the Adam options of the torch then in use
+        for g in d[opt]["param_groups"]:
+            g["fused"], g["foreach"] = None, None
+    return d
+
+
+def save_load(state):
+    """Through torch.save / torch.load, as checkpoints.py writes and reads it."""
+    f = io.BytesIO()
+    torch.save(state, f)
+    f.seek(0)
+    return torch.load(f, map_location="cpu", weights_only=False)
+
+
+@pytest.mark.parametrize("direction", ["plain->fused", "fused->plain"])
+def test_checkpoint_resumes_across_impls(direction):
+    """A checkpoint of the plain layout (written before the fused path existed) resumes on the
+    fused path, and back; the resumed learner continues exactly as the one that wrote it."""
+    src_impl, dst_impl = direction.split("->")
+    kw = dict(target_noise=0.2, bc_weight=1.0, actor_lr=1e-4, critic_lr=1e-4)
+    writer = make_agent(update_impl=src_impl, **kw)
+    reader_twin = make_agent(update_impl=src_impl, **kw)
+    for i in range(3):  # an odd count: the next update is an actor step
+        writer.update(demo_batch(n=64, seed=i))
+    state = writer.state_dict()
+    if src_impl == "plain":
+        state = strip_to_old_layout(state)
+    resumed = make_agent(update_impl=dst_impl, **kw)
+    resumed.load_state_dict(save_load(state))
+    assert resumed.updates == 3
+    # the resumed learner keeps its own Adam implementation
+    assert resumed.critic_opt.param_groups[0]["fused"] is (True if dst_impl == "fused" else None)
+    reader_twin.load_state_dict(save_load(writer.state_dict()))
+    plain, fused = (reader_twin, resumed) if dst_impl == "fused" else (resumed, reader_twin)
+    assert_learners_close(plain, fused, atol=0)
+    run_both(plain, fused, range(10, 14))
+    assert_learners_close(plain, fused)
+
+
+def test_checkpoint_mismatch_errors_name_the_problem():
+    state = make_agent(update_impl="plain").state_dict()
+    bad = copy.deepcopy(state)
+    bad["critic_opt"]["param_groups"][0]["params"] = list(range(6))
+    with pytest.raises(ValueError, match="critic optimiser state has"):
+        make_agent(update_impl="fused").load_state_dict(bad)
+    bad = copy.deepcopy(state)
+    bad["critic2"]["l2.weight"] = torch.zeros(300, 300)
+    with pytest.raises(ValueError, match="critic l2.weight has shape"):
+        make_agent(update_impl="fused").load_state_dict(bad)
+    with pytest.raises(ValueError, match="obs_dim 8, this learner has obs_dim 12"):
+        make_agent(update_impl="fused", obs_dim=12).load_state_dict(state)
+    old = strip_to_old_layout(state)  # no obs_dim key: read off the actor's first layer
+    with pytest.raises(ValueError, match="obs_dim 8, this learner has obs_dim 12"):
+        make_agent(update_impl="plain", obs_dim=12).load_state_dict(old)
+
+
+def test_update_impl_and_bf16_validation():
+    with pytest.raises(ValueError, match="update_impl must be one of fused, plain, got 'jit'"):
+        make_agent(update_impl="jit")
+    with pytest.raises(ValueError, match="update_impl must be one of"):
+        TrainConfig(update_impl="compiled")
+    with pytest.raises(ValueError, match="update_bf16 needs update_impl 'fused'"):
+        TrainConfig(update_impl="plain", update_bf16=True)
+    with pytest.raises(ValueError, match="bf16 needs update_impl 'fused'"):
+        make_agent(update_impl="plain", bf16=True)
+    assert TrainConfig().update_impl == "fused" and TrainConfig().update_bf16 is False
+    assert TD3.from_config(TrainConfig(update_bf16=True)).bf16
+
+
+def test_bf16_update_is_close_but_not_float32():
+    """bf16 autocast (opt-in) learns the same thing approximately; it is not the fp32 maths."""
+    plain, fused = equivalence_pair(actor_lr=1e-3, critic_lr=1e-3, bc_weight=1.0)
+    torch.manual_seed(3)
+    bf = make_agent(update_impl="fused", bf16=True, target_noise=0.2, polyak_tau=5e-3,
+                    gamma=0.99, actor_lr=1e-3, critic_lr=1e-3, bc_weight=1.0)
+    losses = []
+    for i in range(4):
+        batch = demo_batch(seed=i)
+        torch.manual_seed(1000 + i)
+        ref = fused.update(batch)
+        torch.manual_seed(1000 + i)
+        out = bf.update(batch)
+        assert all(math.isfinite(v) for v in out.values()) and out.keys() == ref.keys()
+        losses.append((ref["critic_loss"], out["critic_loss"]))
+    for ref, got in losses:
+        assert got == pytest.approx(ref, rel=0.05)
+    assert any(ref != got for ref, got in losses)
+    for p in online_critic_params(bf):  # master weights and Adam state stay float32
+        assert p.dtype == torch.float32
+    diffs = [float((a - b).abs().max()) for a, b in
+             zip(net_params(bf, "critic1"), net_params(fused, "critic1"))]
+    assert max(diffs) > 1e-6 and max(diffs) < 1e-2
+
+
+# ------------------------------------------------------------------------------------------------
+# 12 inputs: the paper's 8 plus the next gate's pose (a course)
+# ------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+def test_twelve_input_learner(impl):
+    agent = make_agent(update_impl=impl, obs_dim=12, bc_weight=1.0)
+    assert agent.actor.l1.in_features == 12 and agent.obs_dim == 12
+    assert net_params(agent, "critic1")[0].shape == (400, 16)
+    for i in range(2):
+        out = agent.update(demo_batch(n=64, seed=i, obs_dim=12))
+    assert "actor_loss" in out and all(math.isfinite(v) for v in out.values())
+    assert agent.act(np.zeros((3, 12), np.float32)).shape == (3, 4)
+    with pytest.raises(RuntimeError):
+        agent.act(np.zeros((3, 8), np.float32))  # 8 inputs into a 12-input actor
+    state = agent.state_dict()
+    assert state["obs_dim"] == 12
+    other = make_agent(update_impl=impl, obs_dim=12)
+    other.load_state_dict(save_load(state))
+    assert same(net_params(other, "actor"), net_params(agent, "actor"))
+    with pytest.raises(ValueError, match="obs_dim 12, this learner has obs_dim 8"):
+        make_agent(update_impl=impl).load_state_dict(state)
+
+
+def test_from_config_obs_dim():
+    """The argument, else the config's obs_dim where it has one, else 8."""
+    cfg = TrainConfig()
+    assert TD3.from_config(cfg).obs_dim == 8
+    assert TD3.from_config(cfg, obs_dim=12).obs_dim == 12
+
+    class WithObsDim:
+        def __getattr__(self, name):
+            return 12 if name == "obs_dim" else getattr(cfg, name)
+
+    assert TD3.from_config(WithObsDim()).obs_dim == 12
+    assert TD3.from_config(WithObsDim(), obs_dim=8).obs_dim == 8
+    with pytest.raises(ValueError, match="obs_dim must be one of 8, 12 .*got 9"):
+        TD3.from_config(cfg, obs_dim=9)
+
+
+def test_eight_input_learner_unchanged_by_obs_dim():
+    """obs_dim=8 (explicit) is the default learner, weight for weight and update for update."""
+    torch.manual_seed(4)
+    a = make_agent(update_impl="fused")
+    torch.manual_seed(4)
+    b = make_agent(update_impl="fused", obs_dim=8)
+    for n in NETS:
+        assert same(net_params(a, n), net_params(b, n))
+    batch = demo_batch(n=64)
+    assert a.update(batch) == b.update(batch)

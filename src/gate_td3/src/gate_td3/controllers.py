@@ -3,6 +3,8 @@
 ``*.pt`` is an :class:`gate_td3.networks.Actor` state_dict as the trainer saves it, run as one
 batched torch forward (kind ``"torch"``); its action repeat comes from the sibling
 ``config.yaml`` (``train.action_repeat``), else the sibling ``actor.json``, else 1 with a warning.
+Its observation size (8, or 12 on a course) is the ``obs_dim`` of a ``{"actor": ...,
+"obs_dim": N}`` file, else read off ``l1.weight``, else 8.
 ``"pd"`` and ``*.tflite`` go to gate_policy's loader. Used by the evaluator (docs/evaluation.md).
 """
 from __future__ import annotations
@@ -20,6 +22,7 @@ from gate_policy.controllers import (
     PolicyLoadError,
     check_action_repeat,
 )
+from gate_sim import spec
 
 _log = logging.getLogger(__name__)
 
@@ -78,7 +81,7 @@ def load_torch(path, label=None, action_repeat=None):
     """
     import torch
 
-    from .networks import Actor
+    from .networks import OBS_DIMS, Actor, check_obs_dim
 
     if not os.path.isfile(path):
         raise PolicyLoadError("policy file not found: %s" % path)
@@ -87,17 +90,23 @@ def load_torch(path, label=None, action_repeat=None):
     except Exception as e:  # pickle / zip errors of a corrupt or foreign file
         raise PolicyLoadError("%s is not a readable torch file: %s"
                               % (path, str(e).splitlines()[0] if str(e) else e))
+    obs_dim = None  # recorded beside the weights, else read off them, else 8
     if isinstance(state, dict) and "actor" in state and isinstance(state["actor"], dict):
+        obs_dim = state.get("obs_dim")
         state = state["actor"]
     if not isinstance(state, dict):
         raise PolicyLoadError("%s does not hold an Actor state_dict (got %s)"
                               % (path, type(state).__name__))
-    actor = Actor()
+    weight = state.get("l1.weight")
+    if obs_dim is None and hasattr(weight, "shape") and len(weight.shape) == 2:
+        obs_dim = int(weight.shape[1])
     try:
+        actor = Actor(check_obs_dim(spec.STATE_DIM if obs_dim is None else obs_dim))
         actor.load_state_dict(state)
-    except (RuntimeError, KeyError, TypeError) as e:
-        raise PolicyLoadError("%s is not an 8-400-300-4 Actor state_dict: %s"
-                              % (path, str(e).splitlines()[0]))
+    except (RuntimeError, KeyError, TypeError, ValueError) as e:
+        raise PolicyLoadError("%s is not an %s-400-300-4 Actor state_dict: %s"
+                              % (path, obs_dim if obs_dim in OBS_DIMS else spec.STATE_DIM,
+                                 str(e).splitlines()[0]))
     actor.eval()
     if action_repeat is None:
         try:
@@ -113,7 +122,7 @@ def load_torch(path, label=None, action_repeat=None):
         return out.numpy().astype(np.float64)
 
     return Controller(label or path, "torch", act, action_repeat, {"action_repeat_from": source},
-                      batched=True)
+                      batched=True, layout=base.layout_for_dim(actor.obs_dim))
 
 
 def load_controller(spec_str, pd_gains=None, action_repeat=None, label=None):

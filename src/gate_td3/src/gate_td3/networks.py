@@ -4,6 +4,10 @@ Actor 8-400-300-4 (ReLU, tanh output): the deployment contract, raw float32 [1, 
 observation (SI units) in, [1, 4] normalised action out (before :func:`gate_sim.spec.scale_action`).
 Critics (s, a)-400-300-1. Glorot-normal weights, zero biases; the actor's output layer from
 U[-1e-3, 1e-3]. A fixed affine layer inside the networks scales the raw observation.
+
+``obs_dim`` is 8 (the paper's gate-frame state, the default) or 12 (a course: the same 8 followed
+by the next gate's pose [x, y, z, yaw] in the current gate's frame). :class:`TwinCritic` holds
+both critics as stacked weights for the fast update path (docs/training.md, "Fast updates").
 """
 from __future__ import annotations
 
@@ -16,8 +20,30 @@ from gate_sim import spec
 #: Fixed input scaling: roughly the half range of each observation entry (m, rad, m/s, rad/s).
 OBS_SCALE = np.array([5.0, 3.0, 2.0, np.pi / 2, 2.0, 2.0, 1.0, np.pi / 2], dtype=np.float32)
 OBS_OFFSET = np.array([-4.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+#: Scaling of the 4 course inputs after the 8 above: the next gate's pose in the current gate's
+#: frame, x ~ 4.5 m ahead +- 3 m, y +- 3 m, z +- 1 m (m) and yaw +- pi/2 (rad).
+NEXT_GATE_SCALE = np.array([3.0, 3.0, 1.0, np.pi / 2], dtype=np.float32)
+NEXT_GATE_OFFSET = np.array([4.5, 0.0, 0.0, 0.0], dtype=np.float32)
+#: Supported observation sizes: the paper's state, and the state plus the next gate's pose.
+OBS_DIMS = (spec.STATE_DIM, spec.STATE_DIM + len(NEXT_GATE_SCALE))
 
 HIDDEN = (400, 300)
+
+
+def check_obs_dim(obs_dim) -> int:
+    """``obs_dim`` as an int; ValueError naming it unless it is one of :data:`OBS_DIMS`."""
+    if isinstance(obs_dim, bool) or int(obs_dim) != obs_dim or int(obs_dim) not in OBS_DIMS:
+        raise ValueError("obs_dim must be one of %s (8: gate-frame state, 12: plus the next "
+                         "gate's pose), got %r" % (", ".join(map(str, OBS_DIMS)), obs_dim))
+    return int(obs_dim)
+
+
+def obs_scaling(obs_dim=spec.STATE_DIM):
+    """(offset, scale) float32 arrays of length ``obs_dim`` for :class:`ObsNorm`."""
+    obs_dim = check_obs_dim(obs_dim)
+    if obs_dim == spec.STATE_DIM:
+        return OBS_OFFSET, OBS_SCALE
+    return np.r_[OBS_OFFSET, NEXT_GATE_OFFSET], np.r_[OBS_SCALE, NEXT_GATE_SCALE]
 
 
 def glorot_normal_(layer: nn.Linear):
@@ -28,21 +54,23 @@ def glorot_normal_(layer: nn.Linear):
 class ObsNorm(nn.Module):
     """(obs - offset) / scale with fixed buffers, exported as part of the model."""
 
-    def __init__(self):
+    def __init__(self, obs_dim=spec.STATE_DIM):
         super().__init__()
-        self.register_buffer("offset", torch.as_tensor(OBS_OFFSET))
-        self.register_buffer("inv_scale", torch.as_tensor(1.0 / OBS_SCALE))
+        offset, scale = obs_scaling(obs_dim)
+        self.register_buffer("offset", torch.as_tensor(offset))
+        self.register_buffer("inv_scale", torch.as_tensor(1.0 / scale))
 
     def forward(self, obs):
         return (obs - self.offset) * self.inv_scale
 
 
 class Actor(nn.Module):
-    """mu_theta(s): raw observation (B, 8) -> normalised action (B, 4) in (-1, 1)."""
+    """mu_theta(s): raw observation (B, obs_dim) -> normalised action (B, 4) in (-1, 1)."""
 
     def __init__(self, obs_dim=spec.STATE_DIM, act_dim=spec.ACTION_DIM, hidden=HIDDEN):
         super().__init__()
-        self.norm = ObsNorm()
+        self.obs_dim = check_obs_dim(obs_dim)
+        self.norm = ObsNorm(obs_dim)
         self.l1 = nn.Linear(obs_dim, hidden[0])
         self.l2 = nn.Linear(hidden[0], hidden[1])
         self.l3 = nn.Linear(hidden[1], act_dim)
@@ -58,11 +86,12 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """Q_phi(s, a): (B, 8), (B, 4) -> (B, 1)."""
+    """Q_phi(s, a): (B, obs_dim), (B, 4) -> (B, 1)."""
 
     def __init__(self, obs_dim=spec.STATE_DIM, act_dim=spec.ACTION_DIM, hidden=HIDDEN):
         super().__init__()
-        self.norm = ObsNorm()
+        self.obs_dim = check_obs_dim(obs_dim)
+        self.norm = ObsNorm(obs_dim)
         self.l1 = nn.Linear(obs_dim + act_dim, hidden[0])
         self.l2 = nn.Linear(hidden[0], hidden[1])
         self.l3 = nn.Linear(hidden[1], 1)
@@ -73,3 +102,78 @@ class Critic(nn.Module):
         h = torch.relu(self.l1(torch.cat([self.norm(obs), act], dim=-1)))
         h = torch.relu(self.l2(h))
         return self.l3(h)
+
+
+#: Parameter names of one critic, in ``Critic.parameters()`` order (the stacking order).
+CRITIC_PARAMS = ("l1.weight", "l1.bias", "l2.weight", "l2.bias", "l3.weight", "l3.bias")
+
+
+def to_stacked(t):
+    """A :class:`Critic` tensor in :class:`TwinCritic`'s layout, or back (a weight (out, in) <->
+    (in, out) transposes, a bias stays): a view; used for weights and their Adam moments."""
+    return t.t() if t.dim() == 2 else t
+
+
+class TwinCritic(nn.Module):
+    """Both critics of TD3 as stacked weights: one batched matmul per layer for Q1 and Q2.
+
+    Parameters have a leading axis of 2 and an (in, out) layout (``w1`` (2, obs_dim + 4, 400),
+    ``b1`` (2, 400), ...), so ``w1[i]`` is critic ``i``'s ``l1.weight`` transposed: ``x @ w``
+    needs no transpose, and neither do the weight gradients. The same mathematics as two
+    :class:`Critic` modules; :meth:`from_critics` / :meth:`critic_state_dict` convert to and from
+    that layout (checkpoints keep it).
+    """
+
+    def __init__(self, obs_dim=spec.STATE_DIM, act_dim=spec.ACTION_DIM, hidden=HIDDEN):
+        super().__init__()
+        self.obs_dim = check_obs_dim(obs_dim)
+        self.norm = ObsNorm(obs_dim)
+        sizes = (self.obs_dim + act_dim,) + tuple(hidden) + (1,)
+        for k in range(3):
+            self.register_parameter("w%d" % (k + 1),
+                                    nn.Parameter(torch.empty(2, sizes[k], sizes[k + 1])))
+            self.register_parameter("b%d" % (k + 1), nn.Parameter(torch.zeros(2, sizes[k + 1])))
+        with torch.no_grad():  # Glorot-normal as Critic (symmetric in fan-in and fan-out)
+            for i in range(2):
+                for k in range(3):
+                    nn.init.xavier_normal_(getattr(self, "w%d" % (k + 1))[i])
+
+    @classmethod
+    def from_critics(cls, c1: Critic, c2: Critic) -> "TwinCritic":
+        twin = cls(c1.obs_dim, c1.l1.in_features - c1.obs_dim,
+                   (c1.l1.out_features, c1.l2.out_features))
+        twin.load_critic_state_dicts(c1.state_dict(), c2.state_dict())
+        return twin
+
+    def load_critic_state_dicts(self, sd1, sd2):
+        """Load two :class:`Critic` state_dicts (ValueError on a shape mismatch)."""
+        with torch.no_grad():
+            for name, p in zip(CRITIC_PARAMS, self.parameters()):
+                a, b = to_stacked(sd1[name]), to_stacked(sd2[name])
+                if tuple(a.shape) != tuple(p.shape[1:]) or tuple(b.shape) != tuple(p.shape[1:]):
+                    raise ValueError("critic %s has shape %s / %s, expected %s (obs_dim %d)"
+                                     % (name, tuple(sd1[name].shape), tuple(sd2[name].shape),
+                                        tuple(to_stacked(p[0]).shape), self.obs_dim))
+                p[0].copy_(a)
+                p[1].copy_(b)
+
+    def critic_state_dict(self, i: int):
+        """Critic ``i`` (0 or 1) as a :class:`Critic` state_dict (copies)."""
+        d = {"norm.offset": self.norm.offset.clone(), "norm.inv_scale": self.norm.inv_scale.clone()}
+        for name, p in zip(CRITIC_PARAMS, self.parameters()):
+            d[name] = to_stacked(p.detach()[i]).contiguous()  # transposing back
+        return d
+
+    def forward(self, obs, act):
+        """(B, obs_dim), (B, 4) -> (2, B, 1): Q1 and Q2."""
+        x = torch.cat([self.norm(obs), act], dim=-1)
+        h = torch.relu(torch.baddbmm(self.b1.unsqueeze(1), x.expand(2, -1, -1), self.w1))
+        h = torch.relu(torch.baddbmm(self.b2.unsqueeze(1), h, self.w2))
+        return torch.baddbmm(self.b3.unsqueeze(1), h, self.w3)
+
+    def q1(self, obs, act, detach=False):
+        """Q1 alone (B, 1); ``detach``: no gradient to the critic's weights (the actor step)."""
+        ps = [p[0].detach() if detach else p[0] for p in self.parameters()]
+        h = torch.relu(torch.addmm(ps[1], torch.cat([self.norm(obs), act], dim=-1), ps[0]))
+        h = torch.relu(torch.addmm(ps[3], h, ps[2]))
+        return torch.addmm(ps[5], h, ps[4])

@@ -4,6 +4,11 @@ Clipped double-Q target ``y = r + gamma (1 - d) min_i Q'_i(s', a')`` with smooth
 ``a' = clip(mu'(s') + clip(eps, -c, c), -1, 1)``; actor and targets every ``policy_delay``
 critic updates; Polyak ``theta' <- tau theta + (1 - tau) theta'`` (the paper's rho = 1 - tau).
 ``d`` is *terminated*, never *truncated*: a timeout bootstraps from ``s'``.
+
+Two update implementations with the same mathematics (docs/training.md, "Fast updates"):
+``"plain"`` (the reference: two :class:`Critic` modules, per-parameter Polyak) and ``"fused"``
+(the default: :class:`TwinCritic`, one target-critic pass for both, fused Adam, foreach Polyak).
+Checkpoints use the plain layout in both, so either resumes the other's.
 """
 from __future__ import annotations
 
@@ -16,7 +21,8 @@ import torch.nn.functional as F
 
 from gate_sim import spec
 
-from .networks import Actor, Critic
+from .config import UPDATE_IMPLS
+from .networks import CRITIC_PARAMS, Actor, Critic, TwinCritic, check_obs_dim, to_stacked
 
 
 class OUNoise:
@@ -108,21 +114,48 @@ def polyak_update(target: torch.nn.Module, source: torch.nn.Module, tau: float):
 
 
 class TD3:
-    """The TD3 learner: actor, twin critics, their targets and Adam optimisers."""
+    """The TD3 learner: actor, twin critics, their targets and Adam optimisers.
+
+    :param obs_dim: observation size, 8 (the paper's state) or 12 (plus the next gate's pose).
+    :param update_impl: ``"fused"`` (default) or ``"plain"``; see the module docstring.
+    :param bf16: opt-in bfloat16 autocast of the fused update's matmuls (not the same maths).
+    """
 
     def __init__(self, actor_lr, critic_lr, gamma, polyak_tau, policy_delay=2, target_noise=0.2,
-                 target_noise_clip=0.5, grad_clip=0.0, bc_weight=0.0):
-        self.actor = Actor()
-        self.critic1, self.critic2 = Critic(), Critic()
+                 target_noise_clip=0.5, grad_clip=0.0, bc_weight=0.0, obs_dim=spec.STATE_DIM,
+                 update_impl="fused", bf16=False):
+        if update_impl not in UPDATE_IMPLS:
+            raise ValueError("update_impl must be one of %s, got %r"
+                             % (", ".join(UPDATE_IMPLS), update_impl))
+        if bf16 and update_impl != "fused":
+            raise ValueError("bf16 needs update_impl 'fused', got %r" % (update_impl,))
+        self.obs_dim = check_obs_dim(obs_dim)
+        self.update_impl, self.bf16 = update_impl, bool(bf16)
+        # the same construction order (and so the same initial weights) on both paths
+        self.actor = Actor(self.obs_dim)
+        critic1, critic2 = Critic(self.obs_dim), Critic(self.obs_dim)
         self.actor_targ = copy.deepcopy(self.actor)
-        self.critic1_targ = copy.deepcopy(self.critic1)
-        self.critic2_targ = copy.deepcopy(self.critic2)
-        for net in (self.actor_targ, self.critic1_targ, self.critic2_targ):
-            net.requires_grad_(False)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=actor_lr)
-        self.critic_opt = torch.optim.Adam(
-            list(self.critic1.parameters()) + list(self.critic2.parameters()), lr=critic_lr
-        )
+        self.actor_targ.requires_grad_(False)
+        fused = update_impl == "fused"
+        if fused:
+            self.critics = TwinCritic.from_critics(critic1, critic2)
+            self.critics_targ = copy.deepcopy(self.critics)
+            self.critics_targ.requires_grad_(False)
+            critic_params = list(self.critics.parameters())
+            #: online and target parameters for one foreach Polyak step
+            self._polyak_src = list(self.critics.parameters()) + list(self.actor.parameters())
+            self._polyak_dst = list(self.critics_targ.parameters()) \
+                + list(self.actor_targ.parameters())
+        else:
+            self.critic1, self.critic2 = critic1, critic2
+            self.critic1_targ = copy.deepcopy(self.critic1)
+            self.critic2_targ = copy.deepcopy(self.critic2)
+            for net in (self.critic1_targ, self.critic2_targ):
+                net.requires_grad_(False)
+            critic_params = list(self.critic1.parameters()) + list(self.critic2.parameters())
+        opt_kw = {"fused": True} if fused else {}
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=actor_lr, **opt_kw)
+        self.critic_opt = torch.optim.Adam(critic_params, lr=critic_lr, **opt_kw)
         self.gamma, self.tau = float(gamma), float(polyak_tau)
         self.policy_delay = int(policy_delay)
         self.target_noise, self.target_noise_clip = float(target_noise), float(target_noise_clip)
@@ -131,13 +164,19 @@ class TD3:
         self.updates = 0  #: critic updates so far (j in Algorithm 2)
 
     @classmethod
-    def from_config(cls, cfg):
+    def from_config(cls, cfg, obs_dim=None):
+        """A learner with ``cfg``'s settings. ``obs_dim``: this argument, else ``cfg.obs_dim``
+        where the config has one, else 8."""
+        if obs_dim is None:
+            obs_dim = getattr(cfg, "obs_dim", spec.STATE_DIM)
         return cls(cfg.actor_lr, cfg.critic_lr, cfg.gamma, cfg.polyak_tau, cfg.policy_delay,
-                   cfg.target_noise, cfg.target_noise_clip, cfg.grad_clip, cfg.bc_weight)
+                   cfg.target_noise, cfg.target_noise_clip, cfg.grad_clip, cfg.bc_weight,
+                   obs_dim=obs_dim, update_impl=getattr(cfg, "update_impl", "fused"),
+                   bf16=getattr(cfg, "update_bf16", False))
 
     # ------------------------------------------------------------------------------------
     def act(self, obs) -> np.ndarray:
-        """Deterministic actor mu(s) for a batch of raw observations (N, 8) -> (N, 4).
+        """Deterministic actor mu(s) for a batch of raw observations (N, obs_dim) -> (N, 4).
 
         With one torch thread (the default ``torch_threads``) a single observation takes ~60 us;
         with two, on a busy 2-core machine, milliseconds.
@@ -145,20 +184,44 @@ class TD3:
         with torch.no_grad():
             return self.actor(torch.as_tensor(np.asarray(obs, np.float32))).numpy()
 
+    def q1(self, obs, act) -> torch.Tensor:
+        """Q1(s, a) of the online critic (B, 1), on either implementation."""
+        if self.update_impl == "fused":
+            return self.critics.q1(obs, act)
+        return self.critic1(obs, act)
+
+    def q_targets(self, obs, act) -> torch.Tensor:
+        """(Q1'(s, a), Q2'(s, a)) of the target critics stacked: (2, B, 1)."""
+        if self.update_impl == "fused":
+            return self.critics_targ(obs, act)
+        return torch.stack([self.critic1_targ(obs, act), self.critic2_targ(obs, act)])
+
+    def _smoothed_target_action(self, next_obs):
+        a_next = self.actor_targ(next_obs).float()  # float32 also under bf16 autocast
+        if self.target_noise > 0:
+            eps = (torch.randn_like(a_next) * self.target_noise).clamp(
+                -self.target_noise_clip, self.target_noise_clip)
+            a_next = (a_next + eps).clamp(-1.0, 1.0)
+        return a_next
+
     def target(self, rew, next_obs, term) -> torch.Tensor:
         """Bellman target y(r, s', d) with target policy smoothing and clipped double-Q."""
         with torch.no_grad():
-            a_next = self.actor_targ(next_obs)
-            if self.target_noise > 0:
-                eps = (torch.randn_like(a_next) * self.target_noise).clamp(
-                    -self.target_noise_clip, self.target_noise_clip)
-                a_next = (a_next + eps).clamp(-1.0, 1.0)
-            q_next = torch.min(self.critic1_targ(next_obs, a_next),
-                               self.critic2_targ(next_obs, a_next))
+            a_next = self._smoothed_target_action(next_obs)
+            if self.update_impl == "fused":
+                q_next = self.critics_targ(next_obs, a_next).amin(0)
+            else:
+                q_next = torch.min(self.critic1_targ(next_obs, a_next),
+                                   self.critic2_targ(next_obs, a_next))
             return rew.unsqueeze(-1) + self.gamma * (1.0 - term.unsqueeze(-1)) * q_next
 
     def update(self, batch) -> Dict[str, float]:
         """One critic update, plus the delayed actor / target update every ``policy_delay``."""
+        if self.update_impl == "fused":
+            return self._update_fused(batch)
+        return self._update_plain(batch)
+
+    def _update_plain(self, batch) -> Dict[str, float]:
         obs, act, rew, next_obs, term = batch[:5]
         y = self.target(rew, next_obs, term)
         q1, q2 = self.critic1(obs, act), self.critic2(obs, act)
@@ -194,13 +257,57 @@ class TD3:
             out["actor_loss"] = float(actor_loss.detach())
         return out
 
+    def _autocast(self):
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16)
+
+    def _update_fused(self, batch) -> Dict[str, float]:
+        """:meth:`_update_plain`'s mathematics with both critics in one batched pass."""
+        obs, act, rew, next_obs, term = batch[:5]
+        with torch.no_grad(), self._autocast():
+            a_next = self._smoothed_target_action(next_obs)
+            q_next = self.critics_targ(next_obs, a_next).amin(0).float()
+        y = rew.unsqueeze(-1) + self.gamma * (1.0 - term.unsqueeze(-1)) * q_next
+        with self._autocast():
+            q = self.critics(obs, act)  # (2, B, 1)
+        q = q.float()
+        critic_loss = (q - y).square().mean(dim=(1, 2)).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        if self.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.critics.parameters(), self.grad_clip)
+        self.critic_opt.step()
+        self.updates += 1
+        with torch.no_grad():
+            qm = q.mean(dim=(1, 2))
+        out = {"critic_loss": float(critic_loss.detach()), "q1": float(qm[0]),
+               "q2": float(qm[1])}
+        if self.updates % self.policy_delay == 0:
+            with self._autocast():
+                pi = self.actor(obs)
+                q_pi = self.critics.q1(obs, pi, detach=True)  # no gradient to the critic
+            pi, q_pi = pi.float(), q_pi.float()
+            actor_loss = -q_pi.mean()
+            if self.bc_weight > 0 and len(batch) > 5:
+                actor_loss = actor_loss + self.bc_weight * self.bc_loss(
+                    obs, pi, q_pi, batch[5], batch[6], out)
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            if self.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(self.actor.parameters(), self.grad_clip)
+            self.actor_opt.step()
+            with torch.no_grad():  # theta' <- (1 - tau) theta' + tau theta, as polyak_update
+                torch._foreach_mul_(self._polyak_dst, 1.0 - self.tau)
+                torch._foreach_add_(self._polyak_dst, self._polyak_src, alpha=self.tau)
+            out["actor_loss"] = float(actor_loss.detach())
+        return out
+
     def bc_loss(self, obs, pi, q_pi, expert, demo, out):
         """Behaviour cloning with a Q-filter (Nair et al. 2018, "Overcoming exploration in RL
         with demonstrations"): pull mu(s) toward the demonstrator's action only on demonstration
         samples where the critic rates that action higher than the actor's. Scaled by mean |Q| so
         the weight is independent of the reward scale (as in TD3+BC, Fujimoto and Gu 2021)."""
-        with torch.no_grad():
-            q_exp = self.critic1(obs, expert)
+        with torch.no_grad(), self._autocast():
+            q_exp = self.q1(obs, expert).float()
             mask = (demo.unsqueeze(-1) > 0) & (q_exp > q_pi)
             scale = q_pi.abs().mean().clamp_min(1e-3)
         sq = ((pi - expert) ** 2).sum(-1, keepdim=True)
@@ -209,18 +316,101 @@ class TD3:
 
     # ------------------------------------------------------------------------------------
     def state_dict(self):
-        return {
-            "actor": self.actor.state_dict(), "critic1": self.critic1.state_dict(),
-            "critic2": self.critic2.state_dict(), "actor_targ": self.actor_targ.state_dict(),
-            "critic1_targ": self.critic1_targ.state_dict(),
-            "critic2_targ": self.critic2_targ.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-            "updates": self.updates,
-        }
+        """The plain layout on both implementations (critic1, critic2, ... and a 12-parameter
+        critic optimiser), plus ``obs_dim`` and ``update_impl`` for information."""
+        d = {"actor": self.actor.state_dict(), "actor_targ": self.actor_targ.state_dict(),
+             "actor_opt": self.actor_opt.state_dict(), "updates": self.updates,
+             "obs_dim": self.obs_dim, "update_impl": self.update_impl}
+        if self.update_impl == "fused":
+            for i in range(2):
+                d["critic%d" % (i + 1)] = self.critics.critic_state_dict(i)
+                d["critic%d_targ" % (i + 1)] = self.critics_targ.critic_state_dict(i)
+            d["critic_opt"] = _unstack_opt_state(self.critic_opt.state_dict())
+        else:
+            for name in ("critic1", "critic2", "critic1_targ", "critic2_targ"):
+                d[name] = getattr(self, name).state_dict()
+            d["critic_opt"] = self.critic_opt.state_dict()
+        return d
 
     def load_state_dict(self, d):
-        for name in ("actor", "critic1", "critic2", "actor_targ", "critic1_targ", "critic2_targ"):
-            getattr(self, name).load_state_dict(d[name])
-        self.actor_opt.load_state_dict(d["actor_opt"])
-        self.critic_opt.load_state_dict(d["critic_opt"])
+        """Load :meth:`state_dict` of either implementation (also checkpoints written before the
+        fused path existed); ValueError naming the mismatch for another observation size."""
+        obs_dim = int(d.get("obs_dim", _obs_dim_of(d["actor"])))
+        if obs_dim != self.obs_dim:
+            raise ValueError("checkpoint was written for obs_dim %d, this learner has obs_dim %d"
+                             % (obs_dim, self.obs_dim))
+        self.actor.load_state_dict(d["actor"])
+        self.actor_targ.load_state_dict(d["actor_targ"])
+        if self.update_impl == "fused":
+            self.critics.load_critic_state_dicts(d["critic1"], d["critic2"])
+            self.critics_targ.load_critic_state_dicts(d["critic1_targ"], d["critic2_targ"])
+            critic_opt = _stack_opt_state(d["critic_opt"])
+        else:
+            for name in ("critic1", "critic2", "critic1_targ", "critic2_targ"):
+                getattr(self, name).load_state_dict(d[name])
+            critic_opt = d["critic_opt"]
+        _load_opt(self.actor_opt, d["actor_opt"])
+        _load_opt(self.critic_opt, critic_opt)
         self.updates = int(d["updates"])
+
+
+#: Adam settings that select the implementation: kept from the learner, never from a checkpoint.
+_OPT_IMPL_KEYS = ("fused", "foreach", "capturable", "differentiable")
+
+
+def _load_opt(opt, sd):
+    """``opt.load_state_dict(sd)`` keeping ``opt``'s own implementation flags."""
+    groups = []
+    for mine, saved in zip(opt.param_groups, sd["param_groups"]):
+        g = dict(saved)
+        for k in _OPT_IMPL_KEYS:
+            if k in mine:
+                g[k] = mine[k]
+            else:
+                g.pop(k, None)
+        groups.append(g)
+    if len(sd["param_groups"]) != len(opt.param_groups):
+        raise ValueError("optimiser state has %d parameter groups, expected %d"
+                         % (len(sd["param_groups"]), len(opt.param_groups)))
+    opt.load_state_dict({"state": sd["state"], "param_groups": groups})
+
+
+def _obs_dim_of(actor_sd):
+    return int(actor_sd["l1.weight"].shape[1])
+
+
+_N = len(CRITIC_PARAMS)  # parameters per critic
+
+
+def _stack_opt_state(sd):
+    """Plain critic Adam state (12 parameters: critic1's 6, then critic2's) -> TwinCritic's 6."""
+    groups = sd["param_groups"]
+    if len(groups) != 1 or len(groups[0]["params"]) != 2 * _N:
+        raise ValueError("critic optimiser state has %s parameters, expected %d (two critics)"
+                         % ([len(g["params"]) for g in groups], 2 * _N))
+    ids = groups[0]["params"]
+    state = {}
+    for j in range(_N):
+        s1, s2 = sd["state"].get(ids[j]), sd["state"].get(ids[j + _N])
+        if s1 is None or s2 is None:
+            continue  # no step taken yet
+        state[j] = {k: (v.clone() if k == "step"
+                        else torch.stack([to_stacked(v), to_stacked(s2[k])]))
+                    for k, v in s1.items()}
+    return {"state": state, "param_groups": [dict(groups[0], params=list(range(_N)))]}
+
+
+def _unstack_opt_state(sd):
+    """TwinCritic's Adam state (6 stacked parameters) -> the plain layout (12 parameters)."""
+    (group,) = sd["param_groups"]
+    ids = group["params"]
+    state = {}
+    for j, pid in enumerate(ids):
+        s = sd["state"].get(pid)
+        if s is None:
+            continue
+        for i in range(2):
+            state[j + i * _N] = {k: (v.clone() if k == "step"
+                                     else to_stacked(v[i]).contiguous())
+                                 for k, v in s.items()}
+    return {"state": state, "param_groups": [dict(group, params=list(range(2 * _N)))]}

@@ -13,6 +13,7 @@ catkin_package(
 catkin_install_python(PROGRAMS
   nodes/train
   nodes/evaluate
+  nodes/sweep
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

@@ -13,6 +13,7 @@ if(CATKIN_ENABLE_TESTING)
   catkin_install_python(PROGRAMS
     ../../tests/ros/test_gate_sim_node.py
     ../../tests/ros/test_sim_train.py
+    ../../tests/ros/test_gate_sim_course.py
     DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
   )
 endif()

@@ -6,7 +6,10 @@ one velocity (same stamp, one Ts later); the trajectory through the node (via th
 GateFlightEnv's for the same seed and actions to 1e-9; reset(seed) is reproducible; a NaN command
 counts as zero velocity; ~outcome fires on success and the node then holds; the bridge passes
 gymnasium's check_env; BridgeTimeout comes within a few seconds for a wrong body or node name;
-bad parameters make the node exit with status 2 naming the parameter.
+bad parameters make the node exit with status 2 naming the parameter. Race courses (issue 11):
+a reset's course field gives a course episode (response: course name, YAML, gates, world start),
+whose trajectory through the course-mode bridge equals GateCourseEnv's, and the outcome message
+carries course, target_gate and gates_passed; a bad course is a service error naming it.
 
 All waits use wall time: /use_sim_time is true, and sim time only moves when commanded.
 """
@@ -78,9 +81,9 @@ class RawClient:
         with self.cond:
             return len(self.poses), len(self.vels)
 
-    def reset(self, seed=-1, state=None):
+    def reset(self, seed=-1, state=None, course=""):
         req = ResetRequest(seed=seed, use_state=state is not None,
-                           state=list(state) if state is not None else [0.0] * 8)
+                           state=list(state) if state is not None else [0.0] * 8, course=course)
         n = self.counts()[0]
         resp = self.reset_srv(req)
         self.wait(lambda: len(self.poses) > n and len(self.vels) > n)
@@ -279,7 +282,8 @@ class TestGateSimNode(unittest.TestCase):
             env.close()
 
     def test_11_bad_params_exit_non_zero(self):
-        cases = [("_gate_x:=abc", "~gate_x"), ("_mode:=bogus", "~mode"), ("_body:=a/b", "~body")]
+        cases = [("_gate_x:=abc", "~gate_x"), ("_mode:=bogus", "~mode"), ("_body:=a/b", "~body"),
+                 ("_course:=no_such_course", "~course")]
         procs = []
         for i, (arg, _) in enumerate(cases):
             procs.append(subprocess.Popen(
@@ -294,6 +298,85 @@ class TestGateSimNode(unittest.TestCase):
             self.assertEqual(p.returncode, 2,
                              "%s: status %s, output:\n%s" % (arg, p.returncode, out))
             self.assertIn(needle, out, arg)
+
+
+    def test_13_course_reset_via_the_service(self):
+        from gate_sim.course import load_course
+
+        slalom = load_course("slalom")
+        resp = self.raw.reset(seed=2, course="slalom")
+        self.assertEqual(resp.course, "slalom")
+        np.testing.assert_array_equal(np.reshape(resp.gates, (-1, 4)), slalom.gate_array())
+        np.testing.assert_array_equal(resp.state, slalom.start_state())
+        self.assertIn("gates:", resp.course_yaml)
+        # the pose is the course's start in the world
+        pos, yaw = rc.pose_to_numpy(self.raw.poses[-1])
+        np.testing.assert_allclose(pos, slalom.start[:3], atol=1e-12)
+        # one command moves it in the world, as the course env does
+        pose, vel = self.raw.command([1.0, 0.0, 0.0, 0.0])
+        self.assertGreater(rc.twist_to_numpy(vel)[0][0], 0.0)
+        with self.assertRaises(rospy.ServiceException) as ctx:
+            self.raw.reset_srv(ResetRequest(seed=0, course="random:zero"))
+        self.assertIn("random:N", str(ctx.exception))
+        # back to the node's own task (the single gate): gate-frame state as before
+        state = [-4.0, 0.5, -0.25, 0.3, 0.4, -0.1, 0.05, 0.2]
+        resp = self.raw.reset(seed=3, state=state)
+        self.assertEqual((resp.course, resp.course_yaml), ("", ""))
+        self.assertEqual(list(resp.gates), [1.5, -2.0, 1.0, 0.7])
+        self.assertEqual(list(resp.state), state)
+
+    def test_14_course_bridge_equals_the_course_env_and_outcome_fields(self):
+        from gate_sim.course_env import GateCourseEnv
+
+        env = GateBridgeEnv.from_node_params(NODE, timeout_s=WAIT_S, course="random:3",
+                                             observation="gate+next")
+        try:
+            n_out = len(self.raw.outcomes)
+            obs, info = env.reset(seed=5)
+            core = GateCourseEnv(course="random:3", observation="gate+next",
+                                 config=env.config)
+            c_obs, c_info = core.reset(seed=info["node_seed"])
+            np.testing.assert_array_equal(env.course.gate_array(), core.course.gate_array())
+            np.testing.assert_allclose(obs, c_obs, atol=1e-6)
+            for k in range(3000):
+                x, y, z, yaw = c_obs[:4]
+                action = spec.unscale_command([1.5, -1.5 * y, -1.5 * z, -2.0 * yaw]).astype(
+                    np.float32)
+                obs, r, term, trunc, inf = env.step(action)
+                c_obs, c_r, c_term, c_trunc, c_inf = core.step(action)
+                np.testing.assert_allclose(env.world_state, core.world_state, atol=1e-9)
+                self.assertAlmostEqual(r, c_r, delta=1e-6)
+                self.assertEqual((inf["target"], inf["gates_passed"], term, trunc),
+                                 (c_inf["target"], c_inf["gates_passed"], c_term, c_trunc))
+                if term or trunc:
+                    break
+            self.assertEqual(inf["outcome"], c_inf["outcome"])
+            self.raw.wait(lambda: len(self.raw.outcomes) > n_out)
+            out = self.raw.outcomes[-1]
+            self.assertEqual(out.outcome, inf["outcome"])
+            self.assertEqual(out.course, core.course.name)
+            self.assertEqual((out.target_gate, out.gates_passed),
+                             (inf["target"], inf["gates_passed"]))
+            self.assertEqual(out.steps, k + 1)
+            np.testing.assert_allclose(out.final_state, core.world_state, atol=1e-9)
+            self.assertEqual(env.disagreements, 0)
+        finally:
+            env.close()
+
+    def test_15_course_bridge_check_env(self):
+        from gymnasium.utils.env_checker import check_env
+
+        env = GateBridgeEnv.from_node_params(NODE, timeout_s=WAIT_S, course="slalom",
+                                             observation="gate+next")
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                check_env(env)
+            messages = [str(w.message) for w in caught
+                        if "gymnasium" in w.filename and "spec" not in str(w.message)]
+            self.assertEqual(messages, [])
+        finally:
+            env.close()
 
 
 if __name__ == "__main__":

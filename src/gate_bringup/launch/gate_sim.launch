@@ -10,6 +10,12 @@
   (sim_train.launch does). Topics: /mavros/setpoint_velocity/cmd_vel in,
   /vrpn_client_node/<body>/pose and /mavros/local_position/velocity_local out; service
   /<node_name>/reset; /<node_name>/outcome at each episode end (see gate_sim/lockstep_node.py).
+
+  course:=NAME|FILE|random:N flies a race course instead of the single gate (gate_x.. are then
+  unused; docs/course.md "ROS"): the realtime mode starts at the course's start (start:=
+  overrides), detects passes and crashes on all gates, says `finished` after the last one and
+  draws every gate in ~markers; the lockstep mode gives course episodes (a reset's course field
+  picks another course per episode). A bad course: the node exits 2 with the message.
 -->
 <launch>
   <arg name="node_name" default="gate_sim" doc="node name; the bridge expects /gate_sim"/>
@@ -19,10 +25,11 @@
   <arg name="gate_y" default="0.0" doc="gate position in the world ENU frame, m"/>
   <arg name="gate_z" default="0.0" doc="gate position in the world ENU frame, m"/>
   <arg name="gate_yaw" default="0.0" doc="gate normal, rad counter-clockwise from east (0: facing +x)"/>
+  <arg name="course" default="" doc="race course: a shipped name (single, slalom, hairpin), a course YAML file or random:N (drawn from seed); empty: the single gate gate_x.."/>
   <arg name="stochastic" default="false" doc="the paper's stochastic model (tau per episode, noise)"/>
   <arg name="seed" default="0" doc="seed of the node's generator (&lt; 0: random)"/>
   <arg name="sim_config" default="" doc="optional gate_sim YAML of SimConfig keys (empty: defaults)"/>
-  <arg name="start" default="" doc="realtime mode: start [x, y, z, yaw] in the world, m and rad (empty: a seeded draw in front of the gate)"/>
+  <arg name="start" default="" doc="realtime mode: start [x, y, z, yaw] in the world, m and rad (empty: the course's start, else a seeded draw in front of the gate)"/>
   <arg name="required" default="false" doc="end the whole launch if the node exits"/>
   <arg name="output" default="screen" doc="screen | log"/>
 
@@ -35,6 +42,7 @@
     <param name="gate_y" value="$(arg gate_y)"/>
     <param name="gate_z" value="$(arg gate_z)"/>
     <param name="gate_yaw" value="$(arg gate_yaw)"/>
+    <param name="course" type="str" value="$(arg course)"/>
     <param name="stochastic" value="$(arg stochastic)"/>
     <param name="seed" value="$(arg seed)"/>
     <param name="sim_config" value="$(arg sim_config)"/>

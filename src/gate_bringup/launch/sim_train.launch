@@ -10,18 +10,25 @@
   The trainer node is required: the launch ends when training ends. The run folder (printed as
   "artifacts: DIR" at the end) holds config.yaml, progress.csv, checkpoint.pt, actor.pt,
   actor.tflite + actor.json, learning_curve.png and summary.json (see docs/training.md).
+  course:=NAME|FILE|random:N trains on a race course (docs/course.md): the trainer's config
+  key course is set to it (its set flag), and the gate_sim node the same ~course; preset:=course trains on random 5-gate
+  courses (its own course, random:5: the bridge asks the node for a new course per reset, drawn
+  from a seed of the trainer's generator, so runs are reproducible).
   rviz:=true adds the RViz view (rviz.launch: mocap pose and commanded velocity; the lockstep
   node publishes no markers), at the speed of training.
 
   Examples:
     roslaunch gate_bringup sim_train.launch steps:=200000 seed:=1
     roslaunch gate_bringup sim_train.launch backend:=local run_dir:=/tmp/run1 preset:=robust
+    roslaunch gate_bringup sim_train.launch preset:=course          (make train ARGS="preset:=course")
+    roslaunch gate_bringup sim_train.launch preset:=course course:=slalom
   extra_args is passed to the trainer verbatim: its flags set KEY=VALUE, config FILE, minutes M
   (each written with its two leading hyphens, which an XML comment cannot show).
 -->
 <launch>
   <arg name="backend" default="ros" doc="ros: through the gate_sim node (lockstep, sim time); local: in-process vectorised env"/>
-  <arg name="preset" default="default" doc="trainer preset (gate_td3/config.py): default | robust | paper"/>
+  <arg name="preset" default="default" doc="trainer preset (gate_td3/config.py): default | robust | paper | course"/>
+  <arg name="course" default="" doc="race course for the trainer and the node: a shipped name, a course YAML file or random:N (empty: the preset's; the single gate for all but preset course)"/>
   <arg name="steps" default="" doc="total simulator steps, 50 Hz periods over all drones (empty: the preset's)"/>
   <arg name="seed" default="" doc="master seed (empty: the preset's, 0)"/>
   <arg name="stochastic" default="true" doc="train (and evaluate) on the paper's stochastic model"/>
@@ -48,6 +55,7 @@
       <arg name="gate_y" value="$(arg gate_y)"/>
       <arg name="gate_z" value="$(arg gate_z)"/>
       <arg name="gate_yaw" value="$(arg gate_yaw)"/>
+      <arg name="course" value="$(arg course)"/>
       <arg name="stochastic" value="$(arg stochastic)"/>
       <arg name="seed" value="$(arg sim_seed)"/>
       <arg name="sim_config" value="$(arg sim_config)"/>
@@ -64,6 +72,7 @@
                               + (['--steps', str(steps)] if str(steps) != '' else [])
                               + (['--seed', str(seed)] if str(seed) != '' else [])
                               + (['--stochastic'] if stochastic else ['--deterministic'])
+                              + (['--set', 'course=&quot;' + str(course) + '&quot;'] if str(course) != '' else [])
                               + (['--run-dir', '&quot;' + str(run_dir) + '&quot;'] if str(run_dir) != '' else [])
                               + (['--sim-config', '&quot;' + str(sim_config) + '&quot;'] if str(sim_config) != '' else [])
                               + ([str(extra_args)] if str(extra_args) != '' else [])))">

@@ -7,6 +7,8 @@ gate_x: 0.0
 gate_y: 0.0
 gate_z: 0.0
 gate_yaw: 0.0
+course: ""              # race course (docs/course.md "ROS"): a shipped name, a course YAML file or
+                        # random:N (drawn from seed); empty: the single gate above
 stochastic: false       # the paper's stochastic model (tau per episode, velocity/position noise)
 seed: 0                 # the node's generator (start-up episode, resets with seed < 0); < 0: random
 sim_config: ""          # optional gate_sim YAML (SimConfig keys); ~stochastic overrides its key

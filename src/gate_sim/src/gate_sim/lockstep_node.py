@@ -4,6 +4,11 @@ for training through :mod:`gate_td3.bridge_env` (``/use_sim_time`` true).
 Each command advances sim time by one Ts, steps the env and publishes ``/clock``, pose and
 velocity (one new stamp); a non-finite command counts as zero. An episode end publishes
 ``~outcome`` and holds the final state until ``~reset``. Parameters: :mod:`gate_sim.sim_params`.
+
+Race courses (docs/course.md "ROS"): with ``~course`` set, or for a reset whose ``course`` field
+names one, the episode is a :class:`gate_sim.course_env.GateCourseEnv` episode (the course env's
+step, rules and reward; the world command is turned into the target gate's normalised action);
+states in the reset service and the outcome are then world states.
 """
 from __future__ import annotations
 
@@ -14,6 +19,7 @@ import time
 import numpy as np
 
 from . import frames, spec
+from .course import CourseError, course_from_dict, course_to_yaml, parse_course_arg
 from .env import GateFlightEnv
 from .interface import (
     CLOCK_TOPIC,
@@ -56,6 +62,13 @@ class LockstepNode:
         self.gate = params.gate
         self.config = params.config
         self.env = GateFlightEnv(config=self.config)
+        #: the course env (created at the first course episode) and the diagonal of the largest
+        #: flight volume its observation space allows, m
+        self._course_env = None
+        self._course_extent = 0.0
+        self._sources = {}  # reset's course string -> CourseSource (parsed once)
+        self._course = None  # the current episode's Course (None: the single gate)
+        self._course_yaml = {}  # id(Course) -> (Course, YAML text) of fixed courses
         self._lock = threading.Lock()
         self._ts_ns = int(round(self.config.ts_s * 1e9))
         self._tick = 0  # sim time = tick * Ts
@@ -102,15 +115,18 @@ class LockstepNode:
         self._outcome_cls = EpisodeOutcome
         self._response_cls = ResetResponse
         with self._lock:
-            self._begin(self.params.seed if self.params.seed >= 0 else None, None)
+            self._begin(self.params.seed if self.params.seed >= 0 else None, None,
+                        self.params.course_source)
         self._service = rospy.Service("~reset", Reset, self._on_reset)
         self._sub = rospy.Subscriber(CMD_TOPIC, TwistStamped, self._on_cmd, queue_size=10,
                                      tcp_nodelay=True)
         self._started = True
+        task = ("course %s" % self.params.course if self.params.course else
+                "gate at (%.3f, %.3f, %.3f) m yaw %.3f rad"
+                % (self.gate.x, self.gate.y, self.gate.z, self.gate.yaw))
         rospy.loginfo(
-            "gate_sim lockstep: body %s (pose %s), gate at (%.3f, %.3f, %.3f) m yaw %.3f rad, %s, "
-            "seed %d%s, Ts %.3f s", self.params.body, self.params.pose_topic, self.gate.x,
-            self.gate.y, self.gate.z, self.gate.yaw,
+            "gate_sim lockstep: body %s (pose %s), %s, %s, "
+            "seed %d%s, Ts %.3f s", self.params.body, self.params.pose_topic, task,
             "stochastic" if self.config.stochastic else "deterministic", self.params.seed,
             ", sim_config %s" % self.params.sim_config if self.params.sim_config else "",
             self.config.ts_s)
@@ -137,10 +153,15 @@ class LockstepNode:
         return stamp
 
     def _publish_state(self, stamp):
-        from .ros_conversions import gate_state_to_msgs
+        from .ros_conversions import gate_state_to_msgs, make_pose_stamped, make_twist_stamped
 
-        gate_state_to_msgs(self._state, self.gate, stamp, self.params.frame_id,
-                           self._pose_msg, self._twist_msg)
+        if self._course is None:
+            gate_state_to_msgs(self._state, self.gate, stamp, self.params.frame_id,
+                               self._pose_msg, self._twist_msg)
+        else:  # a course: the world state
+            s = self._state
+            make_pose_stamped(s[0:3], s[3], stamp, self.params.frame_id, self._pose_msg)
+            make_twist_stamped(s[4:7], s[7], stamp, self.params.frame_id, self._twist_msg)
         self._pose_pub.publish(self._pose_msg)
         self._vel_pub.publish(self._twist_msg)
 
@@ -149,10 +170,64 @@ class LockstepNode:
         return self._tick * self._ts_ns
 
     # -- episode logic (call with the lock held) -------------------------------------------------
-    def _begin(self, seed, state):
-        opts = None if state is None else {"state": state}
-        _, info = self.env.reset(seed=seed, options=opts)
-        self._state = self.env.state
+    def course_source(self, text):
+        """The :class:`gate_sim.course.CourseSource` of a reset's ``course`` field: "" is the
+        node's own (``~course``; None for the single gate), else a shipped name, a course file,
+        ``random:N`` or a course file's YAML text. :raises CourseError: a bad course."""
+        text = (text or "").strip()
+        if not text:
+            return self.params.course_source
+        src = self._sources.get(text)
+        if src is None:
+            if "\n" in text:  # a course file's text
+                import yaml
+
+                try:
+                    data = yaml.safe_load(text)
+                except yaml.YAMLError as e:
+                    raise CourseError("<reset course text>: invalid YAML: %s" % e)
+                src = parse_course_arg(course_from_dict(data, source="<reset course text>"))
+            else:
+                src = parse_course_arg(text)
+            if len(self._sources) > 256:  # many different course texts: forget the old ones
+                self._sources.clear()
+            self._sources[text] = src
+        return src
+
+    def _env_for(self, source):
+        """The course env, (re)made when ``source`` has a larger flight volume than it allows."""
+        from .course_env import GateCourseEnv
+
+        if self._course_env is None or source.max_extent_m > self._course_extent + 1e-9:
+            self._course_env = GateCourseEnv(course=source, observation="gate",
+                                             config=self.config)
+            self._course_extent = source.max_extent_m
+        return self._course_env
+
+    def _yaml_of(self, course):
+        hit = self._course_yaml.get(id(course))
+        if hit is not None and hit[0] is course:
+            return hit[1]
+        text = course_to_yaml(course)
+        if len(self._course_yaml) > 64:
+            self._course_yaml.clear()
+        self._course_yaml[id(course)] = (course, text)
+        return text
+
+    def _begin(self, seed, state, source=None):
+        if source is not None:
+            env = self._env_for(source)
+            opts = {"course": source}
+            if state is not None:
+                opts["state"] = state
+            _, info = env.reset(seed=seed, options=opts)
+            self._course = env.course
+            self._state = env.world_state
+        else:
+            opts = None if state is None else {"state": state}
+            _, info = self.env.reset(seed=seed, options=opts)
+            self._course = None
+            self._state = self.env.state
         self._tau = np.asarray(info["tau"], dtype=np.float64)
         self._steps = 0
         self._return = 0.0
@@ -162,27 +237,39 @@ class LockstepNode:
     def _step(self, command_world):
         stamp = self._advance_clock()
         if not self._holding:
-            action = spec.unscale_command(frames.world_command_to_gate(command_world, self.gate))
-            _, reward, terminated, truncated, info = self.env.step(action)
-            self._state = self.env.state
+            course = self._course
+            if course is None:
+                env, gate = self.env, self.gate
+            else:  # the command in the target gate's frame (the course env rotates it back)
+                env = self._course_env
+                gate = course.gate(env.target)
+            action = spec.unscale_command(frames.world_command_to_gate(command_world, gate))
+            _, reward, terminated, truncated, info = env.step(action)
+            self._state = env.state if course is None else env.world_state
             self._steps += 1
             self._return += reward
             if terminated or truncated:
                 self._holding = True
                 self.episodes += 1
                 self._publish_state(stamp)
-                self._publish_outcome(stamp, info["outcome"])
+                self._publish_outcome(stamp, info)
                 return
         self._publish_state(stamp)
 
-    def _publish_outcome(self, stamp, outcome):
+    def _publish_outcome(self, stamp, info):
         m = self._outcome_cls()
         m.header.stamp = stamp
         m.header.frame_id = self.params.frame_id
-        m.outcome = outcome
+        m.outcome = info["outcome"]
         m.steps = self._steps
         m.episode_return = self._return
         m.final_state = self._state.tolist()
+        if self._course is not None:
+            m.course = self._course.name
+            m.target_gate = int(info["target"])
+            m.gates_passed = int(info["gates_passed"])
+        else:
+            m.gates_passed = 1 if info["outcome"] == "success" else 0
         self._outcome_pub.publish(m)
 
     # -- callbacks ---------------------------------------------------------------------------------
@@ -210,10 +297,21 @@ class LockstepNode:
                     "reset: state must be 8 finite values [x, y, z, yaw, vx, vy, vz, yaw_rate], "
                     "got %s" % state.tolist())
         seed = int(req.seed) if req.seed >= 0 else None
+        try:
+            source = self.course_source(req.course)
+        except CourseError as e:
+            raise self._rospy.ServiceException("reset: course %r: %s" % (req.course, e))
         with self._lock:
-            self._begin(seed, state)
+            self._begin(seed, state, source)
             out_state, tau = self._state.tolist(), self._tau.tolist()
-        return self._response_cls(state=out_state, tau=tau)
+            course = self._course
+        if course is None:
+            g = self.gate
+            return self._response_cls(state=out_state, tau=tau, course="", course_yaml="",
+                                      gates=[g.x, g.y, g.z, g.yaw])
+        return self._response_cls(state=out_state, tau=tau, course=course.name,
+                                  course_yaml=self._yaml_of(course),
+                                  gates=course.gate_array().ravel().tolist())
 
 
 def main(argv=None):

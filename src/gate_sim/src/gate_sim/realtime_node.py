@@ -6,6 +6,12 @@ battery, ``~outcome`` (once) and ``~markers`` (RViz); serves mavros' arming and 
 injection: a draining battery, PX4's local frame rotated / shifted against the mocap frame. Ctrl-C
 closes the timer before rospy closes the topics (no publish to a closed topic). Names:
 :mod:`gate_sim.interface`; parameters: :mod:`gate_sim.sim_params`; docs/flight.md.
+
+``~course`` (a shipped name, a course file or ``random:N`` drawn from ``~seed``): the drone starts
+at the course's start (``~start`` overrides), passes and crashes are the course's rules on all
+gates, ``~outcome`` says ``finished`` after the last gate and carries the target gate and the
+gates passed, ``~markers`` show every gate (the target highlighted) and the flight volume
+(docs/course.md "ROS").
 """
 from __future__ import annotations
 
@@ -31,9 +37,9 @@ from .interface import (
     pose_topic,
     private_getter,
 )
-from .markers import marker_array
+from .markers import course_marker_array, marker_array
 from .px4_model import KNOWN_MODES, PX4Model
-from .realtime_sim import LocalFrame, RealtimeSim, SimBattery, start_state
+from .realtime_sim import LocalFrame, RealtimeSim, SimBattery, course_start_state, start_state
 from .ros_conversions import make_pose_stamped, make_twist_stamped, twist_to_command
 from .sim_params import read_params, read_realtime_params
 
@@ -62,9 +68,17 @@ class RealtimeNode(object):
         self.pose_period = self.ts / self.sub_steps
         self.state_every = max(1, int(round(1.0 / (state_rate * self.pose_period))))
         self.marker_every = max(1, int(round(1.0 / (marker_rate * self.pose_period))))
-        state, key = start_state(self.config, self.gate, params.seed, start)
+        #: the course flown (None: the single gate ~gate_*); random:N is drawn from ~seed
+        self.course = None
+        if params.course_source is not None:
+            self.course = params.course_source.draw(
+                np.random.default_rng(None if params.seed < 0 else params.seed))
+            state, key = course_start_state(self.course, params.seed, start)
+        else:
+            state, key = start_state(self.config, self.gate, params.seed, start)
         self.px4 = PX4Model(offboard_loss_timeout_s=offboard_loss_timeout)
-        self.sim = RealtimeSim(self.config, self.gate, state, key, floor_z, self.px4)
+        self.sim = RealtimeSim(self.config, self.gate, state, key, floor_z, self.px4,
+                               course=self.course)
         self._lock = threading.Lock()
         self._tick = 0
         self._last_step_t = None
@@ -129,12 +143,19 @@ class RealtimeNode(object):
         self._publish_battery()
         self._timer = rospy.Timer(rospy.Duration(self.pose_period), self._on_timer)
         pos, yaw, _, _ = self.sim.world()
+        if self.course is not None:
+            c = self.course
+            task = "course %s (%s, %d gates)" % (c.name, c.source, c.n_gates)
+            where = "world"
+        else:
+            task = "gate at (%.3f, %.3f, %.3f) m yaw %.3f rad" % (
+                self.gate.x, self.gate.y, self.gate.z, self.gate.yaw)
+            where = "gate frame"
         rospy.loginfo(
-            "gate_sim realtime: body %s, gate at (%.3f, %.3f, %.3f) m yaw %.3f rad, start "
-            "(%.3f, %.3f, %.3f) m yaw %.3f rad (gate frame %s), floor z %.3f m, %s, pose %.0f Hz, "
-            "sim %.0f Hz; frame %s", self.params.body, self.gate.x, self.gate.y, self.gate.z,
-            self.gate.yaw, pos[0], pos[1], pos[2], yaw, np.round(self.sim.state[:4], 3).tolist(),
-            self.sim.floor_gate_z + self.gate.z,
+            "gate_sim realtime: body %s, %s, start "
+            "(%.3f, %.3f, %.3f) m yaw %.3f rad (%s %s), floor z %.3f m, %s, pose %.0f Hz, "
+            "sim %.0f Hz; frame %s", self.params.body, task, pos[0], pos[1], pos[2], yaw, where,
+            np.round(self.sim.state[:4], 3).tolist(), self.sim.floor_gate_z + self.sim.gate.z,
             "stochastic" if self.config.stochastic else "deterministic",
             1.0 / self.pose_period, 1.0 / self.ts, fid)
         if self.battery.drain_per_s or self.battery.fraction < 1.0 or not self.local_frame.identity:
@@ -214,6 +235,7 @@ class RealtimeNode(object):
             pos, yaw, vel, rate = self.sim.world(dt if self.px4.armed else 0.0)
             sim_state = self.sim.state.copy()
             on_floor = self.sim.on_floor
+            target, passed = self.sim.target, self.sim.gates_passed
         stamp = rospy.Time.now()
         fid = self.params.frame_id
         make_pose_stamped(pos, yaw, stamp, fid, self._pose_msg)
@@ -230,15 +252,25 @@ class RealtimeNode(object):
             m.header.stamp, m.header.frame_id = stamp, fid
             m.outcome, m.steps = outcome, self.sim.control_steps
             m.episode_return, m.final_state = self.sim.episode_return, sim_state.tolist()
+            m.target_gate, m.gates_passed = target, passed
+            if self.course is not None:
+                m.course = self.course.name
             self._outcome_pub.publish(m)
             rospy.loginfo("gate_sim realtime: outcome %s after %d steps under control "
-                          "(return %.2f), gate-frame state %s; the drone keeps flying", outcome,
-                          m.steps, m.episode_return, np.round(sim_state, 3).tolist())
+                          "(return %.2f, gates passed %d), %s state %s; the drone keeps flying",
+                          outcome, m.steps, m.episode_return, passed,
+                          "world" if self.course is not None else "gate-frame",
+                          np.round(sim_state, 3).tolist())
         if self._tick % self.state_every == 0:
             self._publish_state(t, on_floor)
             self._publish_battery()
         if self._tick % self.marker_every == 0:
-            self._marker_pub.publish(marker_array(self.gate, self.config.bounds, fid, (pos, yaw)))
+            if self.course is not None:
+                self._marker_pub.publish(course_marker_array(self.course, target, fid,
+                                                             (pos, yaw)))
+            else:
+                self._marker_pub.publish(marker_array(self.gate, self.config.bounds, fid,
+                                                      (pos, yaw)))
 
     # -- helpers ---------------------------------------------------------------------------------
     def _drain_events(self):

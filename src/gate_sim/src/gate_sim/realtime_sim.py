@@ -5,6 +5,9 @@ Same start draw, tau, noise, latency and period (:mod:`gate_sim.sim_step`) as
 :class:`gate_sim.px4_model.PX4Model` has control, never ends a flight (the first outcome is
 reported once) and stays above the floor. Fault injection: :class:`SimBattery` (a draining
 battery) and :class:`LocalFrame` (PX4's local frame rotated / shifted against the mocap frame).
+On a race course (``course=``) the state is the world state, setpoints are clamped in the target
+gate's frame (as the course env's actions) and :class:`gate_sim.course.CourseProgress` applies the
+course's pass / crash rules on all gates (docs/course.md "ROS").
 The ROS node is :mod:`gate_sim.realtime_node`.
 """
 from __future__ import annotations
@@ -14,7 +17,10 @@ import math
 import numpy as np
 
 from . import frames, noise, spec
+from .course import COURSE_OUTCOMES, CourseProgress
+from .course import NONE as COURSE_NONE
 from .episode import episode_init
+from .frames import GatePose
 from .px4_model import PX4Model
 from .reward import NONE, OUTCOMES, reward_outcome
 from .sim_step import CommandDelay, EpisodeNoise, advance_period
@@ -39,6 +45,18 @@ def start_state(config, gate, seed=None, start=None):
     return state, key
 
 
+#: The frame of a course flight's state: the world itself.
+WORLD_POSE = GatePose(0.0, 0.0, 0.0, 0.0)
+
+
+def course_start_state(course, seed=None, start=None):
+    """``(world state (8,), episode key)`` of a course flight: at rest at ``start`` (world
+    ``[x, y, z, yaw]``), default the course's start; the key drawn from ``seed``."""
+    if start is None or len(start) == 0:
+        start = course.start.tolist()
+    return start_state(None, WORLD_POSE, seed, start)
+
+
 class RealtimeSim(object):
     """The simulated drone behind :class:`PX4Model`; ``step(t)`` once per Ts.
 
@@ -46,12 +64,25 @@ class RealtimeSim(object):
     :param gate: :class:`gate_sim.frames.GatePose`.
     :param state: gate-frame start state (8,).
     :param key: 64-bit episode key (tau draw and noise of the stochastic model).
-    :param floor_z: world floor height (m); default the gate frame's ground.
+    :param floor_z: world floor height (m); default the gate frame's ground (on a course: the
+        course's ``floor_z``).
     :param px4: a :class:`PX4Model` (default: a fresh one).
+    :param course: a :class:`gate_sim.course.Course`: fly it (``gate`` is then ignored, ``state``
+        is a world state, :func:`course_start_state`); the first outcome under control is a
+        :data:`gate_sim.course.COURSE_OUTCOMES` name (``finished`` after the last gate), with no
+        timeout (as the single gate here). ``episode_return`` is NaN on a course (the course
+        reward is the lockstep node's / the trainer's).
     """
 
-    def __init__(self, config, gate, state, key, floor_z=None, px4=None):
+    def __init__(self, config, gate, state, key, floor_z=None, px4=None, course=None):
         self.config = config
+        self.course = course
+        #: the course's pass / crash progress (None: the single gate)
+        self.progress = None if course is None else CourseProgress(course, None)
+        if course is not None:
+            gate = WORLD_POSE
+            if floor_z is None:
+                floor_z = course.floor_z
         self.gate = gate
         self.px4 = px4 if px4 is not None else PX4Model()
         self.key = np.array([key], dtype=np.uint64)
@@ -69,7 +100,7 @@ class RealtimeSim(object):
                              else float(floor_z) - gate.z)
         self.steps = 0  # sim steps with the vehicle armed (noise counter)
         self.control_steps = 0  # steps under offboard control since the first one
-        self.episode_return = 0.0
+        self.episode_return = 0.0 if course is None else float("nan")
         self.outcome = None  # name of the first outcome under control, once known
         self._bounds = config.bounds.tolist()
         self.clamp_to_floor()
@@ -95,16 +126,32 @@ class RealtimeSim(object):
             self.delay.clear()
             return None
         cmd_world = np.asarray(px4.command(t), dtype=np.float64)
-        cmd = spec.clamp_command(frames.world_command_to_gate(cmd_world, self.gate))
+        progress = self.progress
+        if progress is None:
+            cmd = spec.clamp_command(frames.world_command_to_gate(cmd_world, self.gate))
+        else:  # clamped in the target gate's frame, flown in the world (the course env's way)
+            target = progress.target_gate
+            cmd = frames.gate_command_to_world(
+                spec.clamp_command(frames.world_command_to_gate(cmd_world, target)), target)
+            prev_pos = self.state[0:3].copy()
         self.steps += 1
         vn, kick = (None, None) if self._noise is None else self._noise.at(self.steps)
         advance_period(self.state, self.prev_cmd, self.a, self.b, cmd, self.config.ts_s,
                        self.delay, vn, kick)
         x, y, z, yaw, vx = self.state[:5].tolist()
+        pos = np.array([x, y, z])  # before the floor clamp: the rules see the crash
         self.clamp_to_floor()
         if not (in_control or self.control_steps):
             return None
         self.control_steps += 1
+        if progress is not None:
+            if progress.done:
+                return None
+            code, _ = progress.update(prev_pos, pos)
+            if code != COURSE_NONE:
+                self.outcome = COURSE_OUTCOMES[code]
+                return self.outcome
+            return None
         reward, code = reward_outcome(x, y, z, yaw, vx, self._bounds)
         if self.outcome is None:
             self.episode_return += reward
@@ -120,6 +167,18 @@ class RealtimeSim(object):
         s[0:4] += s[4:8] * dt
         s[2] = max(s[2], self.floor_gate_z)
         return frames.gate_to_world_state(s, self.gate)
+
+    @property
+    def target(self):
+        """The target gate's index on a course (0 for the single gate)."""
+        return 0 if self.progress is None else int(self.progress.target)
+
+    @property
+    def gates_passed(self):
+        """Gates passed under control (the single gate: 1 once it reported success)."""
+        if self.progress is None:
+            return 1 if self.outcome == "success" else 0
+        return int(self.progress.gates_passed)
 
 
 # -- fault injection (the realtime node's ~battery_* and ~px4_frame_* params, docs/flight.md) ------

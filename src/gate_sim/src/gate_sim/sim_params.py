@@ -8,9 +8,10 @@ node, a dict's ``get`` in tests) and raise :class:`gate_sim.interface.ParamError
 from __future__ import annotations
 
 import math
+import os
 import sys
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import Any, List, Optional
 
 from . import interface
 from .config import SimConfig
@@ -25,7 +26,10 @@ class NodeParams:
     """Parameters of both modes: ``mode``, ``body`` (pose topic ``/vrpn_client_node/<body>/pose``),
     ``gate`` (from ``gate_x/y/z/yaw``, world ENU, m and rad), ``stochastic``, ``seed`` (the node's
     generator; < 0: random), ``sim_config`` (a gate_sim YAML; ``stochastic`` overrides its key),
-    ``publish_clock`` (lockstep), ``frame_id``; ``config`` is the resulting :class:`SimConfig`."""
+    ``publish_clock`` (lockstep), ``frame_id``; ``config`` is the resulting :class:`SimConfig`;
+    ``course`` (the ``~course`` string: empty for the single gate, else a shipped course name, a
+    course file or ``random:N``) and ``course_source`` (its :class:`gate_sim.course.CourseSource`,
+    None for the single gate; docs/course.md "ROS")."""
 
     mode: str = "lockstep"
     body: str = "drone"
@@ -36,6 +40,8 @@ class NodeParams:
     publish_clock: bool = True
     frame_id: str = interface.WORLD_FRAME
     config: SimConfig = field(default_factory=SimConfig)
+    course: str = ""
+    course_source: Any = None
 
     @property
     def pose_topic(self):
@@ -62,8 +68,29 @@ def read_params(get):
     frame_id = get("frame_id", d.frame_id)
     if not isinstance(frame_id, str) or not frame_id:
         raise ParamError("~frame_id must be a non-empty string, got %r" % (frame_id,))
+    course, source = read_course(get)
     return NodeParams(mode, body, gate, stochastic, seed, sim_config, publish_clock, frame_id,
-                      config)
+                      config, course, source)
+
+
+def read_course(get):
+    """``(~course string, CourseSource or None)``: empty (or unset) is the single gate; a bad
+    course raises :class:`ParamError` naming ``~course`` and the course file's key or gate."""
+    from .course import CourseError, parse_course_arg
+
+    value = get("course", "")
+    if value is None:
+        value = ""
+    if not isinstance(value, str):
+        raise ParamError("~course must be a course name, a course file or random:N (a string), "
+                         "got %r" % (value,))
+    value = value.strip()
+    if not value:
+        return "", None
+    try:
+        return value, parse_course_arg(os.path.expanduser(value))
+    except CourseError as e:
+        raise ParamError("~course %r: %s" % (value, e))
 
 
 @dataclass

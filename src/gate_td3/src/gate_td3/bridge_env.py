@@ -3,6 +3,11 @@ interface the flight node uses (:class:`GateBridgeEnv`; docs/training.md "Backen
 
 Nothing waits forever: a missing master, service or topic, or a node that does not answer within
 ``timeout_s``, raises :class:`BridgeTimeout` naming what is missing.
+
+Race courses (``course=``, docs/course.md "ROS"): each reset asks the node for a course (the
+reset service's ``course`` field), the observation (8 or 12 values, ``observation=``), reward,
+rules and timeout are :mod:`gate_sim.course`'s on the world pose, and ``info`` carries
+``target``, ``gates_passed``, ``passed`` like :class:`gate_sim.course_env.GateCourseEnv`.
 """
 from __future__ import annotations
 
@@ -13,17 +18,46 @@ import time
 import gymnasium as gym
 import numpy as np
 
+from gate_sim import course as course_mod
 from gate_sim import frames, spec
 from gate_sim.config import SimConfig
 from gate_sim.env import observation_space
 from gate_sim.episode import check_action, check_state
 from gate_sim.frames import GatePose
 from gate_sim.interface import CMD_TOPIC, SIM_NODE_NAME, VELOCITY_TOPIC, WORLD_FRAME, pose_topic
-from gate_sim.reward import NONE, OUTCOMES, step_outcome
+from gate_sim.reward import NONE, OUTCOMES, apply_timeout, episode_end, step_outcome
 
 #: Default name of the gate_sim node (its service is ``<node>/reset``).
 DEFAULT_NODE = "/" + SIM_NODE_NAME
 DEFAULT_TIMEOUT_S = 5.0
+
+
+def course_period(course, prev_state, state, target, steps_since_pass, max_steps,
+                  progress_weight=course_mod.PROGRESS_WEIGHT_PER_M):
+    """One period of a course episode from two world states (8,), as
+    :class:`gate_sim.course_vec_env.VecGateCourse` steps it: the rules
+    (:func:`gate_sim.course.events_columns`), :func:`gate_sim.course.step_reward` in the frame of
+    the target the period started with, then the timeout after ``max_steps`` periods without a
+    pass.
+
+    :return: ``(reward, outcome code, passed, steps_since_pass after the period)``.
+    """
+    p, q = np.asarray(prev_state, dtype=np.float64), np.asarray(state, dtype=np.float64)
+    tgt = np.array([int(target)])
+    ev = course_mod.events_columns(course.batch(), p[0:1], p[1:2], p[2:3], q[0:1], q[1:2],
+                                   q[2:3], tgt)
+    outcome, passed = ev["outcome"], ev["passed"]
+    xa, ya, za = ev["before"]
+    xb, yb, zb = ev["after"]
+    _, _, _, tyaw, c, s = ev["target"]
+    yaw = spec.wrap_angle(q[3] - tyaw)
+    vx = c * q[4] + s * q[5]
+    progress = np.sqrt(xa * xa + ya * ya + za * za) - np.sqrt(xb * xb + yb * yb + zb * zb)
+    reward = course_mod.step_reward(xb, yb, zb, yaw, vx, progress, passed, ev["cross_y"],
+                                    ev["cross_z"], outcome, progress_weight)
+    since = 0 if passed[0] else int(steps_since_pass) + 1
+    code = int(apply_timeout(int(outcome[0]), since, int(max_steps)))
+    return float(reward[0]), code, bool(passed[0]), since
 
 
 def _executor():
@@ -85,13 +119,20 @@ class GateBridgeEnv(gym.Env):
         answer of the node before raising :class:`BridgeTimeout`.
     :param strict: raise :class:`OutcomeMismatch` when the node's outcome disagrees.
     :param connect: connect in the constructor (fail fast); else at the first ``reset``.
+    :param course: None (the single gate ``gate_*``), or the course of every episode: a
+        :class:`gate_sim.course.Course`, a shipped name, a course file or ``"random:N"`` (the node
+        draws a new random N-gate course from each reset's seed: reproducible). The gate pose is
+        then unused; ``reset(options={"state": ...})`` takes a world state.
+    :param observation: course mode: ``"gate"`` (8 values) or ``"gate+next"`` (12).
+    :param progress_weight: course mode: the reward's progress weight, 1/m.
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, gate_x=0.0, gate_y=0.0, gate_z=0.0, gate_yaw=0.0, body="drone",
                  node=DEFAULT_NODE, config=None, timeout_s=DEFAULT_TIMEOUT_S, strict=False,
-                 connect=True, frame_id=WORLD_FRAME):
+                 connect=True, frame_id=WORLD_FRAME, course=None, observation="gate",
+                 progress_weight=course_mod.PROGRESS_WEIGHT_PER_M):
         self.gate = GatePose(float(gate_x), float(gate_y), float(gate_z), float(gate_yaw))
         self.body = str(body)
         self.node = "/" + str(node).strip("/")
@@ -101,7 +142,33 @@ class GateBridgeEnv(gym.Env):
             raise ValueError("timeout_s must be > 0, got %r" % (timeout_s,))
         self.strict = bool(strict)
         self.frame_id = frame_id
-        self.observation_space = observation_space(self.config)
+        #: course mode: where each episode's course comes from (None: the single gate)
+        self.course_source = None if course is None else course_mod.parse_course_arg(course)
+        self.layout = observation
+        self.obs_names = course_mod.obs_layout_names(observation)
+        if self.course_source is None and observation != "gate":
+            raise ValueError("observation %r needs a course (the single-gate bridge gives the "
+                             "paper's 8 values)" % (observation,))
+        self.progress_weight = float(progress_weight)
+        self.course = None  #: the current episode's Course (course mode)
+        self.target = 0  #: course mode: the target gate's index
+        self.gates_passed = 0
+        self._since_pass = 0
+        self._course_request = ""
+        self._courses = {}  # the node's course_yaml -> Course
+        self.last_world = np.zeros(spec.STATE_DIM)  #: course mode: the last world state
+        self._outcome_names = OUTCOMES
+        if self.course_source is not None:
+            from gate_sim.course_env import course_observation_space
+
+            src = self.course_source
+            self._course_request = (course_mod.course_to_yaml(src.fixed) if src.fixed is not None
+                                    else src.label)
+            self._outcome_names = course_mod.COURSE_OUTCOMES
+            self.observation_space = course_observation_space(len(self.obs_names),
+                                                              src.max_extent_m)
+        else:
+            self.observation_space = observation_space(self.config)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (spec.ACTION_DIM,), np.float32)
         self.cmd_topic = CMD_TOPIC
         self.pose_topic = pose_topic(self.body)
@@ -263,7 +330,7 @@ class GateBridgeEnv(gym.Env):
             if ns in self._pending_bridge:
                 self._compare(ns, self._pending_bridge.pop(ns)[0], msg.outcome)
             elif ns <= self._checked_ns:  # the bridge evaluated that step and saw no episode end
-                self._compare(ns, OUTCOMES[NONE], msg.outcome)
+                self._compare(ns, self._outcome_names[NONE], msg.outcome)
             else:
                 self._pending_node[ns] = (msg.outcome, time.monotonic())
 
@@ -289,7 +356,7 @@ class GateBridgeEnv(gym.Env):
             for ns, (out, t) in list(self._pending_bridge.items()):
                 if now - t > 2.0:
                     del self._pending_bridge[ns]
-                    self._compare(ns, out, OUTCOMES[NONE])
+                    self._compare(ns, out, self._outcome_names[NONE])
         if self.strict and getattr(self, "_mismatch", None):
             text, self._mismatch = self._mismatch, None
             raise OutcomeMismatch(text)
@@ -301,7 +368,8 @@ class GateBridgeEnv(gym.Env):
             return self._pairs, self._pose_cnt, self._vel_cnt
 
     def _wait_pair(self, mark, what):
-        """The first pose/velocity pair completed after ``mark``: ``(gate-frame state, ns)``."""
+        """The first pose/velocity pair completed after ``mark``: ``(gate-frame state, ns)``; in
+        course mode ``(world state, ns)``."""
         deadline = time.monotonic() + self.timeout_s
         with self._cond:
             while True:
@@ -324,6 +392,8 @@ class GateBridgeEnv(gym.Env):
                 self._cond.wait(remaining)
         from gate_sim.ros_conversions import msgs_to_gate_state
 
+        if self.course_source is not None:
+            return world_state_of(pose, vel), ns
         state = msgs_to_gate_state(pose, vel, self.gate)
         return state, ns
 
@@ -335,10 +405,11 @@ class GateBridgeEnv(gym.Env):
                 node_out = self._pending_node.pop(ns, None)
                 for old in [k for k in self._pending_node if k < ns]:
                     del self._pending_node[old]  # steps other clients commanded
+            names = self._outcome_names
             if node_out is not None:
-                self._compare(ns, OUTCOMES[outcome], node_out[0])
+                self._compare(ns, names[outcome], node_out[0])
             elif outcome != NONE:
-                self._pending_bridge[ns] = (OUTCOMES[outcome], time.monotonic())
+                self._pending_bridge[ns] = (names[outcome], time.monotonic())
             self._checked_ns = ns
 
     def _call_reset(self, req):
@@ -366,6 +437,8 @@ class GateBridgeEnv(gym.Env):
         req.seed = int(self.np_random.integers(0, 2 ** 63 - 1))
         req.use_state = state is not None
         req.state = (state if state is not None else np.zeros(spec.STATE_DIM)).tolist()
+        if self.course_source is not None:
+            req.course = self._course_request
         mark = self._mark()
         try:
             resp = self._call_reset(req)
@@ -380,12 +453,81 @@ class GateBridgeEnv(gym.Env):
             resp = self._call_reset(req)
         s, ns = self._wait_pair(mark, "calling %s" % self.reset_service)
         self._record_outcome(ns, NONE)
-        self.last_state = s
         self._tau = np.asarray(resp.tau, dtype=np.float64)
         self._steps = 0
         self._needs_reset = False
         self._over = False
+        if self.course_source is not None:
+            return self._course_reset(resp, s, req.seed)
+        self.last_state = s
         return s.astype(np.float32), {"tau": self._tau.copy(), "node_seed": req.seed}
+
+    # -- course mode -------------------------------------------------------------------------------
+    def _course_of(self, resp):
+        """The Course the node says it flies (its course_yaml, parsed once per text)."""
+        text = resp.course_yaml
+        if not text:
+            raise RuntimeError(
+                "%s answered a course reset with the single gate: is the gate_sim node's "
+                "lockstep mode course-aware (rebuild the workspace)?" % self.reset_service)
+        c = self._courses.get(text)
+        if c is None:
+            import yaml
+
+            c = course_mod.course_from_dict(yaml.safe_load(text),
+                                            source="%s (%s)" % (resp.course, self.reset_service))
+            if len(self._courses) > 64:
+                self._courses.clear()
+            self._courses[text] = c
+        return c
+
+    def _course_obs(self, world):
+        c = self.course
+        return course_mod.observe(c.batch(), world[None, :], np.array([self.target]),
+                                  self.layout)[0]
+
+    def _course_info(self):
+        return {"target": self.target, "gates_passed": self.gates_passed,
+                "n_gates": self.course.n_gates, "course": self.course.name}
+
+    def _course_reset(self, resp, world, seed):
+        self.course = self._course_of(resp)
+        self.target = self.gates_passed = self._since_pass = 0
+        self.last_world = world
+        self.last_state = self._course_obs(world)[:spec.STATE_DIM].copy()
+        info = self._course_info()
+        info.update(tau=self._tau.copy(), node_seed=seed)
+        return self._course_obs(world).astype(np.float32), info
+
+    def _course_step(self, act):
+        from gate_sim.ros_conversions import command_to_twist_stamped
+
+        cmd = frames.action_to_world_command(act, self.course.gate(self.target))
+        command_to_twist_stamped(cmd, max(self._last_ns, 0), self.frame_id, self._cmd_msg)
+        mark = self._mark()
+        self._cmd_pub.publish(self._cmd_msg)
+        world, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
+        reward, outcome, passed, self._since_pass = course_period(
+            self.course, self.last_world, world, self.target, self._since_pass,
+            self._max_steps, self.progress_weight)
+        self.last_world = world
+        self._steps += 1
+        self.target += int(passed)
+        self.gates_passed += int(passed)
+        obs = self._course_obs(world)
+        self.last_state = obs[:spec.STATE_DIM].copy()
+        terminated, truncated = episode_end(outcome)
+        info = self._course_info()
+        info["passed"] = passed
+        if terminated or truncated:
+            self._over = True
+            info["outcome"] = course_mod.COURSE_OUTCOMES[outcome]
+            info["tau"] = self._tau.copy()
+        self._record_outcome(ns, outcome)
+        if self.strict and getattr(self, "_mismatch", None):
+            text, self._mismatch = self._mismatch, None
+            raise OutcomeMismatch(text)
+        return obs.astype(np.float32), reward, bool(terminated), bool(truncated), info
 
     def step(self, action):
         if self._needs_reset:
@@ -394,6 +536,8 @@ class GateBridgeEnv(gym.Env):
             raise RuntimeError("the episode has ended (terminated or truncated): "
                                "call reset() first")
         act = check_action(action)
+        if self.course_source is not None:
+            return self._course_step(act)
         from gate_sim.ros_conversions import command_to_twist_stamped
 
         cmd = frames.action_to_world_command(act, self.gate)
@@ -418,8 +562,25 @@ class GateBridgeEnv(gym.Env):
 
     @property
     def state(self):
-        """Copy of the last float64 gate-frame state received."""
+        """Copy of the last float64 gate-frame state received (course mode: in the target gate's
+        frame)."""
         return self.last_state.copy()
+
+    @property
+    def world_state(self):
+        """Course mode: copy of the last float64 world state received."""
+        return self.last_world.copy()
+
+
+def world_state_of(pose_msg, twist_msg):
+    """Pose + velocity messages -> the world state ``[x, y, z, yaw, vx, vy, vz, yaw_rate]``."""
+    from gate_sim.ros_conversions import pose_to_numpy, twist_to_numpy
+
+    position, yaw = pose_to_numpy(pose_msg)
+    velocity, yaw_rate = twist_to_numpy(twist_msg)
+    s = np.empty(spec.STATE_DIM)
+    s[0:3], s[3], s[4:7], s[7] = position, yaw, velocity, yaw_rate
+    return s
 
 
 def node_params_kwargs(node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S):

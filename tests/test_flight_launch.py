@@ -162,3 +162,24 @@ def test_every_vehicle_arg_of_flight_launch_reaches_vehicle_launch():
     inc = [i for i in ET.parse(LAUNCH / "flight.launch").getroot().iter("include")
            if i.get("file", "").endswith("vehicle.launch")]
     assert len(inc) == 1 and {a.get("name") for a in inc[0].iter("arg")} == vehicle
+
+
+def test_course_arg_reaches_the_sim_and_the_node_and_replaces_the_gate_args(standins):
+    """issue 11: flight.launch course:=NAME|FILE in the simulator (the realtime gate_sim flies the
+    same course) and on the vehicle (no gate args needed; the node gets only the course)."""
+    rc, data, err = load("flight.launch", ["course:=slalom", "controller:=pd"])
+    assert rc == 0, err
+    p = data["params"]
+    assert p["/gate_policy/course"] == "slalom" and p["/gate_sim/course"] == "slalom"
+    assert not any("/gate_policy/gate_" + k in p for k in ("x", "y", "z", "yaw"))
+    rc, data, err = load("flight.launch", ["sim:=false", "course:=/lab/course.yaml"], standins)
+    assert rc == 0, err
+    assert set(names(data)) == {"/gate_policy"}
+    p = data["params"]
+    assert p["/gate_policy/course"] == "/lab/course.yaml" and p["/gate_policy/sim"] is False
+    assert not any(k.startswith("/gate_policy/gate_") for k in p), sorted(p)
+    # the single gate is unchanged: course empty, the gate args reach both nodes
+    rc, data, err = load("flight.launch", GATE)
+    assert rc == 0, err
+    p = data["params"]
+    assert p["/gate_policy/course"] == "" and p["/gate_policy/gate_x"] == 1.0

@@ -8,10 +8,11 @@ import pytest
 rosbag = pytest.importorskip("rosbag")
 import rospy  # noqa: E402
 from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
-from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from std_msgs.msg import Float64MultiArray, Int32, String  # noqa: E402
 
 from gate_policy import flight_plots  # noqa: E402
 from gate_sim import frames, interface  # noqa: E402
+from gate_sim.course import course_to_yaml, load_course  # noqa: E402
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -101,3 +102,61 @@ def test_bad_bag_is_a_clear_error(tmp_path, capsys):
     bad.write_bytes(b"not a bag")
     assert flight_plots.main([str(bad)]) == 1
     assert "plot_flight:" in capsys.readouterr().err
+
+
+def write_course_bag(path, course_text):
+    """A course flight: the node's latched course, a straight path through the two gates of
+    tests/ros/course_flight_two_gates.yaml, ~gate_index 0 -> 1 -> 2, 12-value observations."""
+    t0 = 1000.0
+    with rosbag.Bag(path, "w") as bag:
+        t = rospy.Time.from_sec(t0)
+        bag.write("/gate_policy/course", String(data=course_text), t)
+        bag.write("/gate_policy/gate_index", Int32(data=0), t)
+        for ts, st in [(0.0, "WAIT_POSE"), (0.5, "FLY"), (4.5, "PASSED"), (5.0, "STOP")]:
+            bag.write("/gate_policy/state", String(data=st), rospy.Time.from_sec(t0 + ts))
+        passed = 0
+        for i in range(250):
+            ts = i * 0.02
+            stamp = rospy.Time.from_sec(t0 + ts)
+            x = -5.0 + 2.0 * ts
+            y = 0.0 if x < -1.0 else 0.2 * (x + 1.0)
+            pose = PoseStamped()
+            pose.header.stamp = stamp
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = x, y, 1.5
+            pose.pose.orientation.w = 1.0
+            bag.write("/vrpn_client_node/drone/pose", pose, stamp)
+            bag.write("/gate_policy/observation", Float64MultiArray(data=[x] + [0.0] * 11),
+                      stamp)
+            n = int(x >= -1.0) + int(x >= 4.0)
+            if n != passed:
+                passed = n
+                bag.write("/gate_policy/gate_index", Int32(data=n), stamp)
+
+
+def test_course_flight_adds_a_top_view(tmp_path):
+    course = course_to_yaml(load_course(os.path.join(
+        os.path.dirname(__file__), "ros", "course_flight_two_gates.yaml")))
+    bag = str(tmp_path / "course.bag")
+    write_course_bag(bag, course)
+    d = flight_plots.load_flight(bag)
+    assert d["course"] is not None and d["course"].name == "two_gates"
+    assert d["course"].n_gates == 2
+    assert d["observation"][1].shape == (250, 8)  # the first 8 of the course's 12
+    assert d["gate_index"][1][:, 0].tolist() == [0.0, 1.0, 2.0]
+    paths = flight_plots.plot_flight(bag, str(tmp_path / "plots"))
+    assert [os.path.basename(p) for p in paths] == ["course_velocity.png", "course_position.png",
+                                                     "course_top.png"]
+    for p in paths:
+        check_png(p)
+    # a single-gate bag has no course and no top view
+    single = str(tmp_path / "single.bag")
+    write_bag(single)
+    assert flight_plots.load_flight(single)["course"] is None
+
+
+def test_bad_course_message_is_a_clear_error(tmp_path, capsys):
+    bag = str(tmp_path / "badcourse.bag")
+    write_course_bag(bag, "name: x\ngates: []\n")
+    assert flight_plots.main([bag]) == 1
+    err = capsys.readouterr().err
+    assert "not a valid course" in err and "missing key" in err

@@ -59,3 +59,50 @@ def test_entry_point_help():
                               text=True, timeout=60)
         assert proc.returncode == 0, proc.stdout
         assert "closed-loop pass rate" in proc.stdout and "--min-pass" in proc.stdout
+
+
+def test_course_flights_pass_on_finished_and_count_gates():
+    """--course: the flight passes on the simulator's ``finished`` (not ``success``); the gates
+    passed come from the outcome message and ~gate_index; the launch gets course:=."""
+    seq = ["WAIT_POSE", "STREAM_ZERO", "WAIT_OFFBOARD", "FLY", "PASSED", "STOP"]
+    rec = _record(seq, outcome="finished", steps=1200)
+    rec["outcome"] = rec["outcome"] + (7,)
+    rec["gate_index"] = [(100.0, 0), (103.0, 1), (104.0, 7)]
+    rec["log"] = [(100.0, "/gate_sim", 2, "gate_sim realtime: body drone, course hairpin, start "
+                   "(-6.5, -3.0, 1.0) m yaw 0.0 rad (world [-6.5, -3.0, 1.0, 0.0]), floor")]
+    ok = sim_flights.judge(rec, None, [], course=True)
+    assert ok["start_gate_frame"] == "[-6.5, -3.0, 1.0, 0.0]"
+    assert ok["result"] == "pass" and ok["gates_passed"] == 7 and ok["gate_index"] == 7
+    assert ok["time_to_gate_s"] == 2.5  # FLY -> finished (the lap)
+    # a course flight is not passed on a single gate's "success" ...
+    assert sim_flights.judge(_record(seq), None, [], course=True)["result"] == "success"
+    # ... nor a single-gate flight on "finished"
+    assert sim_flights.judge(_record(seq, outcome="finished"), None, [])["result"] == "finished"
+    crash = _record(["WAIT_POSE", "FLY", "HOLD"], outcome="gate_crash")
+    crash["outcome"] = crash["outcome"] + (2,)
+    crash = sim_flights.judge(crash, None, [], course=True)
+    assert crash["result"] == "hold" and crash["gates_passed"] == 2
+    rows = [dict(ok, controller="pd", gate="hairpin", seed=0),
+            dict(crash, controller="pd", gate="hairpin", seed=1)]
+    (summary,) = sim_flights.summarise(rows)
+    assert summary["passes"] == 1 and summary["outcome_success"] == 1
+    assert summary["mean_gates_passed"] == 4.5
+    assert "| pd | hairpin | 1 / 2 | 1 | 4.5 |" in sim_flights.table([summary])
+
+    class Args(object):
+        controller, policy, stochastic = "pd", "/x/actor.tflite", True
+
+    cmd = sim_flights.flight_command(Args, "hairpin", 3)
+    assert "course:=hairpin" in cmd and "seed:=3" in cmd
+    assert not any(c.startswith("gate_x:=") for c in cmd)
+    cmd = sim_flights.flight_command(Args, (1.0, 2.0, 0.5, 0.1), 0)
+    assert "gate_x:=1.0" in cmd and not any(c.startswith("course:=") for c in cmd)
+
+
+def test_bad_course_argument_exits_2(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\n")
+    for arg in ("nope", str(bad)):
+        with pytest.raises(SystemExit) as e:
+            sim_flights.main(["--controller", "pd", "--course", arg, "--out", str(tmp_path)])
+        assert e.value.code == 2

@@ -23,6 +23,7 @@ catkin_install_python(PROGRAMS
 # devel/lib/gate_policy, so that <test pkg="gate_policy" type="NAME.py"/> finds them.
 if(CATKIN_ENABLE_TESTING)
   catkin_install_python(PROGRAMS
+    ../../tests/ros/course_flight_check.py
     ../../tests/ros/flight_check.py
     ../../tests/ros/flight_faults_check.py
     ../../tests/ros/flight_safety_check.py

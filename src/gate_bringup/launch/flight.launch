@@ -8,8 +8,17 @@
     roslaunch gate_bringup vehicle.launch fcu_url:=/dev/ttyACM0:921600 vision_pose:=true  # once
     roslaunch gate_bringup flight.launch sim:=false gate_x:=1.0 gate_y:=0.0 gate_z:=1.5 \
         gate_yaw:=0.0 record:=$HOME/flights/run1.bag                       # vehicle, per flight
+    roslaunch gate_bringup flight.launch course:=hairpin controller:=pd auto_offboard:=true
+    roslaunch gate_bringup flight.launch sim:=false course:=$HOME/lab_course.yaml   # vehicle
 
-  sim:=false: the gate pose (gate_x, gate_y, gate_z, gate_yaw) has no default; the launch stops
+  course:=NAME|FILE (a shipped course: single, slalom, hairpin, or a course file; docs/course.md):
+  the policy node flies the gates in order (~gate_index), the geofence is the course's flight
+  volume; in the simulator the realtime gate_sim flies the same course from its start pose (start:=
+  overrides it); on the vehicle the course replaces the gate args (docs/real_vehicle.md, surveying
+  a course). The single-gate args keep working when course is empty (the default).
+
+  sim:=false: the gate pose (gate_x, gate_y, gate_z, gate_yaw) has no default (unless course:= is
+  given); the launch stops
   before anything starts when one is missing (the node, started without them or without ~sim,
   exits with status 2). vehicle:=true includes vehicle.launch here (one
   terminal): less safe, since a Ctrl-C of this launch then also stops mavros and the mocap feed.
@@ -29,6 +38,8 @@
   <arg name="policy" default="$(env HOME)/.ros/gate_td3/latest/actor.tflite"
        doc="actor.tflite (its actor.json beside it); default the latest training run's"/>
   <arg name="controller" default="tflite" doc="tflite (the trained actor) | pd (PD baseline)"/>
+  <arg name="course" default=""
+       doc="empty: the single gate (gate_x..gate_yaw); else a race course: a shipped name (single, slalom, hairpin) or a course file (YAML, docs/course.md); it replaces the gate args, in the simulator and on the vehicle"/>
   <arg name="gate_x" default="$(eval '0.0' if arg('sim') else '')" doc="gate centre in the world ENU frame, m (sim:=false: required)"/>
   <arg name="gate_y" default="$(eval '0.0' if arg('sim') else '')" doc="gate centre in the world ENU frame, m (sim:=false: required)"/>
   <arg name="gate_z" default="$(eval '0.0' if arg('sim') else '')" doc="gate centre in the world ENU frame, m (sim:=false: required)"/>
@@ -46,7 +57,7 @@
        doc="request arming too (default: only in the simulation with auto_offboard)"/>
   <arg name="record" default="" doc="empty: off; a path: rosbag record of the flight topics to it"/>
   <arg name="rviz" default="false" doc="start RViz with the gate, bounds and drone markers"/>
-  <arg name="start" default="" doc="sim: start [x, y, z, yaw] in the world (empty: seeded draw in front of the gate)"/>
+  <arg name="start" default="" doc="sim: start [x, y, z, yaw] in the world (empty: seeded draw in front of the gate; on a course: the course file's start)"/>
   <arg name="stochastic" default="false" doc="sim: the paper's stochastic model"/>
   <arg name="seed" default="0" doc="sim: seed of the start draw and noise"/>
   <arg name="output" default="screen" doc="screen | log"/>
@@ -61,6 +72,7 @@
       <arg name="gate_y" value="$(arg gate_y)"/>
       <arg name="gate_z" value="$(arg gate_z)"/>
       <arg name="gate_yaw" value="$(arg gate_yaw)"/>
+      <arg name="course" value="$(arg course)"/>
       <arg name="stochastic" value="$(arg stochastic)"/>
       <arg name="seed" value="$(arg seed)"/>
       <arg name="start" value="$(arg start)"/>
@@ -73,7 +85,7 @@
   <!-- ================= vehicle: the policy side; vehicle.launch runs on its own ============= -->
   <group unless="$(arg sim)">
     <!-- evaluated while this file is read: nothing starts without the gate pose -->
-    <param name="gate_flight/gate_pose"
+    <param if="$(eval course == '')" name="gate_flight/gate_pose"
            command="$(find gate_bringup)/scripts/require_args 'sim:=false has no default gate pose' gate_x=$(arg gate_x) gate_y=$(arg gate_y) gate_z=$(arg gate_z) gate_yaw=$(arg gate_yaw)"/>
     <include if="$(arg vehicle)" file="$(find gate_bringup)/launch/vehicle.launch">
       <arg name="fcu_url" value="$(arg fcu_url)"/>
@@ -96,10 +108,11 @@
     <param name="body" value="$(arg body)"/>
     <param name="pose_topic" value="$(arg pose_topic)"/>
     <param name="velocity_source" value="$(arg velocity_source)"/>
-    <param if="$(eval gate_x != '')" name="gate_x" value="$(arg gate_x)"/>
-    <param if="$(eval gate_y != '')" name="gate_y" value="$(arg gate_y)"/>
-    <param if="$(eval gate_z != '')" name="gate_z" value="$(arg gate_z)"/>
-    <param if="$(eval gate_yaw != '')" name="gate_yaw" value="$(arg gate_yaw)"/>
+    <param name="course" value="$(arg course)"/>
+    <param if="$(eval gate_x != '' and course == '')" name="gate_x" value="$(arg gate_x)"/>
+    <param if="$(eval gate_y != '' and course == '')" name="gate_y" value="$(arg gate_y)"/>
+    <param if="$(eval gate_z != '' and course == '')" name="gate_z" value="$(arg gate_z)"/>
+    <param if="$(eval gate_yaw != '' and course == '')" name="gate_yaw" value="$(arg gate_yaw)"/>
     <param name="auto_offboard" value="$(arg auto_offboard)"/>
     <param name="auto_arm" value="$(arg auto_arm)"/>
   </node>
@@ -109,7 +122,8 @@
         args="-O $(arg record) /vrpn_client_node/$(arg body)/pose /mavros/local_position/pose
               /mavros/local_position/velocity_local /mavros/setpoint_velocity/cmd_vel
               /mavros/state /gate_policy/state /gate_policy/observation /gate_policy/command
-              /gate_policy/latency /gate_sim/outcome /gate_sim/markers /rosout"/>
+              /gate_policy/latency /gate_policy/gate_index /gate_policy/course
+              /gate_policy/status /gate_sim/outcome /gate_sim/markers /rosout"/>
   <include if="$(arg rviz)" file="$(find gate_bringup)/launch/rviz.launch">
     <arg name="body" value="$(arg body)"/>
   </include>

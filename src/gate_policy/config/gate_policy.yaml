@@ -14,6 +14,14 @@ action_repeat: 0          # setpoint periods each actor decision is held; 0 = ac
 pd_gains: {}              # PD gain overrides (gate_policy.pd.PDGains: kp_x, kp_y, kd_y, kp_z, kd_z,
                           # kp_yaw, kd_yaw, v_forward_max, v_forward_min, align_m)
 
+# --- race course (issue 11; docs/flight.md "Flying a course") ------------------------------------
+course: ""                # "": the single gate below; else a shipped course name (single, slalom,
+                          # hairpin) or a course file (docs/course.md): the gates in order
+                          # (~gate_index), the course's flight volume as the geofence, the course
+                          # generator's start rules before FLY, max_fly_s per gate; the gate_*
+                          # params are then ignored. A bad course: exit status 2, naming the key
+                          # or gates[i], before anything is advertised
+
 # --- gate (world ENU, m and rad): the observation is the drone's state in this gate's frame -----
 # gate_x, gate_y, gate_z, gate_yaw: not set here on purpose. In the simulation (sim: true) they
 # default to 0 (the gate at the origin); on the vehicle (sim: false) each must be given (the node

@@ -3,6 +3,8 @@
 Every input carries its time ``t`` (one monotonic clock), so the behaviour is unit-testable.
 States and HOLD causes: :class:`FlightCore` and docs/flight.md; commands go through
 :func:`gate_sim.frames.action_to_world_command`; the ROS wiring: :mod:`gate_policy.policy_node`.
+A race course (issue 11; docs/flight.md "Flying a course") uses :mod:`gate_sim.course`'s pass
+rule and observation: :class:`gate_sim.course.CourseProgress`, no copy of the rules.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from typing import Any, List, Optional, Tuple
 
 import numpy as np
 
+from gate_sim import course as course_rules
 from gate_sim import frames, spec
 
 WAIT_POSE = "WAIT_POSE"
@@ -43,6 +46,76 @@ NODE_CHECK_MAX_AGE_S = 3.0
 #: Tolerance of the start-region comparison (rounding of the frame transforms).
 _REGION_TOL = 1e-6
 _NUMBER = re.compile(r"[-+]?\d[\d.]*")
+#: Slack of the course start check (hand placement, mocap noise): m on the distance and height
+#: ranges, rad on the yaw range (the ranges are gate_sim.course's generator rules).
+COURSE_START_TOL_M = 0.1
+COURSE_START_TOL_RAD = math.radians(3.0)
+
+
+def course_start_faults(course, position, yaw):
+    """Texts of the ways a drone at world ``position`` / ``yaw`` is outside the start rules of
+    the course generator (:mod:`gate_sim.course`: the start the course actor was trained from),
+    or ``[]``.
+
+    The rules, relative to gate 0: in front of it (gate-frame x < 0), at a horizontal distance in
+    ``RANDOM_FIRST_DISTANCE_M``, ``RANDOM_START_HEIGHT_M`` above ``floor_z``, facing it within
+    ``RANDOM_START_YAW_JITTER_RAD``; each range widened by :data:`COURSE_START_TOL_M` /
+    :data:`COURSE_START_TOL_RAD`. (The generator's 1.5 m horizontal margin is a placement rule,
+    not checked: the geofence is the flight volume.)
+    """
+    g = course.gates[0]
+    p = np.asarray(position, dtype=np.float64).reshape(3)
+    out = []
+    gx = float(frames.world_to_gate_position(p, g)[0])
+    if gx >= 0.0:
+        out.append("course start: the drone is not in front of gates[0] (gate-frame x %.3f m "
+                   ">= 0)" % gx)
+    d = math.hypot(g.x - p[0], g.y - p[1])
+    lo, hi = course_rules.RANDOM_FIRST_DISTANCE_M
+    if not lo - COURSE_START_TOL_M <= d <= hi + COURSE_START_TOL_M:
+        out.append("course start: horizontal distance to gates[0] %.3f m not in [%.2f, %.2f] m"
+                   % (d, lo, hi))
+    h = float(p[2]) - course.floor_z
+    lo, hi = course_rules.RANDOM_START_HEIGHT_M
+    if not lo - COURSE_START_TOL_M <= h <= hi + COURSE_START_TOL_M:
+        out.append("course start: height above floor_z %.3f m not in [%.2f, %.2f] m" % (h, lo, hi))
+    heading = math.atan2(g.y - p[1], g.x - p[0])
+    off = abs(_wrap(float(yaw) - heading))
+    lim = course_rules.RANDOM_START_YAW_JITTER_RAD
+    if off > lim + COURSE_START_TOL_RAD:
+        out.append("course start: yaw %.1f deg off the heading to gates[0] (limit %.1f deg)"
+                   % (math.degrees(off), math.degrees(lim)))
+    return out
+
+
+def course_fence(course, params):
+    """The world box (3, 2) the drone must stay in on ``course``: the course's flight volume,
+    intersected with ``params.geofence_world`` when set; its z floor raised to ``floor_z``.
+
+    :raises ValueError: the intersection is empty, or on the vehicle (``params.sim`` false) a
+        gate centre or the start not strictly between ``world_floor_z_m`` and
+        ``world_ceiling_z_m`` (naming the gate and the parameter).
+    """
+    box = np.array(course.flight_volume, dtype=np.float64)
+    box[2, 0] = max(box[2, 0], course.floor_z)
+    if params.geofence_world is not None:
+        w = np.asarray(params.geofence_world, dtype=np.float64)
+        box[:, 0] = np.maximum(box[:, 0], w[:, 0])
+        box[:, 1] = np.minimum(box[:, 1], w[:, 1])
+        if np.any(box[:, 0] >= box[:, 1]):
+            raise ValueError("geofence_world %s and the flight volume of course %s do not "
+                             "overlap" % (np.round(w, 3).tolist(), course.name))
+    if not params.sim:
+        points = [("start", course.start[2])] + [("gates[%d]" % i, g.z)
+                                                 for i, g in enumerate(course.gates)]
+        for what, z in points:
+            if not params.world_floor_z_m < z < params.world_ceiling_z_m:
+                raise ValueError(
+                    "course %s: %s z %.3f m is not between world_floor_z_m %.3f m and "
+                    "world_ceiling_z_m %.3f m (the vehicle fence): change the course or those "
+                    "params" % (course.name, what, z, params.world_floor_z_m,
+                                params.world_ceiling_z_m))
+    return box
 
 
 def _box(value, name, rows=3, what="x, y, z"):
@@ -321,21 +394,45 @@ class FlightCore(object):
     pre-flight check passing (:meth:`preflight_checks`); an FCU found armed + OFFBOARD gets zeros
     until the pilot leaves OFFBOARD and re-enters. :attr:`status` says why (docs/flight.md).
 
-    :param controller: callable, gate-frame observation (8,) -> normalised action (4,) in [-1, 1]
-        (a :class:`gate_policy.controllers.Controller`).
-    :param gate: :class:`gate_sim.frames.GatePose` in the world.
+    On a ``course`` (:class:`gate_sim.course.Course`) FLY follows the gates in order: the
+    observation is :meth:`gate_sim.course.CourseProgress.observation` (the controller's
+    ``layout``: 8 or 12 inputs), a pass is :class:`~gate_sim.course.CourseProgress`'s rule (the
+    simulator's), each pass switches :attr:`gate` to the next gate (:attr:`gate_index`), the last
+    one goes to PASSED; touching a gate's frame (``gate_crash``) holds; ``max_fly_s`` applies per
+    gate; the geofence is the course's flight volume (:func:`course_fence`; ``geofence_gate`` is
+    not used) and the start check the course generator's rules (:func:`course_start_faults`).
+
+    :param controller: callable, observation (8 or 12,) -> normalised action (4,) in [-1, 1]
+        (a :class:`gate_policy.controllers.Controller`; its ``layout`` picks the course
+        observation, default ``"gate"``).
+    :param gate: :class:`gate_sim.frames.GatePose` in the world (ignored on a course: gate 0).
     :param params: :class:`FlightParams`.
+    :param course: a :class:`gate_sim.course.Course`, or None (the single gate).
+    :raises ValueError: a course that does not fit the params (:func:`course_fence`).
     """
 
-    def __init__(self, controller, gate, params=None):
+    def __init__(self, controller, gate, params=None, course=None):
         self.controller = controller
-        self.gate = gate
         self.params = params if params is not None else FlightParams()
         p = self.params
+        self.course = course
+        self.layout = getattr(controller, "layout", "gate")
+        course_rules.obs_layout_names(self.layout)  # ValueError on an unknown layout
         self._fence_gate = np.asarray(p.geofence_gate, dtype=np.float64)
         self._fence_world = (None if p.geofence_world is None
                              else np.asarray(p.geofence_world, dtype=np.float64))
+        if course is not None:
+            # the timeout is max_fly_s, in the node's time (per gate), not a step count
+            self.progress = course_rules.CourseProgress(course, max_steps_without_pass=None)
+            gate = self.progress.target_gate
+            self._fence_world = course_fence(course, p)
+        else:
+            self.progress = None
+        self.gate = gate
         self._start_region = np.asarray(p.start_region, dtype=np.float64)
+        self._course_prev = None  # world position of the last course update
+        self._target_since = None  # when the current target gate became the target
+        self._single_passed = False
         self._pose_diff = PoseDiffVelocity(p.pose_diff_tau_s)
         self.state = WAIT_POSE
         self.reason = ""  # why the last transition happened
@@ -491,6 +588,31 @@ class FlightCore(object):
         return f["connected"] and f["armed"] and f["mode"] == OFFBOARD
 
     @property
+    def gate_index(self):
+        """The target gate's index (0-based); the number of gates once the last is passed (a
+        single gate: 0, then 1 at PASSED)."""
+        if self.progress is not None:
+            return self.progress.target
+        return 1 if self._single_passed else 0
+
+    @property
+    def n_gates(self):
+        return 1 if self.course is None else self.course.n_gates
+
+    @property
+    def observation_names(self):
+        """Names of the observation values (``gate_sim.course.OBS_LAYOUTS``; 8 on the single
+        gate, where a 12-input controller gets the virtual next gate appended)."""
+        if self.course is None:
+            return tuple(spec.STATE_NAMES)
+        return course_rules.obs_layout_names(self.layout)
+
+    @property
+    def fence_world(self):
+        """The world geofence box (3, 2) or None (the single gate without geofence_world)."""
+        return None if self._fence_world is None else self._fence_world.copy()
+
+    @property
     def status(self):
         """``STATE: why`` (the blocker before FLY, else the last transition's reason)."""
         detail = self.blocker if self.state in PRE_FLIGHT_STATES and self.blocker else self.reason
@@ -505,18 +627,25 @@ class FlightCore(object):
             vel, rate = np.zeros(3), 0.0
         else:
             vel, rate = self._vel[1], self._vel[2]
+        if self.progress is not None:
+            return self.progress.observation(pos, yaw, vel, rate, layout=self.layout)
         return frames.world_to_gate_state(pos, yaw, vel, rate, self.gate)
 
     def geofence_fault(self, obs, position, velocity=None):
         """Text of the geofence violation (gate box, world box, vehicle floor / ceiling with the
-        braking margin), or None."""
-        b = self._fence_gate
-        x = obs[0:3]
-        if np.any(x < b[:, 0]) or np.any(x > b[:, 1]):
-            return "outside the geofence: gate-frame position %s" % np.round(x, 3).tolist()
+        braking margin), or None. On a course the world box is the course's flight volume
+        (:func:`course_fence`) and there is no gate box."""
+        if self.course is None:
+            b = self._fence_gate
+            x = obs[0:3]
+            if np.any(x < b[:, 0]) or np.any(x > b[:, 1]):
+                return "outside the geofence: gate-frame position %s" % np.round(x, 3).tolist()
         w = self._fence_world
         if w is not None and (np.any(position < w[:, 0]) or np.any(position > w[:, 1])):
-            return "outside the geofence: world position %s" % np.round(position, 3).tolist()
+            return "outside the geofence: world position %s%s" % (
+                np.round(position, 3).tolist(),
+                "" if self.course is None else " (course %s flight volume %s)"
+                % (self.course.name, np.round(w, 3).tolist()))
         p = self.params
         if p.sim:
             return None
@@ -551,12 +680,15 @@ class FlightCore(object):
         elif mf[1] != LOCAL_NED:
             refuse.append("mavros setpoint_velocity/mav_frame is %r, must be %s (else the "
                           "commands are flown in another frame)" % (mf[1], LOCAL_NED))
-        region = self._start_region
-        for i, name in enumerate(("x", "y", "z", "yaw")):
-            v = float(obs[i])
-            if v < region[i, 0] - _REGION_TOL or v > region[i, 1] + _REGION_TOL:
-                refuse.append("outside the trained start region: gate-frame %s %.3f not in "
-                              "[%.3f, %.3f]" % (name, v, region[i, 0], region[i, 1]))
+        if self.course is not None:
+            refuse.extend(course_start_faults(self.course, self._pose[1], self._pose[2]))
+        else:
+            region = self._start_region
+            for i, name in enumerate(("x", "y", "z", "yaw")):
+                v = float(obs[i])
+                if v < region[i, 0] - _REGION_TOL or v > region[i, 1] + _REGION_TOL:
+                    refuse.append("outside the trained start region: gate-frame %s %.3f not in "
+                                  "[%.3f, %.3f]" % (name, v, region[i, 0], region[i, 1]))
         bat = self._battery
         if bat is None or (bat[1] is None and bat[2] is None):
             soft.append("no battery state on /mavros/battery")
@@ -620,9 +752,13 @@ class FlightCore(object):
                            % (f["armed"], f["mode"], f["connected"]))
             elif low:
                 self._goto(t, HOLD, low)
-            elif self.state == FLY and t - self.state_since > p.max_fly_s:
-                self._goto(t, HOLD, "gate not passed within %.1f s of FLY (max_fly_s)"
-                           % p.max_fly_s)
+            elif self.state == FLY and t - self._target_since > p.max_fly_s:
+                if self.course is None:
+                    self._goto(t, HOLD, "gate not passed within %.1f s of FLY (max_fly_s)"
+                               % p.max_fly_s)
+                else:
+                    self._goto(t, HOLD, "gates[%d] not passed within %.1f s (max_fly_s, per gate)"
+                               % (self.gate_index, p.max_fly_s))
         elif self.state in PRE_FLIGHT_STATES and fault is not None and not geofence:
             if self.state != WAIT_POSE:
                 self._goto(t, WAIT_POSE, fault)
@@ -641,9 +777,8 @@ class FlightCore(object):
             self._wait_offboard(t, obs, fault if geofence else None, requests)
         else:
             self.blocker = None
-        if self.state == FLY and obs[0] > spec.GATE_PASSED_X_M:
-            self._goto(t, PASSED, "gate passed: gate-frame x %.3f m > %.3f m"
-                       % (obs[0], spec.GATE_PASSED_X_M))
+        if self.state == FLY:
+            obs = self._gate_progress(t, obs)
         if self.state == PASSED and t - self.state_since >= p.passed_hover_s:
             self._goto(t, STOP, "hovered %.2f s after the gate" % (t - self.state_since))
         if self.state == FLY and self._repeat_left <= 0:
@@ -672,6 +807,40 @@ class FlightCore(object):
                           decided=decided, fault=fault, status=self.status)
 
     # -- helpers -------------------------------------------------------------------------------
+    def _gate_progress(self, t, obs):
+        """FLY: the pass rule of this step (single gate: gate-frame x > GATE_PASSED_X_M; a
+        course: :meth:`CourseProgress.update` from the last step's position). Returns the
+        observation to decide on (the next gate's after a pass)."""
+        if self.progress is None:
+            if obs[0] > spec.GATE_PASSED_X_M:
+                self._single_passed = True
+                self._goto(t, PASSED, "gate passed: gate-frame x %.3f m > %.3f m"
+                           % (obs[0], spec.GATE_PASSED_X_M))
+            return obs
+        pos = self._pose[1]
+        prev = self._course_prev if self._course_prev is not None else pos
+        self._course_prev = pos.copy()
+        index = self.progress.target
+        outcome, passed = self.progress.update(prev, pos)
+        if passed:
+            self.gate = self.progress.target_gate
+            self._target_since = t
+            self._events.append("gates[%d] of %d passed at world %s; %s"
+                                % (index, self.course.n_gates, np.round(pos, 3).tolist(),
+                                   "course finished" if outcome == course_rules.FINISHED
+                                   else "target gates[%d]" % self.progress.target))
+        if outcome == course_rules.FINISHED:
+            self._goto(t, PASSED, "course %s finished: %d gate(s) passed"
+                       % (self.course.name, self.progress.gates_passed))
+        elif outcome != course_rules.NONE:
+            name = course_rules.COURSE_OUTCOMES[outcome]
+            self._goto(t, HOLD, "course %s: %s at world %s (target gates[%d])"
+                       % (self.course.name, name, np.round(pos, 3).tolist(),
+                          self.progress.target))
+        elif passed:
+            obs = self.observation(t)  # decide on the new target's frame this period
+        return obs
+
     def _wait_offboard(self, t, obs, fence_fault, requests):
         """WAIT_OFFBOARD: hand over on an edge when every check passes; else say why not."""
         p = self.params
@@ -686,6 +855,8 @@ class FlightCore(object):
         if edge is not None and self.fcu_offboard:
             if not refuse:
                 self._goto(t, FLY, edge)
+                self._target_since = t
+                self._course_prev = self._pose[1].copy()
                 self._repeat_left = 0
                 self.blocker = None
                 return

@@ -11,10 +11,11 @@ import os
 import numpy as np
 
 from gate_sim import interface, spec
+from gate_sim.course import CourseError, load_course
 from gate_sim.interface import ParamError
 
 from .controllers import ControllerError, load_controller
-from .flight import FlightParams
+from .flight import FlightParams, course_fence
 from .tflite_policy import PolicyLoadError
 
 #: ``~policy`` when empty: the trainer's latest export.
@@ -34,12 +35,16 @@ GATE_PARAMS = ("gate_x", "gate_y", "gate_z", "gate_yaw")
 def read_params(get):
     """Validated node settings from ``get(name, default)`` (private names without ``~``).
 
-    :return: dict with ``controller``, ``policy``, ``pd_gains``, ``gate``, ``pose_topic``,
+    :return: dict with ``controller``, ``policy``, ``pd_gains``, ``course`` (a
+        :class:`gate_sim.course.Course` or None), ``ignored`` (gate params a course overrides),
+        ``gate`` (on a course: its gate 0), ``pose_topic``,
         ``velocity_topic``, ``rate``, ``trigger``, ``frame_id``, ``action_repeat`` (None = from
         the policy metadata), ``flight`` (a dict of :class:`FlightParams` keys; ``sim`` None when
         ``~sim`` is unset or "": :func:`require_sim` refuses that).
     :raises ParamError: naming the bad parameter; on the vehicle (``~sim`` false) also a missing
-        gate parameter (:data:`GATE_PARAMS`: the gate pose has no default there).
+        gate parameter (:data:`GATE_PARAMS`: the gate pose has no default there) unless a
+        ``~course`` is given; a bad course file (the key or gate it names), or a course whose
+        gates the vehicle fence (world floor / ceiling) cuts off.
     """
     out = {"controller": interface.choice("controller", get("controller", "tflite"), CONTROLLERS)}
     policy = interface.path("policy", get("policy", "") or DEFAULT_POLICY) or DEFAULT_POLICY
@@ -48,8 +53,23 @@ def read_params(get):
     if not isinstance(gains, dict):
         raise ParamError("~pd_gains must be a mapping of PD gains, got %r" % (gains,))
     out["pd_gains"] = gains
+    course_arg = get("course", "") or ""
+    if not isinstance(course_arg, str):
+        raise ParamError("~course must be a course name (%s) or a course file path, got %r"
+                         % (", ".join(sorted(_named())), course_arg))
+    out["course"] = None
+    if course_arg.strip():
+        if course_arg.strip().startswith("random:"):
+            raise ParamError("~course: %r: flights need a fixed course (a name or a file); "
+                             "random:N is for training and evaluation" % course_arg)
+        try:
+            out["course"] = load_course(os.path.expanduser(course_arg.strip()))
+        except CourseError as e:
+            raise ParamError("~course: %s" % e)
+    out["ignored"] = ([n for n in GATE_PARAMS if get(n, None) not in (None, "")]
+                      if out["course"] is not None else [])
     sim = get("sim", "")
-    if sim not in ("", None) and not interface.boolean("sim", sim):
+    if out["course"] is None and sim not in ("", None) and not interface.boolean("sim", sim):
         missing = [name for name in GATE_PARAMS if get(name, None) in (None, "")]
         if missing:
             raise ParamError(
@@ -57,9 +77,13 @@ def read_params(get):
                 "all of %s (world ENU, m and rad; flight.launch sim:=false gate_x:=... "
                 "gate_y:=... gate_z:=... gate_yaw:=...)" % (", ".join("~" + n for n in missing),
                                                             ", ".join(GATE_PARAMS)))
-    out["gate"] = interface.gate_pose(get)
-    if not -math.pi <= out["gate"].yaw <= math.pi:
-        raise ParamError("~gate_yaw must be in [-pi, pi] rad, got %r (degrees?)" % out["gate"].yaw)
+    if out["course"] is not None:
+        out["gate"] = out["course"].gates[0]
+    else:
+        out["gate"] = interface.gate_pose(get)
+        if not -math.pi <= out["gate"].yaw <= math.pi:
+            raise ParamError("~gate_yaw must be in [-pi, pi] rad, got %r (degrees?)"
+                             % out["gate"].yaw)
     body = interface.base_name("body", get("body", "drone"))
     out["pose_topic"] = get("pose_topic", "") or interface.pose_topic(body)
     out["velocity_topic"] = get("velocity_topic", "") or interface.VELOCITY_TOPIC
@@ -89,11 +113,22 @@ def read_params(get):
             v = None
         flight[key] = v
     try:
-        FlightParams(**flight)
+        params = FlightParams(**flight)
     except (TypeError, ValueError) as e:
         raise ParamError("flight parameter: %s" % e)
+    if out["course"] is not None and flight["sim"] is not None:
+        try:
+            course_fence(out["course"], params)
+        except ValueError as e:
+            raise ParamError("~course: %s" % e)
     out["flight"] = flight
     return out
+
+
+def _named():
+    from gate_sim.course import named_courses
+
+    return named_courses()
 
 
 def require_sim(settings):

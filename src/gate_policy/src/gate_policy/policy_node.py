@@ -1,7 +1,8 @@
 """The flight node's ROS wiring: mocap pose and mavros in, velocity setpoints out.
 
 ``rosrun gate_policy gate_policy_node``. Decisions: :mod:`gate_policy.flight` (ROS-free);
-parameters: :mod:`gate_policy.node_params`; topics, parameters and exit codes: docs/flight.md.
+parameters: :mod:`gate_policy.node_params`; topics, parameters and exit codes: docs/flight.md
+(a course: ``~course``, ``~gate_index``, the latched ``~course`` topic; "Flying a course").
 Message ages come from header stamps where set and plausible (``flight.sample_time``; the mocap
 and onboard clocks must then be synchronised, e.g. chrony).
 """
@@ -80,7 +81,8 @@ class PolicyNode(object):
         flight = dict(settings["flight"], action_repeat=int(action_repeat))
         if start_region is not None:
             flight["start_region"] = start_region
-        self.core = FlightCore(controller, settings["gate"], FlightParams(**flight))
+        self.core = FlightCore(controller, settings["gate"], FlightParams(**flight),
+                               course=settings.get("course"))
         self.period = 1.0 / settings["rate"]
         self._lock = threading.Lock()
         self._next_due = None
@@ -93,6 +95,7 @@ class PolicyNode(object):
         self._last_status = None
         self._last_status_pub = 0.0
         self._last_fcu = None
+        self._last_gate_index = None
         self._time_sources = {}
         self._checks = {}
         self.setpoints = 0
@@ -103,7 +106,7 @@ class PolicyNode(object):
         import rospy
         from geometry_msgs.msg import PoseStamped, TwistStamped
         from mavros_msgs.msg import ExtendedState, State
-        from std_msgs.msg import Empty, Float64MultiArray, String
+        from std_msgs.msg import Empty, Float64MultiArray, Int32, String
 
         self._rospy = rospy
         self._String, self._Array = String, Float64MultiArray
@@ -120,6 +123,15 @@ class PolicyNode(object):
         self._gcmd_pub = rospy.Publisher("~command", Float64MultiArray, queue_size=10,
                                          tcp_nodelay=True)
         self._lat_pub = rospy.Publisher("~latency", Float64MultiArray, queue_size=1, latch=True)
+        self._Int32 = Int32
+        self._gate_index_pub = rospy.Publisher("~gate_index", Int32, queue_size=10, latch=True)
+        self._course_pub = rospy.Publisher("~course", String, queue_size=1, latch=True)
+        course = self.core.course
+        if course is not None:  # the course travels with every bag (plot_flight's top view)
+            from gate_sim.course import course_to_yaml
+
+            self._course_pub.publish(String(data=course_to_yaml(course)))
+        self._publish_gate_index()
         self._requests = FcuRequests("gate_policy", maxsize=16)
         s = self.settings
         self._subs = [
@@ -308,6 +320,7 @@ class PolicyNode(object):
             self._obs_pub.publish(self._obs_msg)
         self._gcmd_msg.data = frames.world_command_to_gate(out.command, self.core.gate).tolist()
         self._gcmd_pub.publish(self._gcmd_msg)
+        self._publish_gate_index()
         state_changed = out.state != self._last_state
         if state_changed or t - self._last_state_pub >= 0.5:
             self._state_pub.publish(self._String(data=out.state))
@@ -316,6 +329,13 @@ class PolicyNode(object):
                                                 or t - self._last_status_pub >= 0.25):
             self._status_pub.publish(self._String(data=out.status))
             self._last_status, self._last_status_pub = out.status, t
+
+    def _publish_gate_index(self):
+        """``~gate_index`` (latched) when the target gate changed."""
+        index = self.core.gate_index
+        if index != self._last_gate_index:
+            self._gate_index_pub.publish(self._Int32(data=int(index)))
+            self._last_gate_index = index
 
     def _publish_latency(self, t):
         if t - self._last_latency_pub >= 2.0 and self.latency.values:
@@ -373,9 +393,22 @@ def main(argv=None):
         rospy.logfatal("gate_policy: cannot load the policy, refusing to fly (nothing was "
                        "armed or switched): %s", e)
         return interface.EXIT_POLICY
-    node = PolicyNode(settings, controller, controller.action_repeat, start_region).start()
+    try:
+        node = PolicyNode(settings, controller, controller.action_repeat, start_region)
+    except ValueError as e:  # e.g. a course the controller's layout or the fence rejects
+        rospy.logfatal("gate_policy: bad parameter: %s", e)
+        return interface.EXIT_BAD_PARAM
+    node.start()
     g = settings["gate"]
     p = node.core.params
+    course = settings.get("course")
+    if course is not None:
+        rospy.loginfo("gate_policy: course %s (%s): %d gate(s), observation %s (%d inputs), "
+                      "geofence %s (world), start check: the course generator's start rules%s",
+                      course.name, course.source, course.n_gates, node.core.layout,
+                      len(node.core.observation_names), np.round(node.core.fence_world, 3).tolist(),
+                      "; ignored on a course: %s" % ", ".join("~" + n for n in settings["ignored"])
+                      if settings.get("ignored") else "")
     rospy.loginfo(
         "gate_policy: %s, action_repeat %d; gate (%.3f, %.3f, %.3f) m yaw %.3f rad; pose %s, "
         "velocity %s; %.1f Hz setpoints (%s-triggered); auto_offboard %s, auto_arm %s; %s; "

@@ -1,6 +1,7 @@
 """Closed-loop pass rate of the flight stack in the realtime simulator (``rosrun gate_bringup
-sim_flights``): one ``flight.launch sim:=true`` per gate pose and seed, each on its own ROS master,
-judged from the node's states and the simulator's outcome. Options and outputs: ``-h``.
+sim_flights``): one ``flight.launch sim:=true`` per gate pose (or race course, ``--course``) and
+seed, each on its own ROS master, judged from the node's states and the simulator's outcome.
+Options and outputs: ``-h``; docs/flight.md.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import sys
 import time
 
 from gate_sim import interface, spec
+from gate_sim.course import CourseError, load_course
 
 FINAL = ("STOP", "HOLD")
 NODES = ("/" + interface.POLICY_NODE_NAME, "/" + interface.SIM_NODE_NAME)
@@ -35,6 +37,12 @@ state, the simulator's outcome, the setpoints and /rosout_agg. A flight ends at 
 plus the outcome (or 3 s without one), or at --timeout (result timeout). It passes when the
 simulator says success and the node went FLY -> PASSED -> STOP without HOLD.
 
+--course NAME|FILE (repeatable; a shipped course or a course file) flies race courses instead
+of --gates: flight.launch course:=NAME (the simulator starts at the course's start), and a flight
+passes when the simulator reports "finished" (every gate passed) and the node went FLY ->
+PASSED -> STOP without HOLD; the table adds the gates passed (simulator and ~gate_index) and
+the lap time (FLY -> finished, wall s).
+
 Output: a table per gate pose on stdout and, in --out DIR, flights.csv, summary.md /
 summary.csv and logs/<gate>_s<seed>/ (launch output, ROS logs). Exit status 0 when every gate
 pose reaches --min-pass (default 19/20 scaled to N), else 1; 2 on bad arguments.
@@ -42,7 +50,10 @@ pose reaches --min-pass (default 19/20 scaled to N), else 1; 2 on bad arguments.
     rosrun gate_bringup sim_flights --policy /tmp/default_run/actor.tflite \\
         --gates "0,0,0,0;2,-1.5,1.2,2.3" --flights 20 --out /tmp/sim_flights
     rosrun gate_bringup sim_flights --controller pd --gates "0,0,0,0" --flights 10
+    rosrun gate_bringup sim_flights --controller pd --course single --course hairpin --flights 10
 """
+#: Simulator outcome of a passed flight: single gate, race course.
+PASS_OUTCOME = {False: "success", True: "finished"}
 
 
 # -- listener (child process, a rospy node on the flight's master) --------------------------------
@@ -54,7 +65,7 @@ def listen(timeout, grace):
     import rospy
     from geometry_msgs.msg import TwistStamped
     from rosgraph_msgs.msg import Log
-    from std_msgs.msg import String
+    from std_msgs.msg import Int32, String
 
     from gate_sim.msg import EpisodeOutcome
 
@@ -70,7 +81,7 @@ def listen(timeout, grace):
                 return 0
             time.sleep(0.1)
     rospy.init_node("sim_flights_listener", anonymous=True, disable_signals=True)
-    rec = {"states": [], "outcome": None, "cmd_t": [], "log": []}
+    rec = {"states": [], "outcome": None, "cmd_t": [], "log": [], "gate_index": []}
 
     def on_state(msg):
         s = rec["states"]
@@ -80,7 +91,11 @@ def listen(timeout, grace):
     def on_outcome(msg):
         if rec["outcome"] is None:
             rec["outcome"] = (time.monotonic(), msg.outcome, int(msg.steps),
-                              float(msg.episode_return), list(msg.final_state))
+                              float(msg.episode_return), list(msg.final_state),
+                              int(getattr(msg, "gates_passed", -1)))
+
+    def on_gate_index(msg):
+        rec["gate_index"].append((time.monotonic(), int(msg.data)))
 
     def on_cmd(msg):
         rec["cmd_t"].append(time.monotonic())
@@ -97,6 +112,7 @@ def listen(timeout, grace):
         rospy.Subscriber(interface.CMD_TOPIC, TwistStamped, on_cmd, queue_size=200,
                          tcp_nodelay=True),
         rospy.Subscriber("/rosout_agg", Log, on_log, queue_size=200),
+        rospy.Subscriber(NODES[0] + "/gate_index", Int32, on_gate_index, queue_size=50),
     ]
     # READY only once the master lists this node as a subscriber of every topic
     me = rospy.get_name()
@@ -134,7 +150,7 @@ def listen(timeout, grace):
         interrupted = True
     out = {"t0": t0, "timed_out": timed_out, "interrupted": interrupted,
            "states": list(rec["states"]), "outcome": rec["outcome"], "cmd_t": list(rec["cmd_t"]),
-           "log": list(rec["log"])}
+           "log": list(rec["log"]), "gate_index": list(rec["gate_index"])}
     print(json.dumps(out), flush=True)
     return 0
 
@@ -239,11 +255,33 @@ class LineReader(object):
         return None
 
 
-def fly_once(args, gate, seed, log_dir):
-    """One flight; returns a dict row."""
+def flight_command(args, target, seed):
+    """The roslaunch command of one flight; ``target`` a gate pose (4 numbers) or a course
+    (name or file)."""
+    cmd = ["roslaunch", "gate_bringup", "flight.launch", "sim:=true",
+           "controller:=%s" % args.controller, "policy:=%s" % args.policy,
+           "auto_offboard:=true", "stochastic:=%s" % ("true" if args.stochastic else "false"),
+           "seed:=%d" % seed]
+    if isinstance(target, str):
+        cmd.append("course:=%s" % target)
+    else:
+        cmd += ["gate_x:=%r" % target[0], "gate_y:=%r" % target[1], "gate_z:=%r" % target[2],
+                "gate_yaw:=%r" % target[3]]
+    return cmd + ["output:=log"]
+
+
+def target_label(target):
+    """A gate pose's ``x,y,z,yaw`` or the course as given."""
+    return target if isinstance(target, str) else gate_label(target)
+
+
+def fly_once(args, gate, seed, log_dir, timeout=None):
+    """One flight (``gate``: a gate pose or a course); returns a dict row."""
     os.makedirs(log_dir, exist_ok=True)
     notes = []
-    row = {"controller": args.controller, "gate": gate_label(gate), "seed": seed}
+    timeout = args.timeout if timeout is None else timeout
+    course = isinstance(gate, str)
+    row = {"controller": args.controller, "gate": target_label(gate), "seed": seed}
     core = listener = launch = None
     t_start = time.monotonic()
     result = None
@@ -273,23 +311,19 @@ def fly_once(args, gate, seed, log_dir):
         row["port"] = port
         listener = subprocess.Popen(
             [sys.executable, "-m", "gate_policy.sim_flights", "--_listen", "--timeout",
-             str(args.timeout)], env=env, stdout=subprocess.PIPE, stderr=out_f,
+             str(timeout)], env=env, stdout=subprocess.PIPE, stderr=out_f,
             stdin=subprocess.DEVNULL, start_new_session=True)
         reader = LineReader(listener)
         line = reader.line(time.monotonic() + 40.0)
         if line != "READY":
             raise RuntimeError("listener not ready: %r" % (line,))
-        cmd = ["roslaunch", "gate_bringup", "flight.launch", "sim:=true",
-               "controller:=%s" % args.controller, "policy:=%s" % args.policy,
-               "auto_offboard:=true", "stochastic:=%s" % ("true" if args.stochastic else "false"),
-               "seed:=%d" % seed, "gate_x:=%r" % gate[0], "gate_y:=%r" % gate[1],
-               "gate_z:=%r" % gate[2], "gate_yaw:=%r" % gate[3], "output:=log"]
+        cmd = flight_command(args, gate, seed)
         if args.record:
             cmd.append("record:=%s" % os.path.join(log_dir, "flight.bag"))
         row["command"] = " ".join(cmd)
         launch = subprocess.Popen(cmd, env=env, stdout=out_f, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, start_new_session=True)
-        hard = time.monotonic() + args.timeout + 20.0
+        hard = time.monotonic() + timeout + 20.0
         line = None
         while time.monotonic() < hard:
             if reader.ready(0.2):
@@ -321,15 +355,18 @@ def fly_once(args, gate, seed, log_dir):
         out_f.close()
     row["wall_s"] = round(time.monotonic() - t_start, 2)
     row["launch_rc"] = launch_rc
-    row.update(judge(data, result, notes))
+    row.update(judge(data, result, notes, course=course))
     row["notes"] = "; ".join(notes)
     row["log_dir"] = log_dir
     return row
 
 
-def judge(data, result, notes):
-    """Per-flight fields from the listener's record."""
+def judge(data, result, notes, course=False):
+    """Per-flight fields from the listener's record; ``course``: a race course (passed on the
+    simulator's ``finished``, else ``success``)."""
+    want = PASS_OUTCOME[bool(course)]
     r = {"result": result or "no_data", "outcome": "", "states": "", "hold": False,
+         "gates_passed": "", "gate_index": "",
          "hold_reason": "", "hold_from": "", "stop_no_hold": False, "time_to_gate_s": "",
          "sim_time_s": "",
          "fly_to_passed_s": "", "start_gate_frame": "", "final_state": "", "setpoint_hz": "",
@@ -352,16 +389,20 @@ def judge(data, result, notes):
     r["stop_no_hold"] = "STOP" in seq and not r["hold"]
     out = data["outcome"]
     if out is not None:
-        t_out, name, steps, _ret, final = out
+        t_out, name, steps, _ret, final = out[:5]
         r["outcome"] = name
+        if len(out) > 5 and out[5] >= 0:
+            r["gates_passed"] = out[5]
         r["sim_time_s"] = round(steps * spec.TS_S, 3)
         r["final_state"] = "[%s]" % ", ".join("%.3f" % v for v in final)
-        if "FLY" in t and name == "success":
+        if "FLY" in t and name == want:
             r["time_to_gate_s"] = round(t_out - t["FLY"], 3)
     if "FLY" in t and "PASSED" in t:
         r["fly_to_passed_s"] = round(t["PASSED"] - t["FLY"], 3)
+    if data.get("gate_index"):
+        r["gate_index"] = data["gate_index"][-1][1]
     for _, name, level, msg in data["log"]:
-        m = re.search(r"gate frame \[([^\]]*)\]", msg)
+        m = re.search(r"(?:gate frame|\(world) \[([^\]]*)\]", msg)  # a course: world frame
         if name == NODES[1] and m and not r["start_gate_frame"]:
             r["start_gate_frame"] = "[%s]" % m.group(1)
         if name == NODES[0] and "-> HOLD" in msg and not r["hold_reason"]:
@@ -379,7 +420,7 @@ def judge(data, result, notes):
     # the result
     if r["hold"]:
         r["result"] = "hold"
-    elif out is not None and out[1] != "success":
+    elif out is not None and out[1] != want:
         r["result"] = out[1]
     elif data["timed_out"] or data["interrupted"]:
         r["result"] = "timeout" if data["timed_out"] else "launch_exited"
@@ -392,7 +433,8 @@ def judge(data, result, notes):
     return r
 
 
-FIELDS = ["controller", "gate", "seed", "result", "outcome", "stop_no_hold", "hold",
+FIELDS = ["controller", "gate", "seed", "result", "outcome", "gates_passed", "gate_index",
+          "stop_no_hold", "hold",
           "hold_from", "hold_reason", "time_to_gate_s", "sim_time_s", "fly_to_passed_s",
           "start_gate_frame",
           "final_state", "states", "first_state", "setpoint_hz", "setpoint_max_gap_ms", "wall_s",
@@ -409,6 +451,7 @@ def summarise(rows):
         ttg = [r["time_to_gate_s"] for r in rs
                if r["result"] == "pass" and r["time_to_gate_s"] != ""]
         sim = [r["sim_time_s"] for r in rs if r["result"] == "pass" and r["sim_time_s"] != ""]
+        gp = [r["gates_passed"] for r in rs if r.get("gates_passed", "") != ""]
         fails = {}
         for r in rs:
             if r["result"] != "pass":
@@ -416,7 +459,8 @@ def summarise(rows):
         out.append({
             "controller": controller, "gate": gate, "flights": len(rs),
             "passes": sum(r["result"] == "pass" for r in rs),
-            "outcome_success": sum(r["outcome"] == "success" for r in rs),
+            "outcome_success": sum(r["outcome"] in PASS_OUTCOME.values() for r in rs),
+            "mean_gates_passed": round(sum(gp) / len(gp), 2) if gp else "",
             "hold": sum(bool(r["hold"]) for r in rs),
             "timeouts": sum(r["result"] == "timeout" for r in rs),
             "mean_time_to_gate_s": round(sum(ttg) / len(ttg), 2) if ttg else "",
@@ -428,12 +472,14 @@ def summarise(rows):
 
 
 def table(summary):
-    head = ("| controller | gate x,y,z,yaw | pass / flights | sim success | HOLD | timeout | "
-            "mean FLY->gate s | max s | mean sim s | failures |")
-    lines = [head, "|" + "---|" * 10]
+    head = ("| controller | gate x,y,z,yaw / course | pass / flights | sim success / finished | "
+            "mean gates passed | HOLD | timeout | mean FLY->gate (lap) s | max s | mean sim s | "
+            "failures |")
+    lines = [head, "|" + "---|" * 11]
     for s in summary:
-        lines.append("| %s | %s | %d / %d | %d | %d | %d | %s | %s | %s | %s |" % (
+        lines.append("| %s | %s | %d / %d | %d | %s | %d | %d | %s | %s | %s | %s |" % (
             s["controller"], s["gate"], s["passes"], s["flights"], s["outcome_success"],
+            s.get("mean_gates_passed", "") if s.get("mean_gates_passed", "") != "" else "-",
             s["hold"], s["timeouts"], s["mean_time_to_gate_s"], s["max_time_to_gate_s"],
             s["mean_sim_time_s"], s["failures"] or "-"))
     return "\n".join(lines)
@@ -453,11 +499,13 @@ def write_outputs(out_dir, rows, summary, header):
                 w.writerow(s)
     with open(os.path.join(out_dir, "summary.md"), "w") as f:
         f.write(header + "\n\n" + table(summary) + "\n\n")
-        f.write("| controller | gate | seed | result | outcome | start (gate frame) | "
-                "FLY->gate s | HOLD reason | states | notes |\n" + "|" + "---|" * 10 + "\n")
+        f.write("| controller | gate | seed | result | outcome | gates passed | start (gate "
+                "frame) | FLY->gate s | HOLD reason | states | notes |\n" + "|" + "---|" * 11
+                + "\n")
         for r in rows:
-            f.write("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |\n" % (
+            f.write("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |\n" % (
                 r["controller"], r["gate"], r["seed"], r["result"], r["outcome"],
+                r.get("gates_passed", ""),
                 r["start_gate_frame"], r["time_to_gate_s"],
                 "%s: %s" % (r["hold_from"], r["hold_reason"]) if r["hold"] else "", r["states"],
                 r["notes"]))
@@ -471,7 +519,11 @@ def main(argv=None):
     p.add_argument("--gates", default=DEFAULT_GATES,
                    help='gate poses "x,y,z,yaw;x,y,z,yaw;..." (world ENU, m and rad; default %s)'
                    % DEFAULT_GATES)
-    p.add_argument("--flights", type=int, default=20, help="flights (seeds) per gate pose")
+    p.add_argument("--course", action="append", default=[], metavar="NAME|FILE",
+                   help="fly this race course (a shipped name or a course file; repeatable) "
+                   "instead of --gates; passed = the simulator reports finished")
+    p.add_argument("--flights", type=int, default=20,
+                   help="flights (seeds) per gate pose / course")
     p.add_argument("--seed0", type=int, default=0, help="first seed (seeds seed0 .. seed0+N-1)")
     p.add_argument("--seeds", default="",
                    help='explicit seeds "3,3,7" (repeats allowed); overrides --flights/--seed0')
@@ -480,8 +532,9 @@ def main(argv=None):
     p.add_argument("--controller", default="tflite", choices=("tflite", "pd"))
     p.add_argument("--policy", default=os.path.expanduser("~/.ros/gate_td3/latest/actor.tflite"),
                    help="actor.tflite (actor.json beside it); ignored by --controller pd")
-    p.add_argument("--timeout", type=float, default=40.0,
-                   help="per-flight limit, s from the launch start (then: result timeout)")
+    p.add_argument("--timeout", type=float, default=0.0,
+                   help="per-flight limit, s from the launch start (then: result timeout); "
+                   "0 (default): 40 s for a gate, 20 s + 6 s per gate for a course")
     p.add_argument("--kill-after", type=float, default=15.0,
                    help="SIGKILL the launch / master this long after SIGINT, s")
     p.add_argument("--deterministic", dest="stochastic", action="store_false",
@@ -495,12 +548,26 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args._listen:
         return listen(args.timeout, args._grace)
-    try:
-        gates = parse_gates(args.gates)
-    except ValueError as e:
-        p.error(str(e))
-    if args.flights < 1 or args.timeout <= 0:
-        p.error("--flights must be >= 1 and --timeout > 0")
+    timeouts = {}
+    if args.course:
+        gates = []
+        for c in args.course:
+            try:
+                course = load_course(c)
+            except CourseError as e:
+                p.error("--course: %s" % e)
+            # a file travels to roslaunch as an absolute path (the launch runs elsewhere)
+            target = os.path.abspath(c) if os.path.isfile(c) else c
+            gates.append(target)
+            timeouts[target] = args.timeout or 20.0 + 6.0 * course.n_gates
+    else:
+        try:
+            gates = parse_gates(args.gates)
+        except ValueError as e:
+            p.error(str(e))
+    if args.flights < 1 or args.timeout < 0:
+        p.error("--flights must be >= 1 and --timeout >= 0")
+    args.timeout = args.timeout or 40.0
     try:
         seeds = ([int(v) for v in args.seeds.split(",") if v.strip()] if args.seeds.strip()
                  else list(range(args.seed0, args.seed0 + args.flights)))
@@ -518,25 +585,30 @@ def main(argv=None):
     os.makedirs(out_dir, exist_ok=True)
     seed_text = ("%d..%d" % (seeds[0], seeds[-1]) if seeds == list(range(seeds[0], seeds[-1] + 1))
                  else ",".join(str(v) for v in seeds))
-    header = ("sim_flights %s: controller %s%s, %s model, seeds %s, timeout %.0f s, %s"
+    header = ("sim_flights %s: controller %s%s, %s model, seeds %s, timeout %s s, %s"
               % (datetime.datetime.now().isoformat(timespec="seconds"), args.controller,
                  " (%s)" % args.policy if args.controller == "tflite" else "",
-                 "stochastic" if args.stochastic else "deterministic", seed_text, args.timeout,
-                 socket.gethostname()))
+                 "stochastic" if args.stochastic else "deterministic", seed_text,
+                 ", ".join("%s %.0f" % (os.path.basename(k), v) for k, v in timeouts.items())
+                 if timeouts else "%.0f" % args.timeout, socket.gethostname()))
     print(header, flush=True)
     rows = []
     interrupted = False
     try:
         for gate in gates:
             for i, seed in enumerate(seeds):
+                label = (re.sub(r"[^A-Za-z0-9_.-]", "_", os.path.basename(gate))
+                         if isinstance(gate, str) else gate_label(gate).replace(",", "_"))
                 log_dir = os.path.join(out_dir, "logs", "%s_%s_s%d" % (
-                    args.controller, gate_label(gate).replace(",", "_"), seed))
+                    args.controller, label, seed))
                 if seeds.count(seed) > 1:
                     log_dir += "_%d" % seeds[:i].count(seed)
-                row = fly_once(args, gate, seed, log_dir)
+                row = fly_once(args, gate, seed, log_dir, timeouts.get(gate))
                 rows.append(row)
-                print("  [%s] gate %s seed %2d: %-13s outcome %-12s FLY->gate %-6s start %s%s%s"
-                      % (args.controller, row["gate"], seed, row["result"], row["outcome"] or "-",
+                print("  [%s] %s %s seed %2d: %-13s outcome %-12s%s FLY->gate %-6s start %s%s%s"
+                      % (args.controller, "course" if isinstance(gate, str) else "gate",
+                         row["gate"], seed, row["result"], row["outcome"] or "-",
+                         " gates %s" % row["gates_passed"] if row["gates_passed"] != "" else "",
                          row["time_to_gate_s"] or "-", row["start_gate_frame"] or "?",
                          " HOLD (from %s): %s" % (row["hold_from"], row["hold_reason"])
                          if row["hold"] else "",

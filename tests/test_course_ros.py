@@ -14,13 +14,13 @@ import sys
 
 import numpy as np
 import pytest
+from flight_helpers import in_control
 
 from gate_sim import frames, spec
 from gate_sim.config import SimConfig
 from gate_sim.course import load_course
 from gate_sim.course_env import GateCourseEnv
 from gate_sim.interface import EXIT_BAD_PARAM, ParamError
-from gate_sim.px4_model import OFFBOARD
 from gate_sim.realtime_sim import WORLD_POSE, RealtimeSim, course_start_state
 from gate_sim.sim_params import read_params
 
@@ -34,14 +34,6 @@ def pd_action(obs):
     x, y, z, yaw, vx, vy, vz, wz = obs[:8]
     cmd = np.array([1.2, -1.5 * y - 0.3 * vy, -1.5 * z - 0.3 * vz, -2.0 * yaw - 0.2 * wz])
     return spec.unscale_command(cmd)
-
-
-def in_control(sim, t=0.0):
-    for i in range(60):
-        sim.px4.setpoint((0.0, 0.0, 0.0, 0.0), t + i * TS)
-    t += 60 * TS
-    assert sim.px4.set_mode(OFFBOARD, t) and sim.px4.arm(True, t)
-    return t
 
 
 def course_sim(course, seed, cfg):

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from flight_helpers import PointMass, world_start
 
 from gate_policy import flight
 from gate_policy.flight import (
@@ -25,12 +26,12 @@ from gate_policy.flight import (
 from gate_policy.pd import PDController
 from gate_sim import frames, spec
 from gate_sim.frames import GatePose
-from gate_sim.px4_model import AUTO_LOITER, OFFBOARD, PX4Model
+from gate_sim.px4_model import AUTO_LOITER, OFFBOARD
 
 DT = spec.TS_S
 
 
-class Loop(object):
+class Loop(PointMass):
     """FlightCore + PX4Model + a point-mass drone (world ENU), one step per setpoint period."""
 
     def __init__(self, gate=GatePose(), start_gate=(-3.0, 0.4, -0.2, 0.3), controller=None,
@@ -40,13 +41,7 @@ class Loop(object):
         params.setdefault("sim", True)
         self.gate = gate
         self.core = FlightCore(controller or PDController(), gate, FlightParams(**params))
-        self.px4 = PX4Model()
-        x, y, z, yaw = start_gate
-        self.pos = frames.gate_to_world_position(np.array([x, y, z]), gate)
-        self.yaw = float(frames.gate_to_world_yaw(yaw, gate))
-        self.vel = np.zeros(3)
-        self.rate = 0.0
-        self.t = 0.0
+        PointMass.__init__(self, *world_start(start_gate, gate))
         self.log = []  # (t, state, command, requests)
         self.pose_ok = True
         self.pose_override = None
@@ -62,21 +57,8 @@ class Loop(object):
         self.core.on_cmd_publishers(t, [])
         self.core.on_mav_frame(t, None)
         out = self.core.step(t)
-        for kind, value in out.requests:
-            if kind == "mode":
-                self.px4.set_mode(value, t)
-            elif kind == "arm":
-                self.px4.arm(value, t)
-        self.px4.setpoint(out.command, t)
-        cmd = np.asarray(self.px4.command(t))
-        tau = spec.TAU_NOMINAL_S
-        a = DT / (tau + DT)
-        self.vel += a[0:3] * (cmd[0:3] - self.vel)
-        self.rate += a[3] * (cmd[3] - self.rate)
-        self.pos = self.pos + self.vel * DT
-        self.yaw = float(spec.wrap_angle(self.yaw + self.rate * DT))
+        self.fly(out, t)
         self.log.append((t, out.state, out.command.copy(), list(out.requests), out))
-        self.t = t + DT
         return out
 
     def run_until(self, state, timeout_s=30.0):

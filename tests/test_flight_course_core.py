@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from flight_helpers import PointMass
 
 from gate_policy import node_params
 from gate_policy.controllers import Controller, adapt_observation, load_pd
@@ -32,7 +33,7 @@ from gate_sim import frames, spec
 from gate_sim.course import Course, CourseProgress, load_course
 from gate_sim.frames import GatePose
 from gate_sim.interface import ParamError
-from gate_sim.px4_model import OFFBOARD, PX4Model
+from gate_sim.px4_model import OFFBOARD
 
 DT = spec.TS_S
 
@@ -54,7 +55,7 @@ class Recording(object):
         return self.inner(adapt_observation(obs, "gate"))
 
 
-class Drone(object):
+class Drone(PointMass):
     """FlightCore on a course, fed like the node feeds it (auto OFFBOARD + arming in sim)."""
 
     def __init__(self, course=TWO, controller=None, start=None, **params):
@@ -65,10 +66,8 @@ class Drone(object):
         self.controller = controller if controller is not None else load_pd()
         self.core = FlightCore(self.controller, GatePose(9.0, 9.0, 9.0, 0.0),
                                FlightParams(**params), course=course)
-        self.px4 = PX4Model()
         s = course.start if start is None else np.asarray(start, dtype=np.float64)
-        self.pos, self.yaw = np.array(s[0:3], dtype=np.float64), float(s[3])
-        self.vel, self.rate, self.t = np.zeros(3), 0.0, 0.0
+        PointMass.__init__(self, s[0:3], s[3])
         self.positions, self.indices, self.outs = [], [], []
         self.pose_fn = None
 
@@ -84,22 +83,10 @@ class Drone(object):
         core.on_mav_frame(t, None)
         core.on_cmd_publishers(t, [])
         out = core.step(t)
-        for kind, value in out.requests:
-            if kind == "mode":
-                self.px4.set_mode(value, t)
-            elif kind == "arm":
-                self.px4.arm(value, t)
-        self.px4.setpoint(out.command, t)
-        cmd = np.asarray(self.px4.command(t))
-        a = DT / (spec.TAU_NOMINAL_S + DT)
-        self.vel += a[0:3] * (cmd[0:3] - self.vel)
-        self.rate += a[3] * (cmd[3] - self.rate)
         self.positions.append(np.array(pos, dtype=np.float64))
         self.indices.append(core.gate_index)
         self.outs.append(out)
-        self.pos = self.pos + self.vel * DT
-        self.yaw = float(spec.wrap_angle(self.yaw + self.rate * DT))
-        self.t = t + DT
+        self.fly(out, t)
         return out
 
     def run_until(self, states, timeout_s=60.0):

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from flight_helpers import PointMass, world_start
 
 from gate_policy import node_params, policy_node
 from gate_policy.fcu_requests import LatestRequests
@@ -26,10 +27,10 @@ from gate_policy.flight import (
 )
 from gate_policy.pd import PDController
 from gate_policy.tflite_policy import PolicyLoadError
-from gate_sim import frames, interface, spec
+from gate_sim import interface, spec
 from gate_sim.frames import GatePose
 from gate_sim.interface import ParamError
-from gate_sim.px4_model import AUTO_LOITER, OFFBOARD, POSCTL, PX4Model
+from gate_sim.px4_model import AUTO_LOITER, OFFBOARD, POSCTL
 
 DT = spec.TS_S
 LANDED_STATE_ON_GROUND = 1
@@ -37,7 +38,7 @@ LANDED_STATE_ON_GROUND = 1
 GATE = GatePose(0.0, 0.0, 1.5, 0.0)
 
 
-class Vehicle(object):
+class Vehicle(PointMass):
     """FlightCore fed like the node feeds it: mocap + mavros pose, velocity, state, extended
     state, battery, mav_frame, cmd_vel publishers."""
 
@@ -46,11 +47,7 @@ class Vehicle(object):
         params.setdefault("sim", False)
         self.gate = gate
         self.core = FlightCore(controller or PDController(), gate, FlightParams(**params))
-        self.px4 = PX4Model()
-        x, y, z, yaw = start_gate
-        self.pos = frames.gate_to_world_position(np.array([x, y, z]), gate)
-        self.yaw = float(frames.gate_to_world_yaw(yaw, gate))
-        self.vel, self.rate, self.t = np.zeros(3), 0.0, 0.0
+        PointMass.__init__(self, *world_start(start_gate, gate))
         self.battery = battery
         self.local_yaw_offset = 0.0
         self.velocity_offset = np.zeros(3)
@@ -80,20 +77,7 @@ class Vehicle(object):
         core.on_cmd_publishers(t, self.publishers)
         out = core.step(t)
         self.all_requests.extend(out.requests)
-        if self.apply_requests:
-            for kind, value in out.requests:
-                if kind == "mode":
-                    self.px4.set_mode(value, t)
-                elif kind == "arm":
-                    self.px4.arm(value, t)
-        self.px4.setpoint(out.command, t)
-        cmd = np.asarray(self.px4.command(t))
-        a = DT / (spec.TAU_NOMINAL_S + DT)
-        self.vel += a[0:3] * (cmd[0:3] - self.vel)
-        self.rate += a[3] * (cmd[3] - self.rate)
-        self.pos = self.pos + self.vel * DT
-        self.yaw = float(spec.wrap_angle(self.yaw + self.rate * DT))
-        self.t = t + DT
+        self.fly(out, t, self.apply_requests)
         return out
 
     def steps(self, n):

@@ -6,6 +6,7 @@ once), and never sinks below the floor.
 """
 import numpy as np
 import pytest
+from flight_helpers import in_control
 
 from gate_sim import frames, spec
 from gate_sim.config import SimConfig
@@ -16,15 +17,6 @@ from gate_sim.realtime_sim import RealtimeSim, start_state
 
 GATE = GatePose(1.0, -2.0, 1.5, 0.6)
 TS = spec.TS_S
-
-
-def in_control(sim, t=0.0):
-    """Stream setpoints for 1.2 s (no sim steps: the drone is disarmed), then OFFBOARD + arm."""
-    for i in range(60):
-        sim.px4.setpoint((0.0, 0.0, 0.0, 0.0), t + i * TS)
-    t += 60 * TS
-    assert sim.px4.set_mode(OFFBOARD, t) and sim.px4.arm(True, t)
-    return t
 
 
 @pytest.mark.parametrize("overrides", [

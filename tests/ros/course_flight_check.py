@@ -14,7 +14,6 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
 import unittest
 
 import numpy as np
@@ -28,6 +27,9 @@ from std_msgs.msg import Int32, String
 from gate_sim import interface
 from gate_sim.course import course_from_dict, load_course
 from gate_sim.msg import EpisodeOutcome
+
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
+from ros_checks import policy_node_cmd, poll  # noqa: E402
 
 POLICY = "/" + interface.POLICY_NODE_NAME
 BAD_NODE = "gate_policy_bad"
@@ -59,13 +61,7 @@ class Recorder(object):
             self.cmd_callers.add(msg._connection_header.get("callerid", "?"))
 
     def wait(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not rospy.is_shutdown():
-            with self.lock:
-                if predicate():
-                    return True
-            time.sleep(0.05)
-        return False
+        return poll(predicate, timeout, lock=self.lock, period_s=0.05)
 
 
 def run_bad_node(result):
@@ -74,8 +70,7 @@ def run_bad_node(result):
     with os.fdopen(fd, "w") as f:
         f.write("name: broken\nflight_volume: {x: [-8, 8], y: [-6, 6], z: [0, 3.5]}\n"
                 "floor_z: 0.0\nstart: [-5.0, 0.0, 1.5, 0.0]\n")  # no gates
-    cmd = ["rosrun", "gate_policy", "gate_policy_node", "__name:=" + BAD_NODE, "_sim:=true",
-           "_controller:=pd", "_course:=" + path]
+    cmd = policy_node_cmd(BAD_NODE, "_controller:=pd", "_course:=" + path)
     try:
         proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                               timeout=60)

@@ -10,6 +10,7 @@ latency (``/gate_policy/latency``) is reported (printed, not asserted: `make ben
 it). With ``~from_start`` false (the flight may have begun before this node subscribed), only the
 end of the flight is checked.
 """
+import os
 import sys
 import threading
 import time
@@ -25,6 +26,9 @@ from std_msgs.msg import Float64MultiArray, String
 from gate_sim import frames, interface, spec
 from gate_sim.frames import GatePose
 from gate_sim.msg import EpisodeOutcome
+
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
+from ros_checks import poll, twist_vector  # noqa: E402
 
 POLICY = "/" + interface.POLICY_NODE_NAME
 
@@ -60,13 +64,7 @@ class Recorder(object):
             return seq
 
     def wait(self, predicate, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not rospy.is_shutdown():
-            with self.lock:
-                if predicate():
-                    return True
-            time.sleep(0.02)
-        return False
+        return poll(predicate, timeout, lock=self.lock)
 
 
 class FlightCheck(unittest.TestCase):
@@ -111,7 +109,7 @@ class FlightCheck(unittest.TestCase):
                       np.percentile(gaps, 99) * 1e3)
         self.assertGreaterEqual(rate, 45.0)
         for t, m in cmds:
-            c = np.array([m.twist.linear.x, m.twist.linear.y, m.twist.linear.z, m.twist.angular.z])
+            c = twist_vector(m)
             self.assertTrue(np.all(np.isfinite(c)))
             g = frames.world_command_to_gate(c, gate)
             self.assertTrue(np.all(np.abs(g) <= spec.ACTION_SCALE + 1e-6), "setpoint %s" % g)

@@ -9,7 +9,6 @@ disarmed in MANUAL) and that ``~status`` names the check, then SIGINTs both: nei
 traceback, the policy node logs its zero setpoints.
 """
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -23,9 +22,10 @@ from std_msgs.msg import String
 
 from gate_sim import interface
 
-HERE = os.path.dirname(os.path.realpath(__file__))
-REPO = os.path.abspath(os.path.join(HERE, "..", ".."))
-PROBE = os.path.join(REPO, "tests", "ros", "realtime_shutdown_probe.py")
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
+from ros_checks import HERE, ctrl_c, policy_node_cmd, start, wait_for  # noqa: E402
+
+PROBE = os.path.join(HERE, "realtime_shutdown_probe.py")
 START = "_start:=[-4.0,0.3,0.3,0.1]"
 
 
@@ -55,30 +55,6 @@ class World(object):
         with self.lock:
             return self.nodes[name][key]
 
-    def wait(self, predicate, timeout, what):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not rospy.is_shutdown():
-            if predicate():
-                return
-            time.sleep(0.02)
-        raise AssertionError("timed out after %.1f s waiting for %s" % (timeout, what))
-
-
-def start(*cmd):
-    return subprocess.Popen(list(cmd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-
-def ctrl_c(proc, timeout=15.0):
-    """SIGINT, like Ctrl-C; returns ``(exit status, output)``."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode, proc.stdout.read()
-
 
 class FlightFaults(unittest.TestCase):
     def test_faults_refuse_fly_and_clean_shutdown(self):
@@ -91,19 +67,18 @@ class FlightFaults(unittest.TestCase):
     def check_refused(self, name, fault_args, words):
         w = WORLD
         w.watch(name)
-        sim = start("rosrun", "gate_sim", "gate_sim_node", "__name:=gate_sim", "_mode:=realtime",
-                    START, *fault_args)
+        sim = start(["rosrun", "gate_sim", "gate_sim_node", "__name:=gate_sim", "_mode:=realtime",
+                     START] + list(fault_args))
         policy = None
         try:
             rospy.wait_for_service(interface.ARMING_SERVICE, 30.0)
-            policy = start("rosrun", "gate_policy", "gate_policy_node", "__name:=" + name,
-                           "_sim:=true", "_controller:=pd", "_auto_offboard:=true",
-                           "_auto_arm:=true")
-            w.wait(lambda: w.get(name, "state") == "WAIT_OFFBOARD", 40.0,
-                   "%s in WAIT_OFFBOARD" % name)
+            policy = start(policy_node_cmd(name, "_controller:=pd", "_auto_offboard:=true",
+                                           "_auto_arm:=true"))
+            wait_for(lambda: w.get(name, "state") == "WAIT_OFFBOARD", 40.0,
+                     "%s in WAIT_OFFBOARD" % name)
             t0 = time.monotonic()
-            w.wait(lambda: words in w.get(name, "status"), 5.0, "%r in ~status (got %r)"
-                   % (words, w.get(name, "status")))
+            wait_for(lambda: words in w.get(name, "status"), 5.0, "%r in ~status" % words,
+                     detail=lambda: " (got %r)" % w.get(name, "status"))
             time.sleep(3.0)
             self.assertEqual(w.get(name, "state"), "WAIT_OFFBOARD")
             self.assertIn(words, w.get(name, "status"))

@@ -18,7 +18,6 @@ import hashlib
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -37,7 +36,9 @@ from std_msgs.msg import Empty, String
 from gate_sim import frames, interface, spec
 from gate_sim.frames import GatePose
 
-REPO = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
+from ros_checks import REPO, ctrl_c, policy_node_cmd, start, twist_vector, wait_for  # noqa: E402
+
 GATE = GatePose()
 COMMON = ["_controller:=pd", "_auto_offboard:=true", "_auto_arm:=true"]
 
@@ -68,8 +69,7 @@ class World(object):
             self.fcu.append((time.monotonic(), msg))
 
     def _on_cmd(self, msg):
-        c = np.array([msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
-                      msg.twist.angular.z])
+        c = twist_vector(msg)
         with self.lock:
             self.cmds.append((time.monotonic(), c))
 
@@ -105,30 +105,17 @@ class World(object):
         return float(frames.world_to_gate_position(np.array([p.x, p.y, p.z]), GATE)[0])
 
     def wait(self, predicate, timeout, what):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not rospy.is_shutdown():
-            if predicate():
-                return
-            time.sleep(0.01)
-        raise AssertionError("timed out after %.1f s waiting for %s" % (timeout, what))
+        wait_for(predicate, timeout, what, period_s=0.01)
 
 
 def start_node(name, *args):
-    # ~sim must be given (the node exits with status 2 without it)
-    cmd = ["rosrun", "gate_policy", "gate_policy_node", "__name:=" + name, "_sim:=true"]
-    cmd += list(args)
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    """``gate_policy_node`` named ``name`` in simulation with private params ``args``."""
+    return start(policy_node_cmd(name, *args))
 
 
 def stop_node(proc, timeout=10.0):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.stdout.read()
+    """Ctrl-C ``proc``; returns its output."""
+    return ctrl_c(proc, timeout)[1]
 
 
 def random_actor():

@@ -28,6 +28,9 @@ from std_msgs.msg import String
 
 from gate_sim import interface
 
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
+from ros_checks import twist_vector, wait_for  # noqa: E402
+
 POLICY = "/" + interface.POLICY_NODE_NAME
 
 
@@ -59,8 +62,7 @@ class World(object):
     def _add(self, buf, twist):
         def cb(msg):
             if twist:
-                v = np.array([msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
-                              msg.twist.angular.z])
+                v = twist_vector(msg)
             else:
                 p = msg.pose.position
                 v = np.array([p.x, p.y, p.z])
@@ -77,14 +79,9 @@ class World(object):
             return [v for t, v in buf if t >= t0]
 
     def wait(self, predicate, timeout, what):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not rospy.is_shutdown():
-            if predicate():
-                return
-            time.sleep(0.02)
-        raise AssertionError("timed out after %.1f s waiting for %s (state %s, status %r, FCU %s)"
-                             % (timeout, what, self.get("state"), self.get("status"),
-                                self.get("fcu")))
+        wait_for(predicate, timeout, what,
+                 detail=lambda: " (state %s, status %r, FCU %s)"
+                 % (self.get("state"), self.get("status"), self.get("fcu")))
 
 
 def node_pid(name):

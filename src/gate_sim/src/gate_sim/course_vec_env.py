@@ -12,8 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import noise, spec
-from .config import SimConfig
+from . import noise
 from .course import (
     PROGRESS_WEIGHT_PER_M,
     CourseBatch,
@@ -24,13 +23,13 @@ from .course import (
     parse_course_arg,
     step_reward,
 )
-from .episode import check_action, check_state, episode_init
-from .reward import NONE, apply_timeout, episode_end
-from .sim_step import CommandDelay, advance_period, batch_noise
+from .reward import NONE, apply_timeout
+from .sim_step import advance_period, batch_noise
 from .spec import wrap_angle
+from .vec_base import VecDrones
 
 
-class VecGateCourse:
+class VecGateCourse(VecDrones):
     """Vectorised course task: ``num_envs`` independent drones, each on its own course.
 
     :param course: where each episode's course comes from: a :class:`gate_sim.course.Course`,
@@ -45,52 +44,31 @@ class VecGateCourse:
     :param progress_weight: the reward's progress weight, 1/m (:func:`course.step_reward`).
 
     The world state is stored component-first, (8, N); :attr:`world_state` is an (N, 8) view.
+    The shared bookkeeping is :class:`gate_sim.vec_base.VecDrones`.
     """
 
     def __init__(self, num_envs, course="random:5", observation="gate", stochastic=False,
                  config=None, autoreset=True, progress_weight=PROGRESS_WEIGHT_PER_M,
                  **overrides):
-        if int(num_envs) < 1:
-            raise ValueError("num_envs must be >= 1, got %r" % (num_envs,))
-        if config is None:
-            config = SimConfig(stochastic=bool(stochastic))
-        self.config = SimConfig.from_dict(overrides, base=config) if overrides else config
-        self.num_envs = n = int(num_envs)
-        self.autoreset = bool(autoreset)
+        super().__init__(num_envs, stochastic, config, autoreset, overrides)
+        n = self.num_envs
         self.layout = observation
         self.obs_names = obs_layout_names(observation)
         self.obs_dim = len(self.obs_names)
         self.progress_weight = float(progress_weight)
         self._sources = self._parse_sources(course)
-        self._S = np.zeros((spec.STATE_DIM, n))
-        self._prev = np.zeros((4, n))
-        self._a = np.zeros((4, n))
-        self._b = np.zeros((4, n))
-        self._tau = np.zeros((4, n))
-        self._cmd = np.zeros((4, n))
         self._wcmd = np.zeros((4, n))
-        self._delay = CommandDelay(self.config.latency_steps_max, n)
-        self.keys = np.zeros(n, dtype=np.uint64)
-        self.steps = np.zeros(n, dtype=np.int64)
         self.steps_since_pass = np.zeros(n, dtype=np.int64)
         self.target = np.zeros(n, dtype=np.int64)
         self.gates_passed = np.zeros(n, dtype=np.int64)
-        self.episode_return = np.zeros(n)
-        self.active = np.ones(n, dtype=bool)
-        self._scale = spec.ACTION_SCALE.reshape(4, 1)
-        self._rngs = [np.random.default_rng() for _ in range(n)]
+        self._passed_now = np.zeros(n, dtype=np.int64)  # gates passed in the current step call
         self._batch = None
-        self._needs_reset = True
 
-    # (N, .) views of the component-first arrays
+    # (N, .) views of the component-first arrays (tau, prev_cmd, latency: VecDrones)
     world_state = property(lambda self: self._S.T,
                            doc="(N, 8) world ENU states [x, y, z, yaw, vx, vy, vz, yaw_rate] "
                                "(a view).")
     state = property(lambda self: self._S.T, doc="Alias of :attr:`world_state` (world frame).")
-    tau = property(lambda self: self._tau.T, doc="(N, 4) response times of the episodes, s.")
-    prev_cmd = property(lambda self: self._prev.T, doc="(N, 4) previous world SI commands.")
-    latency = property(lambda self: self._delay.latency.copy(),
-                       doc="(N,) command latency, periods.")
 
     @property
     def courses(self):
@@ -118,33 +96,15 @@ class VecGateCourse:
         src = parse_course_arg(course)
         return [src] * self.num_envs
 
-    def seed_list(self, seed):
-        """Per-drone seeds: an int ``s`` gives ``s, s+1, ...``; a sequence is taken as is."""
-        if seed is None:
-            return [None] * self.num_envs
-        if np.ndim(seed) == 0:
-            return [int(seed) + i for i in range(self.num_envs)]
-        seeds = [int(s) for s in seed]
-        if len(seeds) != self.num_envs:
-            raise ValueError("seed must have %d entries, got %d" % (self.num_envs, len(seeds)))
-        return seeds
-
     def reset(self, seed=None, options=None):
         """Reset all drones. ``options["course"]`` sets the course source(s) from now on (as the
         constructor's ``course``); ``options["state"]`` gives (N, 8) world start states (else
         each course's start, at rest)."""
         options = options or {}
-        states = options.get("state")
-        if states is not None:  # refuse before touching the generators
-            states = check_state(states, self.num_envs)
+        states = self._start_states(options)
         if options.get("course") is not None:
             self._sources = self._parse_sources(options["course"])
-        if seed is not None or self._needs_reset:
-            self._rngs = [np.random.default_rng(s) for s in self.seed_list(seed)]
-        self._begin(np.arange(self.num_envs), states, first=True)
-        self.active[:] = True
-        self._needs_reset = False
-        return self._observation(), {}
+        return self._reset_all(seed, states, first=True)
 
     def _begin(self, idx, states=None, first=False):
         courses, keys = [], []
@@ -158,17 +118,10 @@ class VecGateCourse:
             for i, c in zip(idx, courses):
                 self._batch.set(i, c)
         starts = states if states is not None else np.stack([c.start_state() for c in courses])
-        s, a, b, tau, latency = episode_init(self.config, keys, starts)
-        self._S[:, idx] = s.T
-        self._prev[:, idx] = s[:, 4:8].T  # steady state: previous command = initial velocity
-        self._a[:, idx], self._b[:, idx], self._tau[:, idx] = a.T, b.T, tau.T
-        self._delay.start(latency, s[:, 4:8].T, idx)
-        self.keys[idx] = keys
-        self.steps[idx] = 0
+        self._start_episodes(idx, keys, starts)
         self.steps_since_pass[idx] = 0
         self.target[idx] = 0
         self.gates_passed[idx] = 0
-        self.episode_return[idx] = 0.0
 
     def _observation(self):
         return observe_columns(self._batch, self._S, self.target, self.layout).astype(np.float32)
@@ -177,9 +130,9 @@ class VecGateCourse:
     def _substep(self, cmd, live):
         """One period for all drones with gate-frame SI commands ``cmd`` (4, N), rotated into
         the world with each drone's current target; drones where ``live`` is False keep their
-        state.
+        state. Gates passed are counted into ``_passed_now``.
 
-        :return: ``(reward (N,), outcome (N,) int8, passed (N,) bool)``.
+        :return: ``(reward (N,), outcome (N,) int8)``.
         """
         cfg = self.config
         S = self._S
@@ -221,7 +174,8 @@ class VecGateCourse:
             reward[frozen] = 0.0
             outcome[frozen] = NONE
             passed &= live
-        return reward, outcome, passed
+        self._passed_now += passed
+        return reward, outcome
 
     def step(self, actions, repeat=1):
         """Step all drones with normalised gate-frame actions of shape (N, 4).
@@ -238,43 +192,9 @@ class VecGateCourse:
             in this call; when a drone's episode ended also ``final_observation``,
             ``episode_return``, ``episode_length`` (periods) and ``done_index``.
         """
-        if self._needs_reset:
-            raise RuntimeError("call reset() before step()")
-        act = check_action(actions, self.num_envs)
-        if int(repeat) < 1:
-            raise ValueError("repeat must be >= 1, got %r" % (repeat,))
-        g = self._cmd
-        np.clip(act.T, -1.0, 1.0, out=g)
-        g *= self._scale  # spec.scale_action, component-first: the gate-frame SI command
-        live = self.active.copy()
-        total = np.zeros(self.num_envs)
-        outcome = np.zeros(self.num_envs, dtype=np.int8)
-        npassed = np.zeros(self.num_envs, dtype=np.int64)
-        for _ in range(int(repeat)):
-            r, out, passed = self._substep(g, live)
-            total += r
-            npassed += passed
-            ended = out != NONE
-            if ended.any():
-                outcome[ended] = out[ended]
-                live &= ~ended
-                if not live.any():
-                    break
-        terminated, truncated = episode_end(outcome)
-        self.episode_return += total
-        obs = self._observation()
-        done = terminated | truncated
-        info = {"outcome": outcome, "target": self.target.copy(),
-                "gates_passed": self.gates_passed.copy(), "passed": npassed}
-        if done.any():
-            idx = np.flatnonzero(done)
-            info["final_observation"] = obs.copy()
-            info["episode_return"] = self.episode_return.copy()
-            info["episode_length"] = self.steps.copy()
-            info["done_index"] = idx
-            if self.autoreset:
-                self._begin(idx)
-                obs[idx] = self._observation()[idx]
-            else:
-                self.active[idx] = False
-        return obs, total, terminated, truncated, info
+        self._passed_now = np.zeros(self.num_envs, dtype=np.int64)
+        return self._step(actions, repeat)
+
+    def _step_info(self):
+        return {"target": self.target.copy(), "gates_passed": self.gates_passed.copy(),
+                "passed": self._passed_now}

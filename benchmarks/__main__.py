@@ -1,6 +1,12 @@
-"""``python -m benchmarks``: see :mod:`benchmarks.suite`."""
+"""``python -m benchmarks``: see :mod:`benchmarks.suite`; ``python -m benchmarks --paper ...`` is
+``python -m benchmarks.paper ...`` (the paper run, docs/benchmarks.md)."""
 import sys
 
-from benchmarks.suite import main
+if sys.argv[1:2] == ["--paper"]:
+    from benchmarks.paper import main
+
+    sys.exit(main(sys.argv[2:]))
+
+from benchmarks.suite import main  # noqa: E402
 
 sys.exit(main())

@@ -2,8 +2,9 @@
 
 Rows in order: simulator (:mod:`.sim`), TD3 updates and TFLite inference (:mod:`.learning`), ROS
 bridge (:mod:`.bridge`; a private roscore + gate_sim node is started unless ``--no-ros``), node
-latency (:mod:`.latency`) and, with ``--train`` / ``--train-ros``, time to 95 % success. Rows that
-cannot run here are listed as skipped, with the reason (docs/benchmarks.md).
+latency (:mod:`.latency`) and, with ``--train`` / ``--train-ros``, time to 95 % success; with
+``--course`` (``--course-train``) the race-course goal rows (:mod:`.course`). Rows that cannot
+run here are listed as skipped, with the reason (docs/benchmarks.md).
 """
 from __future__ import annotations
 
@@ -58,8 +59,27 @@ def main(argv=None):
     p.add_argument("--list", action="store_true", help="list the registered rows and exit")
     p.add_argument("--no-ros", action="store_true",
                    help="do not start a private roscore + gate_sim node for the bridge rows")
+    p.add_argument("--course", action="store_true",
+                   help="only the race-course goal rows: a course actor on 1000 random 5-gate "
+                        "courses, each shipped course and the single gate, PD chained beside it")
+    p.add_argument("--course-train", action="store_true",
+                   help="with --course: first train the course preset to 95%% completion")
+    p.add_argument("--course-policy", default=None, metavar="PATH",
+                   help="the course actor (default: the latest course run's actor.tflite)")
+    p.add_argument("--course-episodes", type=int, default=1000)
+    p.add_argument("--course-minutes", type=float, default=20.0,
+                   help="--course-train's wall-time limit")
     args = p.parse_args(argv)
-    register_all(args.train, args.train_ros, args.seeds, args.max_minutes)
+    if args.course_train and not args.course:
+        p.error("--course-train needs --course")
+    if args.course:
+        from . import course
+
+        course.register_rows(args.course_policy, args.course_episodes, args.course_train,
+                             args.course_minutes)
+        args.no_ros = True  # the course rows need no ROS graph
+    else:
+        register_all(args.train, args.train_ros, args.seeds, args.max_minutes)
     if args.list:
         print("\n".join(table.list_rows()))
         return 0

@@ -15,8 +15,10 @@ def rows(monkeypatch):
 def test_bench_rows_run_and_register(rows):
     sim.register_rows()
     res = table.run(0.03, only="N=64 stochastic steer") + \
-        table.run(0.03, only="single make deterministic")
-    assert [r.unit for r in res] == ["drone-steps/s", "steps/s"]
+        table.run(0.03, only="single make deterministic") + \
+        table.run(0.03, only="course vec N=1024")
+    assert [r.unit for r in res] == ["drone-steps/s", "steps/s", "drone-steps/s"]
+    assert "random 5-gate courses" in res[2].name
     assert all(r.value > 0 and r.skipped is None for r in res)
 
     def extra(seconds):
@@ -59,7 +61,8 @@ def test_registered_row_set(rows):
     """The real table: sim, td3, tflite, bridge and node latency rows (time to policy on ask)."""
     suite.register_all()
     names = [r.name for r in table.ROWS]
-    for want in ("single raw deterministic steer", "vec N=4096 stochastic steer", "td3 updates",
+    for want in ("single raw deterministic steer", "vec N=4096 stochastic steer",
+                 "course vec N=1024 stochastic steer", "td3 updates plain", "td3 updates fused",
                  "tflite inference"):
         assert want in names
     assert any(n.startswith("bridge") for n in names)

@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 
 from gate_policy.controllers import (
+    SINGLE_GATE_NEXT,
     Controller,
     ControllerError,
     PolicyLoadError,
     action_repeat_from_metadata,
+    adapt_observation,
     load_controller,
 )
 
@@ -130,3 +132,100 @@ def test_action_repeat_from_metadata():
     with pytest.raises(ValueError, match="training_config"):
         action_repeat_from_metadata({"training_config": [1]})
 
+
+
+# -- observation size and layout (race courses, issue 11) ----------------------------------------
+
+@pytest.fixture(scope="session")
+def actor12_tflite(tmp_path_factory):
+    """``(path, metadata)`` of a random 12-input (course) actor, action_repeat 5."""
+    pytest.importorskip("torch")
+    export = pytest.importorskip("gate_td3.export")
+    import torch
+
+    from gate_td3.networks import Actor
+
+    torch.manual_seed(1)
+    path = tmp_path_factory.mktemp("actor12") / "actor.tflite"
+    meta = export.export_actor(Actor(12), path, {"action_repeat": 5}, n_check=10)
+    return path, meta
+
+
+def test_exported_inputs_are_named(actor_tflite, actor12_tflite):
+    from gate_sim.course import OBS_LAYOUTS
+
+    for (_, meta), layout, n in ((actor_tflite, "gate", 8), (actor12_tflite, "gate+next", 12)):
+        assert meta["input"]["layout"] == layout and meta["input"]["shape"] == [1, n]
+        assert meta["input"]["names"] == list(OBS_LAYOUTS[layout])
+        assert len(meta["input"]["units"]) == n
+
+
+def test_12_input_tflite_flies_courses_and_the_single_gate(actor12_tflite):
+    path, _ = actor12_tflite
+    c = load_controller(str(path))
+    assert c.layout == "gate+next" and c.obs_dim == 12 and c.policy.obs_dim == 12
+    assert "12 inputs" in c.describe()
+    course_obs = np.concatenate([OBS, [[4.0, 1.0, 0.5, 0.3], [3.0, -2.0, 0.0, -0.5]]], axis=1)
+    a12 = c.act_batch(course_obs)
+    assert a12.shape == (2, 4) and np.all(np.abs(a12) <= 1.0)
+    # the single gate: the virtual next gate 4 m straight beyond is appended
+    single = np.concatenate([OBS, np.tile(SINGLE_GATE_NEXT, (2, 1))], axis=1)
+    np.testing.assert_allclose(c.act_batch(OBS), c.act_batch(single), atol=1e-6)
+    assert not np.allclose(c.act_batch(OBS), a12)  # the next gate's pose matters
+    np.testing.assert_allclose(c(OBS[0]), c.act_batch(OBS)[0], atol=1e-6)
+    with pytest.raises(ValueError, match="observation must have shape"):
+        c.policy(OBS[0])  # the runtime itself takes exactly 12
+
+
+def test_8_input_actor_flies_a_course_gate_by_gate(actor_tflite):
+    path, _ = actor_tflite
+    c = load_controller(str(path))
+    assert c.layout == "gate" and c.obs_dim == 8
+    course_obs = np.concatenate([OBS, [[4.0, 1.0, 0.5, 0.3], [3.0, -2.0, 0.0, -0.5]]], axis=1)
+    np.testing.assert_allclose(c.act_batch(course_obs), c.act_batch(OBS), atol=1e-7)
+    pd = load_controller("pd")
+    np.testing.assert_allclose(pd.act_batch(course_obs), pd.act_batch(OBS))
+
+
+def test_adapt_observation():
+    o8 = OBS[0]
+    np.testing.assert_array_equal(adapt_observation(o8, "gate"), o8)
+    o12 = adapt_observation(o8, "gate+next")
+    assert o12.shape == (12,) and list(o12[8:]) == list(SINGLE_GATE_NEXT)
+    np.testing.assert_array_equal(adapt_observation(o12, "gate"), o8)
+    assert adapt_observation(OBS, "gate+next").shape == (2, 12)
+    with pytest.raises(ValueError, match="layout"):
+        adapt_observation(o8, "nope")
+    with pytest.raises(ValueError, match="5 values"):
+        adapt_observation(np.zeros(5), "gate")
+
+
+def test_older_8_input_json_without_layout_keeps_working(actor_tflite, tmp_path):
+    def strip(m):
+        m["input"].pop("layout")
+        m["input"]["names"] = m["input"]["names"][:8]
+
+    c = load_controller(_variant(actor_tflite, tmp_path, strip))
+    assert c.layout == "gate" and c.act_batch(OBS).shape == (2, 4)
+
+
+def test_json_and_tensor_mismatch_is_refused(actor_tflite, actor12_tflite, tmp_path):
+    cases = {
+        # the 8-input model, its json claiming 12 inputs: the tensor check names both
+        "a": (actor_tflite, lambda m: m["input"].update(shape=[1, 12], layout="gate+next"),
+              "input tensor is float32 \\[1, 8\\], expected float32 \\[1, 12\\]"),
+        "b": (actor12_tflite, lambda m: m["input"].update(shape=[1, 8], layout="gate"),
+              "input tensor is float32 \\[1, 12\\], expected float32 \\[1, 8\\]"),
+        "c": (actor12_tflite, lambda m: m["input"].update(layout="gate"),
+              "input.layout 'gate' has 8 inputs but input.shape is \\[1, 12\\]"),
+        "d": (actor12_tflite, lambda m: m["input"].update(layout="other"),
+              "input.layout must be one of"),
+        "e": (actor12_tflite, lambda m: m["input"].update(names=["x"] * 12),
+              "input.names"),
+        "f": (actor12_tflite, lambda m: m["input"].update(shape=[1, 9]),
+              "declares input shape \\[1, 9\\]"),
+    }
+    for key, (src, change, msg) in cases.items():
+        (tmp_path / key).mkdir()
+        with pytest.raises(PolicyLoadError, match=msg):
+            load_controller(_variant(src, tmp_path / key, change))

@@ -420,3 +420,23 @@ def test_tflite_runtime_214_loads_export(exported, tflite_venv_python, tmp_path)
         assert out["corrupt"][path].startswith("PolicyLoadError:") and "corrupt" in \
             out["corrupt"][path], (path, out["corrupt"][path])
     print("tflite_runtime 2.14 TFLitePolicy call: %.1f us" % out["bench_us"])
+
+
+def test_check_observations_for_12_inputs():
+    from gate_td3.export import (
+        NEXT_GATE_CHECK_HIGH,
+        check_observation_range,
+        layout_of,
+        sample_observations,
+    )
+
+    assert layout_of(8) == "gate" and layout_of(12) == "gate+next"
+    with pytest.raises(ValueError, match="9 inputs"):
+        layout_of(9)
+    low8, high8 = check_observation_range()
+    low, high = check_observation_range(12)
+    assert low.shape == (12,) and np.array_equal(low[:8], low8) and np.array_equal(high[:8], high8)
+    np.testing.assert_allclose(high[8:], NEXT_GATE_CHECK_HIGH.astype(np.float32))
+    obs = sample_observations(500, seed=1, obs_dim=12)
+    assert obs.shape == (500, 12) and np.all(obs >= low) and np.all(obs <= high)
+    assert obs[:, 8].min() < 0.0 < obs[:, 8].max()  # the next gate's x both sides

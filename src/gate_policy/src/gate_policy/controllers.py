@@ -1,8 +1,10 @@
 """The one controller loader: ``"pd"`` or an exported ``actor.tflite`` -> :class:`Controller`.
 
 Used by the flight node, replay and (extended with ``actor.pt`` by :mod:`gate_td3.controllers`)
-the evaluator. Also the one reader of ``actor.json``'s ``training_config.action_repeat``.
-numpy only (Python 3.8, the vehicle); no torch.
+the evaluator. Also the one reader of ``actor.json``'s ``training_config.action_repeat`` and of
+its observation layout (:func:`layout_from_metadata`); :func:`adapt_observation` turns a course
+observation (8 or 12 values) into the one a controller takes, so 8-input actors fly courses gate
+by gate and 12-input actors fly the single gate. numpy only (Python 3.8, the vehicle); no torch.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import warnings
 import numpy as np
 
 from gate_sim import spec
+from gate_sim.course import OBS_LAYOUTS, VIRTUAL_GATE_DISTANCE_M
 
 from .tflite_policy import PolicyLoadError
 
@@ -52,31 +55,120 @@ def check_action_repeat(value, where):
     return int(value)
 
 
+#: The next-gate pose ``[x, y, z, yaw]`` a 12-input actor sees on the single gate (no course):
+#: the virtual gate straight beyond it (gate_sim.course.VIRTUAL_GATE_DISTANCE_M), m and rad.
+SINGLE_GATE_NEXT = (VIRTUAL_GATE_DISTANCE_M, 0.0, 0.0, 0.0)
+
+
+def layout_dim(layout):
+    """Number of inputs of observation layout ``layout`` (ValueError naming an unknown one)."""
+    if layout not in OBS_LAYOUTS:
+        raise ValueError("observation layout must be one of %s, got %r"
+                         % (", ".join(sorted(OBS_LAYOUTS)), layout))
+    return len(OBS_LAYOUTS[layout])
+
+
+def layout_for_dim(dim):
+    """The observation layout with ``dim`` inputs (8: ``"gate"``, 12: ``"gate+next"``)."""
+    by_dim = {len(v): k for k, v in OBS_LAYOUTS.items()}
+    if dim not in by_dim:
+        raise ValueError("no observation layout has %r inputs (known: %s)"
+                         % (dim, ", ".join("%s %d" % (k, len(v))
+                                           for k, v in sorted(OBS_LAYOUTS.items()))))
+    return by_dim[dim]
+
+
+def adapt_observation(obs, layout):
+    """The observation a controller of ``layout`` takes, from a course or single-gate one.
+
+    ``obs``: (..., 8) (the paper's gate-frame state; on the single gate) or (..., 12) (a course
+    observation, ``"gate+next"``). ``"gate"`` takes the first 8 values (an 8-input actor flies a
+    course gate by gate); ``"gate+next"`` takes 12, appending :data:`SINGLE_GATE_NEXT` to an
+    8-value one. Returns the input unchanged when it already fits.
+
+    :raises ValueError: an unknown layout or an observation of another size.
+    """
+    dim = layout_dim(layout)
+    a = np.asarray(obs)
+    n = a.shape[-1] if a.ndim else 0
+    if n == dim:
+        return a
+    if n == 12 and dim == 8:
+        return a[..., :8]
+    if n == 8 and dim == 12:
+        nxt = np.broadcast_to(np.asarray(SINGLE_GATE_NEXT, dtype=a.dtype), a.shape[:-1] + (4,))
+        return np.concatenate([a, nxt], axis=-1)
+    raise ValueError("observation has %d values; a %r controller takes %d (from 8 or 12)"
+                     % (n, layout, dim))
+
+
+def layout_from_metadata(metadata, source="actor.json"):
+    """Observation layout of an actor.json dict: ``input.layout``, checked against
+    ``input.names`` and ``input.shape`` where present; a file without ``layout`` is ``"gate"``
+    when it declares 8 inputs (older exports) and ``"gate+next"`` for 12.
+
+    :raises ValueError: an unknown layout, or names / shape that do not match it (named).
+    """
+    entry = (metadata or {}).get("input")
+    if not isinstance(entry, dict):
+        raise ValueError("%s has no 'input' entry" % source)
+    shape = entry.get("shape")
+    dim = shape[-1] if isinstance(shape, list) and shape else None
+    layout = entry.get("layout")
+    if layout is None:
+        try:
+            layout = layout_for_dim(dim)
+        except ValueError:
+            raise ValueError("%s: input.shape %r has no known observation layout" % (source, shape))
+    if layout not in OBS_LAYOUTS:
+        raise ValueError("%s: input.layout must be one of %s, got %r"
+                         % (source, ", ".join(sorted(OBS_LAYOUTS)), layout))
+    want = list(OBS_LAYOUTS[layout])
+    if dim is not None and dim != len(want):
+        raise ValueError("%s: input.layout %r has %d inputs but input.shape is %r"
+                         % (source, layout, len(want), shape))
+    names = entry.get("names")
+    if names is not None and list(names) != want:
+        raise ValueError("%s: input.names %r do not match input.layout %r (%s)"
+                         % (source, names, layout, want))
+    return layout
+
+
 class Controller(object):
-    """A loaded controller: ``controller(obs (8,)) -> (4,)`` normalised action in [-1, 1].
+    """A loaded controller: ``controller(obs) -> (4,)`` normalised action in [-1, 1].
+
+    ``obs`` may be 8 or 12 values (single gate or course); it is adapted to the controller's
+    layout (:func:`adapt_observation`).
 
     :ivar label: name for logs and tables. :ivar kind: ``"tflite"``, ``"pd"`` (or ``"torch"``).
     :ivar action_repeat: setpoint periods each decision is held (the trained value).
     :ivar info: extra facts (sha256, runtime, gains, where action_repeat came from).
-    :ivar batched: True when ``policy`` accepts (N, 8) at once.
+    :ivar batched: True when ``policy`` accepts (N, D) at once.
+    :ivar layout: the observation layout ``policy`` takes (``"gate"``: 8, ``"gate+next"``: 12).
     """
 
-    def __init__(self, label, kind, policy, action_repeat=1, info=None, batched=False):
+    def __init__(self, label, kind, policy, action_repeat=1, info=None, batched=False,
+                 layout="gate"):
         repeat = int(action_repeat)
         if repeat < 1 or repeat != action_repeat:
             raise ControllerError("%s: action_repeat must be an integer >= 1, got %r"
                                   % (label, action_repeat))
+        try:
+            self.obs_dim = layout_dim(layout)
+        except ValueError as e:
+            raise ControllerError("%s: %s" % (label, e))
         self.label, self.kind, self.policy = label, kind, policy
         self.action_repeat = repeat
         self.info = dict(info or {})
         self.batched = bool(batched)
+        self.layout = layout
 
     def __call__(self, obs):
-        return self.policy(obs)
+        return self.policy(adapt_observation(obs, self.layout))
 
     def act_batch(self, obs):
-        """(N, 8) observations -> (N, 4) actions (one call per row where not batched)."""
-        obs = np.asarray(obs, dtype=np.float32)
+        """(N, 8 or 12) observations -> (N, 4) actions (one call per row where not batched)."""
+        obs = adapt_observation(np.asarray(obs, dtype=np.float32), self.layout)
         if self.batched:
             return np.asarray(self.policy(obs), dtype=np.float64)
         out = np.empty((obs.shape[0], spec.ACTION_DIM))
@@ -86,8 +178,8 @@ class Controller(object):
 
     def describe(self):
         extra = ", ".join("%s %s" % kv for kv in sorted(self.info.items()) if kv[0] != "gains")
-        return "%s [%s, action_repeat %d%s]" % (self.label, self.kind, self.action_repeat,
-                                               ", " + extra if extra else "")
+        return "%s [%s, action_repeat %d, %d inputs%s]" % (
+            self.label, self.kind, self.action_repeat, self.obs_dim, ", " + extra if extra else "")
 
 
 def load_pd(gains=None, label="pd", action_repeat=1):
@@ -131,8 +223,12 @@ def load_tflite(path, label=None, action_repeat=None):
         raise PolicyLoadError("policy %s was exported with action_scale %s, this workspace flies "
                               "%s" % (policy.path, policy.action_scale.tolist(),
                                       spec.ACTION_SCALE.tolist()))
+    try:
+        layout = layout_from_metadata(policy.metadata, policy.path_json)
+    except ValueError as e:
+        raise PolicyLoadError(str(e))
     info = {"sha256": policy.sha256[:12], "interpreter": policy.interpreter_module}
-    return Controller(label or policy.path, "tflite", policy, action_repeat, info)
+    return Controller(label or policy.path, "tflite", policy, action_repeat, info, layout=layout)
 
 
 def load_controller(spec_str, pd_gains=None, action_repeat=None, label=None):

@@ -1,8 +1,10 @@
 """Loads and runs the exported TFLite actor on the vehicle (Python 3.8, Raspberry Pi).
 
-Contract (written by ``gate_td3.export``): float32 ``[1, 8]`` gate-frame observation in, float32
-``[1, 4]`` normalised action out; ``actor.json`` beside the model holds its sha256 (checked
-before the interpreter sees the bytes). Imports only numpy and a TFLite runtime
+Contract (written by ``gate_td3.export``): float32 ``[1, D]`` observation in (D = 8, the
+paper's gate-frame state, or 12 on a course: plus the next gate's pose; ``actor.json``'s
+``input.shape`` and ``input.layout`` say which, a file without them is 8), float32 ``[1, 4]``
+normalised action out; ``actor.json`` beside the model holds its sha256 (checked before the
+interpreter sees the bytes). Imports only numpy and a TFLite runtime
 (``tflite_runtime``, else ``ai_edge_litert``), so the vehicle needs nothing else.
 """
 import hashlib
@@ -13,8 +15,13 @@ import time
 
 import numpy as np
 
-#: The model's fixed tensor contract: one observation in, one normalised action out.
+#: The model's tensor contract: one observation in, one normalised action out. INPUT_SHAPE is
+#: the paper's (and the default of an actor.json without an input shape); a course actor's
+#: input is ``(1, 12)`` (``input.shape`` of its actor.json, :attr:`TFLitePolicy.input_shape`).
 INPUT_SHAPE = (1, 8)
+#: Observation sizes an exported actor may take (gate_sim.course.OBS_LAYOUTS: "gate" 8,
+#: "gate+next" 12).
+INPUT_SIZES = (8, 12)
 OUTPUT_SHAPE = (1, 4)
 TENSOR_DTYPE = np.float32
 
@@ -219,10 +226,12 @@ class TFLitePolicy(object):
     :param path_json: its metadata; default :func:`default_json_path` of the model path.
     :param num_threads: interpreter threads (1 is fastest for this small MLP).
     :raises PolicyLoadError: missing or unreadable files, invalid metadata, sha256 mismatch,
-        corrupt model, or input/output tensors other than float32 [1, 8] -> [1, 4].
+        corrupt model, or input/output tensors other than float32 [1, D] -> [1, 4] with the
+        D of actor.json's ``input.shape`` (8 or 12).
 
     Attributes: ``metadata`` (the parsed json), ``action_scale`` ((4,) float64 from the
-    metadata), ``sha256``, ``interpreter_module`` (which runtime is in use).
+    metadata), ``sha256``, ``interpreter_module`` (which runtime is in use), ``input_shape``
+    (``(1, D)``), ``obs_dim`` (D), ``layout`` (actor.json's ``input.layout``; None when absent).
     """
 
     def __init__(self, path_tflite, path_json=None, num_threads=1):
@@ -263,7 +272,14 @@ class TFLitePolicy(object):
         except (ValueError, struct.error) as e:
             raise PolicyLoadError("policy model %s is corrupt: %s" % (path_tflite, e))
 
-        self._check_declared(meta, "input", INPUT_SHAPE)
+        self.input_shape = self._declared_input_shape(meta)
+        self.obs_dim = self.input_shape[1]
+        layout = meta["input"].get("layout")
+        if layout is not None and not isinstance(layout, str):
+            raise PolicyLoadError("policy metadata %s: input.layout must be a string, got %r"
+                                  % (path_json, layout))
+        self.layout = layout
+        self._check_declared(meta, "input", self.input_shape)
         self._check_declared(meta, "output", OUTPUT_SHAPE)
         scale = meta.get("action_scale")
         try:
@@ -282,9 +298,25 @@ class TFLitePolicy(object):
         except Exception as e:  # the runtimes raise ValueError / RuntimeError for bad models
             raise PolicyLoadError("policy model %s is corrupt or unsupported by %s: %s"
                                   % (path_tflite, self.interpreter_module, e))
-        self._in_index = self._check_tensors(inputs, "input", INPUT_SHAPE)
+        self._in_index = self._check_tensors(inputs, "input", self.input_shape)
         self._out_index = self._check_tensors(outputs, "output", OUTPUT_SHAPE)
-        self._in = np.zeros(INPUT_SHAPE, dtype=TENSOR_DTYPE)
+        self._in = np.zeros(self.input_shape, dtype=TENSOR_DTYPE)
+
+    def _declared_input_shape(self, meta):
+        """``(1, D)`` of actor.json's ``input.shape`` (when it has none, :data:`INPUT_SHAPE`,
+        and :meth:`_check_declared` refuses the file)."""
+        entry = meta.get("input")
+        if not isinstance(entry, dict):
+            raise PolicyLoadError("policy metadata %s has no 'input' entry" % self.path_json)
+        shape = entry.get("shape")
+        if shape is None:
+            return INPUT_SHAPE
+        ok = isinstance(shape, list) and len(shape) == 2 and shape[0] == 1 \
+            and shape[1] in INPUT_SIZES and not any(isinstance(v, bool) for v in shape)
+        if not ok:
+            raise PolicyLoadError("policy metadata %s declares input shape %r, expected [1, D] "
+                                  "with D one of %s" % (self.path_json, shape, list(INPUT_SIZES)))
+        return (1, int(shape[1]))
 
     def _check_declared(self, meta, key, shape):
         entry = meta.get(key)
@@ -310,16 +342,19 @@ class TFLitePolicy(object):
     def __call__(self, obs):
         """Normalised action for one raw observation.
 
-        :param obs: 8 floats (shape (8,) or (1, 8)), SI units, gate frame, metadata order.
+        :param obs: D floats (shape (D,) or (1, D), D = :attr:`obs_dim`), SI units, gate frame,
+            metadata order.
         :return: (4,) float64 in [-1, 1] (vx, vy, vz, yaw rate), before the action scale.
         :raises ValueError: wrong shape, or a value that is not finite as float32.
         """
         a = np.asarray(obs)
-        if a.shape != INPUT_SHAPE[1:] and a.shape != INPUT_SHAPE:
-            raise ValueError("observation must have shape (8,) or (1, 8), got %s" % (a.shape,))
+        shape = self.input_shape
+        if a.shape != shape[1:] and a.shape != shape:
+            raise ValueError("observation must have shape (%d,) or (1, %d), got %s"
+                             % (shape[1], shape[1], a.shape))
         buf = self._in
         try:
-            buf[...] = a.reshape(INPUT_SHAPE)
+            buf[...] = a.reshape(shape)
         except (TypeError, ValueError):
             raise ValueError("observation is not numeric: %r" % (obs,))
         if not np.isfinite(buf).all():
@@ -341,7 +376,7 @@ def bench_inference(path, n=5000, path_json=None, warmup=200, seed=0):
     """
     policy = TFLitePolicy(path, path_json)
     rng = np.random.RandomState(seed)
-    obs = rng.uniform(-1.0, 1.0, size=(256, INPUT_SHAPE[1])).astype(np.float32)
+    obs = rng.uniform(-1.0, 1.0, size=(256, policy.obs_dim)).astype(np.float32)
     for i in range(warmup):
         policy(obs[i % 256])
     t0 = time.perf_counter()

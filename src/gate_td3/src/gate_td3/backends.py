@@ -2,8 +2,10 @@
 
 ``make_backend(name, cfg)`` returns an object with the :class:`gate_sim.vec_env.VecGateFlight`
 interface the trainer uses: ``local`` is a ``VecGateFlight`` of ``cfg.num_envs`` drones in this
-process; ``ros`` is a :class:`BridgeVecEnv` over one :class:`gate_td3.bridge_env.GateBridgeEnv`
-(one drone flown through the gate_sim node's topics, configured from the node's parameters).
+process, or with ``cfg.course`` set a :class:`gate_sim.course_vec_env.VecGateCourse` (each drone
+on its own course; observation layout ``cfg.observation``); ``ros`` is a :class:`BridgeVecEnv`
+over one :class:`gate_td3.bridge_env.GateBridgeEnv` (one drone flown through the gate_sim
+node's topics, configured from the node's parameters).
 """
 from __future__ import annotations
 
@@ -28,6 +30,11 @@ class BridgeVecEnv:
     ``step(actions (1, 4), repeat)`` holds the action for ``repeat`` periods (one command message
     each), stopping early when the episode ends; rewards add up over the held periods. A finished
     episode is reset in the same call (``info["final_observation"]`` holds its last observation).
+
+    A course-mode bridge (``env.course_source``) behaves like a one-drone
+    :class:`gate_sim.course_vec_env.VecGateCourse`: ``obs_dim`` 8 or 12, ``info["outcome"]`` in
+    :data:`gate_sim.course.COURSE_OUTCOMES` codes and ``target``, ``gates_passed`` (of the
+    episode that ended, for a finished one) and ``passed`` (gates passed in the call).
     """
 
     num_envs = 1
@@ -35,6 +42,13 @@ class BridgeVecEnv:
     def __init__(self, env):
         self.env = env
         self.config = env.config
+        self.course_mode = getattr(env, "course_source", None) is not None
+        self.obs_dim = len(env.obs_names) if self.course_mode else 8
+        self._names = OUTCOMES
+        if self.course_mode:
+            from gate_sim.course import COURSE_OUTCOMES
+
+            self._names = COURSE_OUTCOMES
         self._needs_reset = True
         self._return = 0.0
         self._length = 0
@@ -51,14 +65,21 @@ class BridgeVecEnv:
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
         act = check_action(actions, 1)[0]
+        if self.course_mode:
+            target0 = self.env.target
         obs, total, term, trunc, info, periods = step_repeated(self.env, act, repeat)
         self._length += periods
-        outcome = OUTCOMES.index(info["outcome"]) if term or trunc else NONE
+        outcome = self._names.index(info["outcome"]) if term or trunc else NONE
         self._return += total
         obs = obs[None, :].astype(np.float32)
         out = np.array([outcome], dtype=np.int8)
         terminated, truncated = episode_end(out)
+        step_info = info
         info = {"outcome": out}
+        if self.course_mode:  # VecGateCourse's keys (the values of the episode that ended)
+            info["target"] = np.array([step_info["target"]], dtype=np.int64)
+            info["gates_passed"] = np.array([step_info["gates_passed"]], dtype=np.int64)
+            info["passed"] = np.array([step_info["target"] - target0], dtype=np.int64)
         if outcome != NONE:
             info["final_observation"] = obs.copy()
             info["episode_return"] = np.array([self._return])
@@ -88,7 +109,18 @@ def _ros_backend(cfg, node=None, timeout_s=None):
         rospy = ensure_ros_node()
         wait_for_master(DEFAULT_TIMEOUT_S)
         timeout_s = float(rospy.get_param("~bridge_timeout", DEFAULT_TIMEOUT_S))
-    env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s)
+    rospy = ensure_ros_node()
+    node_course = rospy.get_param("/" + node.strip("/") + "/course", "") or ""
+    if not cfg.course and str(node_course).strip():
+        raise ValueError(
+            "ros backend: the gate_sim node %s flies course %r (~course) but the trainer config "
+            "has no course: give the same course to both (sim_train.launch course:=...) or to "
+            "neither" % (node, node_course))
+    if cfg.course:
+        env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s, course=cfg.course,
+                                             observation=cfg.observation)
+    else:
+        env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s)
     mine = sim_config(cfg)
     if env.config.to_dict() != mine.to_dict():
         diff = sorted(k for k, v in mine.to_dict().items() if env.config.to_dict()[k] != v)
@@ -100,7 +132,54 @@ def _ros_backend(cfg, node=None, timeout_s=None):
                           "(set the node's ~stochastic/~sim_config to match)", ", ".join(diff))
         except Exception:
             pass
+    if not cfg.course and cfg.observation != "gate":
+        return NextGateObs(BridgeVecEnv(env))
     return BridgeVecEnv(env)
+
+
+class NextGateObs:
+    """A single-gate vectorised env whose observations carry the virtual next gate (12 values,
+    :func:`gate_policy.controllers.adapt_observation`): a 12-input actor trained on the single
+    gate (``observation: gate+next`` without a course). Everything else passes through."""
+
+    def __init__(self, env):
+        self.env = env
+        self.num_envs = env.num_envs
+        self.obs_dim = 12
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    def reset(self, seed=None, options=None):
+        from gate_policy.controllers import adapt_observation
+
+        obs, info = self.env.reset(seed=seed, options=options)
+        return adapt_observation(obs, "gate+next"), info
+
+    def step(self, actions, repeat=1):
+        from gate_policy.controllers import adapt_observation
+
+        obs, rew, term, trunc, info = self.env.step(actions, repeat)
+        if "final_observation" in info:
+            info["final_observation"] = adapt_observation(info["final_observation"], "gate+next")
+        return adapt_observation(obs, "gate+next"), rew, term, trunc, info
+
+
+def local_backend(cfg):
+    """The in-process vectorised env of ``cfg``: courses (``cfg.course``) or the single gate.
+
+    :raises gate_sim.course.CourseError: a bad course (named), before anything runs.
+    """
+    source = cfg.course_source()
+    if source is not None:
+        from gate_sim.course_vec_env import VecGateCourse
+
+        return VecGateCourse(cfg.num_envs, course=source, observation=cfg.observation,
+                             config=sim_config(cfg))
+    from gate_sim.vec_env import VecGateFlight
+
+    env = VecGateFlight(cfg.num_envs, config=sim_config(cfg))
+    return env if cfg.observation == "gate" else NextGateObs(env)
 
 
 def make_backend(name, cfg, **kwargs):
@@ -111,9 +190,7 @@ def make_backend(name, cfg, **kwargs):
     :raises ValueError: for an unknown name.
     """
     if name == "local":
-        from gate_sim.vec_env import VecGateFlight
-
-        return VecGateFlight(cfg.num_envs, config=sim_config(cfg))
+        return local_backend(cfg)
     if name == "ros":
         return _ros_backend(cfg, **kwargs)
     raise ValueError("unknown backend %r (known: %s)" % (name, ", ".join(BACKENDS)))

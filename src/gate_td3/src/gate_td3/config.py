@@ -1,6 +1,7 @@
 """Training hyperparameters: one documented dataclass (:class:`TrainConfig`), the presets
 ``paper`` (the paper's recipe), ``default`` (tuned: many drones, 10 Hz decisions, PD
-demonstrations) and ``robust`` (``default`` plus domain randomisation), and YAML / KEY=VALUE
+demonstrations), ``robust`` (``default`` plus domain randomisation) and ``course`` (random
+5-gate race courses, 12 inputs; docs/course.md), and YAML / KEY=VALUE
 overlays. Unknown keys and presets raise ``ValueError`` naming them. Presets: docs/training.md.
 """
 from __future__ import annotations
@@ -24,6 +25,13 @@ class TrainConfig:
     num_envs: int = 1  #: parallel drones (local backend: vectorised env)
     action_repeat: int = 1  #: periods each decision is held (1 = 50 Hz decisions)
     sim: Dict[str, Any] = field(default_factory=dict)  #: gate_sim SimConfig overrides
+    #: race course (issue 11, docs/course.md): "" = the paper's single-gate task (VecGateFlight),
+    #: else a shipped course name, a course YAML path or "random:N" (a new random N-gate course
+    #: per episode, gate_sim.course_vec_env.VecGateCourse)
+    course: str = ""
+    #: observation layout (gate_sim.course.OBS_LAYOUTS): "gate" = the paper's 8 inputs,
+    #: "gate+next" = 12 (plus the next gate's pose in the current gate's frame)
+    observation: str = "gate"
 
     # --- TD3 (paper symbols) ---
     actor_lr: float = 1e-5  #: alpha, Adam learning rate of the actor
@@ -56,6 +64,12 @@ class TrainConfig:
     eval_screen_episodes: int = 200  #: a cheaper first pass; the full evaluation runs only once
     #: the screen is within 5 points of ``target_success`` (0 = always the full evaluation)
     target_success: float = 0.95  #: success rate at which the run is "solved" (logged)
+    #: schedule once solved (the first full evaluation >= ``target_success``; every later
+    #: evaluation is then a full one): both Adam learning rates are multiplied by
+    #: ``solved_lr_scale`` and ``updates_per_decision`` by ``solved_update_scale`` (1 = unchanged;
+    #: docs/training.md, "Stability")
+    solved_lr_scale: float = 1.0
+    solved_update_scale: float = 1.0
     stop_at_success: float = 0.0  #: stop early once eval success >= this (0 = never)
     checkpoint_every_s: float = 120.0
     #: which evaluation's actor is exported (gate_td3.selection): "time" = success within 0.5
@@ -95,6 +109,10 @@ class TrainConfig:
                   "updates_per_decision", "grad_clip", "demo_decisions", "bc_weight",
                   "eval_every_s", "checkpoint_every_s", "stop_at_success"):
             pos(n, strict=False)
+        for n in ("solved_lr_scale", "solved_update_scale"):
+            v = getattr(self, n)
+            if not 0.0 < v <= 1.0:
+                raise ValueError("%s must be in (0, 1], got %r" % (n, v))
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError("gamma must be in (0, 1], got %r" % (self.gamma,))
         if self.polyak_tau > 1.0:
@@ -114,6 +132,32 @@ class TrainConfig:
             raise ValueError("update_bf16 needs update_impl 'fused', got %r" % (self.update_impl,))
         if not isinstance(self.sim, dict):
             raise ValueError("sim must be a mapping of gate_sim config keys")
+        from gate_sim.course import OBS_LAYOUTS
+
+        if self.observation not in OBS_LAYOUTS:
+            raise ValueError("observation must be one of %s, got %r"
+                             % (", ".join(sorted(OBS_LAYOUTS)), self.observation))
+        if not isinstance(self.course, str):
+            raise ValueError("course must be a string (a course name, a YAML path, random:N or "
+                             "empty), got %r" % (self.course,))
+
+    @property
+    def obs_dim(self) -> int:
+        """Observation size of :attr:`observation` (8 or 12): the replay buffer's and the nets'."""
+        from gate_sim.course import obs_layout_names
+
+        return len(obs_layout_names(self.observation))
+
+    def course_source(self):
+        """:class:`gate_sim.course.CourseSource` of :attr:`course`, None for the single gate.
+
+        :raises gate_sim.course.CourseError: a bad course (the message names the file / key).
+        """
+        if not self.course:
+            return None
+        from gate_sim.course import parse_course_arg
+
+        return parse_course_arg(self.course)
 
     def to_dict(self) -> Dict[str, Any]:
         return dataclasses.asdict(self)
@@ -149,6 +193,30 @@ PRESETS["robust"] = dict(
         tau_high_s=[2.0 * v for v in (0.45, 0.45, 0.13, 0.13)],
         latency_steps_min=0, latency_steps_max=3, noise_scale=1.5,
     ),
+)
+
+
+#: ``scratch``: TD3 alone, no demonstrations, no behaviour cloning, no controller in the loop:
+#: ``default``'s levers (32 drones, 10 Hz decisions, rewards x0.01, Adam 1e-3, 0.25 updates per
+#: decision) with 5k random warm-up decisions (not 20k), batch 128 (half the cost per update:
+#: twice the updates per wall second), and after solving lr x0.1 and half the updates
+#: (docs/training.md, "scratch" and "Stability").
+PRESETS["scratch"] = dict(
+    PRESETS["default"], demo_decisions=0, bc_weight=0.0, learning_starts=5_000, batch_size=128,
+    solved_lr_scale=0.1, solved_update_scale=0.5,
+)
+
+
+#: ``course``: random 5-gate courses with the 12-input observation (docs/course.md, "Training"):
+#: ``default``'s TD3 levers; PD demonstrations chained gate by gate (on the first 8 inputs) from
+#: a demonstrator that keeps full forward speed (v_forward_min 2 m/s, softer lateral gains: it
+#: clears a passed gate's frame before it turns, 63 % completion instead of the baseline's 4 %);
+#: 40k demonstration decisions; 0.125 critic updates per decision (updates are the cost, fresh
+#: transitions nearly free); more steps; evaluations every 60 s.
+PRESETS["course"] = dict(
+    PRESETS["default"], course="random:5", observation="gate+next", total_steps=6_000_000,
+    eval_every_s=60.0, pd_gains=dict(v_forward_min=2.0, kp_y=1.0, kd_y=0.1),
+    demo_decisions=40_000, updates_per_decision=0.125,
 )
 
 

@@ -2,8 +2,11 @@
 
 ``evaluate --policy actor.tflite|actor.pt|pd [--policy ...] [--sweeps] ...`` (``--help``,
 docs/evaluation.md): policies load through :mod:`gate_td3.controllers`, episodes run in
-:mod:`gate_td3.rollouts`, :mod:`gate_td3.report` writes the tables and plots. Exit status: 0
-done, 2 bad arguments or a policy that cannot be loaded, with the reason on stderr.
+:mod:`gate_td3.rollouts`, :mod:`gate_td3.report` writes the tables and plots.
+``evaluate --course FILE|NAME|random:N [--course ...] --policy ...`` flies race courses instead
+(:mod:`gate_td3.course_rollouts`; the PD baseline chained gate by gate is added side by side;
+docs/course.md "Evaluation"). Exit status: 0 done, 2 bad arguments, a bad course or a policy
+that cannot be loaded, with the reason on stderr.
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ import time
 from typing import List
 
 from gate_sim.config import SimConfig
+from gate_sim.course import CourseError, parse_course_arg
 
 from . import report
 from .cli_args import command_line_args, parse_key_values
@@ -74,6 +78,13 @@ def parse_args(argv=None):
                    help="episodes per policy in trajectories.png (0 = no plot)")
     p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
                    help="gate_sim SimConfig override for every run, e.g. --sim latency_steps_max=3")
+    p.add_argument("--course", action="append", default=[], metavar="FILE|NAME|random:N",
+                   help="fly race courses instead of the single gate (repeatable): a course "
+                        "file, a shipped name or random:N (a new random N-gate course per "
+                        "episode); the PD baseline chained gate by gate is added")
+    p.add_argument("--plot-courses", type=int, default=6,
+                   help="random courses: episodes (each its own course) drawn in "
+                        "trajectories.png")
     return p.parse_args(argv)
 
 
@@ -135,6 +146,14 @@ def run(args) -> int:
     except ValueError as e:
         raise EvalError(str(e))
     sim = _sim_overrides(args.sim, args.stochastic)
+    courses = []
+    for c in args.course:
+        try:
+            courses.append(parse_course_arg(c))
+        except CourseError as e:
+            raise EvalError("bad --course %s: %s" % (c, e))
+    if courses and args.sweeps:
+        raise EvalError("--sweeps runs on the single gate; leave out --course for it")
     policies: List[Controller] = []
     for s in specs:
         pol = _load(s, args.pd_gains or None)
@@ -143,6 +162,9 @@ def run(args) -> int:
             pol.label = "%s #%d" % (base, k)
             k += 1
         policies.append(pol)
+    if courses and not any(p.kind == "pd" for p in policies):
+        policies.append(_load("pd", args.pd_gains or None))
+        policies[-1].label = "pd (chained)"
     out = _prepare_out(args.out)
     try:
         import torch
@@ -152,6 +174,8 @@ def run(args) -> int:
         pass
     labels = [p.label for p in policies]
     cfg = SimConfig.from_dict(sim, base=SimConfig(stochastic=args.stochastic))
+    if courses:
+        return run_courses(args, courses, policies, sim, cfg, out)
     _log("[evaluate] %d policies, %d %s episodes each (seeds %d..%d), output %s"
          % (len(policies), args.episodes, "stochastic" if args.stochastic else "deterministic",
             args.seed, args.seed + args.episodes - 1, out))
@@ -198,6 +222,83 @@ def run(args) -> int:
         json.dump(summary, f, indent=2, default=float)
     _print("\noutputs: %s" % out)
     return 0
+
+
+def run_courses(args, courses, policies, sim, cfg, out) -> int:
+    """The ``--course`` evaluation: every policy on every course (the same seeds, so the same
+    courses), the lap-time ratio to the chained PD on the courses both finish, the tables and
+    the top-view plot."""
+    from .course_rollouts import lap_time_vs, run_controller, summarize_course
+
+    pd = next(p for p in policies if p.kind == "pd")
+    _log("[evaluate] %d policies on %d course source(s), %d %s episodes each (seeds %d..%d), "
+         "output %s" % (len(policies), len(courses), args.episodes,
+                        "stochastic" if args.stochastic else "deterministic", args.seed,
+                        args.seed + args.episodes - 1, out))
+    rows_by_course, panels, timing = {}, [], {}
+    for src in courses:
+        results, rows = {}, {}
+        for pol in policies:
+            t0 = time.monotonic()
+            results[pol.label] = run_controller(pol, args.episodes, src, args.seed,
+                                                args.stochastic, sim)
+            timing[(src.label, pol.label)] = time.monotonic() - t0
+            rows[pol.label] = summarize_course(results[pol.label])
+        for pol in policies:
+            vs = lap_time_vs(results[pol.label], results[pd.label])
+            rows[pol.label]["lap_time_vs_pd"] = vs["lap_time_vs_ref"]
+            rows[pol.label]["lap_time_vs_pd_mean"] = vs["lap_time_vs_ref_mean"]
+            rows[pol.label]["both_finished"] = vs["both_finished"]
+            r = rows[pol.label]
+            _log("[evaluate] %-10s %-36s (%s, %d inputs, action repeat %d): completion %.1f%%, "
+                 "gates %.2f, lap time %.2f s (x%.2f the lower bound, x%.3f PD's), return %.1f  "
+                 "(%.1f s)" % (src.label, report.short_label(pol.label, 36), pol.kind,
+                               pol.obs_dim, pol.action_repeat, r["completion_pct"],
+                               r["gates_passed_mean"], r["lap_time_mean_s"],
+                               r["lap_time_over_bound_mean"], r["lap_time_vs_pd"],
+                               r["return_mean"], timing[(src.label, pol.label)]))
+        rows_by_course[src.label] = rows
+        if args.plot_episodes:
+            panels += _course_panels(args, src, policies, sim)
+    md = report.write_course_results(out, [p.label for p in policies], rows_by_course)
+    _print("## Course evaluation: %d %s episodes per policy and course, seed %d\n\n%s"
+           % (args.episodes, "stochastic" if args.stochastic else "deterministic", args.seed, md))
+    if panels:
+        report.plot_course_trajectories(os.path.join(out, "trajectories.png"), panels)
+    summary = {
+        "args": {k: v for k, v in vars(args).items()},
+        "sim": cfg.to_dict(),
+        "courses": [s.label for s in courses],
+        "policies": [{"label": p.label, "kind": p.kind, "action_repeat": p.action_repeat,
+                      "inputs": p.obs_dim, "layout": p.layout,
+                      "eval_seconds": round(sum(v for k, v in timing.items() if k[1] == p.label),
+                                            2), **p.info} for p in policies],
+        "results": rows_by_course,
+    }
+    with open(os.path.join(out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2, default=float)
+    _print("\noutputs: %s" % out)
+    return 0
+
+
+def _course_panels(args, src, policies, sim):
+    """Plot panels of one course source: a fixed course is one panel with ``--plot-episodes``
+    episodes per policy; random courses give ``--plot-courses`` panels, one episode (its own
+    course) each, every policy on it."""
+    from .course_rollouts import run_controller
+
+    fixed = src.fixed is not None
+    n = min(args.plot_episodes if fixed else args.plot_courses, args.episodes)
+    if n < 1:
+        return []
+    flights = [(p.label, run_controller(p, n, src, args.seed, args.stochastic, sim,
+                                        record_every=1)) for p in policies]
+    if fixed:
+        return [("%s (%d episodes)" % (src.label, n), src.fixed,
+                 [(lab, r["traj"], r["outcome"]) for lab, r in flights])]
+    return [("%s, seed %d" % (src.label, args.seed + i), flights[0][1]["courses"][i],
+             [(lab, r["traj"][:, i:i + 1], r["outcome"][i:i + 1]) for lab, r in flights])
+            for i in range(n)]
 
 
 def main(argv=None):

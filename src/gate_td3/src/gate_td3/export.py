@@ -1,7 +1,9 @@
 """Export the trained actor to TFLite (litert-torch), verified, with its ``actor.json`` beside it.
 
-The model's contract (raw float32 [1, 8] gate-frame observation in, [1, 4] normalised action
-out, before ``spec.ACTION_SCALE``) is :mod:`gate_td3.networks`; the vehicle loads it with
+The model's contract (raw float32 [1, D] observation in, D = the actor's ``obs_dim``: 8, the
+paper's gate-frame state, or 12 on a course; [1, 4] normalised action out, before
+``spec.ACTION_SCALE``) is :mod:`gate_td3.networks`; ``actor.json`` names the inputs
+(``input.layout``, ``input.names``, ``input.shape``); the vehicle loads it with
 :class:`gate_policy.tflite_policy.TFLitePolicy`. An export is checked against torch before it is
 moved into place, so a failed one never leaves a file at the target.
 ``python -m gate_td3.export --random --out actor.tflite`` exports a fresh actor (tests, benches).
@@ -23,6 +25,9 @@ import numpy as np
 import torch
 
 from gate_sim import spec
+from gate_sim.course import OBS_LAYOUTS, OBS_UNITS
+
+from .networks import OBS_DIMS
 
 #: Default maximum absolute difference between the TFLite and torch actors.
 DEFAULT_TOL = 1e-5
@@ -41,24 +46,41 @@ def metadata_path(out_path):
     return os.path.splitext(os.fspath(out_path))[0] + ".json"
 
 
-def check_observation_range():
-    """(low, high) float32 (8,) box of the export check's observations.
+#: Box of the export check's next-gate pose (12-input actors): x, y, z (m) and yaw (rad) of the
+#: next gate in the current gate's frame, a superset of what a course gives (gates 3-6 m apart).
+NEXT_GATE_CHECK_LOW = np.array([-8.0, -8.0, -3.0, -np.pi])
+NEXT_GATE_CHECK_HIGH = np.array([8.0, 8.0, 3.0, np.pi])
+
+
+def layout_of(obs_dim):
+    """The observation layout name (gate_sim.course.OBS_LAYOUTS) with ``obs_dim`` inputs."""
+    for name, names in OBS_LAYOUTS.items():
+        if len(names) == obs_dim:
+            return name
+    raise ValueError("no observation layout has %r inputs" % (obs_dim,))
+
+
+def check_observation_range(obs_dim=spec.STATE_DIM):
+    """(low, high) float32 (obs_dim,) box of the export check's observations.
 
     Positions within :data:`gate_sim.spec.BOUNDS_M`, yaw within [-pi, pi], linear and yaw rates
     within twice the command limits (:data:`gate_sim.spec.ACTION_SCALE`), the same velocity
-    range as the simulator's observation space: a superset of what a flight sees.
+    range as the simulator's observation space: a superset of what a flight sees. For 12 inputs
+    the next gate's pose within :data:`NEXT_GATE_CHECK_LOW` / ``_HIGH`` follows.
     """
     high_v = 2.0 * spec.ACTION_SCALE
     low = np.concatenate([spec.BOUNDS_M[:, 0], [-np.pi], -high_v])
     high = np.concatenate([spec.BOUNDS_M[:, 1], [np.pi], high_v])
+    if layout_of(obs_dim) != "gate":
+        low, high = np.r_[low, NEXT_GATE_CHECK_LOW], np.r_[high, NEXT_GATE_CHECK_HIGH]
     return low.astype(np.float32), high.astype(np.float32)
 
 
-def sample_observations(n, seed=0):
-    """(n, 8) float32 observations drawn uniformly over :func:`check_observation_range`."""
-    low, high = check_observation_range()
+def sample_observations(n, seed=0, obs_dim=spec.STATE_DIM):
+    """(n, obs_dim) float32 observations drawn uniformly over :func:`check_observation_range`."""
+    low, high = check_observation_range(obs_dim)
     rng = np.random.default_rng(seed)
-    return rng.uniform(low, high, size=(int(n), spec.STATE_DIM)).astype(np.float32)
+    return rng.uniform(low, high, size=(int(n), len(low))).astype(np.float32)
 
 
 def _sha256(path):
@@ -98,7 +120,7 @@ def write_tflite(actor, sample, path):
 
 
 def _interpreter_outputs(path, obs):
-    """Run the file at ``path`` with the LiteRT interpreter on each row of ``obs`` (n, 8)."""
+    """Run the file at ``path`` with the LiteRT interpreter on each row of ``obs`` (n, D)."""
     from ai_edge_litert.interpreter import Interpreter
 
     interp = Interpreter(model_path=path, num_threads=1)
@@ -108,11 +130,11 @@ def _interpreter_outputs(path, obs):
         raise ExportError("converted model has %d inputs / %d outputs, expected 1 / 1"
                           % (len(inp), len(out)))
     inp, out = inp[0], out[0]
-    for d, shape in ((inp, [1, spec.STATE_DIM]), (out, [1, spec.ACTION_DIM])):
+    for d, shape in ((inp, [1, obs.shape[1]]), (out, [1, spec.ACTION_DIM])):
         if list(d["shape"]) != shape or np.dtype(d["dtype"]) != np.float32:
             raise ExportError("converted model tensor %r is %s %s, expected float32 %s"
                               % (d["name"], np.dtype(d["dtype"]).name, list(d["shape"]), shape))
-    buf = np.zeros((1, spec.STATE_DIM), dtype=np.float32)
+    buf = np.zeros((1, obs.shape[1]), dtype=np.float32)
     result = np.empty((len(obs), spec.ACTION_DIM), dtype=np.float32)
     for i in range(len(obs)):
         buf[0] = obs[i]
@@ -167,7 +189,7 @@ def export_actor(actor, out_path, config, n_check=DEFAULT_N_CHECK, tol=DEFAULT_T
     """Convert ``actor`` to TFLite at ``out_path``, verify it, and write ``actor.json`` beside it.
 
     :param actor: a :class:`gate_td3.networks.Actor` (any device / mode; it is copied, not
-        changed).
+        changed); its ``obs_dim`` (8 or 12) sets the input size and layout.
     :param out_path: target ``.tflite`` path; the metadata goes to :func:`metadata_path`.
     :param config: training configuration dict, stored verbatim in the metadata (JSON types,
         numpy values are converted).
@@ -190,7 +212,9 @@ def export_actor(actor, out_path, config, n_check=DEFAULT_N_CHECK, tol=DEFAULT_T
     out_dir = os.path.dirname(out_path)
     os.makedirs(out_dir, exist_ok=True)
     ref = _torch_reference(actor)
-    sample = torch.zeros((1, spec.STATE_DIM), dtype=torch.float32)
+    obs_dim = int(getattr(actor, "obs_dim", spec.STATE_DIM))
+    layout = layout_of(obs_dim)
+    sample = torch.zeros((1, obs_dim), dtype=torch.float32)
 
     base = os.path.basename(out_path)
     fd, tmp_model = tempfile.mkstemp(prefix="." + base + ".", suffix=".tmp", dir=out_dir)
@@ -205,7 +229,7 @@ def export_actor(actor, out_path, config, n_check=DEFAULT_N_CHECK, tol=DEFAULT_T
             raise ExportError("litert-torch conversion of the actor failed: %s: %s"
                               % (type(e).__name__, e)) from e
         t_verify = time.perf_counter()
-        obs = sample_observations(n_check, seed)
+        obs = sample_observations(n_check, seed, obs_dim)
         try:
             max_diff, io = compare_with_torch(tmp_model, ref, obs)
         except ExportError:
@@ -220,17 +244,20 @@ def export_actor(actor, out_path, config, n_check=DEFAULT_N_CHECK, tol=DEFAULT_T
 
         t_done = time.perf_counter()
         sha = _sha256(tmp_model)
-        low, high = check_observation_range()
+        low, high = check_observation_range(obs_dim)
         metadata = {
             "format": METADATA_FORMAT,
             "model_file": base,
             "sha256": sha,
             "file_size_bytes": os.path.getsize(tmp_model),
             "input": {
-                "names": list(spec.STATE_NAMES),
-                "units": list(spec.STATE_UNITS),
+                "layout": layout,
+                "names": list(OBS_LAYOUTS[layout]),
+                "units": list(OBS_UNITS[layout]),
                 "frame": "gate",
-                "description": "raw observation, SI units, gate frame",
+                "description": "raw observation, SI units, in the (current target) gate's frame"
+                               + ("" if layout == "gate" else "; then the next gate's pose in "
+                                  "that frame"),
                 "shape": io["input"]["shape"],
                 "dtype": io["input"]["dtype"],
                 "tensor_name": io["input"]["name"],
@@ -290,6 +317,8 @@ def main(argv=None):
                         help="export a freshly initialised actor (the only source for now)")
     parser.add_argument("--out", required=True, help="target .tflite path")
     parser.add_argument("--seed", type=int, default=0, help="torch seed of the random actor")
+    parser.add_argument("--obs-dim", type=int, default=spec.STATE_DIM, choices=OBS_DIMS,
+                        help="inputs of the random actor: 8 (gate) or 12 (gate+next, a course)")
     parser.add_argument("--n-check", type=int, default=DEFAULT_N_CHECK)
     parser.add_argument("--tol", type=float, default=DEFAULT_TOL)
     args = parser.parse_args(argv)
@@ -299,7 +328,7 @@ def main(argv=None):
     from .networks import Actor
 
     torch.manual_seed(args.seed)
-    actor = Actor()
+    actor = Actor(args.obs_dim)
     try:
         meta = export_actor(actor, args.out, {"source": "random_init", "seed": args.seed},
                             n_check=args.n_check, tol=args.tol)

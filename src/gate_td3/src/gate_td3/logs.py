@@ -91,6 +91,13 @@ class RunLogger:
         total = trainer.cfg.total_steps
         sps = row["steps_per_s"]
         eta = (total - row["steps"]) / sps if sps > 0 else float("inf")
+        if "eval_completion_pct" in row:  # a course
+            print("[train] steps %d/%d  %.0f steps/s  ETA %s  eval completion %.1f%%  gates "
+                  "passed %.2f  lap time %.2f s  return %.1f  (wall %.0f s)"
+                  % (row["steps"], total, sps, _fmt_eta(eta), row["eval_completion_pct"],
+                     row["eval_gates_passed_mean"], row["eval_lap_time_mean_s"],
+                     row["eval_return_mean"], row["wall_s"]), flush=True)
+            return
         print("[train] steps %d/%d  %.0f steps/s  ETA %s  eval success %.1f%%  return %.1f  "
               "time to gate %.2f s  (wall %.0f s)"
               % (row["steps"], total, sps, _fmt_eta(eta), row["eval_success_pct"],
@@ -135,7 +142,8 @@ class RunLogger:
 
 
 def plot_learning_curve(csv_path, png_path):
-    """Training / evaluation return and evaluation success against steps (the paper's plot)."""
+    """Training / evaluation return and evaluation success against steps (the paper's plot);
+    on a course (an ``eval_completion_pct`` column) the course return and the completion %."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -150,21 +158,24 @@ def plot_learning_curve(csv_path, png_path):
     def get(k):
         return np.array([float(r.get(k) or "nan") for r in rows])
 
+    course = "eval_completion_pct" in rows[0]
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.plot(steps, get("train_return_mean"), label="training episodes (mean return)",
             color="tab:blue")
     ax.plot(steps, get("eval_return_mean"), label="evaluation (mean return)", color="tab:orange")
-    ax.axhline(400, color="grey", lw=0.8, ls=":", label="perfect score ~400")
+    if not course:
+        ax.axhline(400, color="grey", lw=0.8, ls=":", label="perfect score ~400")
     ax.set_xlabel("time steps (50 Hz, all drones)")
-    ax.set_ylabel("episode return (paper reward)")
+    ax.set_ylabel("episode return (%s)" % ("course reward" if course else "paper reward"))
     ax2 = ax.twinx()
-    ax2.plot(steps, get("eval_success_pct"), color="tab:green", ls="--", label="evaluation success")
-    ax2.set_ylabel("success %")
+    ax2.plot(steps, get("eval_success_pct"), color="tab:green", ls="--",
+             label="evaluation %s" % ("completion" if course else "success"))
+    ax2.set_ylabel("completion %" if course else "success %")
     ax2.set_ylim(-2, 102)
     lines = ax.get_legend_handles_labels()
     lines2 = ax2.get_legend_handles_labels()
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="lower right", fontsize=8)
-    ax.set_title("TD3 training")
+    ax.set_title("TD3 training" + (" on race courses" if course else ""))
     fig.tight_layout()
     tmp = png_path + ".tmp.png"
     fig.savefig(tmp, dpi=100)

@@ -1,7 +1,9 @@
 """The evaluator's outputs: results and sweep tables (CSV, markdown) and the PNG plots.
 
 Layout of ``results.*``, ``sweeps.*``, ``trajectories.png`` and ``sweeps.png``:
-docs/evaluation.md. Input rows come from :mod:`gate_td3.rollouts`.
+docs/evaluation.md. Input rows come from :mod:`gate_td3.rollouts`; on race courses
+(:data:`COURSE_METRICS`, :func:`write_course_results`, :func:`plot_course_trajectories`) from
+:mod:`gate_td3.course_rollouts` (docs/course.md, "Evaluation").
 """
 from __future__ import annotations
 
@@ -30,6 +32,24 @@ METRICS = (
     ("episodes", "episodes", "%d"),
 )
 
+#: Table rows on race courses: (summary key, label, format).
+COURSE_METRICS = (
+    ("completion_pct", "completion %", "%.1f"),
+    ("gate_crash_pct", "gate crash %", "%.1f"),
+    ("ground_crash_pct", "ground crash %", "%.1f"),
+    ("out_of_bounds_pct", "out of bounds %", "%.1f"),
+    ("timeout_pct", "timeout %", "%.1f"),
+    ("gates_passed_mean", "gates passed, mean", "%.2f"),
+    ("gate_completion_pct", "gates passed / gates %", "%.1f"),
+    ("lap_time_mean_s", "lap time, mean (s)", "%.2f"),
+    ("lap_time_p95_s", "lap time, 95th pct (s)", "%.2f"),
+    ("lap_time_over_bound_mean", "lap time / lower bound, mean", "%.2f"),
+    ("lap_time_vs_pd", "lap time / PD chained (courses both finish)", "%.3f"),
+    ("both_finished", "courses both finish (with PD)", "%d"),
+    ("return_mean", "return, mean", "%.1f"),
+    ("episodes", "episodes", "%d"),
+)
+
 #: Columns of sweeps.csv (the rows of :func:`gate_td3.rollouts.run_sweeps`).
 SWEEP_FIELDS = ("sweep", "setting", "value", "policy", "success_pct", "time_to_gate_mean_s",
                 "gate_crash_pct", "ground_crash_pct", "out_of_bounds_pct", "timeout_pct",
@@ -53,10 +73,10 @@ def _fmt(fmt, v):
     return fmt % v
 
 
-def results_table(labels: List[str], rows: Dict[str, Dict]) -> List[List[str]]:
+def results_table(labels: List[str], rows: Dict[str, Dict], metrics=METRICS) -> List[List[str]]:
     """[[metric, value per policy...], ...] with the header first."""
     table = [["metric"] + list(labels)]
-    for key, name, fmt in METRICS:
+    for key, name, fmt in metrics:
         table.append([name] + [_fmt(fmt, rows[lab].get(key)) for lab in labels])
     return table
 
@@ -79,6 +99,27 @@ def write_results(out_dir, labels, rows):
         for key, name, _ in METRICS:
             w.writerow([name] + [rows[lab].get(key) for lab in labels])
     md = markdown(table)
+    with open(os.path.join(out_dir, "results.md"), "w") as f:
+        f.write(md + "\n")
+    return md
+
+
+def write_course_results(out_dir, labels, rows_by_course):
+    """``results.csv`` (columns course, metric, one per policy; full precision) and
+    ``results.md`` (one table per course) of a course evaluation; returns the markdown.
+
+    :param rows_by_course: ``{course label: {policy label: course summary row}}``.
+    """
+    with open(os.path.join(out_dir, "results.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["course", "metric"] + list(labels))
+        for course, rows in rows_by_course.items():
+            for key, name, _ in COURSE_METRICS:
+                w.writerow([course, name] + [rows[lab].get(key) for lab in labels])
+    parts = ["### course %s\n\n%s" % (course, markdown(results_table(labels, rows,
+                                                                       COURSE_METRICS)))
+             for course, rows in rows_by_course.items()]
+    md = "\n\n".join(parts)
     with open(os.path.join(out_dir, "results.md"), "w") as f:
         f.write(md + "\n")
     return md
@@ -206,5 +247,86 @@ def plot_sweeps(path, labels, sweep_rows, sweeps):
         axes[0, j].set_title(sweep)
     axes[0, 0].legend(fontsize=8, loc="lower left")
     fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+#: Line colours of the policies in :func:`plot_course_trajectories`, in order.
+POLICY_COLOURS = ("tab:blue", "tab:orange", "tab:purple", "tab:cyan", "tab:olive", "tab:pink")
+
+
+def _draw_course(ax, course):
+    """Top view of a course: flight volume, start, every gate's frame (posts) and opening,
+    numbered, with an arrow along its direction of passage."""
+    from matplotlib.patches import Rectangle
+
+    v = course.flight_volume
+    ax.add_patch(Rectangle((v[0, 0], v[1, 0]), v[0, 1] - v[0, 0], v[1, 1] - v[1, 0], fill=False,
+                           ls="--", lw=0.8, ec="k"))
+    outer, inner = float(spec.GATE_HALF_M[1]), float(spec.GATE_OPENING_HALF_M[0])
+    for i, g in enumerate(course.gates):
+        c, s = np.cos(g.yaw), np.sin(g.yaw)
+        lat = np.array([-s, c])  # the gate's y axis in the world
+        centre = np.array([g.x, g.y])
+        for sign in (1.0, -1.0):  # the two posts
+            a, b = centre + sign * inner * lat, centre + sign * outer * lat
+            ax.plot([a[0], b[0]], [a[1], b[1]], color="k", lw=3, zorder=5)
+        a, b = centre - inner * lat, centre + inner * lat
+        ax.plot([a[0], b[0]], [a[1], b[1]], color="tab:blue", lw=1.2, ls=":", zorder=5)
+        ax.annotate("", xy=(g.x + 0.6 * c, g.y + 0.6 * s), xytext=(g.x, g.y),
+                    arrowprops=dict(arrowstyle="->", color="k", lw=0.8), zorder=6)
+        ax.text(g.x + 1.1 * outer * lat[0], g.y + 1.1 * outer * lat[1], str(i), fontsize=8,
+                zorder=6)
+    st = course.start
+    ax.plot(st[0], st[1], "k^", ms=6, zorder=6)
+    ax.set_xlim(v[0, 0] - 0.3, v[0, 1] + 0.3)
+    ax.set_ylim(v[1, 0] - 0.3, v[1, 1] + 0.3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m, world)")
+    ax.set_ylabel("y (m)")
+
+
+def plot_course_trajectories(path, panels: List, ncols=3):
+    """Top views of flights over courses: ``panels`` = [(title, course, [(policy label,
+    traj (T, n, 8) world states with NaN after each end, outcomes (n,)), ...]), ...] -> PNG.
+    Each policy has its colour; an episode's end is marked o (finished) or x (anything else)."""
+    plt = _plt()
+    from matplotlib.lines import Line2D
+
+    from gate_sim.course import COURSE_OUTCOMES, FINISHED
+
+    ncols = max(1, min(ncols, len(panels)))
+    nrows = int(math.ceil(len(panels) / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.5 * ncols, 4.8 * nrows + 0.5),
+                             squeeze=False)
+    labels = []
+    for k, (title, course, flights) in enumerate(panels):
+        ax = axes[k // ncols, k % ncols]
+        _draw_course(ax, course)
+        counts = []
+        for label, traj, outcome in flights:
+            if label not in labels:
+                labels.append(label)
+            colour = POLICY_COLOURS[labels.index(label) % len(POLICY_COLOURS)]
+            for i in range(traj.shape[1]):
+                x, y = traj[:, i, 0], traj[:, i, 1]
+                ax.plot(x, y, color=colour, lw=0.8, alpha=0.8)
+                last = np.flatnonzero(np.isfinite(x))
+                if last.size:
+                    ok = int(outcome[i]) == FINISHED
+                    ax.plot(x[last[-1]], y[last[-1]], "o" if ok else "x",
+                            color=colour if ok else "tab:red", ms=4, zorder=7)
+            names = [COURSE_OUTCOMES[int(o)] for o in outcome]
+            counts.append("%s %d/%d" % (short_label(label, 18), names.count("finished"),
+                                        len(names)))
+        ax.set_title("%s\n%s" % (title, ", ".join(counts)), fontsize=8)
+    for k in range(len(panels), nrows * ncols):
+        axes[k // ncols, k % ncols].axis("off")
+    handles = [Line2D([], [], color=POLICY_COLOURS[i % len(POLICY_COLOURS)],
+                      label=short_label(lab, 40)) for i, lab in enumerate(labels)]
+    handles += [Line2D([], [], ls="", marker="o", color="k", label="finished"),
+                Line2D([], [], ls="", marker="x", color="tab:red", label="crash / out / timeout")]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8)
+    fig.tight_layout(rect=(0, 0.5 / (4.8 * nrows + 0.5), 1, 1))
     fig.savefig(path, dpi=90)
     plt.close(fig)

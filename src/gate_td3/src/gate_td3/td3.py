@@ -174,6 +174,20 @@ class TD3:
                    obs_dim=obs_dim, update_impl=getattr(cfg, "update_impl", "fused"),
                    bf16=getattr(cfg, "update_bf16", False))
 
+    def set_lrs(self, actor_lr, critic_lr):
+        """Set the Adam learning rates of the actor and of both critics (both implementations;
+        the trainer's schedule after solving, ``solved_lr_scale``). Adam's moments are kept."""
+        for opt, lr in ((self.actor_opt, actor_lr), (self.critic_opt, critic_lr)):
+            lr = float(lr)
+            if not lr > 0:
+                raise ValueError("learning rate must be > 0, got %r" % (lr,))
+            for g in opt.param_groups:
+                g["lr"] = lr
+
+    def lrs(self):
+        """(actor lr, critic lr) now in use."""
+        return self.actor_opt.param_groups[0]["lr"], self.critic_opt.param_groups[0]["lr"]
+
     # ------------------------------------------------------------------------------------
     def act(self, obs) -> np.ndarray:
         """Deterministic actor mu(s) for a batch of raw observations (N, obs_dim) -> (N, 4).

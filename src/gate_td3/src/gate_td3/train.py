@@ -108,6 +108,7 @@ def run(args) -> int:
     else:
         cfg = resolve_config(args)
         backend = args.backend
+        cfg.course_source()  # a bad course (CourseError, named) stops here: exit 2
         run_dir = prepare_run_dir(args.run_dir)
         ck = None
     if backend == "ros" and cfg.num_envs != 1:
@@ -177,9 +178,11 @@ def run(args) -> int:
     rep = summary["exported_report"]
     if rep is not None:
         print("[train] exported actor (selected by %s at %s steps) on %d fresh episodes (seeds "
-              "%d+): success %.1f%%, time to gate %.2f s"
+              "%d+%s): %s %.1f%%, %s %.2f s"
               % (cfg.select_by, summary["exported_at_steps"], rep["episodes"], rep["seed"],
-                 rep["success_pct"], rep["time_to_gate_mean_s"]))
+                 ", course %s" % cfg.course if cfg.course else "",
+                 "completion" if cfg.course else "success", rep["success_pct"],
+                 "lap time" if cfg.course else "time to gate", rep["time_to_gate_mean_s"]))
     print("[train] done: %d steps in %.0f s, best eval success %.1f%%%s"
           % (trainer.steps, trainer.elapsed_s, trainer.best_success,
              "" if trainer.first_solved_s is None else
@@ -191,19 +194,19 @@ def run(args) -> int:
 
 def report_exported(run_dir, cfg):
     """The exported ``actor.pt`` evaluated on ``cfg.report_episodes`` episodes whose seeds are
-    disjoint from the selection's (:data:`gate_td3.selection.REPORT_SEED_OFFSET`); None when
-    there is no exported actor or the report is off."""
+    disjoint from the selection's (:data:`gate_td3.selection.REPORT_SEED_OFFSET`), on the
+    config's task (the single gate or ``cfg.course``: course metrics); None when there is no
+    exported actor or the report is off."""
     path = os.path.join(run_dir, "actor.pt")
     if cfg.report_episodes <= 0 or not os.path.isfile(path):
         return None
     from .controllers import load_torch
-    from .rollouts import evaluate
     from .selection import REPORT_SEED_OFFSET
+    from .trainer import evaluate_config
 
     actor = load_torch(path, action_repeat=cfg.action_repeat)
     seed = cfg.seed + REPORT_SEED_OFFSET
-    row = evaluate(actor.act_batch, cfg.report_episodes, seed=seed, stochastic=cfg.stochastic,
-                   action_repeat=cfg.action_repeat, sim=cfg.sim)
+    row = evaluate_config(cfg, actor.act_batch, cfg.report_episodes, seed)
     row["seed"] = seed
     return row
 

@@ -4,6 +4,11 @@ A backend is any object with the :class:`gate_sim.vec_env.VecGateFlight` interfa
 ``num_envs``, ``reset(seed) -> (obs, info)`` and ``step(actions, repeat) -> (obs, reward,
 terminated, truncated, info)`` with same-step autoreset and ``info["final_observation"]`` /
 ``info["done_index"]`` for finished drones (:mod:`gate_td3.backends`).
+
+On a race course (``cfg.course``) the observations have ``cfg.obs_dim`` (8 or 12) values, the PD
+demonstrator flies gate by gate on their first 8, and evaluations are course evaluations
+(:mod:`gate_td3.course_rollouts`): for model selection ``eval_success_pct`` is the completion %
+and ``eval_time_to_gate_mean_s`` the mean lap time (docs/course.md, "Training").
 """
 from __future__ import annotations
 
@@ -14,12 +19,35 @@ from typing import Callable, Dict, List, Optional
 import numpy as np
 import torch
 
+from gate_sim import spec
+from gate_sim.course import COURSE_OUTCOMES
 from gate_sim.reward import OUTCOMES
 
 from .config import TrainConfig
 from .rollouts import evaluate
 from .selection import SELECTION_SEED_OFFSET
 from .td3 import TD3, OUNoise, ReplayBuffer
+
+
+def evaluate_config(cfg, policy, episodes, seed):
+    """Evaluate ``policy`` (batched, observations of ``cfg.observation``) on ``cfg``'s task:
+    the single gate (:func:`gate_td3.rollouts.evaluate`; a 12-input policy sees the virtual
+    next gate) or ``cfg.course`` (:func:`gate_td3.course_rollouts.evaluate_course`)."""
+    if cfg.course:
+        from .course_rollouts import evaluate_course
+
+        return evaluate_course(policy, episodes, cfg.course_source(), seed=seed,
+                               observation=cfg.observation, stochastic=cfg.stochastic,
+                               action_repeat=cfg.action_repeat, sim=cfg.sim)
+    if cfg.observation != "gate":
+        from gate_policy.controllers import adapt_observation
+
+        inner = policy
+
+        def policy(obs):
+            return inner(adapt_observation(obs, cfg.observation))
+    return evaluate(policy, episodes, seed=seed, stochastic=cfg.stochastic,
+                    action_repeat=cfg.action_repeat, sim=cfg.sim)
 
 
 class TrainingDiverged(RuntimeError):
@@ -39,7 +67,16 @@ class Trainer:
         torch.set_num_threads(cfg.torch_threads)
         self.rng = np.random.default_rng(cfg.seed)
         self.agent = TD3.from_config(cfg)
-        self.buffer = ReplayBuffer(cfg.buffer_size, rng=np.random.default_rng(cfg.seed + 1))
+        self.obs_dim = cfg.obs_dim
+        env_dim = getattr(env, "obs_dim", self.obs_dim)
+        if env_dim != self.obs_dim:
+            raise ValueError("the backend gives %d observation values, the config's observation "
+                             "%r needs %d" % (env_dim, cfg.observation, self.obs_dim))
+        #: the course source of evaluations (None: the single gate)
+        self.course = cfg.course_source()
+        self.outcome_names = COURSE_OUTCOMES if self.course is not None else OUTCOMES
+        self.buffer = ReplayBuffer(cfg.buffer_size, obs_dim=self.obs_dim,
+                                   rng=np.random.default_rng(cfg.seed + 1))
         from gate_policy.pd import PDController, PDGains
 
         self.demonstrator = PDController(PDGains.from_dict(cfg.pd_gains))
@@ -54,22 +91,23 @@ class Trainer:
         self.first_solved_s = None
         self.history: List[Dict] = []
         self._owed = 0.0
-        self._recent = {"outcome": [], "ret": []}
+        self._recent = {"outcome": [], "ret": [], "gates": []}
         self._last_losses: Dict[str, float] = {}
 
     # ------------------------------------------------------------------------------------
     def evaluate(self, episodes=None, seed=None):
-        """:func:`gate_td3.rollouts.evaluate` of the current actor (the configured model)."""
+        """:func:`gate_td3.rollouts.evaluate` of the current actor (the configured model), or
+        on a course :func:`gate_td3.course_rollouts.evaluate_course` (``cfg.course``)."""
         cfg = self.cfg
-        return evaluate(self.agent.act, episodes or cfg.eval_episodes,
-                        seed=cfg.seed + SELECTION_SEED_OFFSET if seed is None else seed,
-                        stochastic=cfg.stochastic, action_repeat=cfg.action_repeat, sim=cfg.sim)
+        return evaluate_config(cfg, self.agent.act, episodes or cfg.eval_episodes,
+                               cfg.seed + SELECTION_SEED_OFFSET if seed is None else seed)
 
     def explore(self, obs):
         """Exploration action and, while demonstrating, the demonstrator's clean action."""
         n = self.env.num_envs
         if self.decisions < self.cfg.demo_decisions:
-            expert = self.demonstrator(obs)
+            # the PD flies on the paper's 8 inputs: chained gate by gate on a course
+            expert = self.demonstrator(obs[:, :spec.STATE_DIM])
             return np.clip(expert + self.ou.sample(), -1.0, 1.0), expert
         if self.decisions < self.cfg.learning_starts:
             return self.rng.uniform(-1.0, 1.0, (n, 4)), None
@@ -82,7 +120,12 @@ class Trainer:
         env = self.env
         if not hasattr(self, "_obs"):
             self._obs, _ = env.reset(seed=cfg.seed)
+            if self._obs.shape[1] != self.obs_dim:
+                raise ValueError("the backend gives %d observation values, the config's "
+                                 "observation %r needs %d"
+                                 % (self._obs.shape[1], cfg.observation, self.obs_dim))
         obs = self._obs
+        self._apply_schedule()  # a resumed, solved run keeps its post-solve schedule
         t_start = time.monotonic() - self.elapsed_s
         next_eval = self.elapsed_s + cfg.eval_every_s
         by_steps = cfg.eval_every_steps > 0
@@ -104,13 +147,15 @@ class Trainer:
                 self.episodes += len(idx)
                 self._recent["outcome"].extend(info["outcome"][idx].tolist())
                 self._recent["ret"].extend(info["episode_return"][idx].tolist())
+                if "gates_passed" in info:  # a course
+                    self._recent["gates"].extend(info["gates_passed"][idx].tolist())
             self.buffer.add_batch(obs, act, rew * cfg.reward_scale, real_next,
                                   term.astype(np.float32), expert)
             obs = next_obs
             self.steps += env.num_envs * cfg.action_repeat
             self.decisions += env.num_envs
             if self.decisions >= cfg.learning_starts and self.buffer.size >= cfg.batch_size:
-                self._owed += env.num_envs * cfg.updates_per_decision
+                self._owed += env.num_envs * self.updates_per_decision()
                 while self._owed >= 1.0:
                     self._owed -= 1.0
                     losses = self.agent.update(self.buffer.sample(cfg.batch_size))
@@ -142,7 +187,8 @@ class Trainer:
     def _log_eval(self, sps):
         cfg = self.cfg
         ev = None
-        if 0 < cfg.eval_screen_episodes < cfg.eval_episodes:
+        # once solved, every evaluation is a full one (no screen): dips must be seen
+        if self.first_solved_s is None and 0 < cfg.eval_screen_episodes < cfg.eval_episodes:
             ev = self.evaluate(episodes=cfg.eval_screen_episodes)
             if ev["success_pct"] >= 100.0 * cfg.target_success - 5.0:
                 ev = None  # promising: run the full evaluation
@@ -155,7 +201,7 @@ class Trainer:
             "episodes": self.episodes, "updates": self.agent.updates, "steps_per_s": sps,
             "train_return_mean": float(np.mean(rec["ret"])) if len(rec["ret"]) else float("nan"),
         }
-        for code, name in enumerate(OUTCOMES[1:], start=1):
+        for code, name in enumerate(self.outcome_names[1:], start=1):
             row["train_%s_pct" % name] = \
                 100.0 * float(np.mean(outs == code)) if outs.size else float("nan")
         for k in ("critic_loss", "actor_loss", "q1", "q2", "bc_share"):
@@ -163,11 +209,15 @@ class Trainer:
         row.update({"eval_" + k: v for k, v in ev.items() if k != "episodes"})
         row["eval_success_pct"] = ev["success_pct"]
         row["eval_episodes"] = ev["episodes"]
-        self._recent = {"outcome": [], "ret": []}
+        if self.course is not None:
+            g = rec.get("gates", [])
+            row["train_gates_passed_mean"] = float(np.mean(g)) if len(g) else float("nan")
+        self._recent = {"outcome": [], "ret": [], "gates": []}
         self.history.append(row)
         full = ev["episodes"] >= cfg.eval_episodes
         if full and ev["success_pct"] >= 100.0 * cfg.target_success and self.first_solved_s is None:
             self.first_solved_s = self.elapsed_s
+            self._apply_schedule()
         for cb in self.callbacks:
             cb(self, row)
         if ev["success_pct"] > self.best_success:
@@ -175,6 +225,18 @@ class Trainer:
         return row
 
     # ------------------------------------------------------------------------------------
+    def updates_per_decision(self) -> float:
+        """Critic updates per stored transition: ``updates_per_decision``, times
+        ``solved_update_scale`` once the run is solved (``first_solved_s``)."""
+        scale = self.cfg.solved_update_scale if self.first_solved_s is not None else 1.0
+        return self.cfg.updates_per_decision * scale
+
+    def _apply_schedule(self):
+        """Adam learning rates: the configured ones, times ``solved_lr_scale`` once solved."""
+        cfg = self.cfg
+        scale = cfg.solved_lr_scale if self.first_solved_s is not None else 1.0
+        self.agent.set_lrs(cfg.actor_lr * scale, cfg.critic_lr * scale)
+
     def state_dict(self, with_buffer=True):
         d = {
             "agent": self.agent.state_dict(), "steps": self.steps, "decisions": self.decisions,

@@ -17,6 +17,8 @@ from gate_sim.config import SimConfig
 from gate_sim.course import COURSE_OUTCOMES, FINISHED, parse_course_arg
 from gate_sim.course_vec_env import VecGateCourse
 
+from .rollouts import fly_until_done
+
 
 def run_course_episodes(policy: Callable[[np.ndarray], np.ndarray], episodes: int, course,
                         seed: int = 0, observation: str = "gate+next", stochastic: bool = True,
@@ -30,7 +32,8 @@ def run_course_episodes(policy: Callable[[np.ndarray], np.ndarray], episodes: in
         (raises :class:`gate_sim.course.CourseError` when bad).
     :param record_every: if > 0, keep the world state every this many decisions.
     :return: per-episode arrays ``outcome`` (codes), ``ret``, ``steps`` (periods),
-        ``gates_passed``, ``n_gates``, ``lower_bound_s``; ``courses`` (list of Course) and, if
+        ``gates_passed``, ``final_state`` (world), ``n_gates``, ``lower_bound_s``; ``courses`` (list
+        of Course) and, if
         recorded, ``traj`` (T, N, 8) world states with NaN after each episode's end.
     """
     cfg = SimConfig.from_dict(sim or {}, base=SimConfig(stochastic=bool(stochastic)))
@@ -38,34 +41,12 @@ def run_course_episodes(policy: Callable[[np.ndarray], np.ndarray], episodes: in
     env = VecGateCourse(n, course=parse_course_arg(course), observation=observation, config=cfg,
                         autoreset=False)
     obs, _ = env.reset(seed=seed)
-    outcome = np.zeros(n, np.int8)
-    ret = np.zeros(n)
-    steps = np.zeros(n, np.int64)
-    gates = np.zeros(n, np.int64)
-    traj = [env.world_state.copy()] if record_every else None
-    k = 0
-    while env.active.any():
-        act = np.asarray(policy(obs), dtype=np.float64).reshape(n, spec.ACTION_DIM)
-        was_active = env.active.copy()
-        obs, _, _, _, info = env.step(act, repeat=action_repeat)
-        if "done_index" in info:
-            idx = info["done_index"]
-            outcome[idx] = info["outcome"][idx]
-            ret[idx] = info["episode_return"][idx]
-            steps[idx] = info["episode_length"][idx]
-            gates[idx] = info["gates_passed"][idx]
-        k += 1
-        if record_every and k % record_every == 0:
-            snap = env.world_state.copy()
-            snap[~was_active] = np.nan
-            traj.append(snap)
+    out = fly_until_done(env, obs, policy, action_repeat, record_every, lambda: env.world_state,
+                         info_keys=("gates_passed",))
     courses = env.courses
-    out = {"outcome": outcome, "ret": ret, "steps": steps, "gates_passed": gates,
-           "n_gates": np.array([c.n_gates for c in courses], dtype=np.int64),
-           "lower_bound_s": np.array([c.lower_bound_s() for c in courses]),
-           "courses": courses}
-    if record_every:
-        out["traj"] = np.stack(traj)
+    out["n_gates"] = np.array([c.n_gates for c in courses], dtype=np.int64)
+    out["lower_bound_s"] = np.array([c.lower_bound_s() for c in courses])
+    out["courses"] = courses
     return out
 
 

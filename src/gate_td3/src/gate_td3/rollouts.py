@@ -30,29 +30,42 @@ def run_episodes(policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed
     cfg = SimConfig.from_dict(sim or {}, base=SimConfig(stochastic=bool(stochastic)))
     env = VecGateFlight(int(episodes), config=cfg, autoreset=False)
     obs, _ = env.reset(seed=seed)
-    n = int(episodes)
-    outcome = np.zeros(n, np.int8)
-    ret = np.zeros(n)
-    steps = np.zeros(n, np.int64)
-    final = np.zeros((n, spec.STATE_DIM))
-    traj = [env.state.copy()] if record_every else None
+    return fly_until_done(env, obs, policy, action_repeat, record_every, lambda: env.state)
+
+
+def fly_until_done(env, obs, policy, action_repeat, record_every, snapshot, info_keys=()):
+    """Step ``env`` (a vectorised env reset with ``autoreset=False``) with ``policy`` until every
+    drone's episode has ended.
+
+    :param snapshot: returns the (N, 8) state to record (final states and trajectories).
+    :param info_keys: per-drone integer ``info`` entries to keep at each episode's end.
+    :return: per-episode ``outcome``, ``ret``, ``steps``, ``final_state`` and the
+        ``info_keys``; with ``record_every`` also ``traj`` (T, N, 8), NaN after each end.
+    """
+    n = env.num_envs
+    out = {"outcome": np.zeros(n, np.int8), "ret": np.zeros(n), "steps": np.zeros(n, np.int64),
+           "final_state": np.zeros((n, spec.STATE_DIM))}
+    for key in info_keys:
+        out[key] = np.zeros(n, np.int64)
+    traj = [snapshot().copy()] if record_every else None
     k = 0
     while env.active.any():
         act = np.asarray(policy(obs), dtype=np.float64).reshape(n, spec.ACTION_DIM)
         was_active = env.active.copy()
-        obs, _, term, trunc, info = env.step(act, repeat=action_repeat)
+        obs, _, _, _, info = env.step(act, repeat=action_repeat)
         if "done_index" in info:
             idx = info["done_index"]
-            outcome[idx] = info["outcome"][idx]
-            ret[idx] = info["episode_return"][idx]
-            steps[idx] = info["episode_length"][idx]
-            final[idx] = env.state[idx]
+            out["outcome"][idx] = info["outcome"][idx]
+            out["ret"][idx] = info["episode_return"][idx]
+            out["steps"][idx] = info["episode_length"][idx]
+            out["final_state"][idx] = snapshot()[idx]
+            for key in info_keys:
+                out[key][idx] = info[key][idx]
         k += 1
         if record_every and k % record_every == 0:
-            snap = env.state.copy()
+            snap = snapshot().copy()
             snap[~was_active] = np.nan
             traj.append(snap)
-    out = {"outcome": outcome, "ret": ret, "steps": steps, "final_state": final}
     if record_every:
         out["traj"] = np.stack(traj)
     return out

@@ -219,12 +219,7 @@ def main(argv=None):
     if args.list:
         print("\n".join(table.list_rows()))
         return 0
-    seconds = args.seconds if args.seconds is not None else (0.25 if args.quick else 1.5)
-    if not seconds > 0:
-        p.error("--seconds must be > 0")
-    print(table.header(seconds))
-    print()
-    sys.stdout.flush()
+    seconds = table.seconds_and_header(p, args)
     print(table.format_table(table.run(seconds, args.only)))
     return 0
 

@@ -164,3 +164,17 @@ def header(seconds):
 def list_rows():
     """``group name`` per registered row (``--list``)."""
     return ["%-8s %s" % (row.group, row.name) for row in ROWS]
+
+
+def seconds_and_header(parser, args):
+    """Time per row from ``--seconds`` / ``--quick`` (an error through ``parser`` unless > 0);
+    prints the table header. Shared by the benchmark entry points."""
+    import sys
+
+    seconds = args.seconds if args.seconds is not None else (0.25 if args.quick else 1.5)
+    if not seconds > 0:
+        parser.error("--seconds must be > 0")
+    print(header(seconds))
+    print()
+    sys.stdout.flush()
+    return seconds

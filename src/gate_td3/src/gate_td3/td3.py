@@ -254,15 +254,7 @@ class TD3:
                 p.requires_grad_(False)
             pi = self.actor(obs)
             q_pi = self.critic1(obs, pi)
-            actor_loss = -q_pi.mean()
-            if self.bc_weight > 0 and len(batch) > 5:
-                actor_loss = actor_loss + self.bc_weight * self.bc_loss(
-                    obs, pi, q_pi, batch[5], batch[6], out)
-            self.actor_opt.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            if self.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_(self.actor.parameters(), self.grad_clip)
-            self.actor_opt.step()
+            actor_loss = self._actor_step(obs, pi, q_pi, batch, out)
             for p in self.critic1.parameters():
                 p.requires_grad_(True)
             polyak_update(self.critic1_targ, self.critic1, self.tau)
@@ -270,6 +262,20 @@ class TD3:
             polyak_update(self.actor_targ, self.actor, self.tau)
             out["actor_loss"] = float(actor_loss.detach())
         return out
+
+    def _actor_step(self, obs, pi, q_pi, batch, out):
+        """The delayed actor step of both paths: -mean Q(s, mu(s)) plus the optional behaviour
+        cloning term, backward, clip, Adam step; returns the loss."""
+        actor_loss = -q_pi.mean()
+        if self.bc_weight > 0 and len(batch) > 5:
+            actor_loss = actor_loss + self.bc_weight * self.bc_loss(
+                obs, pi, q_pi, batch[5], batch[6], out)
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        if self.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.actor.parameters(), self.grad_clip)
+        self.actor_opt.step()
+        return actor_loss
 
     def _autocast(self):
         return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16)
@@ -300,15 +306,7 @@ class TD3:
                 pi = self.actor(obs)
                 q_pi = self.critics.q1(obs, pi, detach=True)  # no gradient to the critic
             pi, q_pi = pi.float(), q_pi.float()
-            actor_loss = -q_pi.mean()
-            if self.bc_weight > 0 and len(batch) > 5:
-                actor_loss = actor_loss + self.bc_weight * self.bc_loss(
-                    obs, pi, q_pi, batch[5], batch[6], out)
-            self.actor_opt.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            if self.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_(self.actor.parameters(), self.grad_clip)
-            self.actor_opt.step()
+            actor_loss = self._actor_step(obs, pi, q_pi, batch, out)
             with torch.no_grad():  # theta' <- (1 - tau) theta' + tau theta, as polyak_update
                 torch._foreach_mul_(self._polyak_dst, 1.0 - self.tau)
                 torch._foreach_add_(self._polyak_dst, self._polyak_src, alpha=self.tau)

@@ -146,7 +146,7 @@ def register_rows():
     table.register(_td3_row("plain"), name="td3 updates plain", group="td3")
     table.register(_td3_row("fused"), name="td3 updates fused", group="td3")
     table.register(_td3_row("fused", bf16=True), name="td3 updates fused bf16", group="td3")
-    table.register(_td3_row("fused", threads=2), name="td3 updates fused 2 threads",
+    table.register(_td3_row("fused", threads=1), name="td3 updates fused 1 thread",
                    group="td3")
     table.register(tflite_inference, name="tflite inference", group="policy")
 

@@ -79,8 +79,10 @@ class TrainConfig:
     #: episodes of the final report of the exported actor, on seeds disjoint from the selection's
     #: (0 = no report)
     report_episodes: int = 1000
-    #: torch intra-op threads (1 keeps update times steady when other processes share the cores)
-    torch_threads: int = 1
+    #: torch intra-op threads: 2 (both cores of this machine) with OpenMP's passive wait policy,
+    #: which ``import gate_td3`` sets; 1.5x faster than 1 thread when the machine is quiet and
+    #: still faster with two other busy processes (docs/training.md, "Fast updates")
+    torch_threads: int = 2
     #: TD3 update implementation: "fused" (both critics in one batched matmul, fused Adam, in-place
     #: Polyak; the same mathematics) or "plain" (the reference; docs/training.md, "Fast updates")
     update_impl: str = "fused"
@@ -168,7 +170,8 @@ class TrainConfig:
 
 #: ``paper``: the paper's recipe (section "Training Results"). ``default``: many drones, decisions
 #: at 10 Hz (action repeat 5, as the flight node), rewards x0.01 for learning, larger learning
-#: rates, and PD demonstrations with Q-filtered behaviour cloning; the actor is unchanged.
+#: rates, and PD demonstrations with Q-filtered behaviour cloning, and once solved lr x0.1 and
+#: half the updates (docs/training.md, "Stability"); the actor is unchanged.
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": dict(
         actor_lr=1e-5, critic_lr=2e-5, polyak_tau=1e-3, target_noise=0.2, total_steps=2_500_000,
@@ -180,7 +183,7 @@ PRESETS: Dict[str, Dict[str, Any]] = {
         actor_lr=1e-3, critic_lr=1e-3, polyak_tau=5e-3, target_noise=0.2, gamma=0.99,
         total_steps=1_000_000, num_envs=32, action_repeat=5, updates_per_decision=0.25,
         learning_starts=20_000, demo_decisions=20_000, bc_weight=1.0, reward_scale=0.01,
-        batch_size=256, stop_at_success=0.0,
+        batch_size=256, stop_at_success=0.0, solved_lr_scale=0.1, solved_update_scale=0.5,
     ),
 }
 #: ``default`` plus domain randomisation, drawn per episode: tau from 0.5x the paper's lower to

@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from typing import Callable, Dict, List, Optional
 
 import numpy as np
 import torch
 
+import gate_td3
 from gate_sim import spec
 from gate_sim.course import COURSE_OUTCOMES
 from gate_sim.reward import OUTCOMES
@@ -65,6 +67,11 @@ class Trainer:
         self.env = env
         torch.manual_seed(cfg.seed)
         torch.set_num_threads(cfg.torch_threads)
+        if cfg.torch_threads > 1 and not gate_td3.OMP_WAIT_POLICY_SET:
+            warnings.warn("torch was loaded before gate_td3, so OpenMP's wait policy is the "
+                          "spinning default; with %d torch threads a second busy process can "
+                          "make updates several times slower (set OMP_WAIT_POLICY=PASSIVE or "
+                          "torch_threads=1)" % cfg.torch_threads, RuntimeWarning, stacklevel=2)
         self.rng = np.random.default_rng(cfg.seed)
         self.agent = TD3.from_config(cfg)
         self.obs_dim = cfg.obs_dim

@@ -434,9 +434,11 @@ def test_replay_ring_wrap():
 def test_replay_sample_only_filled():
     buf = ReplayBuffer(100, rng=np.random.default_rng(0))
     fill(buf, 1, 10)
-    obs, act, rew, next_obs, term, expert, demo = buf.sample(1000)
+    obs, act, rew, next_obs, term, expert, demo, horizon = buf.sample(1000)
     assert obs.shape == (1000, 8) and act.shape == (1000, 4) and rew.shape == (1000,)
-    assert all(t.dtype == torch.float32 for t in (obs, act, rew, next_obs, term, expert, demo))
+    assert all(t.dtype == torch.float32
+               for t in (obs, act, rew, next_obs, term, expert, demo, horizon))
+    assert torch.all(horizon == 1.0)  # one-step transitions unless add_batch says otherwise
     assert set(rew.tolist()) == set(range(1, 11))  # never an empty (zero) slot, every filled one
     torch.testing.assert_close(next_obs[:, 0], obs[:, 0] + 1000)  # rows stay aligned
     torch.testing.assert_close(term, (rew % 2))

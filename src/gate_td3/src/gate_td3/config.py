@@ -38,6 +38,9 @@ class TrainConfig:
     critic_lr: float = 2e-5  #: beta, Adam learning rate of both critics
     polyak_tau: float = 1e-3  #: tau of Polyak averaging, theta' <- tau theta + (1-tau) theta'
     gamma: float = 0.99  #: discount per decision
+    #: n-step returns: each stored transition sums up to this many decisions' rewards and
+    #: bootstraps with gamma^m (gate_td3.td3.NStepWindow); 1 = the paper's one-step target
+    n_step: int = 1
     batch_size: int = 256
     buffer_size: int = 1_000_000
     policy_delay: int = 2  #: actor and targets updated every 2nd critic update
@@ -100,7 +103,7 @@ class TrainConfig:
                 raise ValueError("%s must be %s 0, got %r" % (name, ">" if strict else ">=", v))
 
         for n in ("total_steps", "num_envs", "action_repeat", "batch_size", "buffer_size",
-                  "policy_delay", "eval_episodes", "torch_threads"):
+                  "policy_delay", "eval_episodes", "torch_threads", "n_step"):
             pos(n)
         for n in ("actor_lr", "critic_lr", "polyak_tau", "reward_scale"):
             pos(n)

@@ -27,6 +27,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from .cli_args import command_line_args
+from .config import TrainConfig
 
 #: Parent of the default sweep folders (``<DEFAULT_ROOT>/<timestamp>``).
 DEFAULT_ROOT = os.path.join(os.path.expanduser("~"), ".ros", "gate_td3", "sweeps")
@@ -161,8 +162,9 @@ def parse_args(argv=None):
                    help="trainer config override for every trial, or only PRESET's (repeatable)")
     p.add_argument("--max-concurrent", type=int, default=1,
                    help="trials at once (default 1, so wall times compare on a small machine)")
-    p.add_argument("--cpus-per-trial", type=float, default=1.0,
-                   help="Ray CPUs reserved per trial (default 1)")
+    p.add_argument("--cpus-per-trial", type=float, default=float(TrainConfig().torch_threads),
+                   help="Ray CPUs reserved per trial (default: the trainer's torch_threads, %d)"
+                   % TrainConfig().torch_threads)
     p.add_argument("--resume", action="store_true",
                    help="continue the sweep in --out (its presets, seeds and settings)")
     return p.parse_args(argv)

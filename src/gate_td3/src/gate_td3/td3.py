@@ -3,7 +3,9 @@
 Clipped double-Q target ``y = r + gamma (1 - d) min_i Q'_i(s', a')`` with smoothing
 ``a' = clip(mu'(s') + clip(eps, -c, c), -1, 1)``; actor and targets every ``policy_delay``
 critic updates; Polyak ``theta' <- tau theta + (1 - tau) theta'`` (the paper's rho = 1 - tau).
-``d`` is *terminated*, never *truncated*: a timeout bootstraps from ``s'``.
+``d`` is *terminated*, never *truncated*: a timeout bootstraps from ``s'``. With n-step returns
+(:class:`NStepWindow`, ``TrainConfig.n_step``) a stored transition carries its horizon m and
+``y = sum_k gamma^k r_k + gamma^m (1 - d) min_i Q'_i(s_m, a')``; m = 1 is the paper's target.
 
 Two update implementations with the same mathematics (docs/training.md, "Fast updates"):
 ``"plain"`` (the reference: two :class:`Critic` modules, per-parameter Polyak) and ``"fused"``
@@ -50,8 +52,59 @@ class OUNoise:
         return self.x.copy()
 
 
+class NStepWindow:
+    """n-step returns over a vectorised env (Sutton & Barto 2018, ch. 7; Rainbow's multi-step
+    target): keeps each drone's last ``n - 1`` decisions and turns them into transitions
+    ``(s_t, a_t, sum_{k<m} gamma^k r_{t+k}, s_{t+m}, d, m)``.
+
+    Each :meth:`push` of one vector step returns the transitions now complete: for a drone
+    whose window is full, the one that starts ``n - 1`` decisions back (m = n, not terminated);
+    for a drone whose episode ended (terminated or truncated), every pending one, each with
+    its own m <= n, ``s'`` = the final observation and ``d`` = terminated (a truncation
+    bootstraps). ``n = 1`` passes each step through unchanged. Pending decisions are not
+    checkpointed: a resumed run resets its envs, so at most ``n - 1`` per drone are dropped.
+    """
+
+    def __init__(self, num_envs, n, gamma):
+        self.n, self.gamma = int(n), float(gamma)
+        if self.n < 1:
+            raise ValueError("n-step horizon must be >= 1, got %r" % (n,))
+        self.num_envs = int(num_envs)
+        self._hist = []  # the last n - 1 steps: (obs, act, rew, expert), oldest first
+        self._pending = np.zeros(self.num_envs, dtype=int)  # decisions waiting per drone
+
+    def push(self, obs, act, rew, real_next, term, done, expert=None):
+        """One vector step; returns a list of ``(obs, act, ret, next_obs, term, horizon,
+        expert)`` groups (arrays over the transitions of that group; ``expert`` may be None)."""
+        rew = np.asarray(rew, dtype=np.float64)
+        term = np.asarray(term, dtype=bool)
+        done = np.asarray(done, dtype=bool)
+        if self.n == 1:
+            return [(obs, act, rew, real_next, term, np.ones(len(rew), np.float32), expert)]
+        hist = self._hist + [(obs, act, rew, expert)]
+        pend = self._pending + 1  # with this step
+        out = []
+        for j in range(min(self.n, len(hist))):  # the transition that starts j steps back
+            full = (pend == self.n) & ~done if j == self.n - 1 else np.zeros_like(done)
+            idx = np.flatnonzero(full | (done & (pend > j)))
+            if idx.size == 0:
+                continue
+            o, a, _, e = hist[-1 - j]
+            ret = np.zeros(idx.size)
+            for k in range(j + 1):
+                ret += self.gamma ** k * hist[-1 - j + k][2][idx]
+            out.append((o[idx], a[idx], ret, real_next[idx], term[idx] & done[idx],
+                        np.full(idx.size, j + 1, np.float32), None if e is None else e[idx]))
+        pend[done] = 0
+        pend = np.minimum(pend, self.n - 1)
+        self._pending = pend
+        self._hist = hist[-(self.n - 1):]
+        return out
+
+
 class ReplayBuffer:
-    """Fixed-size ring buffer of (s, a, r, s', terminated) in float32 numpy arrays."""
+    """Fixed-size ring buffer of (s, a, r, s', terminated, horizon) in float32 numpy arrays
+    (horizon: the n-step return's number of decisions, 1 for the paper's one-step target)."""
 
     def __init__(self, capacity, obs_dim=spec.STATE_DIM, act_dim=spec.ACTION_DIM, rng=None):
         self.capacity = int(capacity)
@@ -62,16 +115,19 @@ class ReplayBuffer:
         self.term = np.zeros(self.capacity, np.float32)
         self.expert = np.zeros((self.capacity, act_dim), np.float32)  #: demonstrator's action
         self.demo = np.zeros(self.capacity, np.float32)  #: 1 where ``expert`` is valid
+        self.horizon = np.ones(self.capacity, np.float32)  #: decisions in the stored return
         self.pos = 0
         self.size = 0
         self.rng = rng if rng is not None else np.random.default_rng()
 
-    def add_batch(self, obs, act, rew, next_obs, term, expert=None):
-        """Store N transitions; ``expert`` (N, 4) marks them as demonstrations with those labels."""
+    def add_batch(self, obs, act, rew, next_obs, term, expert=None, horizon=None):
+        """Store N transitions; ``expert`` (N, 4) marks them as demonstrations with those labels;
+        ``horizon`` (N,): decisions summed in ``rew`` (n-step returns; default 1)."""
         n = len(obs)
         idx = (self.pos + np.arange(n)) % self.capacity
         self.obs[idx], self.act[idx], self.rew[idx] = obs, act, rew
         self.next_obs[idx], self.term[idx] = next_obs, term
+        self.horizon[idx] = 1.0 if horizon is None else horizon
         if expert is None:
             self.demo[idx] = 0.0
         else:
@@ -85,14 +141,15 @@ class ReplayBuffer:
             torch.from_numpy(self.obs[idx]), torch.from_numpy(self.act[idx]),
             torch.from_numpy(self.rew[idx]), torch.from_numpy(self.next_obs[idx]),
             torch.from_numpy(self.term[idx]), torch.from_numpy(self.expert[idx]),
-            torch.from_numpy(self.demo[idx]),
+            torch.from_numpy(self.demo[idx]), torch.from_numpy(self.horizon[idx]),
         )
 
     def state_dict(self):
         n = self.size
         return {"obs": self.obs[:n].copy(), "act": self.act[:n].copy(), "rew": self.rew[:n].copy(),
                 "next_obs": self.next_obs[:n].copy(), "term": self.term[:n].copy(),
-                "expert": self.expert[:n].copy(), "demo": self.demo[:n].copy(), "pos": self.pos}
+                "expert": self.expert[:n].copy(), "demo": self.demo[:n].copy(),
+                "horizon": self.horizon[:n].copy(), "pos": self.pos}
 
     def load_state_dict(self, d):
         n = len(d["rew"])
@@ -102,6 +159,8 @@ class ReplayBuffer:
         self.obs[:n], self.act[:n], self.rew[:n] = d["obs"], d["act"], d["rew"]
         self.next_obs[:n], self.term[:n] = d["next_obs"], d["term"]
         self.expert[:n], self.demo[:n] = d["expert"], d["demo"]
+        # buffers saved before n-step returns hold one-step transitions
+        self.horizon[:n] = d["horizon"] if "horizon" in d else 1.0
         self.size, self.pos = n, int(d["pos"]) % self.capacity
 
 
@@ -218,8 +277,9 @@ class TD3:
             a_next = (a_next + eps).clamp(-1.0, 1.0)
         return a_next
 
-    def target(self, rew, next_obs, term) -> torch.Tensor:
-        """Bellman target y(r, s', d) with target policy smoothing and clipped double-Q."""
+    def target(self, rew, next_obs, term, horizon=None) -> torch.Tensor:
+        """Bellman target y(r, s', d) with target policy smoothing and clipped double-Q;
+        ``horizon`` (B,): n-step transitions discount the bootstrap by gamma^horizon."""
         with torch.no_grad():
             a_next = self._smoothed_target_action(next_obs)
             if self.update_impl == "fused":
@@ -227,7 +287,14 @@ class TD3:
             else:
                 q_next = torch.min(self.critic1_targ(next_obs, a_next),
                                    self.critic2_targ(next_obs, a_next))
-            return rew.unsqueeze(-1) + self.gamma * (1.0 - term.unsqueeze(-1)) * q_next
+            return rew.unsqueeze(-1) + self._discount(horizon) * (1.0 - term.unsqueeze(-1)) \
+                * q_next
+
+    def _discount(self, horizon):
+        """gamma, or gamma^horizon (B, 1) for a batch of n-step transitions."""
+        if horizon is None:
+            return self.gamma
+        return torch.pow(torch.tensor(self.gamma, dtype=torch.float32), horizon).unsqueeze(-1)
 
     def update(self, batch) -> Dict[str, float]:
         """One critic update, plus the delayed actor / target update every ``policy_delay``."""
@@ -237,7 +304,7 @@ class TD3:
 
     def _update_plain(self, batch) -> Dict[str, float]:
         obs, act, rew, next_obs, term = batch[:5]
-        y = self.target(rew, next_obs, term)
+        y = self.target(rew, next_obs, term, batch[7] if len(batch) > 7 else None)
         q1, q2 = self.critic1(obs, act), self.critic2(obs, act)
         critic_loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
         self.critic_opt.zero_grad(set_to_none=True)
@@ -286,7 +353,9 @@ class TD3:
         with torch.no_grad(), self._autocast():
             a_next = self._smoothed_target_action(next_obs)
             q_next = self.critics_targ(next_obs, a_next).amin(0).float()
-        y = rew.unsqueeze(-1) + self.gamma * (1.0 - term.unsqueeze(-1)) * q_next
+        y = rew.unsqueeze(-1) \
+            + self._discount(batch[7] if len(batch) > 7 else None) * (1.0 - term.unsqueeze(-1)) \
+            * q_next
         with self._autocast():
             q = self.critics(obs, act)  # (2, B, 1)
         q = q.float()

@@ -28,7 +28,7 @@ from gate_sim.reward import OUTCOMES
 from .config import TrainConfig
 from .rollouts import evaluate
 from .selection import SELECTION_SEED_OFFSET
-from .td3 import TD3, OUNoise, ReplayBuffer
+from .td3 import TD3, NStepWindow, OUNoise, ReplayBuffer
 
 
 def evaluate_config(cfg, policy, episodes, seed):
@@ -132,6 +132,8 @@ class Trainer:
                                  "observation %r needs %d"
                                  % (self._obs.shape[1], cfg.observation, self.obs_dim))
         obs = self._obs
+        if not hasattr(self, "_nstep"):  # fresh envs (a new run or a resume): nothing pending
+            self._nstep = NStepWindow(env.num_envs, cfg.n_step, cfg.gamma)
         self._apply_schedule()  # a resumed, solved run keeps its post-solve schedule
         t_start = time.monotonic() - self.elapsed_s
         next_eval = self.elapsed_s + cfg.eval_every_s
@@ -156,8 +158,10 @@ class Trainer:
                 self._recent["ret"].extend(info["episode_return"][idx].tolist())
                 if "gates_passed" in info:  # a course
                     self._recent["gates"].extend(info["gates_passed"][idx].tolist())
-            self.buffer.add_batch(obs, act, rew * cfg.reward_scale, real_next,
-                                  term.astype(np.float32), expert)
+            done = np.logical_or(term, trunc)
+            for o, a, r, o2, d, m, e in self._nstep.push(obs, act, rew * cfg.reward_scale,
+                                                          real_next, term, done, expert):
+                self.buffer.add_batch(o, a, r, o2, d.astype(np.float32), e, m)
             obs = next_obs
             self.steps += env.num_envs * cfg.action_repeat
             self.decisions += env.num_envs

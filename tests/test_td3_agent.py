@@ -799,3 +799,15 @@ def test_eight_input_learner_unchanged_by_obs_dim():
         assert same(net_params(a, n), net_params(b, n))
     batch = demo_batch(n=64)
     assert a.update(batch) == b.update(batch)
+
+
+def test_cpu_bf16_flags(tmp_path):
+    from gate_td3.td3 import cpu_has_bf16_matmul
+
+    amx = tmp_path / "amx"
+    amx.write_text("processor\t: 0\nflags\t\t: fpu avx2 avx512f amx_bf16 amx_tile\n")
+    avx2 = tmp_path / "avx2"
+    avx2.write_text("processor\t: 0\nflags\t\t: fpu avx2 fma\n")
+    assert cpu_has_bf16_matmul(str(amx)) is True
+    assert cpu_has_bf16_matmul(str(avx2)) is False
+    assert cpu_has_bf16_matmul(str(tmp_path / "missing")) is False

@@ -15,6 +15,7 @@ Checkpoints use the plain layout in both, so either resumes the other's.
 from __future__ import annotations
 
 import copy
+import warnings
 from typing import Dict
 
 import numpy as np
@@ -25,6 +26,17 @@ from gate_sim import spec
 
 from .config import UPDATE_IMPLS
 from .networks import CRITIC_PARAMS, Actor, Critic, TwinCritic, check_obs_dim, to_stacked
+
+
+def cpu_has_bf16_matmul(cpuinfo="/proc/cpuinfo") -> bool:
+    """True when the CPU flags list AMX-BF16 or AVX512-BF16 (native bfloat16 matmuls); False
+    when they do not or cannot be read (not Linux)."""
+    try:
+        with open(cpuinfo) as f:
+            flags = next((ln.split(":", 1)[1].split() for ln in f if ln.startswith("flags")), [])
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
 
 
 class OUNoise:
@@ -190,6 +202,10 @@ class TD3:
             raise ValueError("bf16 needs update_impl 'fused', got %r" % (update_impl,))
         self.obs_dim = check_obs_dim(obs_dim)
         self.update_impl, self.bf16 = update_impl, bool(bf16)
+        if self.bf16 and not cpu_has_bf16_matmul():
+            warnings.warn("update_bf16 on a CPU without AMX or AVX512-BF16: bfloat16 matmuls are "
+                          "emulated and an update is ~10x slower than float32 (docs/training.md, "
+                          "'Fast updates')", RuntimeWarning, stacklevel=2)
         # the same construction order (and so the same initial weights) on both paths
         self.actor = Actor(self.obs_dim)
         critic1, critic2 = Critic(self.obs_dim), Critic(self.obs_dim)

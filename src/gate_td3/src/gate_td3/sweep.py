@@ -615,7 +615,10 @@ def run(args) -> int:
 
     from ray import tune
 
-    trainable = tune.with_resources(run_trial, {"cpu": spec["cpus_per_trial"]})
+    cpus = spec["cpus_per_trial"]
+    if not args.address:  # a local instance has os.cpu_count() CPUs: never ask for more
+        cpus = min(cpus, float(os.cpu_count() or 1))
+    trainable = tune.with_resources(run_trial, {"cpu": cpus})
     exp_dir = os.path.join(ray_dir, EXPERIMENT)
     _init_ray(args.address)
     t0 = time.monotonic()

@@ -599,8 +599,9 @@ def assert_learners_close(plain, fused, atol=1e-5):
 
 
 @pytest.mark.parametrize("kw", [{}, {"bc_weight": 1.0}, {"grad_clip": 0.5},
-                                {"bc_weight": 1.0, "grad_clip": 0.5}],
-                         ids=["td3", "bc", "clip", "bc+clip"])
+                                {"bc_weight": 1.0, "grad_clip": 0.5},
+                                {"critic_layer_norm": True, "bc_weight": 1.0}],
+                         ids=["td3", "bc", "clip", "bc+clip", "layer-norm+bc"])
 def test_fused_update_matches_plain(kw):
     """Six consecutive updates (three actor / target steps) on batches of 256 at Adam 1e-4:
     losses and every parameter, target and Adam moment within 1e-5 of the plain path."""
@@ -653,7 +654,7 @@ def test_fused_target_matches_plain():
 def strip_to_old_layout(state):
     """A learner state as checkpoints before the fused path held it (no obs_dim, no impl)."""
     d = copy.deepcopy(state)
-    del d["obs_dim"], d["update_impl"]
+    del d["obs_dim"], d["update_impl"], d["critic_layer_norm"]
     for opt in ("actor_opt", "critic_opt"):  # the Adam options of the torch then in use
         for g in d[opt]["param_groups"]:
             g["fused"], g["foreach"] = None, None
@@ -668,18 +669,20 @@ def save_load(state):
     return torch.load(f, map_location="cpu", weights_only=False)
 
 
+@pytest.mark.parametrize("layer_norm", [False, True], ids=["", "layer-norm"])
 @pytest.mark.parametrize("direction", ["plain->fused", "fused->plain"])
-def test_checkpoint_resumes_across_impls(direction):
+def test_checkpoint_resumes_across_impls(direction, layer_norm):
     """A checkpoint of the plain layout (written before the fused path existed) resumes on the
     fused path, and back; the resumed learner continues exactly as the one that wrote it."""
     src_impl, dst_impl = direction.split("->")
-    kw = dict(target_noise=0.2, bc_weight=1.0, actor_lr=1e-4, critic_lr=1e-4)
+    kw = dict(target_noise=0.2, bc_weight=1.0, actor_lr=1e-4, critic_lr=1e-4,
+              critic_layer_norm=layer_norm)
     writer = make_agent(update_impl=src_impl, **kw)
     reader_twin = make_agent(update_impl=src_impl, **kw)
     for i in range(3):  # an odd count: the next update is an actor step
         writer.update(demo_batch(n=64, seed=i))
     state = writer.state_dict()
-    if src_impl == "plain":
+    if src_impl == "plain" and not layer_norm:
         state = strip_to_old_layout(state)
     resumed = make_agent(update_impl=dst_impl, **kw)
     resumed.load_state_dict(save_load(state))
@@ -811,3 +814,41 @@ def test_cpu_bf16_flags(tmp_path):
     assert cpu_has_bf16_matmul(str(amx)) is True
     assert cpu_has_bf16_matmul(str(avx2)) is False
     assert cpu_has_bf16_matmul(str(tmp_path / "missing")) is False
+
+
+@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+def test_critic_layer_norm(impl):
+    """Layer norm adds a gain and a bias per hidden layer to each critic (and its target), the
+    updates train them, the actor is untouched, and a checkpoint with or without it refuses to
+    load into a learner of the other kind, naming the setting."""
+    agent = make_agent(update_impl=impl, critic_layer_norm=True)
+    sd = agent.state_dict()
+    for net in ("critic1", "critic2", "critic1_targ", "critic2_targ"):
+        assert sd[net]["ln1.weight"].shape == (400,) and sd[net]["ln2.bias"].shape == (300,)
+    assert not any(k.startswith("ln") for k in sd["actor"])
+    assert len(sd["critic_opt"]["param_groups"][0]["params"]) == 20
+    for i in range(4):
+        agent.update(demo_batch(n=64, seed=i))
+    moved = agent.state_dict()["critic1"]["ln1.weight"]
+    assert float((moved - 1.0).abs().max()) > 0  # the gains learn
+    plain = make_agent(update_impl=impl)
+    with pytest.raises(ValueError, match="critic_layer_norm"):
+        plain.load_state_dict(save_load(agent.state_dict()))
+    with pytest.raises(ValueError, match="critic_layer_norm"):
+        make_agent(update_impl=impl, critic_layer_norm=True).load_state_dict(
+            save_load(plain.state_dict()))
+    # the normalisation is in the function: the same linear weights without it give other Q
+    from gate_td3.networks import Critic
+
+    ln_critic, bare = Critic(layer_norm=True), Critic()
+    bare.load_state_dict({k: v for k, v in ln_critic.state_dict().items()
+                          if not k.startswith("ln")})
+    obs, act = demo_batch(n=32, seed=9)[:2]
+    assert not torch.allclose(ln_critic(obs, act), bare(obs, act), atol=1e-3)
+
+
+def test_critic_layer_norm_from_config():
+    from gate_td3.config import TrainConfig
+
+    assert TD3.from_config(TrainConfig(critic_layer_norm=True)).critic_layer_norm is True
+    assert TD3.from_config(TrainConfig()).critic_layer_norm is False

@@ -86,6 +86,9 @@ class TrainConfig:
     #: which ``import gate_td3`` sets; 1.5x faster than 1 thread when the machine is quiet and
     #: still faster with two other busy processes (docs/training.md, "Fast updates")
     torch_threads: int = 2
+    #: layer norm (learned gain and bias) on both critics' hidden layers, before each ReLU
+    #: (gate_td3.networks.Critic); the actor, and so the exported model, is unchanged
+    critic_layer_norm: bool = False
     #: TD3 update implementation: "fused" (both critics in one batched matmul, fused Adam, in-place
     #: Polyak; the same mathematics) or "plain" (the reference; docs/training.md, "Fast updates")
     update_impl: str = "fused"

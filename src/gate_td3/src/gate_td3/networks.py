@@ -2,8 +2,10 @@
 
 Actor 8-400-300-4 (ReLU, tanh output): the deployment contract, raw float32 [1, 8] gate-frame
 observation (SI units) in, [1, 4] normalised action out (before :func:`gate_sim.spec.scale_action`).
-Critics (s, a)-400-300-1. Glorot-normal weights, zero biases; the actor's output layer from
-U[-1e-3, 1e-3]. A fixed affine layer inside the networks scales the raw observation.
+Critics (s, a)-400-300-1, optionally with layer norm after each hidden layer (``layer_norm``,
+``TrainConfig.critic_layer_norm``; Ba et al. 2016, as in DroQ's critics; the actor never has
+it). Glorot-normal weights, zero biases; the actor's output layer from U[-1e-3, 1e-3].
+A fixed affine layer inside the networks scales the raw observation.
 
 ``obs_dim`` is 8 (the paper's gate-frame state, the default) or 12 (a course: the same 8 followed
 by the next gate's pose [x, y, z, yaw] in the current gate's frame). :class:`TwinCritic` holds
@@ -86,26 +88,41 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """Q_phi(s, a): (B, obs_dim), (B, 4) -> (B, 1)."""
+    """Q_phi(s, a): (B, obs_dim), (B, 4) -> (B, 1); ``layer_norm``: LayerNorm (learned gain and
+    bias, eps 1e-5) on each hidden layer before its ReLU."""
 
-    def __init__(self, obs_dim=spec.STATE_DIM, act_dim=spec.ACTION_DIM, hidden=HIDDEN):
+    def __init__(self, obs_dim=spec.STATE_DIM, act_dim=spec.ACTION_DIM, hidden=HIDDEN,
+                 layer_norm=False):
         super().__init__()
         self.obs_dim = check_obs_dim(obs_dim)
+        self.layer_norm = bool(layer_norm)
         self.norm = ObsNorm(obs_dim)
         self.l1 = nn.Linear(obs_dim + act_dim, hidden[0])
         self.l2 = nn.Linear(hidden[0], hidden[1])
         self.l3 = nn.Linear(hidden[1], 1)
         for layer in (self.l1, self.l2, self.l3):
             glorot_normal_(layer)
+        if self.layer_norm:  # registered after l3: the extra parameters come last
+            self.ln1 = nn.LayerNorm(hidden[0])
+            self.ln2 = nn.LayerNorm(hidden[1])
 
     def forward(self, obs, act):
-        h = torch.relu(self.l1(torch.cat([self.norm(obs), act], dim=-1)))
-        h = torch.relu(self.l2(h))
+        h = self.l1(torch.cat([self.norm(obs), act], dim=-1))
+        h = torch.relu(self.ln1(h) if self.layer_norm else h)
+        h = self.l2(h)
+        h = torch.relu(self.ln2(h) if self.layer_norm else h)
         return self.l3(h)
 
 
 #: Parameter names of one critic, in ``Critic.parameters()`` order (the stacking order).
 CRITIC_PARAMS = ("l1.weight", "l1.bias", "l2.weight", "l2.bias", "l3.weight", "l3.bias")
+#: The layer-norm parameters that follow them with ``layer_norm``.
+LAYER_NORM_PARAMS = ("ln1.weight", "ln1.bias", "ln2.weight", "ln2.bias")
+
+
+def critic_params(layer_norm=False):
+    """Parameter names of one critic, with or without layer norm."""
+    return CRITIC_PARAMS + (LAYER_NORM_PARAMS if layer_norm else ())
 
 
 def to_stacked(t):
@@ -124,15 +141,24 @@ class TwinCritic(nn.Module):
     that layout (checkpoints keep it).
     """
 
-    def __init__(self, obs_dim=spec.STATE_DIM, act_dim=spec.ACTION_DIM, hidden=HIDDEN):
+    def __init__(self, obs_dim=spec.STATE_DIM, act_dim=spec.ACTION_DIM, hidden=HIDDEN,
+                 layer_norm=False):
         super().__init__()
         self.obs_dim = check_obs_dim(obs_dim)
+        self.layer_norm = bool(layer_norm)
+        self.param_names = critic_params(self.layer_norm)  #: the Critic names, in order
         self.norm = ObsNorm(obs_dim)
         sizes = (self.obs_dim + act_dim,) + tuple(hidden) + (1,)
         for k in range(3):
             self.register_parameter("w%d" % (k + 1),
                                     nn.Parameter(torch.empty(2, sizes[k], sizes[k + 1])))
             self.register_parameter("b%d" % (k + 1), nn.Parameter(torch.zeros(2, sizes[k + 1])))
+        if self.layer_norm:  # ln1, ln2 gains and biases (nn.LayerNorm's initial values)
+            for k in range(2):
+                self.register_parameter("ln_w%d" % (k + 1),
+                                        nn.Parameter(torch.ones(2, hidden[k])))
+                self.register_parameter("ln_b%d" % (k + 1),
+                                        nn.Parameter(torch.zeros(2, hidden[k])))
         with torch.no_grad():  # Glorot-normal as Critic (symmetric in fan-in and fan-out)
             for i in range(2):
                 for k in range(3):
@@ -141,14 +167,19 @@ class TwinCritic(nn.Module):
     @classmethod
     def from_critics(cls, c1: Critic, c2: Critic) -> "TwinCritic":
         twin = cls(c1.obs_dim, c1.l1.in_features - c1.obs_dim,
-                   (c1.l1.out_features, c1.l2.out_features))
+                   (c1.l1.out_features, c1.l2.out_features), layer_norm=c1.layer_norm)
         twin.load_critic_state_dicts(c1.state_dict(), c2.state_dict())
         return twin
 
     def load_critic_state_dicts(self, sd1, sd2):
-        """Load two :class:`Critic` state_dicts (ValueError on a shape mismatch)."""
+        """Load two :class:`Critic` state_dicts (ValueError on a shape or layer-norm mismatch)."""
+        for sd in (sd1, sd2):
+            if ("ln1.weight" in sd) != self.layer_norm:
+                raise ValueError("critic state %s layer norm, this critic %s"
+                                 % ("has" if "ln1.weight" in sd else "has no",
+                                    "has it" if self.layer_norm else "has none"))
         with torch.no_grad():
-            for name, p in zip(CRITIC_PARAMS, self.parameters()):
+            for name, p in zip(self.param_names, self.parameters()):
                 a, b = to_stacked(sd1[name]), to_stacked(sd2[name])
                 if tuple(a.shape) != tuple(p.shape[1:]) or tuple(b.shape) != tuple(p.shape[1:]):
                     raise ValueError("critic %s has shape %s / %s, expected %s (obs_dim %d)"
@@ -160,20 +191,33 @@ class TwinCritic(nn.Module):
     def critic_state_dict(self, i: int):
         """Critic ``i`` (0 or 1) as a :class:`Critic` state_dict (copies)."""
         d = {"norm.offset": self.norm.offset.clone(), "norm.inv_scale": self.norm.inv_scale.clone()}
-        for name, p in zip(CRITIC_PARAMS, self.parameters()):
+        for name, p in zip(self.param_names, self.parameters()):
             d[name] = to_stacked(p.detach()[i]).contiguous()  # transposing back
         return d
 
     def forward(self, obs, act):
         """(B, obs_dim), (B, 4) -> (2, B, 1): Q1 and Q2."""
         x = torch.cat([self.norm(obs), act], dim=-1)
-        h = torch.relu(torch.baddbmm(self.b1.unsqueeze(1), x.expand(2, -1, -1), self.w1))
-        h = torch.relu(torch.baddbmm(self.b2.unsqueeze(1), h, self.w2))
-        return torch.baddbmm(self.b3.unsqueeze(1), h, self.w3)
+        h = torch.baddbmm(self.b1.unsqueeze(1), x.expand(2, -1, -1), self.w1)
+        if self.layer_norm:
+            h = _layer_norm(h, self.ln_w1.unsqueeze(1), self.ln_b1.unsqueeze(1))
+        h = torch.baddbmm(self.b2.unsqueeze(1), torch.relu(h), self.w2)
+        if self.layer_norm:
+            h = _layer_norm(h, self.ln_w2.unsqueeze(1), self.ln_b2.unsqueeze(1))
+        return torch.baddbmm(self.b3.unsqueeze(1), torch.relu(h), self.w3)
 
     def q1(self, obs, act, detach=False):
         """Q1 alone (B, 1); ``detach``: no gradient to the critic's weights (the actor step)."""
         ps = [p[0].detach() if detach else p[0] for p in self.parameters()]
-        h = torch.relu(torch.addmm(ps[1], torch.cat([self.norm(obs), act], dim=-1), ps[0]))
-        h = torch.relu(torch.addmm(ps[3], h, ps[2]))
-        return torch.addmm(ps[5], h, ps[4])
+        h = torch.addmm(ps[1], torch.cat([self.norm(obs), act], dim=-1), ps[0])
+        if self.layer_norm:
+            h = _layer_norm(h, ps[6], ps[7])
+        h = torch.addmm(ps[3], torch.relu(h), ps[2])
+        if self.layer_norm:
+            h = _layer_norm(h, ps[8], ps[9])
+        return torch.addmm(ps[5], torch.relu(h), ps[4])
+
+
+def _layer_norm(h, gain, bias):
+    """nn.LayerNorm's mathematics over the last axis with separate (broadcast) gain and bias."""
+    return torch.nn.functional.layer_norm(h, h.shape[-1:], eps=1e-5) * gain + bias

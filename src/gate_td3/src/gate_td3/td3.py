@@ -25,7 +25,7 @@ import torch.nn.functional as F
 from gate_sim import spec
 
 from .config import UPDATE_IMPLS
-from .networks import CRITIC_PARAMS, Actor, Critic, TwinCritic, check_obs_dim, to_stacked
+from .networks import Actor, Critic, TwinCritic, check_obs_dim, critic_params, to_stacked
 
 
 def cpu_has_bf16_matmul(cpuinfo="/proc/cpuinfo") -> bool:
@@ -190,11 +190,12 @@ class TD3:
     :param obs_dim: observation size, 8 (the paper's state) or 12 (plus the next gate's pose).
     :param update_impl: ``"fused"`` (default) or ``"plain"``; see the module docstring.
     :param bf16: opt-in bfloat16 autocast of the fused update's matmuls (not the same maths).
+    :param critic_layer_norm: layer norm on the critics' hidden layers (the actor is unchanged).
     """
 
     def __init__(self, actor_lr, critic_lr, gamma, polyak_tau, policy_delay=2, target_noise=0.2,
                  target_noise_clip=0.5, grad_clip=0.0, bc_weight=0.0, obs_dim=spec.STATE_DIM,
-                 update_impl="fused", bf16=False):
+                 update_impl="fused", bf16=False, critic_layer_norm=False):
         if update_impl not in UPDATE_IMPLS:
             raise ValueError("update_impl must be one of %s, got %r"
                              % (", ".join(UPDATE_IMPLS), update_impl))
@@ -208,7 +209,9 @@ class TD3:
                           "'Fast updates')", RuntimeWarning, stacklevel=2)
         # the same construction order (and so the same initial weights) on both paths
         self.actor = Actor(self.obs_dim)
-        critic1, critic2 = Critic(self.obs_dim), Critic(self.obs_dim)
+        self.critic_layer_norm = bool(critic_layer_norm)
+        critic1 = Critic(self.obs_dim, layer_norm=self.critic_layer_norm)
+        critic2 = Critic(self.obs_dim, layer_norm=self.critic_layer_norm)
         self.actor_targ = copy.deepcopy(self.actor)
         self.actor_targ.requires_grad_(False)
         fused = update_impl == "fused"
@@ -247,7 +250,8 @@ class TD3:
         return cls(cfg.actor_lr, cfg.critic_lr, cfg.gamma, cfg.polyak_tau, cfg.policy_delay,
                    cfg.target_noise, cfg.target_noise_clip, cfg.grad_clip, cfg.bc_weight,
                    obs_dim=obs_dim, update_impl=getattr(cfg, "update_impl", "fused"),
-                   bf16=getattr(cfg, "update_bf16", False))
+                   bf16=getattr(cfg, "update_bf16", False),
+                   critic_layer_norm=getattr(cfg, "critic_layer_norm", False))
 
     def set_lrs(self, actor_lr, critic_lr):
         """Set the Adam learning rates of the actor and of both critics (both implementations;
@@ -258,6 +262,11 @@ class TD3:
                 raise ValueError("learning rate must be > 0, got %r" % (lr,))
             for g in opt.param_groups:
                 g["lr"] = lr
+
+    @property
+    def _n_critic(self):
+        """Parameters per critic (6, or 10 with layer norm)."""
+        return len(critic_params(self.critic_layer_norm))
 
     def lrs(self):
         """(actor lr, critic lr) now in use."""
@@ -417,12 +426,13 @@ class TD3:
         critic optimiser), plus ``obs_dim`` and ``update_impl`` for information."""
         d = {"actor": self.actor.state_dict(), "actor_targ": self.actor_targ.state_dict(),
              "actor_opt": self.actor_opt.state_dict(), "updates": self.updates,
-             "obs_dim": self.obs_dim, "update_impl": self.update_impl}
+             "obs_dim": self.obs_dim, "update_impl": self.update_impl,
+             "critic_layer_norm": self.critic_layer_norm}
         if self.update_impl == "fused":
             for i in range(2):
                 d["critic%d" % (i + 1)] = self.critics.critic_state_dict(i)
                 d["critic%d_targ" % (i + 1)] = self.critics_targ.critic_state_dict(i)
-            d["critic_opt"] = _unstack_opt_state(self.critic_opt.state_dict())
+            d["critic_opt"] = _unstack_opt_state(self.critic_opt.state_dict(), self._n_critic)
         else:
             for name in ("critic1", "critic2", "critic1_targ", "critic2_targ"):
                 d[name] = getattr(self, name).state_dict()
@@ -436,12 +446,17 @@ class TD3:
         if obs_dim != self.obs_dim:
             raise ValueError("checkpoint was written for obs_dim %d, this learner has obs_dim %d"
                              % (obs_dim, self.obs_dim))
+        ln = "ln1.weight" in d["critic1"]
+        if ln != self.critic_layer_norm:
+            raise ValueError("checkpoint critics %s layer norm, this learner's %s "
+                             "(critic_layer_norm)" % ("have" if ln else "have no",
+                                                      "do" if self.critic_layer_norm else "do not"))
         self.actor.load_state_dict(d["actor"])
         self.actor_targ.load_state_dict(d["actor_targ"])
         if self.update_impl == "fused":
             self.critics.load_critic_state_dicts(d["critic1"], d["critic2"])
             self.critics_targ.load_critic_state_dicts(d["critic1_targ"], d["critic2_targ"])
-            critic_opt = _stack_opt_state(d["critic_opt"])
+            critic_opt = _stack_opt_state(d["critic_opt"], self._n_critic)
         else:
             for name in ("critic1", "critic2", "critic1_targ", "critic2_targ"):
                 getattr(self, name).load_state_dict(d[name])
@@ -476,29 +491,27 @@ def _obs_dim_of(actor_sd):
     return int(actor_sd["l1.weight"].shape[1])
 
 
-_N = len(CRITIC_PARAMS)  # parameters per critic
-
-
-def _stack_opt_state(sd):
-    """Plain critic Adam state (12 parameters: critic1's 6, then critic2's) -> TwinCritic's 6."""
+def _stack_opt_state(sd, n):
+    """Plain critic Adam state (2 N parameters: critic1's N, then critic2's; N = 6, or 10 with
+    layer norm) -> TwinCritic's N."""
     groups = sd["param_groups"]
-    if len(groups) != 1 or len(groups[0]["params"]) != 2 * _N:
+    if len(groups) != 1 or len(groups[0]["params"]) != 2 * n:
         raise ValueError("critic optimiser state has %s parameters, expected %d (two critics)"
-                         % ([len(g["params"]) for g in groups], 2 * _N))
+                         % ([len(g["params"]) for g in groups], 2 * n))
     ids = groups[0]["params"]
     state = {}
-    for j in range(_N):
-        s1, s2 = sd["state"].get(ids[j]), sd["state"].get(ids[j + _N])
+    for j in range(n):
+        s1, s2 = sd["state"].get(ids[j]), sd["state"].get(ids[j + n])
         if s1 is None or s2 is None:
             continue  # no step taken yet
         state[j] = {k: (v.clone() if k == "step"
                         else torch.stack([to_stacked(v), to_stacked(s2[k])]))
                     for k, v in s1.items()}
-    return {"state": state, "param_groups": [dict(groups[0], params=list(range(_N)))]}
+    return {"state": state, "param_groups": [dict(groups[0], params=list(range(n)))]}
 
 
-def _unstack_opt_state(sd):
-    """TwinCritic's Adam state (6 stacked parameters) -> the plain layout (12 parameters)."""
+def _unstack_opt_state(sd, n):
+    """TwinCritic's Adam state (n stacked parameters) -> the plain layout (2 n parameters)."""
     (group,) = sd["param_groups"]
     ids = group["params"]
     state = {}
@@ -507,7 +520,7 @@ def _unstack_opt_state(sd):
         if s is None:
             continue
         for i in range(2):
-            state[j + i * _N] = {k: (v.clone() if k == "step"
+            state[j + i * n] = {k: (v.clone() if k == "step"
                                      else to_stacked(v[i]).contiguous())
                                  for k, v in s.items()}
-    return {"state": state, "param_groups": [dict(group, params=list(range(2 * _N)))]}
+    return {"state": state, "param_groups": [dict(group, params=list(range(2 * n)))]}

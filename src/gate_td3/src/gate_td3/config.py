@@ -207,12 +207,13 @@ PRESETS["robust"] = dict(
 
 #: ``scratch``: TD3 alone, no demonstrations, no behaviour cloning, no controller in the loop:
 #: ``default``'s levers (32 drones, 10 Hz decisions, rewards x0.01, Adam 1e-3, 0.25 updates per
-#: decision) with 5k random warm-up decisions (not 20k), batch 128 (half the cost per update:
-#: twice the updates per wall second), and after solving lr x0.1 and half the updates
-#: (docs/training.md, "scratch" and "Stability").
+#: decision, after solving lr x0.1 and half the updates) with 5k random warm-up decisions (not
+#: 20k), batch 128 (half the cost per update: twice the updates per wall second), 8-step returns
+#: (the gate's pass reward reaches the start of an approach in fewer updates) and evaluations
+#: every 10 s (docs/training.md, "scratch").
 PRESETS["scratch"] = dict(
     PRESETS["default"], demo_decisions=0, bc_weight=0.0, learning_starts=5_000, batch_size=128,
-    solved_lr_scale=0.1, solved_update_scale=0.5,
+    n_step=8, eval_every_s=10.0,
 )
 
 

@@ -2,8 +2,8 @@
 
 Importing the package sets ``OMP_WAIT_POLICY=PASSIVE`` (unless the environment sets it) before
 torch loads: with the trainer's 2 torch threads, OpenMP workers then sleep instead of spinning
-while they wait, so a second busy process on these 2 cores no longer makes each update 2-10x
-slower (docs/training.md, "Fast updates"). libgomp reads the variable once, when torch loads;
+while they wait, so a second busy process on these 2 cores no longer makes each update several
+times slower (docs/training.md, "Threads"). libgomp reads the variable once, when torch loads;
 ``OMP_WAIT_POLICY_SET`` says whether this import came early enough.
 """
 import os

@@ -83,8 +83,8 @@ class TrainConfig:
     #: (0 = no report)
     report_episodes: int = 1000
     #: torch intra-op threads: 2 (both cores of this machine) with OpenMP's passive wait policy,
-    #: which ``import gate_td3`` sets; 1.5x faster than 1 thread when the machine is quiet and
-    #: still faster with two other busy processes (docs/training.md, "Fast updates")
+    #: which ``import gate_td3`` sets; 1.2-1.5x faster than 1 thread on a quiet machine and about
+    #: as fast with other busy processes (docs/training.md, "Threads")
     torch_threads: int = 2
     #: layer norm (learned gain and bias) on both critics' hidden layers, before each ReLU
     #: (gate_td3.networks.Critic); the actor, and so the exported model, is unchanged

@@ -312,14 +312,18 @@ class TD3:
             else:
                 q_next = torch.min(self.critic1_targ(next_obs, a_next),
                                    self.critic2_targ(next_obs, a_next))
-            return rew.unsqueeze(-1) + self._discount(horizon) * (1.0 - term.unsqueeze(-1)) \
-                * q_next
+            return self._bellman(rew, term, q_next, horizon)
 
-    def _discount(self, horizon):
-        """gamma, or gamma^horizon (B, 1) for a batch of n-step transitions."""
-        if horizon is None:
-            return self.gamma
-        return torch.pow(torch.tensor(self.gamma, dtype=torch.float32), horizon).unsqueeze(-1)
+    def _bellman(self, rew, term, q_next, horizon):
+        """y = r + gamma^m (1 - d) q_next (B, 1); m = 1 where ``horizon`` is None (one step)."""
+        disc = self.gamma if horizon is None else \
+            torch.pow(torch.tensor(self.gamma, dtype=torch.float32), horizon).unsqueeze(-1)
+        return rew.unsqueeze(-1) + disc * (1.0 - term.unsqueeze(-1)) * q_next
+
+    @staticmethod
+    def _horizon(batch):
+        """The batch's n-step horizons (B,), or None for a batch without them."""
+        return batch[7] if len(batch) > 7 else None
 
     def update(self, batch) -> Dict[str, float]:
         """One critic update, plus the delayed actor / target update every ``policy_delay``."""
@@ -329,7 +333,7 @@ class TD3:
 
     def _update_plain(self, batch) -> Dict[str, float]:
         obs, act, rew, next_obs, term = batch[:5]
-        y = self.target(rew, next_obs, term, batch[7] if len(batch) > 7 else None)
+        y = self.target(rew, next_obs, term, self._horizon(batch))
         q1, q2 = self.critic1(obs, act), self.critic2(obs, act)
         critic_loss = F.mse_loss(q1, y) + F.mse_loss(q2, y)
         self.critic_opt.zero_grad(set_to_none=True)
@@ -378,9 +382,7 @@ class TD3:
         with torch.no_grad(), self._autocast():
             a_next = self._smoothed_target_action(next_obs)
             q_next = self.critics_targ(next_obs, a_next).amin(0).float()
-        y = rew.unsqueeze(-1) \
-            + self._discount(batch[7] if len(batch) > 7 else None) * (1.0 - term.unsqueeze(-1)) \
-            * q_next
+        y = self._bellman(rew, term, q_next, self._horizon(batch))
         with self._autocast():
             q = self.critics(obs, act)  # (2, B, 1)
         q = q.float()

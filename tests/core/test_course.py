@@ -21,8 +21,8 @@ from gate_sim.course import (
     CourseError,
     CourseProgress,
     course_from_dict,
-    course_step,
     load_course,
+    period_one,
     random_course,
 )
 from gate_sim.frames import GatePose
@@ -213,6 +213,15 @@ def test_random_courses_are_deterministic_and_varied():
 
 
 # -- the rules ----------------------------------------------------------------------------------
+
+
+def course_step(course, p0, p1, target):
+    """``(outcome, new target)`` of one drone's period (:func:`period_one`)."""
+    s = np.zeros(8)
+    s[0:3] = p1
+    _, outcome, passed = period_one(course, float(p0[0]), float(p0[1]), float(p0[2]), s,
+                                    int(target))
+    return outcome, int(target) + int(passed)
 
 
 def step(course, p0, p1, target=0):

@@ -28,6 +28,39 @@ COURSE_OUTCOMES = ("none", "finished", "gate_crash", "ground_crash", "out_of_bou
 assert COURSE_OUTCOMES[GATE_CRASH] == reward.OUTCOMES[GATE_CRASH]
 assert COURSE_OUTCOMES[TIMEOUT] == reward.OUTCOMES[TIMEOUT]
 
+
+@dataclass(frozen=True)
+class Rules:
+    """How an episode on a course is judged; the paper's single gate and a race course differ
+    only here (docs/course.md "Rules").
+
+    :param pass_rule: ``"crossing"``: the drone centre crosses the target gate's plane with the
+        drone box inside the opening; ``"overlap"``: the paper's success, the drone box overlaps
+        the gate box inside the opening (Algorithm 1).
+    :param additive_penalties: Algorithm 1's penalties, which add up (a ground crash is also out
+        of bounds); else one penalty by outcome.
+    :param outcome_names: names of the outcome codes (code 1 is "success" or "finished").
+    :param random_start: starts drawn from ``SimConfig.start_region`` (the paper's), else the
+        course's start, at rest.
+    """
+
+    pass_rule: str = "crossing"
+    additive_penalties: bool = False
+    outcome_names: Tuple[str, ...] = COURSE_OUTCOMES
+    random_start: bool = False
+
+    def __post_init__(self):
+        if self.pass_rule not in ("crossing", "overlap"):
+            raise ValueError("pass_rule must be 'crossing' or 'overlap', got %r"
+                             % (self.pass_rule,))
+
+
+#: A race course's rules.
+COURSE_RULES = Rules()
+#: The paper's single gate: box-overlap success, Algorithm 1's penalties, its start region and
+#: outcome names (with :func:`paper_course` and no progress term).
+PAPER_RULES = Rules("overlap", True, reward.OUTCOMES, True)
+
 # -- defaults and the random generator's rules (issue 11), SI units -----------------------------
 #: Default flight volume (world ENU), rows x, y, z; columns min, max, m (16 x 12 x 3.5 m).
 DEFAULT_VOLUME_M = np.array([[-8.0, 8.0], [-6.0, 6.0], [0.0, 3.5]])
@@ -157,6 +190,9 @@ class Course:
     start: Any
     gates: Tuple[GatePose, ...]
     source: str = "<course>"
+    #: distance of the virtual gates beyond the last one, m (the paper's course: 0, its
+    #: observation stays in the gate's frame after the pass)
+    virtual_gate_m: float = VIRTUAL_GATE_DISTANCE_M
     _cache: Dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -235,14 +271,14 @@ class Course:
 
     def gate(self, i):
         """Gate ``i``; ``i >= n_gates`` are the virtual gates straight beyond the last one
-        (every :data:`VIRTUAL_GATE_DISTANCE_M`), same yaw."""
+        (every :attr:`virtual_gate_m`), same yaw."""
         i = int(i)
         if i < 0:
             raise IndexError("gate index must be >= 0, got %d" % i)
         if i < self.n_gates:
             return self.gates[i]
         last = self.gates[-1]
-        d = VIRTUAL_GATE_DISTANCE_M * (i - self.n_gates + 1)
+        d = self.virtual_gate_m * (i - self.n_gates + 1)
         return GatePose(last.x + d * math.cos(last.yaw), last.y + d * math.sin(last.yaw),
                         last.z, last.yaw)
 
@@ -568,12 +604,15 @@ class CourseSource(object):
         return "CourseSource(%s)" % self.label
 
 
-def parse_course_arg(arg, flight_volume=DEFAULT_VOLUME_M):
+def parse_course_arg(arg, flight_volume=DEFAULT_VOLUME_M, config=None):
     """A :class:`CourseSource` from a :class:`Course`, a course-file mapping, a shipped name, a
-    YAML path or ``"random:N"`` (N >= 1 gates per random course); :class:`CourseError`
+    YAML path, ``"random:N"`` (N >= 1 gates per random course) or ``"paper"`` (the paper's
+    gate in its own frame from ``config``, :func:`paper_course`); :class:`CourseError`
     otherwise."""
     if isinstance(arg, CourseSource):
         return arg
+    if isinstance(arg, str) and arg == "paper":
+        return CourseSource(fixed=paper_course(config))
     if isinstance(arg, Course):
         return CourseSource(fixed=arg)
     if isinstance(arg, dict):
@@ -589,6 +628,22 @@ def parse_course_arg(arg, flight_volume=DEFAULT_VOLUME_M):
                               % arg)
         return CourseSource(n_random=n, flight_volume=flight_volume)
     return CourseSource(fixed=load_course(arg))
+
+
+def paper_course(config=None):
+    """The paper's single gate as a one-gate course in its own frame (the gate at the origin):
+    the flight volume is ``config.bounds_m``, the floor its bottom; with :data:`PAPER_RULES` the
+    starts are drawn from ``config.start_region`` (its centre is the course's nominal start).
+
+    :param config: a :class:`gate_sim.config.SimConfig` (default ``SimConfig()``).
+    """
+    from .config import SimConfig
+
+    cfg = SimConfig() if config is None else config
+    b, st = cfg.bounds, cfg.start
+    return Course(name="paper", flight_volume=b, floor_z=float(b[2, 0]),
+                  start=0.5 * (st[:, 0] + st[:, 1]), gates=(GatePose(0.0, 0.0, 0.0, 0.0),),
+                  source="paper (SimConfig bounds_m)", virtual_gate_m=0.0)
 
 
 # -- lap-time lower bound -----------------------------------------------------------------------
@@ -663,9 +718,10 @@ class CourseBatch(object):
         self.lo[:, i], self.hi[:, i] = course.flight_volume[:, 0], course.flight_volume[:, 1]
         self.floor[i] = course.floor_z
 
-    def target_arrays(self, target):
-        """``(x, y, z, yaw, cos, sin)`` (N,) of each drone's target gate (virtual past the end)."""
-        t = self.t[:, self.rows, target]
+    def target_arrays(self, target, rows=None):
+        """``(x, y, z, yaw, cos, sin)`` (N,) of each drone's target gate (virtual past the end);
+        with ``rows``, of those drones only (``target`` then holds their targets)."""
+        t = self.t[:, self.rows if rows is None else rows, target]
         return t[0], t[1], t[2], t[3], t[4], t[5]
 
 
@@ -674,24 +730,36 @@ def _to_frame(px, py, pz, gx, gy, gz, c, s):
     return c * dx + s * dy, -s * dx + c * dy, pz - gz
 
 
-def events_columns(batch, x0, y0, z0, x1, y1, z1, target):
+def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg=None,
+                   before=None):
     """:func:`gate_events` on (N,) coordinate arrays (the envs' component-first layout); also
     returns the target-frame positions before / after and the target's arrays.
 
+    :param overlap_rule: the ``"overlap"`` pass rule (:class:`Rules`), else ``"crossing"``.
+    :param tg: the target's arrays (:meth:`CourseBatch.target_arrays`), if at hand.
+    :param before: the target-frame ``(x, y, z)`` before the period, if at hand (then ``x0, y0,
+        z0`` are not used).
     :return: dict ``outcome, passed, cross_y, cross_z, before (x, y, z), after (x, y, z),
-        target (x, y, z, yaw, cos, sin)``.
+        target (x, y, z, yaw, cos, sin), crash, ground, oob`` (the last three: (N,) bool).
     """
     b = batch
-    tg = b.target_arrays(target)
+    if tg is None:
+        tg = b.target_arrays(target)
     tx, ty, tz, _, tc, ts = tg
-    xa, ya, za = _to_frame(x0, y0, z0, tx, ty, tz, tc, ts)
+    xa, ya, za = _to_frame(x0, y0, z0, tx, ty, tz, tc, ts) if before is None else before
     xb, yb, zb = _to_frame(x1, y1, z1, tx, ty, tz, tc, ts)
-    crossed = (xa < 0.0) & (xb >= 0.0) & (target < b.n_gates)
-    den = np.where(crossed, xb - xa, 1.0)
-    t = np.where(crossed, -xa / den, 0.0)
-    yc = ya + t * (yb - ya)
-    zc = za + t * (zb - za)
-    passed = crossed & (np.abs(yc) <= _SY) & (np.abs(zc) <= _SZ)
+    if overlap_rule:  # the drone box overlaps the target's box, inside its opening
+        yc, zc = yb, zb
+        ayb, azb = np.abs(yb), np.abs(zb)
+        passed = ((np.abs(xb) < _OX) & (ayb < _OY) & (azb < _OZ) & (ayb <= _SY) & (azb <= _SZ)
+                  & (target < b.n_gates))
+    else:
+        crossed = (xa < 0.0) & (xb >= 0.0) & (target < b.n_gates)
+        den = np.where(crossed, xb - xa, 1.0)
+        t = np.where(crossed, -xa / den, 0.0)
+        yc = ya + t * (yb - ya)
+        zc = za + t * (zb - za)
+        passed = crossed & (np.abs(yc) <= _SY) & (np.abs(zc) <= _SZ)
     # every real gate's frame, passed ones included: drone box overlaps the gate box outside
     # its opening (gate_sim.reward's box test)
     DX, DY = x1[:, None] - b.gx, y1[:, None] - b.gy
@@ -709,7 +777,8 @@ def events_columns(batch, x0, y0, z0, x1, y1, z1, target):
     outcome[crash] = GATE_CRASH
     passed &= ~(crash | ground | oob)
     return {"outcome": outcome, "passed": passed, "cross_y": yc, "cross_z": zc,
-            "before": (xa, ya, za), "after": (xb, yb, zb), "target": tg}
+            "before": (xa, ya, za), "after": (xb, yb, zb), "target": tg, "crash": crash,
+            "ground": ground, "oob": oob}
 
 
 def gate_events(batch, prev_pos, pos, target):
@@ -736,10 +805,11 @@ def gate_events(batch, prev_pos, pos, target):
     return ev["outcome"], ev["passed"], np.stack([ev["cross_y"], ev["cross_z"]], axis=1)
 
 
-def observe_columns(batch, S, target, layout):
-    """:func:`observe` on a component-first world state ``S`` (8, N)."""
+def observe_columns(batch, S, target, layout, tg=None, rows=None):
+    """:func:`observe` on a component-first world state ``S`` (8, N) (``tg``: the target's
+    arrays, if at hand; ``rows``: ``S`` and ``target`` are of those drones only)."""
     names = obs_layout_names(layout)
-    tx, ty, tz, tyaw, c, s = batch.target_arrays(target)
+    tx, ty, tz, tyaw, c, s = batch.target_arrays(target, rows) if tg is None else tg
     out = np.empty((S.shape[1], len(names)))
     out[:, 0], out[:, 1], out[:, 2] = _to_frame(S[0], S[1], S[2], tx, ty, tz, c, s)
     out[:, 3] = wrap_angle(S[3] - tyaw)
@@ -748,7 +818,7 @@ def observe_columns(batch, S, target, layout):
     out[:, 6] = S[6]
     out[:, 7] = S[7]
     if len(names) > 8:
-        out[:, 8:12] = batch.nxt[batch.rows, target]
+        out[:, 8:12] = batch.nxt[batch.rows if rows is None else rows, target]
     return out
 
 
@@ -766,7 +836,7 @@ def observe(batch, world_state, target, layout="gate"):
 
 
 def step_reward(x, y, z, yaw, vx, progress_m, passed, cross_y, cross_z, outcome,
-                progress_weight=PROGRESS_WEIGHT_PER_M):
+                progress_weight=PROGRESS_WEIGHT_PER_M, additive=None):
     """The course reward of one period for N drones (docs/course.md), in the frame of the
     target gate the period started with.
 
@@ -777,6 +847,8 @@ def step_reward(x, y, z, yaw, vx, progress_m, passed, cross_y, cross_z, outcome,
     y, z at the crossing, and the yaw bonus); ``gate_crash`` / ``ground_crash`` cost
     ``CRASH_PENALTY``, ``out_of_bounds`` ``OUT_OF_BOUNDS_PENALTY``.
 
+    :param additive: Algorithm 1's penalties that add up (:class:`Rules`): ``(crash, ground,
+        oob)`` (N,) bool masks (:func:`events_columns`); None: one penalty by ``outcome``.
     :return: (N,) float64 rewards.
     """
     ayaw = np.abs(yaw)
@@ -796,22 +868,99 @@ def step_reward(x, y, z, yaw, vx, progress_m, passed, cross_y, cross_z, outcome,
                  for a, b, w in zip(cross_y[idx].tolist(), cross_z[idx].tolist(),
                                     ayaw[idx].tolist())]
         r[idx] += bonus
+    if additive is not None:
+        crash, ground, oob = additive
+        r = np.where(crash, r - reward.CRASH_PENALTY, r)
+        r = np.where(ground, r - reward.CRASH_PENALTY, r)
+        return np.where(oob, r - reward.OUT_OF_BOUNDS_PENALTY, r)
     r = np.where((outcome == GATE_CRASH) | (outcome == GROUND_CRASH), r - reward.CRASH_PENALTY, r)
     return np.where(outcome == OUT_OF_BOUNDS, r - reward.OUT_OF_BOUNDS_PENALTY, r)
 
 
 # -- one drone ----------------------------------------------------------------------------------
-def course_step(course, prev_pos, pos, target):
-    """The course rules for one drone over one period (:func:`gate_events`).
+def _tables(course):
+    """Python-float tables of ``course`` for :func:`period_one` (cached): targets ``(x, y, z,
+    yaw, cos, sin)`` (gates then the two virtual ones), real gates ``(x, y, z, cos, sin)``,
+    volume ``(lo, hi)`` and floor; the same numbers as :class:`CourseBatch`."""
+    t = course._cache.get("tables")
+    if t is None:
+        b = course.batch()
+        n = course.n_gates
+        targets = [tuple(float(v) for v in b.t[:, 0, j]) for j in range(n + 2)]
+        gates = [(float(b.gx[0, j]), float(b.gy[0, j]), float(b.gz[0, j]), float(b.gc[0, j]),
+                  float(b.gs[0, j])) for j in range(n)]
+        t = course._cache["tables"] = (targets, gates, b.lo[:, 0].tolist(), b.hi[:, 0].tolist(),
+                                       float(b.floor[0]), n)
+    return t
 
-    :param prev_pos, pos: (3,) world positions, m. :param target: the target gate index.
-    :return: ``(outcome code, new target)``; the new target is ``target + 1`` when the target
-        gate was passed (outcome ``FINISHED`` if it was the last).
+
+def period_one(course, x0, y0, z0, s, target, rules=COURSE_RULES,
+               progress_weight=PROGRESS_WEIGHT_PER_M):
+    """One drone's period in Python floats: :func:`events_columns` then :func:`step_reward`, the
+    same operations (and bits) as the vectorised envs, without numpy's per-call cost.
+
+    :param x0, y0, z0: world position before the period, m. :param s: the world state after it
+        (8 values). :param target: the target gate index at the period's start.
+    :return: ``(reward, outcome code, passed)`` (no timeout: the caller's).
     """
-    p0 = np.asarray(prev_pos, dtype=np.float64).reshape(1, 3)
-    p1 = np.asarray(pos, dtype=np.float64).reshape(1, 3)
-    out, passed, _ = gate_events(course.batch(), p0, p1, np.array([int(target)]))
-    return int(out[0]), int(target) + int(passed[0])
+    targets, gates, lo, hi, floor, n = _tables(course)
+    tx, ty, tz, tyaw, c, sn = targets[target]
+    x1, y1, z1 = float(s[0]), float(s[1]), float(s[2])
+    dx, dy = x0 - tx, y0 - ty
+    xa, ya, za = c * dx + sn * dy, -sn * dx + c * dy, z0 - tz
+    dx, dy = x1 - tx, y1 - ty
+    xb, yb, zb = c * dx + sn * dy, -sn * dx + c * dy, z1 - tz
+    live = target < n
+    if rules.pass_rule == "overlap":
+        yc, zc = yb, zb
+        ayb, azb = abs(yb), abs(zb)
+        passed = (live and abs(xb) < _OX and ayb < _OY and azb < _OZ and ayb <= _SY
+                  and azb <= _SZ)
+    else:
+        passed = False
+        if xa < 0.0 and xb >= 0.0 and live:
+            t = -xa / (xb - xa)
+            yc, zc = ya + t * (yb - ya), za + t * (zb - za)
+            passed = abs(yc) <= _SY and abs(zc) <= _SZ
+    crash = False
+    for gx, gy, gz, gc, gs in gates:
+        DX, DY = x1 - gx, y1 - gy
+        ay, az = abs(gc * DY - gs * DX), abs(z1 - gz)
+        if abs(gc * DX + gs * DY) < _OX and ay < _OY and az < _OZ and (ay > _SY or az > _SZ):
+            crash = True
+            break
+    ground = z1 < floor
+    oob = (x1 < lo[0] or x1 > hi[0] or y1 < lo[1] or y1 > hi[1] or z1 < lo[2] or z1 > hi[2])
+    outcome = (GATE_CRASH if crash else GROUND_CRASH if ground else OUT_OF_BOUNDS if oob
+               else FINISHED if passed and target + 1 >= n else NONE)
+    passed = passed and not (crash or ground or oob)
+    # the reward (step_reward's operations)
+    yaw = float(wrap_angle(float(s[3]) - tyaw))
+    vx = c * float(s[4]) + sn * float(s[5])
+    ayaw = abs(yaw)
+    r = reward.YAW_WEIGHT * (math.pi / 4.0 - ayaw)
+    if xb < 0.0 and vx > 0.0:
+        r = r + reward.PROXIMITY_WEIGHT * (1.0 - (xb * xb + yb * yb + zb * zb)
+                                           / reward.PROXIMITY_NORM_M2)
+    elif xb > 0.0:
+        r = r - reward.PASSED_PENALTY
+    else:
+        r = r - reward.IDLE_PENALTY
+    progress = math.sqrt(xa * xa + ya * ya + za * za) - math.sqrt(xb * xb + yb * yb + zb * zb)
+    r = r + progress_weight * progress
+    if passed:
+        centre = reward.CENTRE_BASE ** (-(yc * yc + zc * zc))
+        r += (reward.SUCCESS_BONUS + reward.CENTRE_BONUS * centre
+              + (reward.YAW_BONUS * (1.0 - 3.0 * ayaw / math.pi)
+                 if ayaw < reward.YAW_BONUS_LIMIT_RAD else 0.0))
+    if rules.additive_penalties:
+        r = r - reward.CRASH_PENALTY * crash - reward.CRASH_PENALTY * ground \
+            - reward.OUT_OF_BOUNDS_PENALTY * oob
+    elif outcome == GATE_CRASH or outcome == GROUND_CRASH:
+        r = r - reward.CRASH_PENALTY
+    elif outcome == OUT_OF_BOUNDS:
+        r = r - reward.OUT_OF_BOUNDS_PENALTY
+    return r, outcome, passed
 
 
 class CourseProgress(object):
@@ -850,12 +999,15 @@ class CourseProgress(object):
         if self.done:
             raise RuntimeError("the course episode has ended (%s): call reset()"
                                % COURSE_OUTCOMES[self.outcome])
-        outcome, target = course_step(self.course, prev_pos, pos, self.target)
-        passed = target != self.target
+        p0 = np.asarray(prev_pos, dtype=np.float64).reshape(3)
+        s = np.zeros(spec.STATE_DIM)
+        s[0:3] = np.asarray(pos, dtype=np.float64).reshape(3)
+        _, outcome, passed = period_one(self.course, float(p0[0]), float(p0[1]), float(p0[2]),
+                                        s, self.target)
         self.steps += 1
         self.steps_since_pass = 0 if passed else self.steps_since_pass + 1
         if passed:
-            self.target = target
+            self.target += 1
             self.gates_passed += 1
         if (outcome == NONE and self.max_steps_without_pass is not None
                 and self.steps_since_pass >= self.max_steps_without_pass):

@@ -1,19 +1,33 @@
-"""``gate_sim/GateCourse-v0``: a race course of gates in order as a gymnasium environment.
+"""``gate_sim/GateCourse-v0``: one drone on a course of gates in order, the one single-drone env
+of the gate task (``gate_sim/GateFlight-v0``, :class:`gate_sim.env.GateFlightEnv`, configures it
+for the paper's gate).
 
 ``gymnasium.make("gate_sim/GateCourse-v0", course=FILE | NAME | "random:N",
-observation="gate" | "gate+next", stochastic=..., config=SimConfig(...))``. One drone of
-:class:`gate_sim.course_vec_env.VecGateCourse` (so both apply the same step, rules and reward);
-the course contract is :mod:`gate_sim.course`, the reward and rules ``docs/course.md``.
+observation="gate" | "gate+next", stochastic=..., config=SimConfig(...))``. A step is the
+vectorised env's period (:class:`gate_sim.course_vec_env.VecGateCourse`) in Python floats
+(:func:`gate_sim.course.period_one`), the same bits without numpy's per-call cost; the course
+contract is :mod:`gate_sim.course`, the reward and rules ``docs/course.md``.
 """
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
 
-from . import spec
-from .course import COURSE_OUTCOMES, PROGRESS_WEIGHT_PER_M, VIRTUAL_GATE_DISTANCE_M
-from .course_vec_env import VecGateCourse
-from .episode import check_state
+from . import noise, spec
+from .config import SimConfig
+from .course import (
+    COURSE_RULES,
+    PROGRESS_WEIGHT_PER_M,
+    VIRTUAL_GATE_DISTANCE_M,
+    _tables,
+    obs_layout_names,
+    parse_course_arg,
+    period_one,
+)
+from .episode import check_action, check_state, episode_init
+from .reward import NONE, TIMEOUT
+from .sim_step import CommandDelay, EpisodeNoise, advance_period
+from .spec import wrap_angle
 
 
 def course_observation_space(layout_dim, extent_m):
@@ -32,100 +46,165 @@ def course_observation_space(layout_dim, extent_m):
 
 
 class GateCourseEnv(gym.Env):
-    """One drone on a race course.
+    """One drone on a course.
 
-    :param course: a :class:`gate_sim.course.Course`, a shipped name, a YAML path or
-        ``"random:N"`` (a new random course per reset, drawn from ``np_random``).
+    :param course: a :class:`gate_sim.course.Course`, a shipped name, a YAML path,
+        ``"random:N"`` (a new random course per reset, drawn from ``np_random``) or ``"paper"``.
     :param observation: ``"gate"`` (8 values) or ``"gate+next"`` (12).
     :param stochastic: the paper's stochastic model; ignored when ``config`` is given.
     :param config: a :class:`gate_sim.config.SimConfig`; keyword ``overrides`` apply on top;
         ``max_episode_steps`` is the limit of steps without passing the target (timeout).
     :param progress_weight: reward progress weight, 1/m.
+    :param rules: :class:`gate_sim.course.Rules` (pass rule, penalties, starts, outcome names).
 
-    ``reset(options={"course": ..., "state": [8 world values]})``: the course source from now
-    on, and a start state (else the course's start, at rest). ``info``: ``target``,
-    ``gates_passed``, ``n_gates``, ``course`` (name), ``passed`` (a gate passed in this step);
-    ``outcome`` (a :data:`COURSE_OUTCOMES` name) on the last step.
+    ``reset(options={"course": ..., "state": [8 values]})``: the course source from now on, and
+    a start state in the course frame (else the course's start at rest, or a draw over the start
+    region). ``info``: ``target``, ``gates_passed``, ``n_gates``, ``course`` (name), ``passed``
+    (a gate passed in this step); ``outcome`` (a ``rules.outcome_names`` name) and ``tau`` on the
+    last step.
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, course="random:5", observation="gate", stochastic=False, config=None,
-                 progress_weight=PROGRESS_WEIGHT_PER_M, render_mode=None, **overrides):
-        if render_mode is not None:
-            raise ValueError("GateCourseEnv has no render modes, got %r" % (render_mode,))
-        self.render_mode = None
-        self._venv = VecGateCourse(1, course=course, observation=observation,
-                                   stochastic=stochastic, config=config, autoreset=False,
-                                   progress_weight=progress_weight, **overrides)
-        self.config = self._venv.config
-        self.obs_names = self._venv.obs_names
-        self._extent = self._venv.max_extent_m
-        self.observation_space = course_observation_space(self._venv.obs_dim, self._extent)
+                 progress_weight=PROGRESS_WEIGHT_PER_M, render_mode=None, rules=COURSE_RULES,
+                 **overrides):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError("render_mode must be one of %s, got %r"
+                             % (self.metadata["render_modes"], render_mode))
+        self.render_mode = render_mode
+        if config is None:
+            config = SimConfig(stochastic=bool(stochastic))
+        self.config = cfg = SimConfig.from_dict(overrides, base=config) if overrides else config
+        self.rules = rules
+        self.layout = observation
+        self.obs_names = obs_layout_names(observation)
+        self.progress_weight = float(progress_weight)
+        self._source = parse_course_arg(course, config=cfg)
+        self._extent = self._source.max_extent_m
+        self.observation_space = course_observation_space(len(self.obs_names), self._extent)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (spec.ACTION_DIM,), np.float32)
-        self._over = True
+        self._state = np.zeros(spec.STATE_DIM)
+        self._prev_cmd = np.zeros(4)
+        self._a = self._b = self._tau = np.zeros(4)
+        self._delay = CommandDelay(cfg.latency_steps_max)
+        self._latency = 0
+        self._noise = None
+        self._course = None
+        self._steps = self._since = self._target = self._passed = 0
+        self._over = True  # until the first reset
 
-    def _info(self):
-        v = self._venv
-        return {"target": int(v.target[0]), "gates_passed": int(v.gates_passed[0]),
-                "n_gates": int(v.courses[0].n_gates), "course": v.courses[0].name}
+    def _info(self, passed=None):
+        """The per-step ``info`` entries (``passed``: this step's, None at a reset)."""
+        info = {"target": self._target, "gates_passed": self._passed,
+                "n_gates": int(self._course.n_gates), "course": self._course.name}
+        if passed is not None:
+            info["passed"] = bool(passed)
+        return info
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        v = self._venv
-        options = dict(options or {})
-        state = options.get("state")
-        if state is not None:  # refuse before touching np_random, so a bad call changes nothing
-            options["state"] = check_state(state, 1)
+        cfg = self.config
+        options = options or {}
+        states = options.get("state")
+        if states is not None:  # refuse before touching np_random, so a bad call changes nothing
+            states = check_state(states, 1)
         if options.get("course") is not None:
-            sources = v._parse_sources(options["course"])
-            extent = max(src.max_extent_m for src in sources)
-            if extent > self._extent + 1e-9:
+            src = parse_course_arg(options["course"], config=cfg)
+            if src.max_extent_m > self._extent + 1e-9:
                 raise ValueError(
                     "options['course']: its flight volume (diagonal %.1f m) is larger than the "
                     "one this env's observation space was made for (%.1f m); make a new env"
-                    % (extent, self._extent))
-            options["course"] = sources
-        v._rngs = [self.np_random]
-        v._needs_reset = False
-        obs, _ = v.reset(options=options)
+                    % (src.max_extent_m, self._extent))
+            self._source = src
+        self._course = course = self._source.draw(self.np_random)  # course first, then the key
+        key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
+        if states is None and not self.rules.random_start:
+            states = course.start_state()[None, :]
+        s, a, b, tau, latency = episode_init(cfg, key, states)
+        self._state = s[0]
+        self._prev_cmd = self._state[4:8].copy()  # steady state at reset
+        self._a, self._b, self._tau = a[0], b[0], tau[0]
+        self._latency = int(latency[0])
+        self._delay.start(self._latency, self._prev_cmd)
+        self._noise = EpisodeNoise(cfg, key[0]) if cfg.stochastic else None
+        self._steps = self._since = self._target = self._passed = 0
         self._over = False
+        self._on_reset()
         info = self._info()
-        info.update(tau=v.tau[0].copy(), latency_steps=int(v.latency[0]))
-        return obs[0], info
+        info.update(tau=self._tau.copy(), latency_steps=self._latency)
+        return self._observe(), info
+
+    def _observe(self):
+        """The observation (:func:`gate_sim.course.observe`) in Python floats, float32."""
+        tx, ty, tz, tyaw, c, s = _tables(self._course)[0][self._target]
+        st = self._state
+        dx, dy = float(st[0]) - tx, float(st[1]) - ty
+        vx, vy = float(st[4]), float(st[5])
+        obs = [c * dx + s * dy, -s * dx + c * dy, float(st[2]) - tz,
+               float(wrap_angle(float(st[3]) - tyaw)), c * vx + s * vy, -s * vx + c * vy,
+               float(st[6]), float(st[7])]
+        if len(self.obs_names) > 8:
+            obs += self._course.batch().nxt[0, self._target].tolist()
+        return np.array(obs, dtype=np.float32)
 
     def step(self, action):
         if self._over:
             raise RuntimeError(
                 "the episode has ended (terminated or truncated): call reset() first")
-        act = np.asarray(action, dtype=np.float64)
-        if act.shape != (spec.ACTION_DIM,):
-            raise ValueError("action must have shape (%d,), got %s" % (spec.ACTION_DIM, act.shape))
-        obs, r, term, trunc, vinfo = self._venv.step(act.reshape(1, spec.ACTION_DIM))
-        terminated, truncated = bool(term[0]), bool(trunc[0])
-        info = self._info()
-        info["target"] = int(vinfo["target"][0])
-        info["gates_passed"] = int(vinfo["gates_passed"][0])
-        info["passed"] = bool(vinfo["passed"][0])
+        act = check_action(action)
+        cfg = self.config
+        k = self._steps = self._steps + 1
+        vn, kick = (None, None) if self._noise is None else self._noise.at(k)
+        st = self._state
+        x0, y0, z0 = float(st[0]), float(st[1]), float(st[2])
+        _, _, _, _, c, s = _tables(self._course)[0][self._target]
+        cmd = spec.scale_action(act)  # in the target gate's frame, rotated into the course's
+        cx, cy = float(cmd[0]), float(cmd[1])
+        cmd[0], cmd[1] = c * cx - s * cy, s * cx + c * cy
+        advance_period(st, self._prev_cmd, self._a, self._b, cmd, cfg.ts_s, self._delay, vn,
+                       kick)
+        reward, outcome, passed = period_one(self._course, x0, y0, z0, st, self._target,
+                                             self.rules, self.progress_weight)
+        self._since = 0 if passed else self._since + 1
+        self._target += passed
+        self._passed += passed
+        if outcome == NONE and self._since >= cfg.max_episode_steps:
+            outcome = TIMEOUT
+        terminated = outcome != NONE and outcome != TIMEOUT
+        truncated = outcome == TIMEOUT
+        info = self._info(passed)
         if terminated or truncated:
             self._over = True
-            info["outcome"] = COURSE_OUTCOMES[int(vinfo["outcome"][0])]
-        return obs[0], float(r[0]), terminated, truncated, info
+            info["outcome"] = self.rules.outcome_names[outcome]
+            info["tau"] = self._tau.copy()
+        self._on_step()
+        return self._observe(), float(reward), bool(terminated), bool(truncated), info
+
+    def _on_reset(self):
+        """Hook after a reset (rendering)."""
+
+    def _on_step(self):
+        """Hook after a step (rendering)."""
 
     @property
     def world_state(self):
-        """Copy of the current float64 world ENU state ``[x, y, z, yaw, vx, vy, vz, yaw_rate]``."""
-        return self._venv.world_state[0].copy()
+        """Copy of the current float64 state in the course frame (world ENU on a course)
+        ``[x, y, z, yaw, vx, vy, vz, yaw_rate]``."""
+        return self._state.copy()
+
+    state = world_state
 
     @property
     def course(self):
         """The current episode's :class:`gate_sim.course.Course`."""
-        return self._venv.courses[0]
+        return self._course
 
     @property
     def target(self):
-        return int(self._venv.target[0])
+        return self._target
 
     @property
     def gates_passed(self):
-        return int(self._venv.gates_passed[0])
+        return self._passed
+

@@ -1,57 +1,83 @@
-"""N drones on race courses stepped in one numpy call (no gymnasium or ROS needed).
+"""N drones on courses stepped in one numpy call (no gymnasium or ROS needed): the one vectorised
+env of the gate task. The paper's single gate is the one-gate course ``"paper"`` with
+:data:`gate_sim.course.PAPER_RULES` (:class:`gate_sim.vec_env.VecGateFlight` configures it).
 
-The :class:`gate_sim.vec_env.VecGateFlight` interface (same-step autoreset,
-``info["final_observation"]``, ``done_index``, ``outcome`` codes, ``episode_return``,
-``episode_length``) on courses: physics in the world frame (the paper's lag per world axis,
-:func:`gate_sim.sim_step.advance_period`), actions in the target gate's frame, the rules,
-observation and reward of :mod:`gate_sim.course`. For the same seeds and actions drone ``i``
-follows exactly a :class:`gate_sim.course_env.GateCourseEnv` reset with seed ``seeds[i]``.
-docs/course.md.
+gymnasium's vector conventions with "same-step" autoreset: a finished drone's
+``info["final_observation"][i]``, ``info["outcome"][i]``, ``done_index``, ``episode_return``,
+``episode_length``; ``autoreset=False`` freezes it (reward 0, outcome "none") until ``reset``.
+Physics in the course frame (the paper's lag per axis, :func:`gate_sim.sim_step.advance_period`),
+actions in the target gate's frame, the rules, observation and reward of :mod:`gate_sim.course`.
+For the same seeds and actions drone ``i`` follows exactly a
+:class:`gate_sim.course_env.GateCourseEnv` reset with seed ``seeds[i]``. docs/course.md.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from . import noise
+from . import noise, spec
+from .config import SimConfig
 from .course import (
+    COURSE_RULES,
     PROGRESS_WEIGHT_PER_M,
     CourseBatch,
     CourseError,
+    _to_frame,
     events_columns,
     obs_layout_names,
     observe_columns,
     parse_course_arg,
     step_reward,
 )
-from .reward import NONE, apply_timeout
-from .sim_step import advance_period, batch_noise
+from .episode import check_action, check_state, episode_init
+from .reward import NONE, apply_timeout, episode_end
+from .sim_step import CommandDelay, advance_period, batch_noise
 from .spec import wrap_angle
-from .vec_base import VecDrones
 
 
-class VecGateCourse(VecDrones):
+class VecGateCourse:
     """Vectorised course task: ``num_envs`` independent drones, each on its own course.
 
+    :param num_envs: number of drones N.
     :param course: where each episode's course comes from: a :class:`gate_sim.course.Course`,
-        a shipped name, a YAML path or ``"random:N"`` (a new random N-gate course per episode,
-        drawn from the drone's generator); or a list of ``num_envs`` of those, one per drone.
+        a shipped name, a YAML path, ``"random:N"`` (a new random N-gate course per episode,
+        drawn from the drone's generator) or ``"paper"``; or a list of ``num_envs`` of those.
     :param observation: ``"gate"`` (8 values) or ``"gate+next"`` (12), :data:`OBS_LAYOUTS`.
     :param stochastic: the paper's stochastic model (ignored if ``config`` is given).
-    :param config: a :class:`SimConfig` (its ``bounds_m`` / ``start_region`` are not used: the
-        course gives them); ``overrides`` apply on top. ``max_episode_steps`` is the limit of
-        periods without passing the target gate (timeout).
+    :param config: a :class:`SimConfig` (its ``bounds_m`` / ``start_region`` are used by the
+        ``"paper"`` course only); ``overrides`` apply on top. ``max_episode_steps`` is the limit
+        of periods without passing the target gate (timeout).
     :param autoreset: reset finished drones in the same step; False freezes them until reset.
     :param progress_weight: the reward's progress weight, 1/m (:func:`course.step_reward`).
+    :param rules: :class:`gate_sim.course.Rules` (pass rule, penalties, starts, outcome names).
 
-    The world state is stored component-first, (8, N); :attr:`world_state` is an (N, 8) view.
-    The shared bookkeeping is :class:`gate_sim.vec_base.VecDrones`.
+    The state is stored component-first, (8, N); :attr:`world_state` is an (N, 8) view.
     """
 
     def __init__(self, num_envs, course="random:5", observation="gate", stochastic=False,
                  config=None, autoreset=True, progress_weight=PROGRESS_WEIGHT_PER_M,
-                 **overrides):
-        super().__init__(num_envs, stochastic, config, autoreset, overrides)
-        n = self.num_envs
+                 rules=COURSE_RULES, **overrides):
+        if int(num_envs) < 1:
+            raise ValueError("num_envs must be >= 1, got %r" % (num_envs,))
+        if config is None:
+            config = SimConfig(stochastic=bool(stochastic))
+        self.config = SimConfig.from_dict(overrides, base=config) if overrides else config
+        self.num_envs = n = int(num_envs)
+        self.autoreset = bool(autoreset)
+        self.rules = rules
+        self._S = np.zeros((spec.STATE_DIM, n))
+        self._prev = np.zeros((4, n))
+        self._a = np.zeros((4, n))
+        self._b = np.zeros((4, n))
+        self._tau = np.zeros((4, n))
+        self._cmd = np.zeros((4, n))
+        self._delay = CommandDelay(self.config.latency_steps_max, n)
+        self.keys = np.zeros(n, dtype=np.uint64)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.episode_return = np.zeros(n)
+        self.active = np.ones(n, dtype=bool)
+        self._scale = spec.ACTION_SCALE.reshape(4, 1)
+        self._rngs = [np.random.default_rng() for _ in range(n)]
+        self._needs_reset = True
         self.layout = observation
         self.obs_names = obs_layout_names(observation)
         self.obs_dim = len(self.obs_names)
@@ -63,12 +89,22 @@ class VecGateCourse(VecDrones):
         self.gates_passed = np.zeros(n, dtype=np.int64)
         self._passed_now = np.zeros(n, dtype=np.int64)  # gates passed in the current step call
         self._batch = None
+        self._tg = None  # the targets' arrays (CourseBatch.target_arrays), None: to look up
+        # the target frame after the last period: ((x, y, z), (yaw, vx) or None), None: stale
+        self._after = None
 
-    # (N, .) views of the component-first arrays (tau, prev_cmd, latency: VecDrones)
+    # (N, .) views of the component-first arrays
     world_state = property(lambda self: self._S.T,
-                           doc="(N, 8) world ENU states [x, y, z, yaw, vx, vy, vz, yaw_rate] "
-                               "(a view).")
-    state = property(lambda self: self._S.T, doc="Alias of :attr:`world_state` (world frame).")
+                           doc="(N, 8) course-frame states [x, y, z, yaw, vx, vy, vz, yaw_rate] "
+                               "(a view; world ENU on a course, the gate frame on the paper's).")
+    state = property(lambda self: self._S.T, doc="Alias of :attr:`world_state`.")
+    tau = property(lambda self: self._tau.T, doc="(N, 4) response times of the episodes, s.")
+    a = property(lambda self: self._a.T, doc="(N, 4) Tustin a coefficients.")
+    b = property(lambda self: self._b.T, doc="(N, 4) Tustin b coefficients.")
+    prev_cmd = property(lambda self: self._prev.T,
+                        doc="(N, 4) previous SI commands in the course frame.")
+    latency = property(lambda self: self._delay.latency.copy(),
+                       doc="(N,) command latency, periods.")
 
     @property
     def courses(self):
@@ -86,29 +122,48 @@ class VecGateCourse(VecDrones):
         """(N, 8) float64 states in each drone's target-gate frame (the observation's first 8)."""
         return observe_columns(self._batch, self._S, self.target, "gate")
 
+    def seed_list(self, seed):
+        """Per-drone seeds: an int ``s`` gives ``s, s+1, ...``; a sequence is taken as is."""
+        if seed is None:
+            return [None] * self.num_envs
+        if np.ndim(seed) == 0:
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = [int(s) for s in seed]
+        if len(seeds) != self.num_envs:
+            raise ValueError("seed must have %d entries, got %d" % (self.num_envs, len(seeds)))
+        return seeds
+
     # ------------------------------------------------------------------------------------
     def _parse_sources(self, course):
         if isinstance(course, (list, tuple)):
             if len(course) != self.num_envs:
                 raise CourseError("course list must have %d entries (one per drone), got %d"
                                   % (self.num_envs, len(course)))
-            return [parse_course_arg(c) for c in course]
-        src = parse_course_arg(course)
+            return [parse_course_arg(c, config=self.config) for c in course]
+        src = parse_course_arg(course, config=self.config)
         return [src] * self.num_envs
 
     def reset(self, seed=None, options=None):
         """Reset all drones. ``options["course"]`` sets the course source(s) from now on (as the
-        constructor's ``course``); ``options["state"]`` gives (N, 8) world start states (else
-        each course's start, at rest)."""
+        constructor's ``course``); ``options["state"]`` gives (N, 8) start states in the course
+        frame (else each course's start, at rest, or a draw over the start region)."""
         options = options or {}
-        states = self._start_states(options)
+        states = options.get("state")  # checked before anything touches the generators
+        states = None if states is None else check_state(states, self.num_envs)
         if options.get("course") is not None:
             self._sources = self._parse_sources(options["course"])
-        return self._reset_all(seed, states, first=True)
+        if seed is not None or self._needs_reset:
+            self._rngs = [np.random.default_rng(s) for s in self.seed_list(seed)]
+        self._begin(np.arange(self.num_envs), states, first=True)
+        self.active[:] = True
+        self._needs_reset = False
+        return self._observation(), {}
 
     def _begin(self, idx, states=None, first=False):
+        """Episode start of drones ``idx``: course first, then the episode key, from each drone's
+        generator; state, lag, delay, counters."""
         courses, keys = [], []
-        for i in idx:  # course first, then the episode key, from the drone's generator
+        for i in idx:
             courses.append(self._sources[i].draw(self._rngs[i]))
             keys.append(noise.key_from_generator(self._rngs[i]))
         keys = np.array(keys, dtype=np.uint64)
@@ -116,33 +171,66 @@ class VecGateCourse(VecDrones):
             self._batch = CourseBatch(courses)
         else:
             for i, c in zip(idx, courses):
-                self._batch.set(i, c)
-        starts = states if states is not None else np.stack([c.start_state() for c in courses])
-        self._start_episodes(idx, keys, starts)
+                if self._batch.courses[i] is not c:  # a fixed course stays set
+                    self._batch.set(i, c)
+        if states is None and not self.rules.random_start:
+            states = np.stack([c.start_state() for c in courses])
+        s, a, b, tau, latency = episode_init(self.config, keys, states)
+        self._S[:, idx] = s.T
+        self._prev[:, idx] = s[:, 4:8].T  # steady state: previous command = initial velocity
+        self._a[:, idx], self._b[:, idx], self._tau[:, idx] = a.T, b.T, tau.T
+        self._delay.start(latency, s[:, 4:8].T, idx)
+        self.keys[idx] = keys
+        self.steps[idx] = 0
+        self.episode_return[idx] = 0.0
         self.steps_since_pass[idx] = 0
         self.target[idx] = 0
         self.gates_passed[idx] = 0
+        self._tg = self._after = None
+
+    def _targets(self):
+        if self._tg is None:
+            self._tg = self._batch.target_arrays(self.target)
+        return self._tg
 
     def _observation(self):
-        return observe_columns(self._batch, self._S, self.target, self.layout).astype(np.float32)
+        """(N, D) float32 observations (:func:`gate_sim.course.observe_columns`), from the
+        target frame the last period computed when it still holds."""
+        tg = self._targets()
+        if self._after is None or self._after[1] is None:
+            return observe_columns(self._batch, self._S, self.target, self.layout,
+                                   tg).astype(np.float32)
+        S = self._S
+        (x, y, z), (yaw, vx) = self._after
+        out = np.empty((self.num_envs, self.obs_dim), dtype=np.float32)
+        out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4] = x, y, z, yaw, vx
+        out[:, 5] = -tg[5] * S[4] + tg[4] * S[5]
+        out[:, 6] = S[6]
+        out[:, 7] = S[7]
+        if self.obs_dim > 8:
+            out[:, 8:12] = self._batch.nxt[self._batch.rows, self.target]
+        return out
 
     # ------------------------------------------------------------------------------------
     def _substep(self, cmd, live):
         """One period for all drones with gate-frame SI commands ``cmd`` (4, N), rotated into
-        the world with each drone's current target; drones where ``live`` is False keep their
-        state. Gates passed are counted into ``_passed_now``.
+        the course frame with each drone's current target; drones where ``live`` is False keep
+        their state. Gates passed are counted into ``_passed_now``.
 
         :return: ``(reward (N,), outcome (N,) int8)``.
         """
-        cfg = self.config
+        cfg, rules = self.config, self.rules
         S = self._S
         frozen = None if live.all() else ~live
         if frozen is not None:
             saved = (S[:, frozen], self._prev[:, frozen], self.steps[frozen],
                      self.steps_since_pass[frozen], self.target[frozen],
                      self.gates_passed[frozen])
-        x0, y0, z0 = S[0].copy(), S[1].copy(), S[2].copy()
-        _, _, _, _, c, s = self._batch.target_arrays(self.target)
+        tg = self._targets()
+        if self._after is None:
+            self._after = _to_frame(S[0], S[1], S[2], tg[0], tg[1], tg[2], tg[4], tg[5]), None
+        before = self._after[0]
+        _, _, _, tyaw, c, s = tg
         w = self._wcmd  # frames.gate_command_to_world, vectorised, with the current target
         w[0] = c * cmd[0] - s * cmd[1]
         w[1] = s * cmd[0] + c * cmd[1]
@@ -153,19 +241,25 @@ class VecGateCourse(VecDrones):
         vn, kick, kick_cols = batch_noise(cfg, self.keys, self.steps)
         advance_period(S, self._prev, self._a, self._b, w, cfg.ts_s, self._delay, vn, kick,
                        kick_cols)
-        ev = events_columns(self._batch, x0, y0, z0, S[0], S[1], S[2], self.target)
+        ev = events_columns(self._batch, None, None, None, S[0], S[1], S[2], self.target,
+                            rules.pass_rule == "overlap", tg, before)
         outcome, passed = ev["outcome"], ev["passed"]
         xa, ya, za = ev["before"]
         xb, yb, zb = ev["after"]
-        _, _, _, tyaw, c, s = ev["target"]
         yaw = wrap_angle(S[3] - tyaw)
         vx = c * S[4] + s * S[5]
-        progress = np.sqrt(xa * xa + ya * ya + za * za) - np.sqrt(xb * xb + yb * yb + zb * zb)
+        progress = 0.0
+        if self.progress_weight:
+            progress = np.sqrt(xa * xa + ya * ya + za * za) - np.sqrt(xb * xb + yb * yb + zb * zb)
+        additive = (ev["crash"], ev["ground"], ev["oob"]) if rules.additive_penalties else None
         reward = step_reward(xb, yb, zb, yaw, vx, progress, passed, ev["cross_y"], ev["cross_z"],
-                             outcome, self.progress_weight)
-        self.target += passed
-        self.gates_passed += passed
-        self.steps_since_pass[passed] = 0
+                             outcome, self.progress_weight, additive)
+        self._after = ev["after"], (yaw, vx)  # the target frame after the period
+        if passed.any():
+            self.target += passed
+            self.gates_passed += passed
+            self.steps_since_pass[passed] = 0
+            self._tg = self._after = None
         apply_timeout(outcome, self.steps_since_pass, cfg.max_episode_steps)
         if frozen is not None:
             (S[:, frozen], self._prev[:, frozen], self.steps[frozen],
@@ -174,6 +268,7 @@ class VecGateCourse(VecDrones):
             reward[frozen] = 0.0
             outcome[frozen] = NONE
             passed &= live
+            self._tg = self._after = None
         self._passed_now += passed
         return reward, outcome
 
@@ -182,19 +277,53 @@ class VecGateCourse(VecDrones):
 
         Each action is clipped to [-1, 1] and scaled (:data:`spec.ACTION_SCALE`): an SI command
         in the frame of the drone's target gate, held for ``repeat`` periods and rotated into the
-        world each period with the then current target (as repeating the action on
+        course frame each period with the then current target (as repeating the action on
         :class:`GateCourseEnv`; rewards add up; a drone whose episode ends part-way is frozen
-        for the rest of the call).
+        for the rest of the call, so each returned transition belongs to one episode).
 
         :return: ``obs, reward, terminated, truncated, info``: ``info["outcome"]`` (N,) codes
-            (:data:`gate_sim.course.COURSE_OUTCOMES`), ``"target"`` and ``"gates_passed"`` (N,)
-            (for a finished drone: of the episode that ended), ``"passed"`` (N,) gates passed
-            in this call; when a drone's episode ended also ``final_observation``,
-            ``episode_return``, ``episode_length`` (periods) and ``done_index``.
+            (names: ``rules.outcome_names``), ``"target"`` and ``"gates_passed"`` (N,) (for a
+            finished drone: of the episode that ended), ``"passed"`` (N,) gates passed in this
+            call; when a drone's episode ended also ``final_observation``, ``episode_return``,
+            ``episode_length`` (periods) and ``done_index``.
         """
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        act = check_action(actions, self.num_envs)
+        if int(repeat) < 1:
+            raise ValueError("repeat must be >= 1, got %r" % (repeat,))
         self._passed_now = np.zeros(self.num_envs, dtype=np.int64)
-        return self._step(actions, repeat)
-
-    def _step_info(self):
-        return {"target": self.target.copy(), "gates_passed": self.gates_passed.copy(),
-                "passed": self._passed_now}
+        cmd = self._cmd
+        np.clip(act.T, -1.0, 1.0, out=cmd)
+        cmd *= self._scale  # spec.scale_action, component-first
+        live = self.active.copy()
+        total = np.zeros(self.num_envs)
+        outcome = np.zeros(self.num_envs, dtype=np.int8)
+        for _ in range(int(repeat)):
+            r, out = self._substep(cmd, live)
+            total += r
+            ended = out != NONE
+            if ended.any():
+                outcome[ended] = out[ended]
+                live &= ~ended
+                if not live.any():
+                    break
+        terminated, truncated = episode_end(outcome)
+        self.episode_return += total
+        obs = self._observation()
+        done = terminated | truncated
+        info = {"outcome": outcome, "target": self.target.copy(),
+                "gates_passed": self.gates_passed.copy(), "passed": self._passed_now}
+        if done.any():
+            idx = np.flatnonzero(done)
+            info["final_observation"] = obs.copy()
+            info["episode_return"] = self.episode_return.copy()
+            info["episode_length"] = self.steps.copy()
+            info["done_index"] = idx
+            if self.autoreset:
+                self._begin(idx)
+                obs[idx] = observe_columns(self._batch, self._S[:, idx], self.target[idx],
+                                           self.layout, rows=idx)
+            else:
+                self.active[idx] = False
+        return obs, total, terminated, truncated, info

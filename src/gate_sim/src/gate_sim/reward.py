@@ -1,9 +1,9 @@
-"""The paper's reward and episode outcomes (Algorithm 1), for one drone and for N drones, and the
-episode time limit (:func:`apply_timeout`).
+"""The paper's reward constants and outcome codes (Algorithm 1), Algorithm 1 of a gate-frame
+state (:func:`reward_outcome`, through :mod:`gate_sim.course`'s one implementation of the rules)
+and the episode time limit (:func:`apply_timeout`).
 
-:func:`reward_outcome` (Python floats) and :func:`reward_outcome_columns` (numpy) evaluate the
-gate-frame state after a step in the same operation order; a test checks that they agree.
-Outcome precedence: success / gate_crash, then ground_crash, then out_of_bounds; penalties add up.
+Outcome precedence: gate_crash, then ground_crash, then out_of_bounds, then success; the paper's
+penalties add up.
 """
 from __future__ import annotations
 
@@ -33,16 +33,32 @@ OUT_OF_BOUNDS_PENALTY = 5.0
 
 #: Box overlap distances (x, y, z): the drone's and the gate's half sizes added, m.
 OVERLAP_M = spec.DRONE_HALF_M + spec.GATE_HALF_M
-_OX, _OY, _OZ = (float(v) for v in OVERLAP_M)
 #: Success region: the drone inside the opening, |y| <= SUCCESS_Y_M and |z| <= SUCCESS_Z_M.
 SUCCESS_Y_M = float(spec.GATE_OPENING_HALF_M[0] - spec.DRONE_HALF_M[1])  # |y| + 0.3 <= 0.78
 SUCCESS_Z_M = float(spec.GATE_OPENING_HALF_M[1] - spec.DRONE_HALF_M[2])  # |z| + 0.1 <= 0.49
-_SY, _SZ = SUCCESS_Y_M, SUCCESS_Z_M
-_QUARTER_PI = math.pi / 4.0
+
+
+def _paper(bounds):
+    """The paper's course with drone-centre bounds ``bounds`` (cached per bounds)."""
+    from .course import Course, GatePose
+
+    key = tuple(float(v) for v in np.asarray(bounds, dtype=np.float64).ravel())
+    c = _PAPER_COURSES.get(key)
+    if c is None:
+        b = np.array(key).reshape(3, 2)
+        start = [0.5 * b[0, 0], 0.5 * (b[1, 0] + b[1, 1]), 0.5 * (b[2, 0] + b[2, 1]), 0.0]
+        c = _PAPER_COURSES[key] = Course("paper", b, float(b[2, 0]), start,
+                                         (GatePose(0.0, 0.0, 0.0, 0.0),), "paper",
+                                         virtual_gate_m=0.0)
+    return c
+
+
+_PAPER_COURSES = {}
 
 
 def reward_outcome(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
-    """Reward and outcome code of one step for one drone (Algorithm 1).
+    """Reward and outcome code of one step for one drone (Algorithm 1): the gate task's period
+    (:func:`gate_sim.course.period_one`) on the paper's course with its rules.
 
     :param x, y, z: gate-frame position after the step, m.
     :param yaw: gate-frame yaw, rad. :param vx: gate-frame x velocity, m/s.
@@ -50,37 +66,10 @@ def reward_outcome(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
     :return: ``(reward, outcome)``; outcome is one of the codes above (``NONE``: the episode goes
         on).
     """
-    ayaw = abs(yaw)
-    r = YAW_WEIGHT * (_QUARTER_PI - ayaw)
-    if x < 0.0 and vx > 0.0:
-        r += PROXIMITY_WEIGHT * (1.0 - (x * x + y * y + z * z) / PROXIMITY_NORM_M2)
-    elif x > 0.0:
-        r -= PASSED_PENALTY
-    else:
-        r -= IDLE_PENALTY
-    outcome = NONE
-    ay, az = abs(y), abs(z)
-    if abs(x) < _OX and ay < _OY and az < _OZ:
-        if ay <= _SY and az <= _SZ:
-            r += SUCCESS_BONUS + CENTRE_BONUS * CENTRE_BASE ** (-(y * y + z * z))
-            if ayaw < YAW_BONUS_LIMIT_RAD:
-                r += YAW_BONUS * (1.0 - 3.0 * ayaw / math.pi)
-            outcome = SUCCESS
-        else:
-            r -= CRASH_PENALTY
-            outcome = GATE_CRASH
-    if z < bounds[2][0]:
-        r -= CRASH_PENALTY
-        if outcome == NONE:
-            outcome = GROUND_CRASH
-    if (
-        x < bounds[0][0] or x > bounds[0][1]
-        or y < bounds[1][0] or y > bounds[1][1]
-        or z < bounds[2][0] or z > bounds[2][1]
-    ):
-        r -= OUT_OF_BOUNDS_PENALTY
-        if outcome == NONE:
-            outcome = OUT_OF_BOUNDS
+    from .course import PAPER_RULES, period_one
+
+    s = (x, y, z, yaw, vx, 0.0, 0.0, 0.0)
+    r, outcome, _ = period_one(_paper(bounds), x, y, z, s, 0, PAPER_RULES, 0.0)
     return r, outcome
 
 
@@ -94,41 +83,19 @@ def reward_outcome_batch(state, bounds=spec.BOUNDS_M):
 
 
 def reward_outcome_columns(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
-    """:func:`reward_outcome_batch` on separate (N,) arrays of x, y, z, yaw and vx."""
-    ayaw = np.abs(yaw)
-    r = YAW_WEIGHT * (_QUARTER_PI - ayaw)
-    approach = (x < 0.0) & (vx > 0.0)
-    prox = PROXIMITY_WEIGHT * (1.0 - (x * x + y * y + z * z) / PROXIMITY_NORM_M2)
-    r = np.where(approach, r + prox, np.where(x > 0.0, r - PASSED_PENALTY, r - IDLE_PENALTY))
-    ay, az = np.abs(y), np.abs(z)
-    overlap = (np.abs(x) < _OX) & (ay < _OY) & (az < _OZ)
-    inside = (ay <= _SY) & (az <= _SZ)
-    success = overlap & inside
-    crash = overlap & ~inside
-    outcome = np.zeros(x.shape, dtype=np.int8)
-    if success.any():
-        # Python float power on the (rare) success rows, so the batch equals the scalar bit for bit
-        ys, zs = y[success].tolist(), z[success].tolist()
-        bonus = np.zeros(x.shape)
-        bonus[success] = [SUCCESS_BONUS + CENTRE_BONUS * CENTRE_BASE ** (-(a * a + b * b))
-                          for a, b in zip(ys, zs)]
-        r = np.where(success, r + bonus, r)
-        yb = success & (ayaw < YAW_BONUS_LIMIT_RAD)
-        r = np.where(yb, r + YAW_BONUS * (1.0 - 3.0 * ayaw / math.pi), r)
-    r = np.where(crash, r - CRASH_PENALTY, r)
-    ground = z < bounds[2][0]
-    r = np.where(ground, r - CRASH_PENALTY, r)
-    oob = (
-        (x < bounds[0][0]) | (x > bounds[0][1])
-        | (y < bounds[1][0]) | (y > bounds[1][1])
-        | (z < bounds[2][0]) | (z > bounds[2][1])
-    )
-    r = np.where(oob, r - OUT_OF_BOUNDS_PENALTY, r)
-    outcome[oob] = OUT_OF_BOUNDS
-    outcome[ground] = GROUND_CRASH
-    outcome[crash] = GATE_CRASH
-    outcome[success] = SUCCESS
-    return r, outcome
+    """:func:`reward_outcome_batch` on separate (N,) arrays of x, y, z, yaw and vx: the
+    vectorised rules (:func:`gate_sim.course.events_columns`, :func:`~gate_sim.course.step_reward`)
+    on the paper's course."""
+    from .course import events_columns, step_reward
+
+    x, y, z = (np.asarray(v, dtype=np.float64) for v in (x, y, z))
+    target = np.zeros(x.shape, dtype=np.int64)
+    ev = events_columns(_paper(bounds).batch(), x, y, z, x, y, z, target, True)
+    xb, yb, zb = ev["after"]
+    r = step_reward(xb, yb, zb, spec.wrap_angle(np.asarray(yaw, dtype=np.float64)),
+                    np.asarray(vx, dtype=np.float64), 0.0, ev["passed"], ev["cross_y"],
+                    ev["cross_z"], ev["outcome"], 0.0, (ev["crash"], ev["ground"], ev["oob"]))
+    return r, ev["outcome"]
 
 
 def apply_timeout(outcome, steps, max_steps):

@@ -18,7 +18,7 @@ import numpy as np
 from . import reward, spec
 from .frames import GatePose, world_to_gate_vector
 from .reward import GATE_CRASH, GROUND_CRASH, NONE, OUT_OF_BOUNDS, TIMEOUT
-from .spec import wrap_angle
+from .spec import wrap_angle, wrap_float
 
 # -- outcome codes: gate_sim.reward's integers, code 1 means "finished" on a course --------------
 #: The course is complete: the last gate was passed (same code as ``reward.SUCCESS``).
@@ -935,7 +935,7 @@ def period_one(course, x0, y0, z0, s, target, rules=COURSE_RULES,
                else FINISHED if passed and target + 1 >= n else NONE)
     passed = passed and not (crash or ground or oob)
     # the reward (step_reward's operations)
-    yaw = float(wrap_angle(float(s[3]) - tyaw))
+    yaw = wrap_float(float(s[3]) - tyaw)
     vx = c * float(s[4]) + sn * float(s[5])
     ayaw = abs(yaw)
     r = reward.YAW_WEIGHT * (math.pi / 4.0 - ayaw)
@@ -946,8 +946,9 @@ def period_one(course, x0, y0, z0, s, target, rules=COURSE_RULES,
         r = r - reward.PASSED_PENALTY
     else:
         r = r - reward.IDLE_PENALTY
-    progress = math.sqrt(xa * xa + ya * ya + za * za) - math.sqrt(xb * xb + yb * yb + zb * zb)
-    r = r + progress_weight * progress
+    if progress_weight:
+        r = r + progress_weight * (math.sqrt(xa * xa + ya * ya + za * za)
+                                   - math.sqrt(xb * xb + yb * yb + zb * zb))
     if passed:
         centre = reward.CENTRE_BASE ** (-(yc * yc + zc * zc))
         r += (reward.SUCCESS_BONUS + reward.CENTRE_BONUS * centre

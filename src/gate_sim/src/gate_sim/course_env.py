@@ -27,7 +27,7 @@ from .course import (
 from .episode import check_action, check_state, episode_init
 from .reward import NONE, TIMEOUT
 from .sim_step import CommandDelay, EpisodeNoise, advance_period
-from .spec import wrap_angle
+from .spec import wrap_float
 
 
 def course_observation_space(layout_dim, extent_m):
@@ -142,7 +142,7 @@ class GateCourseEnv(gym.Env):
         dx, dy = float(st[0]) - tx, float(st[1]) - ty
         vx, vy = float(st[4]), float(st[5])
         obs = [c * dx + s * dy, -s * dx + c * dy, float(st[2]) - tz,
-               float(wrap_angle(float(st[3]) - tyaw)), c * vx + s * vy, -s * vx + c * vy,
+               wrap_float(float(st[3]) - tyaw), c * vx + s * vy, -s * vx + c * vy,
                float(st[6]), float(st[7])]
         if len(self.obs_names) > 8:
             obs += self._course.batch().nxt[0, self._target].tolist()

@@ -186,7 +186,33 @@ class VecGateCourse:
         self.steps_since_pass[idx] = 0
         self.target[idx] = 0
         self.gates_passed[idx] = 0
-        self._tg = self._after = None
+        if first:
+            self._tg = self._after = None
+            return None
+        # the new episodes' rows of the cached target arrays and target frame
+        tg = self._batch.target_arrays(self.target[idx], idx)
+        o = observe_columns(self._batch, self._S[:, idx], self.target[idx], self.layout, tg,
+                            idx)
+        if self._tg is not None:
+            for full, rows in zip(self._tg, tg):
+                full[idx] = rows
+        if self._after is not None and self._after[1] is not None:
+            (x, y, z), (yaw, vx) = self._after
+            x[idx], y[idx], z[idx], yaw[idx], vx[idx] = o[:, 0], o[:, 1], o[:, 2], o[:, 3], o[:, 4]
+        else:
+            self._after = None
+        return o
+
+    def _retarget(self, rows):
+        """Refresh the cached target arrays and target frame of drones ``rows`` (new targets)."""
+        tg = self._batch.target_arrays(self.target[rows], rows)
+        for full, part in zip(self._tg, tg):
+            full[rows] = part
+        S = self._S[:, rows]
+        (x, y, z), (yaw, vx) = self._after
+        x[rows], y[rows], z[rows] = _to_frame(S[0], S[1], S[2], tg[0], tg[1], tg[2], tg[4], tg[5])
+        yaw[rows] = wrap_angle(S[3] - tg[3])
+        vx[rows] = tg[4] * S[4] + tg[5] * S[5]
 
     def _targets(self):
         if self._tg is None:
@@ -259,7 +285,7 @@ class VecGateCourse:
             self.target += passed
             self.gates_passed += passed
             self.steps_since_pass[passed] = 0
-            self._tg = self._after = None
+            self._retarget(np.flatnonzero(passed))
         apply_timeout(outcome, self.steps_since_pass, cfg.max_episode_steps)
         if frozen is not None:
             (S[:, frozen], self._prev[:, frozen], self.steps[frozen],
@@ -321,9 +347,7 @@ class VecGateCourse:
             info["episode_length"] = self.steps.copy()
             info["done_index"] = idx
             if self.autoreset:
-                self._begin(idx)
-                obs[idx] = observe_columns(self._batch, self._S[:, idx], self.target[idx],
-                                           self.layout, rows=idx)
+                obs[idx] = self._begin(idx)
             else:
                 self.active[idx] = False
         return obs, total, terminated, truncated, info

@@ -88,11 +88,16 @@ def clamp_command(command):
     return np.clip(c, -ACTION_SCALE, ACTION_SCALE)
 
 
+def wrap_float(angle):
+    """:func:`wrap_angle` of one Python float, as a float (the same bits)."""
+    w = (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return w - 2.0 * math.pi if w >= math.pi else w
+
+
 def wrap_angle(angle):
     """Wrap angles (rad) to [-pi, pi)."""
     if type(angle) is np.float64 or type(angle) is float:  # one angle: scalar math, same bits
-        w = (np.float64(angle) + math.pi) % (2.0 * math.pi) - math.pi
-        return np.asarray(w - 2.0 * math.pi if w >= math.pi else w)
+        return np.asarray(wrap_float(float(angle)))
     w = (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
     # the float remainder can round up to exactly +pi for angles just below -pi
     return np.where(w >= math.pi, w - 2.0 * math.pi, w)

@@ -748,11 +748,12 @@ def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg
     tx, ty, tz, _, tc, ts = tg
     xa, ya, za = _to_frame(x0, y0, z0, tx, ty, tz, tc, ts) if before is None else before
     xb, yb, zb = _to_frame(x1, y1, z1, tx, ty, tz, tc, ts)
-    if overlap_rule:  # the drone box overlaps the target's box, inside its opening
+    ayb, azb = np.abs(yb), np.abs(zb)
+    # the drone box overlaps the target gate's box (a real gate)
+    box = (np.abs(xb) < _OX) & (ayb < _OY) & (azb < _OZ) & (target < b.n_gates)
+    if overlap_rule:  # ... inside its opening
         yc, zc = yb, zb
-        ayb, azb = np.abs(yb), np.abs(zb)
-        passed = ((np.abs(xb) < _OX) & (ayb < _OY) & (azb < _OZ) & (ayb <= _SY) & (azb <= _SZ)
-                  & (target < b.n_gates))
+        passed = box & (ayb <= _SY) & (azb <= _SZ)
     else:
         crossed = (xa < 0.0) & (xb >= 0.0) & (target < b.n_gates)
         den = np.where(crossed, xb - xa, 1.0)
@@ -762,11 +763,14 @@ def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg
         passed = crossed & (np.abs(yc) <= _SY) & (np.abs(zc) <= _SZ)
     # every real gate's frame, passed ones included: drone box overlaps the gate box outside
     # its opening (gate_sim.reward's box test)
-    DX, DY = x1[:, None] - b.gx, y1[:, None] - b.gy
-    ay = np.abs(b.gc * DY - b.gs * DX)
-    az = np.abs(z1[:, None] - b.gz)
-    overlap = (np.abs(b.gc * DX + b.gs * DY) < _OX) & (ay < _OY) & (az < _OZ) & b.real
-    crash = (overlap & ((ay > _SY) | (az > _SZ))).any(axis=1)
+    if b.capacity == 1:  # each drone's one gate is its target while it flies: its frame (same bits)
+        crash = box & ((ayb > _SY) | (azb > _SZ))
+    else:
+        DX, DY = x1[:, None] - b.gx, y1[:, None] - b.gy
+        ay = np.abs(b.gc * DY - b.gs * DX)
+        az = np.abs(z1[:, None] - b.gz)
+        overlap = (np.abs(b.gc * DX + b.gs * DY) < _OX) & (ay < _OY) & (az < _OZ) & b.real
+        crash = (overlap & ((ay > _SY) | (az > _SZ))).any(axis=1)
     ground = z1 < b.floor
     oob = ((x1 < b.lo[0]) | (x1 > b.hi[0]) | (y1 < b.lo[1]) | (y1 > b.hi[1])
            | (z1 < b.lo[2]) | (z1 > b.hi[2]))

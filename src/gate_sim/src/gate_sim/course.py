@@ -731,14 +731,14 @@ def _to_frame(px, py, pz, gx, gy, gz, c, s):
 
 
 def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg=None,
-                   before=None):
+                   before=None, p1=None):
     """:func:`gate_events` on (N,) coordinate arrays (the envs' component-first layout); also
     returns the target-frame positions before / after and the target's arrays.
 
     :param overlap_rule: the ``"overlap"`` pass rule (:class:`Rules`), else ``"crossing"``.
     :param tg: the target's arrays (:meth:`CourseBatch.target_arrays`), if at hand.
     :param before: the target-frame ``(x, y, z)`` before the period, if at hand (then ``x0, y0,
-        z0`` are not used).
+        z0`` are not used). :param p1: ``x1, y1, z1`` as one (3, N) array, if at hand.
     :return: dict ``outcome, passed, cross_y, cross_z, before (x, y, z), after (x, y, z),
         target (x, y, z, yaw, cos, sin), crash, ground, oob`` (the last three: (N,) bool).
     """
@@ -772,8 +772,8 @@ def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg
         overlap = (np.abs(b.gc * DX + b.gs * DY) < _OX) & (ay < _OY) & (az < _OZ) & b.real
         crash = (overlap & ((ay > _SY) | (az > _SZ))).any(axis=1)
     ground = z1 < b.floor
-    oob = ((x1 < b.lo[0]) | (x1 > b.hi[0]) | (y1 < b.lo[1]) | (y1 > b.hi[1])
-           | (z1 < b.lo[2]) | (z1 > b.hi[2]))
+    p1 = np.stack((x1, y1, z1)) if p1 is None else p1
+    oob = ((p1 < b.lo) | (p1 > b.hi)).any(axis=0)
     outcome = np.zeros(x1.shape, dtype=np.int8)
     outcome[passed & (target + 1 >= b.n_gates)] = FINISHED
     outcome[oob] = OUT_OF_BOUNDS

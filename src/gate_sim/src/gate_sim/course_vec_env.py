@@ -268,7 +268,7 @@ class VecGateCourse:
         advance_period(S, self._prev, self._a, self._b, w, cfg.ts_s, self._delay, vn, kick,
                        kick_cols)
         ev = events_columns(self._batch, None, None, None, S[0], S[1], S[2], self.target,
-                            rules.pass_rule == "overlap", tg, before)
+                            rules.pass_rule == "overlap", tg, before, S[0:3])
         outcome, passed = ev["outcome"], ev["passed"]
         xa, ya, za = ev["before"]
         xb, yb, zb = ev["after"]

@@ -1,26 +1,38 @@
-"""The gate_sim node in lockstep mode: one :class:`gate_sim.env.GateFlightEnv` behind ROS topics
-for training through :mod:`gate_td3.bridge_env` (``/use_sim_time`` true).
+"""The gate_sim node in lockstep mode: a :class:`gate_sim.course_env.GateCourseEnv` episode behind
+ROS topics for training through :mod:`gate_td3.bridge_env` (``/use_sim_time`` true).
 
 Each command advances sim time by one Ts, steps the env and publishes ``/clock``, pose and
 velocity (one new stamp); a non-finite command counts as zero. An episode end publishes
 ``~outcome`` and holds the final state until ``~reset``. Parameters: :mod:`gate_sim.sim_params`.
 
-Race courses (docs/course.md "ROS"): with ``~course`` set, or for a reset whose ``course`` field
-names one, the episode is a :class:`gate_sim.course_env.GateCourseEnv` episode (the course env's
-step, rules and reward; the world command is turned into the target gate's normalised action);
-states in the reset service and the outcome are then world states.
+An episode is a course in its own frame plus the pose of that frame in the world (the origin):
+the single gate ``~gate_*`` is the paper's one-gate course in the gate frame
+(:func:`gate_sim.course.paper_course`, :data:`~gate_sim.course.PAPER_RULES`) with the gate pose
+as origin; a race course (``~course``, or a reset whose ``course`` field names one; docs/course.md
+"ROS") is in the world frame. The published pose is the origin's transform of the env's state,
+a world command is turned through the origin into the target gate's normalised action; states in
+the reset service and the outcome are the course frame's (the gate frame, or the world).
 """
 from __future__ import annotations
 
 import sys
 import threading
 import time
+from collections import namedtuple
 
 import numpy as np
 
 from . import frames, spec
-from .course import CourseError, course_from_dict, course_to_yaml, parse_course_arg
-from .env import GateFlightEnv
+from .course import (
+    COURSE_RULES,
+    PAPER_RULES,
+    PROGRESS_WEIGHT_PER_M,
+    CourseError,
+    course_from_dict,
+    course_to_yaml,
+    parse_course_arg,
+)
+from .course_env import GateCourseEnv
 from .interface import (
     CLOCK_TOPIC,
     CMD_TOPIC,
@@ -50,8 +62,13 @@ class _Throttle:
         return False
 
 
+#: An episode's task: course source, rules, progress weight, the course frame's pose in the world
+#: and whether the messages name the course (not for the single gate: course "", target 0).
+_Task = namedtuple("_Task", "source rules progress_weight origin named")
+
+
 class LockstepNode:
-    """Lockstep gate_sim node over one :class:`GateFlightEnv` (see the module doc).
+    """Lockstep gate_sim node over one :class:`GateCourseEnv` episode (see the module doc).
 
     Create it after ``rospy.init_node``; :meth:`start` advertises the topics and the service and
     begins the first episode (seeded with ``params.seed``).
@@ -61,13 +78,14 @@ class LockstepNode:
         self.params = params
         self.gate = params.gate
         self.config = params.config
-        self.env = GateFlightEnv(config=self.config)
-        #: the course env (created at the first course episode) and the diagonal of the largest
-        #: flight volume its observation space allows, m
-        self._course_env = None
-        self._course_extent = 0.0
+        #: the single gate's task: the paper course in the gate frame, the gate pose its origin
+        self._gate_task = _Task(parse_course_arg("paper", config=self.config), PAPER_RULES, 0.0,
+                                self.gate, False)
+        self._envs = {}  # rules -> (GateCourseEnv, diagonal of the largest volume it allows, m)
         self._sources = {}  # reset's course string -> CourseSource (parsed once)
-        self._course = None  # the current episode's Course (None: the single gate)
+        self._task = self._gate_task  # the current episode's
+        self.env = None  #: the current episode's GateCourseEnv
+        self._course = None  # the current episode's Course
         self._course_yaml = {}  # id(Course) -> (Course, YAML text) of fixed courses
         self._lock = threading.Lock()
         self._ts_ns = int(round(self.config.ts_s * 1e9))
@@ -153,15 +171,10 @@ class LockstepNode:
         return stamp
 
     def _publish_state(self, stamp):
-        from .ros_conversions import gate_state_to_msgs, make_pose_stamped, make_twist_stamped
+        from .ros_conversions import gate_state_to_msgs
 
-        if self._course is None:
-            gate_state_to_msgs(self._state, self.gate, stamp, self.params.frame_id,
-                               self._pose_msg, self._twist_msg)
-        else:  # a course: the world state
-            s = self._state
-            make_pose_stamped(s[0:3], s[3], stamp, self.params.frame_id, self._pose_msg)
-            make_twist_stamped(s[4:7], s[7], stamp, self.params.frame_id, self._twist_msg)
+        gate_state_to_msgs(self._state, self._task.origin, stamp, self.params.frame_id,
+                           self._pose_msg, self._twist_msg)
         self._pose_pub.publish(self._pose_msg)
         self._vel_pub.publish(self._twist_msg)
 
@@ -194,15 +207,15 @@ class LockstepNode:
             self._sources[text] = src
         return src
 
-    def _env_for(self, source):
-        """The course env, (re)made when ``source`` has a larger flight volume than it allows."""
-        from .course_env import GateCourseEnv
-
-        if self._course_env is None or source.max_extent_m > self._course_extent + 1e-9:
-            self._course_env = GateCourseEnv(course=source, observation="gate",
-                                             config=self.config)
-            self._course_extent = source.max_extent_m
-        return self._course_env
+    def _env_for(self, source, rules, progress_weight):
+        """The env of ``rules``, (re)made when ``source`` has a larger flight volume than it
+        allows."""
+        env, extent = self._envs.get(rules, (None, 0.0))
+        if env is None or source.max_extent_m > extent + 1e-9:
+            env = GateCourseEnv(course=source, observation="gate", config=self.config,
+                                progress_weight=progress_weight, rules=rules)
+            self._envs[rules] = (env, source.max_extent_m)
+        return env
 
     def _yaml_of(self, course):
         hit = self._course_yaml.get(id(course))
@@ -215,19 +228,18 @@ class LockstepNode:
         return text
 
     def _begin(self, seed, state, source=None):
-        if source is not None:
-            env = self._env_for(source)
-            opts = {"course": source}
-            if state is not None:
-                opts["state"] = state
-            _, info = env.reset(seed=seed, options=opts)
-            self._course = env.course
-            self._state = env.world_state
-        else:
-            opts = None if state is None else {"state": state}
-            _, info = self.env.reset(seed=seed, options=opts)
-            self._course = None
-            self._state = self.env.state
+        """A new episode of course ``source`` (None: the single gate) from ``state`` (course
+        frame; None: the task's start)."""
+        self._task = task = (self._gate_task if source is None else  # a course: in the world
+                             _Task(source, COURSE_RULES, PROGRESS_WEIGHT_PER_M, frames.GatePose(),
+                                   True))
+        self.env = env = self._env_for(task.source, task.rules, task.progress_weight)
+        opts = {"course": task.source}
+        if state is not None:
+            opts["state"] = state
+        _, info = env.reset(seed=seed, options=opts)
+        self._course = env.course
+        self._state = env.state
         self._tau = np.asarray(info["tau"], dtype=np.float64)
         self._steps = 0
         self._return = 0.0
@@ -237,15 +249,14 @@ class LockstepNode:
     def _step(self, command_world):
         stamp = self._advance_clock()
         if not self._holding:
-            course = self._course
-            if course is None:
-                env, gate = self.env, self.gate
-            else:  # the command in the target gate's frame (the course env rotates it back)
-                env = self._course_env
-                gate = course.gate(env.target)
-            action = spec.unscale_command(frames.world_command_to_gate(command_world, gate))
+            env = self.env
+            # the world command in the course frame, then in the target gate's (the env turns
+            # it back)
+            command = frames.world_command_to_gate(command_world, self._task.origin)
+            action = spec.unscale_command(frames.world_command_to_gate(
+                command, self._course.gate(env.target)))
             _, reward, terminated, truncated, info = env.step(action)
-            self._state = env.state if course is None else env.world_state
+            self._state = env.state
             self._steps += 1
             self._return += reward
             if terminated or truncated:
@@ -264,12 +275,10 @@ class LockstepNode:
         m.steps = self._steps
         m.episode_return = self._return
         m.final_state = self._state.tolist()
-        if self._course is not None:
-            m.course = self._course.name
-            m.target_gate = int(info["target"])
-            m.gates_passed = int(info["gates_passed"])
-        else:
-            m.gates_passed = 1 if info["outcome"] == "success" else 0
+        named = self._task.named  # the single gate: course "" and target 0
+        m.course = self._course.name if named else ""
+        m.target_gate = int(info["target"]) if named else 0
+        m.gates_passed = int(info["gates_passed"])
         self._outcome_pub.publish(m)
 
     # -- callbacks ---------------------------------------------------------------------------------
@@ -304,14 +313,14 @@ class LockstepNode:
         with self._lock:
             self._begin(seed, state, source)
             out_state, tau = self._state.tolist(), self._tau.tolist()
-            course = self._course
-        if course is None:
-            g = self.gate
-            return self._response_cls(state=out_state, tau=tau, course="", course_yaml="",
-                                      gates=[g.x, g.y, g.z, g.yaw])
-        return self._response_cls(state=out_state, tau=tau, course=course.name,
-                                  course_yaml=self._yaml_of(course),
-                                  gates=course.gate_array().ravel().tolist())
+            course, task = self._course, self._task
+        named, origin = task.named, task.origin
+        gates = course.gate_array()  # in the world
+        gates[:, 0:3] = frames.gate_to_world_position(gates[:, 0:3], origin)
+        gates[:, 3] += origin.yaw
+        return self._response_cls(state=out_state, tau=tau, course=course.name if named else "",
+                                  course_yaml=self._yaml_of(course) if named else "",
+                                  gates=gates.ravel().tolist())
 
 
 def main(argv=None):

@@ -5,9 +5,11 @@ Same start draw, tau, noise, latency and period (:mod:`gate_sim.sim_step`) as
 :class:`gate_sim.px4_model.PX4Model` has control, never ends a flight (the first outcome is
 reported once) and stays above the floor. Fault injection: :class:`SimBattery` (a draining
 battery) and :class:`LocalFrame` (PX4's local frame rotated / shifted against the mocap frame).
-On a race course (``course=``) the state is the world state, setpoints are clamped in the target
-gate's frame (as the course env's actions) and :class:`gate_sim.course.CourseProgress` applies the
-course's pass / crash rules on all gates (docs/course.md "ROS").
+The drone flies a course in its own frame placed in the world by an origin pose: the single gate
+is the paper's one-gate course in the gate frame (:func:`gate_sim.course.paper_course`,
+:data:`~gate_sim.course.PAPER_RULES`) with the gate pose as origin; a race course (``course=``) is
+in the world frame (docs/course.md "ROS"). Setpoints are clamped in the target gate's frame (as
+the envs' actions) and :func:`gate_sim.course.period_one` applies the rules on all gates.
 The ROS node is :mod:`gate_sim.realtime_node`.
 """
 from __future__ import annotations
@@ -17,12 +19,11 @@ import math
 import numpy as np
 
 from . import frames, noise, spec
-from .course import COURSE_OUTCOMES, CourseProgress
-from .course import NONE as COURSE_NONE
+from .course import COURSE_RULES, PAPER_RULES, paper_course, period_one
 from .episode import episode_init
 from .frames import GatePose
 from .px4_model import PX4Model
-from .reward import NONE, OUTCOMES, reward_outcome
+from .reward import NONE
 from .sim_step import CommandDelay, EpisodeNoise, advance_period
 
 
@@ -61,7 +62,7 @@ class RealtimeSim(object):
     """The simulated drone behind :class:`PX4Model`; ``step(t)`` once per Ts.
 
     :param config: :class:`gate_sim.config.SimConfig`.
-    :param gate: :class:`gate_sim.frames.GatePose`.
+    :param gate: :class:`gate_sim.frames.GatePose` (the single gate's: its frame's origin).
     :param state: gate-frame start state (8,).
     :param key: 64-bit episode key (tau draw and noise of the stochastic model).
     :param floor_z: world floor height (m); default the gate frame's ground (on a course: the
@@ -77,13 +78,15 @@ class RealtimeSim(object):
     def __init__(self, config, gate, state, key, floor_z=None, px4=None, course=None):
         self.config = config
         self.course = course
-        #: the course's pass / crash progress (None: the single gate)
-        self.progress = None if course is None else CourseProgress(course, None)
-        if course is not None:
+        # the task: the paper course in the frame of ``gate``, or the course in the world's (its
+        # reward weighs progress as the trainer says: not summed here)
+        if course is None:
+            self._course, self._rules, self.episode_return = paper_course(config), PAPER_RULES, 0.0
+        else:
+            self._course, self._rules, self.episode_return = course, COURSE_RULES, float("nan")
             gate = WORLD_POSE
-            if floor_z is None:
-                floor_z = course.floor_z
-        self.gate = gate
+        self.gate = gate  #: the pose of the course frame in the world
+        self._target = self._passed = 0
         self.px4 = px4 if px4 is not None else PX4Model()
         self.key = np.array([key], dtype=np.uint64)
         s, a, b, tau, latency = episode_init(config, self.key,
@@ -96,13 +99,11 @@ class RealtimeSim(object):
         self.delay = CommandDelay(config.latency_steps_max)
         self.delay.start(self.latency, self.prev_cmd)
         self._noise = EpisodeNoise(config, key) if config.stochastic else None
-        self.floor_gate_z = (float(config.bounds[2, 0]) if floor_z is None
+        self.floor_gate_z = (float(self._course.floor_z) if floor_z is None
                              else float(floor_z) - gate.z)
         self.steps = 0  # sim steps with the vehicle armed (noise counter)
         self.control_steps = 0  # steps under offboard control since the first one
-        self.episode_return = 0.0 if course is None else float("nan")
         self.outcome = None  # name of the first outcome under control, once known
-        self._bounds = config.bounds.tolist()
         self.clamp_to_floor()
 
     def clamp_to_floor(self):
@@ -125,39 +126,31 @@ class RealtimeSim(object):
             self.prev_cmd[:] = 0.0
             self.delay.clear()
             return None
-        cmd_world = np.asarray(px4.command(t), dtype=np.float64)
-        progress = self.progress
-        if progress is None:
-            cmd = spec.clamp_command(frames.world_command_to_gate(cmd_world, self.gate))
-        else:  # clamped in the target gate's frame, flown in the world (the course env's way)
-            target = progress.target_gate
-            cmd = frames.gate_command_to_world(
-                spec.clamp_command(frames.world_command_to_gate(cmd_world, target)), target)
-            prev_pos = self.state[0:3].copy()
+        # the world command in the course frame, clamped in the target gate's, flown in the course
+        # frame (the envs' way)
+        target = self._course.gate(self._target)
+        cmd = frames.gate_command_to_world(spec.clamp_command(frames.world_command_to_gate(
+            frames.world_command_to_gate(px4.command(t), self.gate), target)), target)
+        x0, y0, z0 = self.state[0:3].tolist()
         self.steps += 1
         vn, kick = (None, None) if self._noise is None else self._noise.at(self.steps)
         advance_period(self.state, self.prev_cmd, self.a, self.b, cmd, self.config.ts_s,
                        self.delay, vn, kick)
-        x, y, z, yaw, vx = self.state[:5].tolist()
-        pos = np.array([x, y, z])  # before the floor clamp: the rules see the crash
+        after = self.state.copy()  # before the floor clamp: the rules see the crash
         self.clamp_to_floor()
         if not (in_control or self.control_steps):
             return None
         self.control_steps += 1
-        if progress is not None:
-            if progress.done:
-                return None
-            code, _ = progress.update(prev_pos, pos)
-            if code != COURSE_NONE:
-                self.outcome = COURSE_OUTCOMES[code]
-                return self.outcome
+        if self.outcome is not None:
             return None
-        reward, code = reward_outcome(x, y, z, yaw, vx, self._bounds)
-        if self.outcome is None:
-            self.episode_return += reward
-            if code != NONE:
-                self.outcome = OUTCOMES[code]
-                return self.outcome
+        reward, code, passed = period_one(self._course, x0, y0, z0, after, self._target,
+                                          self._rules, 0.0)
+        self.episode_return += reward
+        self._target += passed
+        self._passed += passed
+        if code != NONE:
+            self.outcome = self._rules.outcome_names[code]
+            return self.outcome
         return None
 
     def world(self, dt=0.0):
@@ -171,14 +164,12 @@ class RealtimeSim(object):
     @property
     def target(self):
         """The target gate's index on a course (0 for the single gate)."""
-        return 0 if self.progress is None else int(self.progress.target)
+        return 0 if self.course is None else self._target
 
     @property
     def gates_passed(self):
         """Gates passed under control (the single gate: 1 once it reported success)."""
-        if self.progress is None:
-            return 1 if self.outcome == "success" else 0
-        return int(self.progress.gates_passed)
+        return self._passed
 
 
 # -- fault injection (the realtime node's ~battery_* and ~px4_frame_* params, docs/flight.md) ------

@@ -13,14 +13,13 @@ import numpy as np
 import pytest
 
 from gate_sim import reward, spec
+from gate_sim.course import reward_outcome, reward_outcome_batch
 from gate_sim.reward import (
     GATE_CRASH,
     GROUND_CRASH,
     NONE,
     OUT_OF_BOUNDS,
     SUCCESS,
-    reward_outcome,
-    reward_outcome_batch,
 )
 
 Q = math.pi / 4

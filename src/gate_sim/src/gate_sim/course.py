@@ -646,6 +646,60 @@ def paper_course(config=None):
                   source="paper (SimConfig bounds_m)", virtual_gate_m=0.0)
 
 
+# -- Algorithm 1 of a gate-frame state ---------------------------------------------------------
+def _paper(bounds):
+    """The paper's course with drone-centre bounds ``bounds`` (cached per bounds)."""
+    key = tuple(float(v) for v in np.asarray(bounds, dtype=np.float64).ravel())
+    c = _PAPER_COURSES.get(key)
+    if c is None:
+        b = np.array(key).reshape(3, 2)
+        start = [0.5 * b[0, 0], 0.5 * (b[1, 0] + b[1, 1]), 0.5 * (b[2, 0] + b[2, 1]), 0.0]
+        c = _PAPER_COURSES[key] = Course("paper", b, float(b[2, 0]), start,
+                                         (GatePose(0.0, 0.0, 0.0, 0.0),), "paper",
+                                         virtual_gate_m=0.0)
+    return c
+
+
+_PAPER_COURSES = {}
+
+
+def reward_outcome(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
+    """Reward and outcome code of one step for one drone (Algorithm 1) on the gate-frame state
+    after the step: :func:`period_one` on the paper's course with :data:`PAPER_RULES`.
+
+    :param x, y, z: gate-frame position after the step, m.
+    :param yaw: gate-frame yaw, rad. :param vx: gate-frame x velocity, m/s.
+    :param bounds: (3, 2) array of the drone-centre bounds, m.
+    :return: ``(reward, outcome)``; outcome is a :mod:`gate_sim.reward` code (``NONE``: the
+        episode goes on).
+    """
+    s = (x, y, z, yaw, vx, 0.0, 0.0, 0.0)
+    r, outcome, _ = period_one(_paper(bounds), x, y, z, s, 0, PAPER_RULES, 0.0)
+    return r, outcome
+
+
+def reward_outcome_batch(state, bounds=spec.BOUNDS_M):
+    """Vectorised :func:`reward_outcome` for states of shape (N, 8).
+
+    :return: ``(reward (N,) float64, outcome (N,) int8)``.
+    """
+    return reward_outcome_columns(state[:, 0], state[:, 1], state[:, 2], state[:, 3], state[:, 4],
+                                  bounds)
+
+
+def reward_outcome_columns(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
+    """:func:`reward_outcome_batch` on separate (N,) arrays of x, y, z, yaw and vx: the
+    vectorised rules (:func:`events_columns`, :func:`step_reward`) on the paper's course."""
+    x, y, z = (np.asarray(v, dtype=np.float64) for v in (x, y, z))
+    target = np.zeros(x.shape, dtype=np.int64)
+    ev = events_columns(_paper(bounds).batch(), x, y, z, x, y, z, target, True)
+    xb, yb, zb = ev["after"]
+    r = step_reward(xb, yb, zb, spec.wrap_angle(np.asarray(yaw, dtype=np.float64)),
+                    np.asarray(vx, dtype=np.float64), 0.0, ev["passed"], ev["cross_y"],
+                    ev["cross_z"], ev["outcome"], 0.0, (ev["crash"], ev["ground"], ev["oob"]))
+    return r, ev["outcome"]
+
+
 # -- lap-time lower bound -----------------------------------------------------------------------
 def lap_time_lower_bound_s(course):
     """Lap-time lower bound, s: per segment (start -> gate 0, gate i -> gate i+1) the largest

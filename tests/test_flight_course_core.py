@@ -350,5 +350,5 @@ def test_course_param_rejects_random_and_unknown_names():
 
 def test_single_gate_is_unchanged_without_a_course():
     core = FlightCore(load_pd(), GatePose(1.0, 2.0, 1.5, 0.3), FlightParams(sim=True))
-    assert core.course is None and core.progress is None and core.gate_index == 0
+    assert core.course is None and core.n_gates == 1 and core.gate_index == 0
     assert core.fence_world is None and core.observation_names == tuple(spec.STATE_NAMES)

@@ -3,15 +3,17 @@
 Every input carries its time ``t`` (one monotonic clock), so the behaviour is unit-testable.
 States and HOLD causes: :class:`FlightCore` and docs/flight.md; commands go through
 :func:`gate_sim.frames.action_to_world_command`; the ROS wiring: :mod:`gate_policy.policy_node`.
-A race course (issue 11; docs/flight.md "Flying a course") uses :mod:`gate_sim.course`'s pass
-rule and observation: :class:`gate_sim.course.CourseProgress`, no copy of the rules.
+One path for the single gate and a race course (issue 17): a :class:`FlightTask`, a course in its
+own frame (the paper's gate: :func:`gate_sim.course.paper_course`, in the frame of the gate pose;
+a race course, docs/flight.md "Flying a course": in the world) with :mod:`gate_sim.course`'s
+rules and observation, no copy of them.
 """
 from __future__ import annotations
 
 import math
 import re
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -116,6 +118,59 @@ def course_fence(course, params):
                     "params" % (course.name, what, z, params.world_floor_z_m,
                                 params.world_ceiling_z_m))
     return box
+
+
+#: The node's pass rule on the paper's gate: the drone centre beyond the gate box by half the drone
+#: (target-frame x > this, m), anywhere in y and z; no crash outcomes. No gate_sim.course.Rules
+#: option: PAPER_RULES' box-overlap success fires while the drone box is still in the gate box.
+PAPER_PASSED_X_M = spec.GATE_PASSED_X_M
+#: FlightTask.texts of the paper's gate and of a course (the world-fence ending: the course's).
+_PAPER_TEXTS = {"fence": "", "finished": "gate passed: gate-frame x %(x).3f m > %(limit).3f m",
+                "timeout": "gate not passed within %(s).1f s of FLY (max_fly_s)"}
+_COURSE_TEXTS = {"finished": "course %(name)s finished: %(n)d gate(s) passed",
+                 "timeout": "gates[%(i)d] not passed within %(s).1f s (max_fly_s, per gate)"}
+
+
+@dataclass(frozen=True)
+class FlightTask:
+    """What :class:`FlightCore` flies (:func:`flight_task`): ``course`` in its own frame, whose pose
+    in the world is ``origin``, observed as ``layout``. ``rules`` (:class:`gate_sim.course.Rules`)
+    give the start check (``random_start``: the start region, else :func:`course_start_faults`)
+    and, without ``passed_x_m`` (:data:`PAPER_PASSED_X_M`), each period's pass and crash rules
+    (:func:`gate_sim.course.period_one`). Geofence boxes (3, 2) or None: ``fence`` (course frame),
+    ``fence_world``. ``texts``: ``"fence"`` ends the world-fence fault, ``"timeout"`` (max_fly_s)
+    and ``"finished"`` are the HOLD / PASSED reasons (``%`` with a dict of the values)."""
+
+    course: Any
+    origin: frames.GatePose
+    layout: str
+    rules: Any
+    passed_x_m: Optional[float]
+    fence: Optional[np.ndarray]
+    fence_world: Optional[np.ndarray]
+    texts: Dict[str, str]
+
+    def gate(self, i):
+        """Gate ``i`` of the course (virtual ones beyond the last) in the world."""
+        g, o = self.course.gate(i), self.origin
+        return frames.GatePose(*frames.gate_to_world_position(g.position, o), o.yaw + g.yaw)
+
+
+def flight_task(gate, params, course=None, layout="gate"):
+    """The :class:`FlightTask` of the params: no ``course``: the paper's gate, its one-gate course
+    in the gate frame at ``gate`` (PAPER_RULES, :data:`PAPER_PASSED_X_M`, fences ``geofence_gate``
+    and ``geofence_world``, 8 inputs); else ``course`` in the world (COURSE_RULES, ``layout``, the
+    fence :func:`course_fence`: :raises ValueError: it does not fit the params)."""
+    if course is None:
+        world = params.geofence_world
+        return FlightTask(course_rules.paper_course(), gate, "gate", course_rules.PAPER_RULES,
+                          PAPER_PASSED_X_M, np.asarray(params.geofence_gate, dtype=np.float64),
+                          None if world is None else np.asarray(world, dtype=np.float64),
+                          _PAPER_TEXTS)
+    box = course_fence(course, params)
+    return FlightTask(course, frames.GatePose(), layout, course_rules.COURSE_RULES, None, None, box,
+                      dict(_COURSE_TEXTS, fence=" (course %s flight volume %s)"
+                           % (course.name, np.round(box, 3).tolist())))
 
 
 def _box(value, name, rows=3, what="x, y, z"):
@@ -394,13 +449,12 @@ class FlightCore(object):
     pre-flight check passing (:meth:`preflight_checks`); an FCU found armed + OFFBOARD gets zeros
     until the pilot leaves OFFBOARD and re-enters. :attr:`status` says why (docs/flight.md).
 
-    On a ``course`` (:class:`gate_sim.course.Course`) FLY follows the gates in order: the
-    observation is :meth:`gate_sim.course.CourseProgress.observation` (the controller's
-    ``layout``: 8 or 12 inputs), a pass is :class:`~gate_sim.course.CourseProgress`'s rule (the
-    simulator's), each pass switches :attr:`gate` to the next gate (:attr:`gate_index`), the last
-    one goes to PASSED; touching a gate's frame (``gate_crash``) holds; ``max_fly_s`` applies per
-    gate; the geofence is the course's flight volume (:func:`course_fence`; ``geofence_gate`` is
-    not used) and the start check the course generator's rules (:func:`course_start_faults`).
+    FLY follows the gates of the :attr:`task` (:class:`FlightTask`; the single gate is a one-gate
+    course) in order: the observation is the target gate's (:attr:`gate`; on a course in the
+    controller's ``layout``: 8 or 12 inputs), a pass is the task's rule, each pass switches
+    :attr:`gate` to the next gate (:attr:`gate_index`), the last one goes to PASSED; on a course
+    touching a gate's frame (``gate_crash``) holds; ``max_fly_s`` applies per gate; geofence and
+    start check are the task's (a course: :func:`course_fence`, :func:`course_start_faults`).
 
     :param controller: callable, observation (8 or 12,) -> normalised action (4,) in [-1, 1]
         (a :class:`gate_policy.controllers.Controller`; its ``layout`` picks the course
@@ -418,21 +472,13 @@ class FlightCore(object):
         self.course = course
         self.layout = getattr(controller, "layout", "gate")
         course_rules.obs_layout_names(self.layout)  # ValueError on an unknown layout
-        self._fence_gate = np.asarray(p.geofence_gate, dtype=np.float64)
-        self._fence_world = (None if p.geofence_world is None
-                             else np.asarray(p.geofence_world, dtype=np.float64))
-        if course is not None:
-            # the timeout is max_fly_s, in the node's time (per gate), not a step count
-            self.progress = course_rules.CourseProgress(course, max_steps_without_pass=None)
-            gate = self.progress.target_gate
-            self._fence_world = course_fence(course, p)
-        else:
-            self.progress = None
-        self.gate = gate
+        self.task = flight_task(gate, p, course, self.layout)
+        # target, gates passed, outcome (set by _gate_progress; the timeout is max_fly_s, per gate)
+        self.progress = course_rules.CourseProgress(self.task.course, max_steps_without_pass=None)
+        self.gate = self.task.gate(0)  # the target gate in the world
         self._start_region = np.asarray(p.start_region, dtype=np.float64)
-        self._course_prev = None  # world position of the last course update
+        self._course_prev = None  # course-frame position of the last pass-rule update
         self._target_since = None  # when the current target gate became the target
-        self._single_passed = False
         self._pose_diff = PoseDiffVelocity(p.pose_diff_tau_s)
         self.state = WAIT_POSE
         self.reason = ""  # why the last transition happened
@@ -591,26 +637,22 @@ class FlightCore(object):
     def gate_index(self):
         """The target gate's index (0-based); the number of gates once the last is passed (a
         single gate: 0, then 1 at PASSED)."""
-        if self.progress is not None:
-            return self.progress.target
-        return 1 if self._single_passed else 0
+        return self.progress.target
 
     @property
     def n_gates(self):
-        return 1 if self.course is None else self.course.n_gates
+        return self.task.course.n_gates
 
     @property
     def observation_names(self):
         """Names of the observation values (``gate_sim.course.OBS_LAYOUTS``; 8 on the single
         gate, where a 12-input controller gets the virtual next gate appended)."""
-        if self.course is None:
-            return tuple(spec.STATE_NAMES)
-        return course_rules.obs_layout_names(self.layout)
+        return course_rules.obs_layout_names(self.task.layout)
 
     @property
     def fence_world(self):
         """The world geofence box (3, 2) or None (the single gate without geofence_world)."""
-        return None if self._fence_world is None else self._fence_world.copy()
+        return None if self.task.fence_world is None else self.task.fence_world.copy()
 
     @property
     def status(self):
@@ -619,7 +661,8 @@ class FlightCore(object):
         return "%s: %s" % (self.state, detail) if detail else self.state
 
     def observation(self, t=None):
-        """Gate-frame observation from the latest pose and velocity (zero velocity if none)."""
+        """Observation in the target gate's frame (:attr:`gate`; ``"gate+next"``: then the next
+        gate's pose in it) from the latest pose and velocity (zero velocity if none)."""
         if self._pose is None:
             return None
         _, pos, yaw = self._pose
@@ -627,25 +670,23 @@ class FlightCore(object):
             vel, rate = np.zeros(3), 0.0
         else:
             vel, rate = self._vel[1], self._vel[2]
-        if self.progress is not None:
-            return self.progress.observation(pos, yaw, vel, rate, layout=self.layout)
-        return frames.world_to_gate_state(pos, yaw, vel, rate, self.gate)
+        obs = frames.world_to_gate_state(pos, yaw, vel, rate, self.gate)
+        if self.task.layout == "gate":
+            return obs
+        return np.concatenate((obs, self.task.course.batch().nxt[0, self.progress.target]))
 
     def geofence_fault(self, obs, position, velocity=None):
-        """Text of the geofence violation (gate box, world box, vehicle floor / ceiling with the
-        braking margin), or None. On a course the world box is the course's flight volume
-        (:func:`course_fence`) and there is no gate box."""
-        if self.course is None:
-            b = self._fence_gate
-            x = obs[0:3]
+        """Text of the geofence violation (the task's course-frame box and world box, vehicle
+        floor / ceiling with the braking margin), or None. On a course the world box is the
+        course's flight volume (:func:`course_fence`) and there is no course-frame box."""
+        b, w = self.task.fence, self.task.fence_world
+        if b is not None:
+            x = frames.world_to_gate_position(position, self.task.origin)
             if np.any(x < b[:, 0]) or np.any(x > b[:, 1]):
                 return "outside the geofence: gate-frame position %s" % np.round(x, 3).tolist()
-        w = self._fence_world
         if w is not None and (np.any(position < w[:, 0]) or np.any(position > w[:, 1])):
             return "outside the geofence: world position %s%s" % (
-                np.round(position, 3).tolist(),
-                "" if self.course is None else " (course %s flight volume %s)"
-                % (self.course.name, np.round(w, 3).tolist()))
+                np.round(position, 3).tolist(), self.task.texts["fence"])
         p = self.params
         if p.sim:
             return None
@@ -680,15 +721,17 @@ class FlightCore(object):
         elif mf[1] != LOCAL_NED:
             refuse.append("mavros setpoint_velocity/mav_frame is %r, must be %s (else the "
                           "commands are flown in another frame)" % (mf[1], LOCAL_NED))
-        if self.course is not None:
-            refuse.extend(course_start_faults(self.course, self._pose[1], self._pose[2]))
-        else:
-            region = self._start_region
+        if self.task.rules.random_start:  # trained from the start region: FLY only inside it
+            region = self._start_region  # in gates[0]'s frame (the observation before FLY)
             for i, name in enumerate(("x", "y", "z", "yaw")):
                 v = float(obs[i])
                 if v < region[i, 0] - _REGION_TOL or v > region[i, 1] + _REGION_TOL:
                     refuse.append("outside the trained start region: gate-frame %s %.3f not in "
                                   "[%.3f, %.3f]" % (name, v, region[i, 0], region[i, 1]))
+        else:  # trained from the course's start: the generator's start rules (course frame)
+            o = self.task.origin
+            refuse.extend(course_start_faults(self.task.course, frames.world_to_gate_position(
+                self._pose[1], o), self._pose[2] - o.yaw))
         bat = self._battery
         if bat is None or (bat[1] is None and bat[2] is None):
             soft.append("no battery state on /mavros/battery")
@@ -753,12 +796,8 @@ class FlightCore(object):
             elif low:
                 self._goto(t, HOLD, low)
             elif self.state == FLY and t - self._target_since > p.max_fly_s:
-                if self.course is None:
-                    self._goto(t, HOLD, "gate not passed within %.1f s of FLY (max_fly_s)"
-                               % p.max_fly_s)
-                else:
-                    self._goto(t, HOLD, "gates[%d] not passed within %.1f s (max_fly_s, per gate)"
-                               % (self.gate_index, p.max_fly_s))
+                self._goto(t, HOLD, self.task.texts["timeout"]
+                           % {"i": self.gate_index, "s": p.max_fly_s})
         elif self.state in PRE_FLIGHT_STATES and fault is not None and not geofence:
             if self.state != WAIT_POSE:
                 self._goto(t, WAIT_POSE, fault)
@@ -808,35 +847,38 @@ class FlightCore(object):
 
     # -- helpers -------------------------------------------------------------------------------
     def _gate_progress(self, t, obs):
-        """FLY: the pass rule of this step (single gate: gate-frame x > GATE_PASSED_X_M; a
-        course: :meth:`CourseProgress.update` from the last step's position). Returns the
-        observation to decide on (the next gate's after a pass)."""
-        if self.progress is None:
-            if obs[0] > spec.GATE_PASSED_X_M:
-                self._single_passed = True
-                self._goto(t, PASSED, "gate passed: gate-frame x %.3f m > %.3f m"
-                           % (obs[0], spec.GATE_PASSED_X_M))
-            return obs
-        pos = self._pose[1]
-        prev = self._course_prev if self._course_prev is not None else pos
-        self._course_prev = pos.copy()
-        index = self.progress.target
-        outcome, passed = self.progress.update(prev, pos)
+        """FLY: the task's pass rule on this step (:attr:`FlightTask.passed_x_m`, else
+        :func:`gate_sim.course.period_one` under its rules from the last step's position).
+        Returns the observation to decide on (the next gate's after a pass)."""
+        task, pr, world = self.task, self.progress, self._pose[1]
+        index, n, name = pr.target, task.course.n_gates, task.course.name
+        if task.passed_x_m is not None:  # the paper's gate (PAPER_PASSED_X_M): no crash outcomes
+            passed = bool(obs[0] > task.passed_x_m)
+            outcome = course_rules.FINISHED if passed and index + 1 >= n else course_rules.NONE
+        else:
+            s = np.zeros(spec.STATE_DIM)
+            s[0:3] = frames.world_to_gate_position(world, task.origin)
+            prev = s[0:3] if self._course_prev is None else self._course_prev
+            self._course_prev = s[0:3].copy()
+            _, outcome, passed = course_rules.period_one(
+                task.course, float(prev[0]), float(prev[1]), float(prev[2]), s, index, task.rules)
+            if passed:
+                self._events.append("gates[%d] of %d passed at world %s; %s"
+                                    % (index, n, np.round(world, 3).tolist(),
+                                       "course finished" if outcome == course_rules.FINISHED
+                                       else "target gates[%d]" % (index + 1)))
+        pr.outcome = outcome
         if passed:
-            self.gate = self.progress.target_gate
+            pr.target, pr.gates_passed = index + 1, pr.gates_passed + 1
+            self.gate = task.gate(pr.target)
             self._target_since = t
-            self._events.append("gates[%d] of %d passed at world %s; %s"
-                                % (index, self.course.n_gates, np.round(pos, 3).tolist(),
-                                   "course finished" if outcome == course_rules.FINISHED
-                                   else "target gates[%d]" % self.progress.target))
         if outcome == course_rules.FINISHED:
-            self._goto(t, PASSED, "course %s finished: %d gate(s) passed"
-                       % (self.course.name, self.progress.gates_passed))
+            self._goto(t, PASSED, task.texts["finished"] % {
+                "x": obs[0], "limit": task.passed_x_m, "name": name, "n": pr.gates_passed})
         elif outcome != course_rules.NONE:
-            name = course_rules.COURSE_OUTCOMES[outcome]
             self._goto(t, HOLD, "course %s: %s at world %s (target gates[%d])"
-                       % (self.course.name, name, np.round(pos, 3).tolist(),
-                          self.progress.target))
+                       % (name, task.rules.outcome_names[outcome], np.round(world, 3).tolist(),
+                          pr.target))
         elif passed:
             obs = self.observation(t)  # decide on the new target's frame this period
         return obs
@@ -856,7 +898,6 @@ class FlightCore(object):
             if not refuse:
                 self._goto(t, FLY, edge)
                 self._target_since = t
-                self._course_prev = self._pose[1].copy()
                 self._repeat_left = 0
                 self.blocker = None
                 return

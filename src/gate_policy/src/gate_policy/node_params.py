@@ -15,7 +15,7 @@ from gate_sim.course import CourseError, load_course
 from gate_sim.interface import ParamError
 
 from .controllers import ControllerError, load_controller
-from .flight import FlightParams, course_fence
+from .flight import FlightParams, flight_task
 from .tflite_policy import PolicyLoadError
 
 #: ``~policy`` when empty: the trainer's latest export.
@@ -116,9 +116,9 @@ def read_params(get):
         params = FlightParams(**flight)
     except (TypeError, ValueError) as e:
         raise ParamError("flight parameter: %s" % e)
-    if out["course"] is not None and flight["sim"] is not None:
-        try:
-            course_fence(out["course"], params)
+    if flight["sim"] is not None:
+        try:  # only a course can fail (course_fence)
+            flight_task(out["gate"], params, out["course"])
         except ValueError as e:
             raise ParamError("~course: %s" % e)
     out["flight"] = flight

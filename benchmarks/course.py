@@ -94,8 +94,7 @@ class CourseGoals:
             return self.results
         from gate_sim.course import named_courses, parse_course_arg
         from gate_td3.controllers import load_controller
-        from gate_td3.course_rollouts import lap_time_vs, run_controller, summarize_course
-        from gate_td3.rollouts import evaluate_controller
+        from gate_td3.rollouts import evaluate_controller, lap_time_vs, run_controller, summarize
 
         res = {"train": None}
         policy = self.policy
@@ -119,7 +118,7 @@ class CourseGoals:
             t0 = time.monotonic()
             a = run_controller(actor, n, src, SEED, stochastic=True)
             b = run_controller(pd, n, src, SEED, stochastic=True)
-            ra, rb = summarize_course(a), summarize_course(b)
+            ra, rb = summarize(a), summarize(b)
             ra.update(lap_time_vs(a, b))
             res[name] = (ra, rb)
             self._log("course %-9s actor completion %5.1f%%  lap %.2f s (x%.2f bound, x%.3f PD "

@@ -156,16 +156,22 @@ class TrainConfig:
 
         return len(obs_layout_names(self.observation))
 
+    def task(self):
+        """The task trained and evaluated on (:class:`gate_td3.rollouts.Task`): :attr:`course`,
+        or the paper's single gate when it is empty.
+
+        :raises gate_sim.course.CourseError: a bad course (the message names the file / key).
+        """
+        from .rollouts import PAPER, course_task
+
+        return course_task(self.course) if self.course else PAPER
+
     def course_source(self):
         """:class:`gate_sim.course.CourseSource` of :attr:`course`, None for the single gate.
 
         :raises gate_sim.course.CourseError: a bad course (the message names the file / key).
         """
-        if not self.course:
-            return None
-        from gate_sim.course import parse_course_arg
-
-        return parse_course_arg(self.course)
+        return self.task().course if self.course else None
 
     def to_dict(self) -> Dict[str, Any]:
         return dataclasses.asdict(self)

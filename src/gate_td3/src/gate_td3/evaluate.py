@@ -4,8 +4,9 @@
 docs/evaluation.md): policies load through :mod:`gate_td3.controllers`, episodes run in
 :mod:`gate_td3.rollouts`, :mod:`gate_td3.report` writes the tables and plots.
 ``evaluate --course FILE|NAME|random:N [--course ...] --policy ...`` flies race courses instead
-(:mod:`gate_td3.course_rollouts`; the PD baseline chained gate by gate is added side by side;
-docs/course.md "Evaluation"). Exit status: 0 done, 2 bad arguments, a bad course or a policy
+(the PD baseline chained gate by gate is added side by side; docs/course.md "Evaluation"): the
+same loop on other tasks (:class:`gate_td3.rollouts.Task`), reported in their format
+(:data:`FORMATS`). Exit status: 0 done, 2 bad arguments, a bad course or a policy
 that cannot be loaded, with the reason on stderr.
 """
 from __future__ import annotations
@@ -19,23 +20,52 @@ import time
 from typing import List
 
 from gate_sim.config import SimConfig
-from gate_sim.course import CourseError, parse_course_arg
+from gate_sim.course import CourseError
 
 from . import report
 from .cli_args import command_line_args, parse_key_values
 from .controllers import Controller, ControllerError, PolicyLoadError, load_controller
 from .rollouts import (
+    PAPER,
     SWEEP_DEFAULTS,
     build_sweeps,
-    evaluate_controller,
+    course_task,
+    lap_time_vs,
+    run_controller,
     run_sweeps,
-    sample_trajectories,
+    summarize,
 )
 from .run_folder import writable_dir_problem
 
 
 class EvalError(RuntimeError):
     """Bad arguments or a policy that cannot be loaded; printed without a trace, exit 2."""
+
+
+#: The output format of each task kind (:attr:`gate_td3.rollouts.Task.kind`): the intro, a
+#: policy's log line (``%(label)s`` cut to ``width``, its row's keys), the heading of the printed
+#: tables, the table rows and their sections (``by``), the reference policy added beside the
+#: others (and the ``lap_time_vs_pd`` keys), whether the summary names the policies' inputs,
+#: whether sweeps run, and the trajectories plot of the panels (:func:`_panels`).
+FORMATS = {
+    "gate": dict(
+        intro="%(policies)d policies", width=40,
+        line="%(label)-40s (%(kind)s, action repeat %(repeat)d): success %(success_pct).1f%%, "
+             "time to gate %(time_to_gate_mean_s).2f s, return %(return_mean).1f",
+        title="Evaluation: %d %s episodes per policy", metrics=report.METRICS, by=None,
+        reference=None, inputs=False, sweeps=True,
+        plot=lambda path, panels: report.plot_trajectories(path, panels[0][2],
+                                                           panels[0][1].flight_volume)),
+    "course": dict(
+        intro="%(policies)d policies on %(tasks)d course source(s)", width=36,
+        line="%(task)-10s %(label)-36s (%(kind)s, %(inputs)d inputs, action repeat %(repeat)d): "
+             "completion %(completion_pct).1f%%, gates %(gates_passed_mean).2f, lap time "
+             "%(lap_time_mean_s).2f s (x%(lap_time_over_bound_mean).2f the lower bound, "
+             "x%(lap_time_vs_pd).3f PD's), return %(return_mean).1f",
+        title="Course evaluation: %d %s episodes per policy and course",
+        metrics=report.COURSE_METRICS, by="course", reference="pd (chained)", inputs=True,
+        sweeps=False, plot=report.plot_course_trajectories),
+}
 
 
 def _floats(text):
@@ -146,13 +176,15 @@ def run(args) -> int:
     except ValueError as e:
         raise EvalError(str(e))
     sim = _sim_overrides(args.sim, args.stochastic)
-    courses = []
+    tasks = []
     for c in args.course:
         try:
-            courses.append(parse_course_arg(c))
+            tasks.append(course_task(c))
         except CourseError as e:
             raise EvalError("bad --course %s: %s" % (c, e))
-    if courses and args.sweeps:
+    tasks = tasks or [PAPER]
+    fmt = FORMATS[tasks[0].kind]
+    if args.sweeps and not fmt["sweeps"]:
         raise EvalError("--sweeps runs on the single gate; leave out --course for it")
     policies: List[Controller] = []
     for s in specs:
@@ -162,9 +194,9 @@ def run(args) -> int:
             pol.label = "%s #%d" % (base, k)
             k += 1
         policies.append(pol)
-    if courses and not any(p.kind == "pd" for p in policies):
+    if fmt["reference"] and not any(p.kind == "pd" for p in policies):
         policies.append(_load("pd", args.pd_gains or None))
-        policies[-1].label = "pd (chained)"
+        policies[-1].label = fmt["reference"]
     out = _prepare_out(args.out)
     try:
         import torch
@@ -174,32 +206,40 @@ def run(args) -> int:
         pass
     labels = [p.label for p in policies]
     cfg = SimConfig.from_dict(sim, base=SimConfig(stochastic=args.stochastic))
-    if courses:
-        return run_courses(args, courses, policies, sim, cfg, out)
-    _log("[evaluate] %d policies, %d %s episodes each (seeds %d..%d), output %s"
-         % (len(policies), args.episodes, "stochastic" if args.stochastic else "deterministic",
+    model = "stochastic" if args.stochastic else "deterministic"
+    _log("[evaluate] %s, %d %s episodes each (seeds %d..%d), output %s"
+         % (fmt["intro"] % dict(policies=len(policies), tasks=len(tasks)), args.episodes, model,
             args.seed, args.seed + args.episodes - 1, out))
-
-    rows, samples, timing = {}, [], {}
-    for pol in policies:
-        t0 = time.monotonic()
-        rows[pol.label] = evaluate_controller(pol, args.episodes, args.seed, args.stochastic, sim)
-        timing[pol.label] = time.monotonic() - t0
-        r = rows[pol.label]
-        _log("[evaluate] %-40s (%s, action repeat %d): success %.1f%%, time to gate %.2f s, "
-             "return %.1f  (%.1f s)" % (report.short_label(pol.label), pol.kind,
-                                        pol.action_repeat, r["success_pct"],
-                                        r["time_to_gate_mean_s"], r["return_mean"],
-                                        timing[pol.label]))
+    # the reference (the first pd) flies first on each task, so each line has its ratio
+    ref = next(p for p in policies if p.kind == "pd") if fmt["reference"] else None
+    rows_by, sources, panels, timing = {}, [], [], {}
+    for task in tasks:
+        src = task.source(cfg)
+        sources.append(src.label)
+        results, rows = {}, {}
+        for pol in policies:
+            for p in [q for q in (ref, pol) if q is not None and q.label not in results]:
+                t0 = time.monotonic()
+                results[p.label] = run_controller(p, args.episodes, task, args.seed,
+                                                  args.stochastic, sim)
+                timing[(src.label, p.label)] = time.monotonic() - t0
+            r = rows[pol.label] = summarize(results[pol.label])
+            if ref is not None:
+                vs = lap_time_vs(results[pol.label], results[ref.label])
+                r.update(lap_time_vs_pd=vs["lap_time_vs_ref"],
+                         lap_time_vs_pd_mean=vs["lap_time_vs_ref_mean"],
+                         both_finished=vs["both_finished"])
+            _log("[evaluate] %s  (%.1f s)" % (fmt["line"] % dict(
+                r, task=src.label, label=report.short_label(pol.label, fmt["width"]),
+                kind=pol.kind, inputs=pol.obs_dim, repeat=pol.action_repeat),
+                timing[(src.label, pol.label)]))
+        rows_by[src.label] = rows
         if args.plot_episodes:
-            n = min(args.plot_episodes, args.episodes)
-            traj, outc = sample_trajectories(pol, n, args.seed, args.stochastic, sim)
-            samples.append((pol.label, traj, outc))
-    md = report.write_results(out, labels, rows)
-    _print("## Evaluation: %d %s episodes per policy, seed %d\n\n%s"
-           % (args.episodes, "stochastic" if args.stochastic else "deterministic", args.seed, md))
-    if samples:
-        report.plot_trajectories(os.path.join(out, "trajectories.png"), samples, cfg.bounds)
+            panels += _panels(args, task, src, policies, sim)
+    md = report.write_results(out, labels, rows_by, fmt["metrics"], fmt["by"])
+    _print("## %s, seed %d\n\n%s" % (fmt["title"] % (args.episodes, model), args.seed, md))
+    if panels:
+        fmt["plot"](os.path.join(out, "trajectories.png"), panels)
 
     sweep_rows = []
     if args.sweeps:
@@ -211,87 +251,32 @@ def run(args) -> int:
         _print("\n## Robustness sweeps: %d stochastic episodes per point\n\n%s"
                % (args.sweep_episodes, smd))
 
-    summary = {
-        "args": {k: v for k, v in vars(args).items()},
-        "sim": cfg.to_dict(),
-        "policies": [{"label": p.label, "kind": p.kind, "action_repeat": p.action_repeat,
-                      "eval_seconds": round(timing[p.label], 2), **p.info} for p in policies],
-        "results": rows, "sweeps": sweep_rows,
-    }
+    summary = {"args": {k: v for k, v in vars(args).items()}, "sim": cfg.to_dict()}
+    if fmt["by"]:
+        summary["courses"] = sources
+    summary["policies"] = [dict(
+        label=p.label, kind=p.kind, action_repeat=p.action_repeat,
+        **(dict(inputs=p.obs_dim, layout=p.layout) if fmt["inputs"] else {}),
+        eval_seconds=round(sum(v for k, v in timing.items() if k[1] == p.label), 2), **p.info)
+        for p in policies]
+    summary["results"] = rows_by if fmt["by"] else rows_by[sources[0]]
+    if fmt["sweeps"]:
+        summary["sweeps"] = sweep_rows
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2, default=float)
     _print("\noutputs: %s" % out)
     return 0
 
 
-def run_courses(args, courses, policies, sim, cfg, out) -> int:
-    """The ``--course`` evaluation: every policy on every course (the same seeds, so the same
-    courses), the lap-time ratio to the chained PD on the courses both finish, the tables and
-    the top-view plot."""
-    from .course_rollouts import lap_time_vs, run_controller, summarize_course
-
-    pd = next(p for p in policies if p.kind == "pd")
-    _log("[evaluate] %d policies on %d course source(s), %d %s episodes each (seeds %d..%d), "
-         "output %s" % (len(policies), len(courses), args.episodes,
-                        "stochastic" if args.stochastic else "deterministic", args.seed,
-                        args.seed + args.episodes - 1, out))
-    rows_by_course, panels, timing = {}, [], {}
-    for src in courses:
-        results, rows = {}, {}
-        for pol in policies:
-            t0 = time.monotonic()
-            results[pol.label] = run_controller(pol, args.episodes, src, args.seed,
-                                                args.stochastic, sim)
-            timing[(src.label, pol.label)] = time.monotonic() - t0
-            rows[pol.label] = summarize_course(results[pol.label])
-        for pol in policies:
-            vs = lap_time_vs(results[pol.label], results[pd.label])
-            rows[pol.label]["lap_time_vs_pd"] = vs["lap_time_vs_ref"]
-            rows[pol.label]["lap_time_vs_pd_mean"] = vs["lap_time_vs_ref_mean"]
-            rows[pol.label]["both_finished"] = vs["both_finished"]
-            r = rows[pol.label]
-            _log("[evaluate] %-10s %-36s (%s, %d inputs, action repeat %d): completion %.1f%%, "
-                 "gates %.2f, lap time %.2f s (x%.2f the lower bound, x%.3f PD's), return %.1f  "
-                 "(%.1f s)" % (src.label, report.short_label(pol.label, 36), pol.kind,
-                               pol.obs_dim, pol.action_repeat, r["completion_pct"],
-                               r["gates_passed_mean"], r["lap_time_mean_s"],
-                               r["lap_time_over_bound_mean"], r["lap_time_vs_pd"],
-                               r["return_mean"], timing[(src.label, pol.label)]))
-        rows_by_course[src.label] = rows
-        if args.plot_episodes:
-            panels += _course_panels(args, src, policies, sim)
-    md = report.write_course_results(out, [p.label for p in policies], rows_by_course)
-    _print("## Course evaluation: %d %s episodes per policy and course, seed %d\n\n%s"
-           % (args.episodes, "stochastic" if args.stochastic else "deterministic", args.seed, md))
-    if panels:
-        report.plot_course_trajectories(os.path.join(out, "trajectories.png"), panels)
-    summary = {
-        "args": {k: v for k, v in vars(args).items()},
-        "sim": cfg.to_dict(),
-        "courses": [s.label for s in courses],
-        "policies": [{"label": p.label, "kind": p.kind, "action_repeat": p.action_repeat,
-                      "inputs": p.obs_dim, "layout": p.layout,
-                      "eval_seconds": round(sum(v for k, v in timing.items() if k[1] == p.label),
-                                            2), **p.info} for p in policies],
-        "results": rows_by_course,
-    }
-    with open(os.path.join(out, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2, default=float)
-    _print("\noutputs: %s" % out)
-    return 0
-
-
-def _course_panels(args, src, policies, sim):
-    """Plot panels of one course source: a fixed course is one panel with ``--plot-episodes``
-    episodes per policy; random courses give ``--plot-courses`` panels, one episode (its own
-    course) each, every policy on it."""
-    from .course_rollouts import run_controller
-
+def _panels(args, task, src, policies, sim):
+    """Plot panels ``(title, course, [(policy label, traj, outcomes), ...])`` of one task: a
+    fixed course is one panel with ``--plot-episodes`` episodes per policy; random courses give
+    ``--plot-courses`` panels, one episode (its own course) each, every policy on it."""
     fixed = src.fixed is not None
     n = min(args.plot_episodes if fixed else args.plot_courses, args.episodes)
     if n < 1:
         return []
-    flights = [(p.label, run_controller(p, n, src, args.seed, args.stochastic, sim,
+    flights = [(p.label, run_controller(p, n, task, args.seed, args.stochastic, sim,
                                         record_every=1)) for p in policies]
     if fixed:
         return [("%s (%d episodes)" % (src.label, n), src.fixed,

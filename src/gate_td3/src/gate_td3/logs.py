@@ -46,6 +46,21 @@ class redirect_fds:
         return False
 
 
+#: The console line and the learning curve of each task kind (gate_td3.rollouts.Task.kind): the
+#: evaluation's part of the line (a row's keys), the curve's reward, its ``eval_success_pct``
+#: label, the return of a perfect episode (a dotted line; None: none) and the title.
+FORMATS = {
+    "gate": dict(line="eval success %(eval_success_pct).1f%%  return %(eval_return_mean).1f  "
+                      "time to gate %(eval_time_to_gate_mean_s).2f s",
+                 reward="paper reward", success="success", perfect=400, title="TD3 training"),
+    "course": dict(line="eval completion %(eval_completion_pct).1f%%  gates passed "
+                        "%(eval_gates_passed_mean).2f  lap time %(eval_lap_time_mean_s).2f s  "
+                        "return %(eval_return_mean).1f",
+                   reward="course reward", success="completion", perfect=None,
+                   title="TD3 training on race courses"),
+}
+
+
 def _fmt_eta(seconds):
     if not math.isfinite(seconds):
         return "?"
@@ -62,6 +77,7 @@ class RunLogger:
         self.csv_path = os.path.join(run_dir, "progress.csv")
         self._fields: Optional[List[str]] = None
         self.selector = Selector(getattr(cfg, "select_by", "time"))
+        self.kind = cfg.task().kind
         self.last_ckpt = time.monotonic()
         try:
             from torch.utils.tensorboard import SummaryWriter
@@ -83,7 +99,8 @@ class RunLogger:
         if time.monotonic() - self.last_ckpt >= self.cfg.checkpoint_every_s:
             save_checkpoint(self.run_dir, trainer, self.backend)
             self.last_ckpt = time.monotonic()
-        plot_learning_curve(self.csv_path, os.path.join(self.run_dir, "learning_curve.png"))
+        plot_learning_curve(self.csv_path, os.path.join(self.run_dir, "learning_curve.png"),
+                            self.kind)
         if not self.quiet:
             self.progress(trainer, row)
 
@@ -91,18 +108,9 @@ class RunLogger:
         total = trainer.cfg.total_steps
         sps = row["steps_per_s"]
         eta = (total - row["steps"]) / sps if sps > 0 else float("inf")
-        if "eval_completion_pct" in row:  # a course
-            print("[train] steps %d/%d  %.0f steps/s  ETA %s  eval completion %.1f%%  gates "
-                  "passed %.2f  lap time %.2f s  return %.1f  (wall %.0f s)"
-                  % (row["steps"], total, sps, _fmt_eta(eta), row["eval_completion_pct"],
-                     row["eval_gates_passed_mean"], row["eval_lap_time_mean_s"],
-                     row["eval_return_mean"], row["wall_s"]), flush=True)
-            return
-        print("[train] steps %d/%d  %.0f steps/s  ETA %s  eval success %.1f%%  return %.1f  "
-              "time to gate %.2f s  (wall %.0f s)"
-              % (row["steps"], total, sps, _fmt_eta(eta), row["eval_success_pct"],
-                 row["eval_return_mean"], row["eval_time_to_gate_mean_s"], row["wall_s"]),
-              flush=True)
+        print("[train] steps %d/%d  %.0f steps/s  ETA %s  %s  (wall %.0f s)"
+              % (row["steps"], total, sps, _fmt_eta(eta), FORMATS[self.kind]["line"] % row,
+                 row["wall_s"]), flush=True)
 
     def _write_csv(self, row):
         new = self._fields is None and not os.path.exists(self.csv_path)
@@ -141,9 +149,9 @@ class RunLogger:
             self.tb.close()
 
 
-def plot_learning_curve(csv_path, png_path):
-    """Training / evaluation return and evaluation success against steps (the paper's plot);
-    on a course (an ``eval_completion_pct`` column) the course return and the completion %."""
+def plot_learning_curve(csv_path, png_path, kind="gate"):
+    """Training / evaluation return and evaluation success (on a course: completion) against
+    steps (the paper's plot); ``kind``: the task's (:data:`FORMATS`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -158,24 +166,25 @@ def plot_learning_curve(csv_path, png_path):
     def get(k):
         return np.array([float(r.get(k) or "nan") for r in rows])
 
-    course = "eval_completion_pct" in rows[0]
+    fmt = FORMATS[kind]
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.plot(steps, get("train_return_mean"), label="training episodes (mean return)",
             color="tab:blue")
     ax.plot(steps, get("eval_return_mean"), label="evaluation (mean return)", color="tab:orange")
-    if not course:
-        ax.axhline(400, color="grey", lw=0.8, ls=":", label="perfect score ~400")
+    if fmt["perfect"] is not None:
+        ax.axhline(fmt["perfect"], color="grey", lw=0.8, ls=":",
+                   label="perfect score ~%d" % fmt["perfect"])
     ax.set_xlabel("time steps (50 Hz, all drones)")
-    ax.set_ylabel("episode return (%s)" % ("course reward" if course else "paper reward"))
+    ax.set_ylabel("episode return (%s)" % fmt["reward"])
     ax2 = ax.twinx()
     ax2.plot(steps, get("eval_success_pct"), color="tab:green", ls="--",
-             label="evaluation %s" % ("completion" if course else "success"))
-    ax2.set_ylabel("completion %" if course else "success %")
+             label="evaluation %s" % fmt["success"])
+    ax2.set_ylabel("%s %%" % fmt["success"])
     ax2.set_ylim(-2, 102)
     lines = ax.get_legend_handles_labels()
     lines2 = ax2.get_legend_handles_labels()
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="lower right", fontsize=8)
-    ax.set_title("TD3 training" + (" on race courses" if course else ""))
+    ax.set_title(fmt["title"])
     fig.tight_layout()
     tmp = png_path + ".tmp.png"
     fig.savefig(tmp, dpi=100)

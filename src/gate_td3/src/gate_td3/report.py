@@ -1,9 +1,9 @@
 """The evaluator's outputs: results and sweep tables (CSV, markdown) and the PNG plots.
 
 Layout of ``results.*``, ``sweeps.*``, ``trajectories.png`` and ``sweeps.png``:
-docs/evaluation.md. Input rows come from :mod:`gate_td3.rollouts`; on race courses
-(:data:`COURSE_METRICS`, :func:`write_course_results`, :func:`plot_course_trajectories`) from
-:mod:`gate_td3.course_rollouts` (docs/course.md, "Evaluation").
+docs/evaluation.md. Input rows come from :mod:`gate_td3.rollouts`; race courses have their
+metrics (:data:`COURSE_METRICS`) and top views (:func:`plot_course_trajectories`; docs/course.md,
+"Evaluation").
 """
 from __future__ import annotations
 
@@ -90,36 +90,23 @@ def markdown(table: List[List[str]], align_first_left=True) -> str:
     return "\n".join(lines)
 
 
-def write_results(out_dir, labels, rows):
-    """``results.csv`` (full precision) and ``results.md``; returns the markdown."""
-    table = results_table(labels, rows)
-    with open(os.path.join(out_dir, "results.csv"), "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["metric"] + list(labels))
-        for key, name, _ in METRICS:
-            w.writerow([name] + [rows[lab].get(key) for lab in labels])
-    md = markdown(table)
-    with open(os.path.join(out_dir, "results.md"), "w") as f:
-        f.write(md + "\n")
-    return md
+def write_results(out_dir, labels, rows_by, metrics=METRICS, by=None):
+    """``results.csv`` (full precision) and ``results.md``; returns the markdown.
 
-
-def write_course_results(out_dir, labels, rows_by_course):
-    """``results.csv`` (columns course, metric, one per policy; full precision) and
-    ``results.md`` (one table per course) of a course evaluation; returns the markdown.
-
-    :param rows_by_course: ``{course label: {policy label: course summary row}}``.
+    :param rows_by: ``{section label: {policy label: summary row}}``, one table per section.
+    :param by: what the sections are (``"course"``): the first column of the CSV and the tables'
+        headings; None (the single gate): one section, without either.
     """
+    first = [by] if by else []
     with open(os.path.join(out_dir, "results.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["course", "metric"] + list(labels))
-        for course, rows in rows_by_course.items():
-            for key, name, _ in COURSE_METRICS:
-                w.writerow([course, name] + [rows[lab].get(key) for lab in labels])
-    parts = ["### course %s\n\n%s" % (course, markdown(results_table(labels, rows,
-                                                                       COURSE_METRICS)))
-             for course, rows in rows_by_course.items()]
-    md = "\n\n".join(parts)
+        w.writerow(first + ["metric"] + list(labels))
+        for section, rows in rows_by.items():
+            for key, name, _ in metrics:
+                w.writerow([section] * len(first) + [name] + [rows[lab].get(key) for lab in labels])
+    md = "\n\n".join(("### %s %s\n\n" % (by, section) if by else "")
+                      + markdown(results_table(labels, rows, metrics))
+                      for section, rows in rows_by.items())
     with open(os.path.join(out_dir, "results.md"), "w") as f:
         f.write(md + "\n")
     return md

@@ -5,10 +5,11 @@ A backend is any object with the :class:`gate_sim.vec_env.VecGateFlight` interfa
 terminated, truncated, info)`` with same-step autoreset and ``info["final_observation"]`` /
 ``info["done_index"]`` for finished drones (:mod:`gate_td3.backends`).
 
-On a race course (``cfg.course``) the observations have ``cfg.obs_dim`` (8 or 12) values, the PD
-demonstrator flies gate by gate on their first 8, and evaluations are course evaluations
-(:mod:`gate_td3.course_rollouts`): for model selection ``eval_success_pct`` is the completion %
-and ``eval_time_to_gate_mean_s`` the mean lap time (docs/course.md, "Training").
+The observations have ``cfg.obs_dim`` (8 or 12) values, the PD demonstrator flies gate by gate
+on their first 8, and evaluations run on the config's task (:meth:`TrainConfig.task`: the single
+gate or ``cfg.course``), whose rules name the outcomes; on a course, for model selection
+``eval_success_pct`` is the completion % and ``eval_time_to_gate_mean_s`` the mean lap time
+(docs/course.md, "Training").
 """
 from __future__ import annotations
 
@@ -22,8 +23,6 @@ import torch
 
 import gate_td3
 from gate_sim import spec
-from gate_sim.course import COURSE_OUTCOMES
-from gate_sim.reward import OUTCOMES
 
 from .config import TrainConfig
 from .rollouts import evaluate
@@ -32,24 +31,11 @@ from .td3 import TD3, NStepWindow, OUNoise, ReplayBuffer
 
 
 def evaluate_config(cfg, policy, episodes, seed):
-    """Evaluate ``policy`` (batched, observations of ``cfg.observation``) on ``cfg``'s task:
-    the single gate (:func:`gate_td3.rollouts.evaluate`; a 12-input policy sees the virtual
-    next gate) or ``cfg.course`` (:func:`gate_td3.course_rollouts.evaluate_course`)."""
-    if cfg.course:
-        from .course_rollouts import evaluate_course
-
-        return evaluate_course(policy, episodes, cfg.course_source(), seed=seed,
-                               observation=cfg.observation, stochastic=cfg.stochastic,
-                               action_repeat=cfg.action_repeat, sim=cfg.sim)
-    if cfg.observation != "gate":
-        from gate_policy.controllers import adapt_observation
-
-        inner = policy
-
-        def policy(obs):
-            return inner(adapt_observation(obs, cfg.observation))
-    return evaluate(policy, episodes, seed=seed, stochastic=cfg.stochastic,
-                    action_repeat=cfg.action_repeat, sim=cfg.sim)
+    """:func:`gate_td3.rollouts.evaluate` of ``policy`` (batched, observations of
+    ``cfg.observation``) on ``cfg``'s task (:meth:`TrainConfig.task`; a 12-input policy on the
+    single gate sees the virtual next gate)."""
+    return evaluate(policy, episodes, seed, cfg.stochastic, cfg.action_repeat, cfg.sim,
+                    cfg.task(), cfg.observation)
 
 
 class TrainingDiverged(RuntimeError):
@@ -79,9 +65,9 @@ class Trainer:
         if env_dim != self.obs_dim:
             raise ValueError("the backend gives %d observation values, the config's observation "
                              "%r needs %d" % (env_dim, cfg.observation, self.obs_dim))
-        #: the course source of evaluations (None: the single gate)
-        self.course = cfg.course_source()
-        self.outcome_names = COURSE_OUTCOMES if self.course is not None else OUTCOMES
+        #: the task of evaluations (gate_td3.rollouts.Task); its rules name the outcomes
+        self.task = cfg.task()
+        self.outcome_names = self.task.rules.outcome_names
         self.buffer = ReplayBuffer(cfg.buffer_size, obs_dim=self.obs_dim,
                                    rng=np.random.default_rng(cfg.seed + 1))
         from gate_policy.pd import PDController, PDGains
@@ -103,8 +89,7 @@ class Trainer:
 
     # ------------------------------------------------------------------------------------
     def evaluate(self, episodes=None, seed=None):
-        """:func:`gate_td3.rollouts.evaluate` of the current actor (the configured model), or
-        on a course :func:`gate_td3.course_rollouts.evaluate_course` (``cfg.course``)."""
+        """:func:`evaluate_config` of the current actor (the configured model)."""
         cfg = self.cfg
         return evaluate_config(cfg, self.agent.act, episodes or cfg.eval_episodes,
                                cfg.seed + SELECTION_SEED_OFFSET if seed is None else seed)
@@ -156,7 +141,7 @@ class Trainer:
                 self.episodes += len(idx)
                 self._recent["outcome"].extend(info["outcome"][idx].tolist())
                 self._recent["ret"].extend(info["episode_return"][idx].tolist())
-                if "gates_passed" in info:  # a course
+                if "gates_passed" in info:  # envs that count gates (not the ros single gate)
                     self._recent["gates"].extend(info["gates_passed"][idx].tolist())
             done = np.logical_or(term, trunc)
             for o, a, r, o2, d, m, e in self._nstep.push(obs, act, rew * cfg.reward_scale,
@@ -220,7 +205,7 @@ class Trainer:
         row.update({"eval_" + k: v for k, v in ev.items() if k != "episodes"})
         row["eval_success_pct"] = ev["success_pct"]
         row["eval_episodes"] = ev["episodes"]
-        if self.course is not None:
+        if "gates_passed_mean" in self.task.row:  # the task reports gates
             g = rec.get("gates", [])
             row["train_gates_passed_mean"] = float(np.mean(g)) if len(g) else float("nan")
         self._recent = {"outcome": [], "ret": [], "gates": []}

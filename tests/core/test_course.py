@@ -317,6 +317,39 @@ def test_course_progress_counts_gates_and_times_out():
     assert p.target_gate == GatePose(6.0, 0.0, 1.5, 0.0)
 
 
+@pytest.mark.parametrize("rules", [C.COURSE_RULES, C.PAPER_RULES], ids=["course", "paper"])
+def test_one_drone_period_equals_the_vectorised_rules_and_reward_bit_for_bit(rules):
+    """period_one (the single env, the bridge, the nodes) == events_columns + step_reward (the
+    vectorised env): reward, outcome and pass, for both rule sets, on mixed courses and the
+    paper's."""
+    courses = [random_course(s, 1 + s % 4) for s in range(5)] + [C.paper_course()]
+    batch = C.CourseBatch(courses)
+    rng = np.random.default_rng(1)
+    seen = set()
+    for _ in range(300):
+        target = np.array([rng.integers(0, c.n_gates) for c in courses])
+        p0 = np.array([c.gate(t).position for c, t in zip(courses, target)])
+        p0 += rng.uniform(-0.8, 0.8, p0.shape)
+        s1 = np.zeros((len(courses), 8))
+        s1[:, 0:3] = p0 + rng.uniform(-0.3, 0.3, p0.shape)
+        s1[:, 3:8] = rng.uniform(-3.0, 3.0, (len(courses), 5))
+        ev = C.events_columns(batch, p0[:, 0], p0[:, 1], p0[:, 2], s1[:, 0], s1[:, 1], s1[:, 2],
+                              target, rules.pass_rule == "overlap")
+        (xa, ya, za), (xb, yb, zb) = ev["before"], ev["after"]
+        tg = ev["target"]
+        progress = np.sqrt(xa * xa + ya * ya + za * za) - np.sqrt(xb * xb + yb * yb + zb * zb)
+        r = C.step_reward(xb, yb, zb, spec.wrap_angle(s1[:, 3] - tg[3]),
+                          tg[4] * s1[:, 4] + tg[5] * s1[:, 5], progress, ev["passed"],
+                          ev["cross_y"], ev["cross_z"], ev["outcome"], 0.7,
+                          (ev["crash"], ev["ground"], ev["oob"]) if rules.additive_penalties
+                          else None)
+        for i, c in enumerate(courses):
+            one = period_one(c, *p0[i].tolist(), s1[i], int(target[i]), rules, 0.7)
+            assert one == (r[i], ev["outcome"][i], ev["passed"][i])
+            seen.add(one[1])
+    assert {NONE, GATE_CRASH, FINISHED} <= seen
+
+
 def test_vectorised_rules_match_one_drone_on_mixed_courses():
     courses = [random_course(s, 1 + s % 4) for s in range(6)]
     batch = C.CourseBatch(courses)

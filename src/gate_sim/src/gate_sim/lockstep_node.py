@@ -18,7 +18,6 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections import namedtuple
 
 import numpy as np
 
@@ -62,11 +61,6 @@ class _Throttle:
         return False
 
 
-#: An episode's task: course source, rules, progress weight, the course frame's pose in the world
-#: and whether the messages name the course (not for the single gate: course "", target 0).
-_Task = namedtuple("_Task", "source rules progress_weight origin named")
-
-
 class LockstepNode:
     """Lockstep gate_sim node over one :class:`GateCourseEnv` episode (see the module doc).
 
@@ -78,14 +72,13 @@ class LockstepNode:
         self.params = params
         self.gate = params.gate
         self.config = params.config
-        #: the single gate's task: the paper course in the gate frame, the gate pose its origin
-        self._gate_task = _Task(parse_course_arg("paper", config=self.config), PAPER_RULES, 0.0,
-                                self.gate, False)
+        self._paper = parse_course_arg("paper", config=self.config)  # the single gate's course
         self._envs = {}  # rules -> (GateCourseEnv, diagonal of the largest volume it allows, m)
         self._sources = {}  # reset's course string -> CourseSource (parsed once)
-        self._task = self._gate_task  # the current episode's
         self.env = None  #: the current episode's GateCourseEnv
         self._course = None  # the current episode's Course
+        #: the pose of its frame in the world; whether the messages name it (not the single gate)
+        self._origin, self._named = self.gate, False
         self._course_yaml = {}  # id(Course) -> (Course, YAML text) of fixed courses
         self._lock = threading.Lock()
         self._ts_ns = int(round(self.config.ts_s * 1e9))
@@ -173,7 +166,7 @@ class LockstepNode:
     def _publish_state(self, stamp):
         from .ros_conversions import gate_state_to_msgs
 
-        gate_state_to_msgs(self._state, self._task.origin, stamp, self.params.frame_id,
+        gate_state_to_msgs(self._state, self._origin, stamp, self.params.frame_id,
                            self._pose_msg, self._twist_msg)
         self._pose_pub.publish(self._pose_msg)
         self._vel_pub.publish(self._twist_msg)
@@ -230,11 +223,13 @@ class LockstepNode:
     def _begin(self, seed, state, source=None):
         """A new episode of course ``source`` (None: the single gate) from ``state`` (course
         frame; None: the task's start)."""
-        self._task = task = (self._gate_task if source is None else  # a course: in the world
-                             _Task(source, COURSE_RULES, PROGRESS_WEIGHT_PER_M, frames.GatePose(),
-                                   True))
-        self.env = env = self._env_for(task.source, task.rules, task.progress_weight)
-        opts = {"course": task.source}
+        # the single gate: the paper course in the gate frame, the gate pose its origin; a course:
+        # in the world frame
+        source, rules, weight, self._origin, self._named = (
+            (self._paper, PAPER_RULES, 0.0, self.gate, False) if source is None else
+            (source, COURSE_RULES, PROGRESS_WEIGHT_PER_M, frames.GatePose(), True))
+        self.env = env = self._env_for(source, rules, weight)
+        opts = {"course": source}
         if state is not None:
             opts["state"] = state
         _, info = env.reset(seed=seed, options=opts)
@@ -252,7 +247,7 @@ class LockstepNode:
             env = self.env
             # the world command in the course frame, then in the target gate's (the env turns
             # it back)
-            command = frames.world_command_to_gate(command_world, self._task.origin)
+            command = frames.world_command_to_gate(command_world, self._origin)
             action = spec.unscale_command(frames.world_command_to_gate(
                 command, self._course.gate(env.target)))
             _, reward, terminated, truncated, info = env.step(action)
@@ -275,7 +270,7 @@ class LockstepNode:
         m.steps = self._steps
         m.episode_return = self._return
         m.final_state = self._state.tolist()
-        named = self._task.named  # the single gate: course "" and target 0
+        named = self._named  # the single gate: course "" and target 0
         m.course = self._course.name if named else ""
         m.target_gate = int(info["target"]) if named else 0
         m.gates_passed = int(info["gates_passed"])
@@ -313,8 +308,7 @@ class LockstepNode:
         with self._lock:
             self._begin(seed, state, source)
             out_state, tau = self._state.tolist(), self._tau.tolist()
-            course, task = self._course, self._task
-        named, origin = task.named, task.origin
+            course, origin, named = self._course, self._origin, self._named
         gates = course.gate_array()  # in the world
         gates[:, 0:3] = frames.gate_to_world_position(gates[:, 0:3], origin)
         gates[:, 3] += origin.yaw

@@ -71,9 +71,10 @@ class RealtimeNode(object):
         #: the course flown (None: the single gate ~gate_*); random:N is drawn from ~seed
         self.course = None
         fid = params.frame_id
-        if params.course_source is None:  # the single gate: starts in its frame, its markers
+        # the task (for the log, the state's frame, ~outcome's course name) and its markers
+        if params.course_source is None:  # the single gate: starts in the gate frame
             state, key = start_state(self.config, self.gate, params.seed, start)
-            self._task = ("gate at (%.3f, %.3f, %.3f) m yaw %.3f rad" % (
+            self._task, self._frame, self._name = ("gate at (%.3f, %.3f, %.3f) m yaw %.3f rad" % (
                 self.gate.x, self.gate.y, self.gate.z, self.gate.yaw), "gate frame", "")
             self._markers = lambda target, drone: marker_array(self.gate, self.config.bounds,
                                                                fid, drone)
@@ -81,8 +82,8 @@ class RealtimeNode(object):
             self.course = c = params.course_source.draw(
                 np.random.default_rng(None if params.seed < 0 else params.seed))
             state, key = course_start_state(c, params.seed, start)
-            self._task = ("course %s (%s, %d gates)" % (c.name, c.source, c.n_gates), "world",
-                          c.name)
+            self._task, self._frame, self._name = (
+                "course %s (%s, %d gates)" % (c.name, c.source, c.n_gates), "world", c.name)
             self._markers = lambda target, drone: course_marker_array(c, target, fid, drone)
         self.px4 = PX4Model(offboard_loss_timeout_s=offboard_loss_timeout)
         self.sim = RealtimeSim(self.config, self.gate, state, key, floor_z, self.px4,
@@ -154,8 +155,8 @@ class RealtimeNode(object):
         rospy.loginfo(
             "gate_sim realtime: body %s, %s, start "
             "(%.3f, %.3f, %.3f) m yaw %.3f rad (%s %s), floor z %.3f m, %s, pose %.0f Hz, "
-            "sim %.0f Hz; frame %s", self.params.body, self._task[0], pos[0], pos[1], pos[2],
-            yaw, self._task[1],
+            "sim %.0f Hz; frame %s", self.params.body, self._task, pos[0], pos[1], pos[2], yaw,
+            self._frame,
             np.round(self.sim.state[:4], 3).tolist(), self.sim.floor_gate_z + self.sim.gate.z,
             "stochastic" if self.config.stochastic else "deterministic",
             1.0 / self.pose_period, 1.0 / self.ts, fid)
@@ -253,11 +254,11 @@ class RealtimeNode(object):
             m.header.stamp, m.header.frame_id = stamp, fid
             m.outcome, m.steps = outcome, self.sim.control_steps
             m.episode_return, m.final_state = self.sim.episode_return, sim_state.tolist()
-            m.target_gate, m.gates_passed, m.course = target, passed, self._task[2]
+            m.target_gate, m.gates_passed, m.course = target, passed, self._name
             self._outcome_pub.publish(m)
             rospy.loginfo("gate_sim realtime: outcome %s after %d steps under control "
                           "(return %.2f, gates passed %d), %s state %s; the drone keeps flying",
-                          outcome, m.steps, m.episode_return, passed, self._task[1],
+                          outcome, m.steps, m.episode_return, passed, self._frame,
                           np.round(sim_state, 3).tolist())
         if self._tick % self.state_every == 0:
             self._publish_state(t, on_floor)

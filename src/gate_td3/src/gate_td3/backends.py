@@ -14,7 +14,7 @@ import numpy as np
 from gate_sim.config import SimConfig
 from gate_sim.episode import check_action
 from gate_sim.repeat import step_repeated
-from gate_sim.reward import NONE, OUTCOMES, episode_end
+from gate_sim.reward import NONE, episode_end
 
 BACKENDS = ("local", "ros")
 
@@ -31,10 +31,11 @@ class BridgeVecEnv:
     each), stopping early when the episode ends; rewards add up over the held periods. A finished
     episode is reset in the same call (``info["final_observation"]`` holds its last observation).
 
-    A course-mode bridge (``env.course_source``) behaves like a one-drone
-    :class:`gate_sim.course_vec_env.VecGateCourse`: ``obs_dim`` 8 or 12, ``info["outcome"]`` in
-    :data:`gate_sim.course.COURSE_OUTCOMES` codes and ``target``, ``gates_passed`` (of the
-    episode that ended, for a finished one) and ``passed`` (gates passed in the call).
+    ``obs_dim`` is the env's (``obs_names``), ``info["outcome"]`` the codes of its
+    ``rules.outcome_names``. An env whose ``info`` has the course keys (a course-mode bridge,
+    ``env.course_source``) behaves like a one-drone :class:`gate_sim.course_vec_env.VecGateCourse`:
+    ``info`` also has ``target``, ``gates_passed`` (of the episode that ended, for a finished one)
+    and ``passed`` (gates passed in the call).
     """
 
     num_envs = 1
@@ -43,12 +44,8 @@ class BridgeVecEnv:
         self.env = env
         self.config = env.config
         self.course_mode = getattr(env, "course_source", None) is not None
-        self.obs_dim = len(env.obs_names) if self.course_mode else 8
-        self._names = OUTCOMES
-        if self.course_mode:
-            from gate_sim.course import COURSE_OUTCOMES
-
-            self._names = COURSE_OUTCOMES
+        self.obs_dim = len(env.obs_names)
+        self._names = env.rules.outcome_names
         self._needs_reset = True
         self._return = 0.0
         self._length = 0
@@ -65,8 +62,7 @@ class BridgeVecEnv:
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
         act = check_action(actions, 1)[0]
-        if self.course_mode:
-            target0 = self.env.target
+        target0 = self.env.target
         obs, total, term, trunc, info, periods = step_repeated(self.env, act, repeat)
         self._length += periods
         outcome = self._names.index(info["outcome"]) if term or trunc else NONE
@@ -74,12 +70,11 @@ class BridgeVecEnv:
         obs = obs[None, :].astype(np.float32)
         out = np.array([outcome], dtype=np.int8)
         terminated, truncated = episode_end(out)
-        step_info = info
-        info = {"outcome": out}
-        if self.course_mode:  # VecGateCourse's keys (the values of the episode that ended)
-            info["target"] = np.array([step_info["target"]], dtype=np.int64)
-            info["gates_passed"] = np.array([step_info["gates_passed"]], dtype=np.int64)
-            info["passed"] = np.array([step_info["target"] - target0], dtype=np.int64)
+        # VecGateCourse's course keys, where the env has them (the values of the episode that ended)
+        counts = {"target": info.get("target"), "gates_passed": info.get("gates_passed"),
+                  "passed": info.get("target", 0) - target0}
+        step_info, info = info, {"outcome": out}
+        info.update((k, np.array([v], dtype=np.int64)) for k, v in counts.items() if k in step_info)
         if outcome != NONE:
             info["final_observation"] = obs.copy()
             info["episode_return"] = np.array([self._return])

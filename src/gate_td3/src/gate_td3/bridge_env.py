@@ -4,10 +4,15 @@ interface the flight node uses (:class:`GateBridgeEnv`; docs/training.md "Backen
 Nothing waits forever: a missing master, service or topic, or a node that does not answer within
 ``timeout_s``, raises :class:`BridgeTimeout` naming what is missing.
 
-Race courses (``course=``, docs/course.md "ROS"): each reset asks the node for a course (the
-reset service's ``course`` field), the observation (8 or 12 values, ``observation=``), reward,
-rules and timeout are :mod:`gate_sim.course`'s on the world pose, and ``info`` carries
-``target``, ``gates_passed``, ``passed`` like :class:`gate_sim.course_env.GateCourseEnv`.
+One task model (as the node's): a course in its own frame plus the pose of that frame in the
+world (the origin). The single gate is the paper's one-gate course in the gate frame
+(:func:`gate_sim.course.paper_course`, :data:`~gate_sim.course.PAPER_RULES`, no progress term)
+with the gate pose as origin; a race course (``course=``, docs/course.md "ROS") is in the world
+frame and each reset asks the node for it (the reset service's ``course`` field). The
+observation (8 or 12 values, ``observation=``; for the paper's course the gate-frame state),
+reward, rules and timeout are :func:`gate_sim.course.period_one`'s on the pose turned into the
+course frame; on a course ``info`` carries ``target``, ``gates_passed``, ``passed`` like
+:class:`gate_sim.course_env.GateCourseEnv`.
 """
 from __future__ import annotations
 
@@ -25,7 +30,7 @@ from gate_sim.env import observation_space
 from gate_sim.episode import check_action, check_state
 from gate_sim.frames import GatePose
 from gate_sim.interface import CMD_TOPIC, SIM_NODE_NAME, VELOCITY_TOPIC, WORLD_FRAME, pose_topic
-from gate_sim.reward import NONE, OUTCOMES, apply_timeout, episode_end, step_outcome
+from gate_sim.reward import NONE, apply_timeout, episode_end
 
 #: Default name of the gate_sim node (its service is ``<node>/reset``).
 DEFAULT_NODE = "/" + SIM_NODE_NAME
@@ -33,31 +38,31 @@ DEFAULT_TIMEOUT_S = 5.0
 
 
 def course_period(course, prev_state, state, target, steps_since_pass, max_steps,
-                  progress_weight=course_mod.PROGRESS_WEIGHT_PER_M):
-    """One period of a course episode from two world states (8,), as
-    :class:`gate_sim.course_vec_env.VecGateCourse` steps it: the rules
-    (:func:`gate_sim.course.events_columns`), :func:`gate_sim.course.step_reward` in the frame of
-    the target the period started with, then the timeout after ``max_steps`` periods without a
-    pass.
+                  progress_weight=course_mod.PROGRESS_WEIGHT_PER_M, rules=course_mod.COURSE_RULES):
+    """One period of an episode from two course-frame states (8,), as
+    :class:`gate_sim.course_vec_env.VecGateCourse` steps it (:func:`gate_sim.course.period_one`),
+    then the timeout after ``max_steps`` periods without a pass.
 
     :return: ``(reward, outcome code, passed, steps_since_pass after the period)``.
     """
-    p, q = np.asarray(prev_state, dtype=np.float64), np.asarray(state, dtype=np.float64)
-    tgt = np.array([int(target)])
-    ev = course_mod.events_columns(course.batch(), p[0:1], p[1:2], p[2:3], q[0:1], q[1:2],
-                                   q[2:3], tgt)
-    outcome, passed = ev["outcome"], ev["passed"]
-    xa, ya, za = ev["before"]
-    xb, yb, zb = ev["after"]
-    _, _, _, tyaw, c, s = ev["target"]
-    yaw = spec.wrap_angle(q[3] - tyaw)
-    vx = c * q[4] + s * q[5]
-    progress = np.sqrt(xa * xa + ya * ya + za * za) - np.sqrt(xb * xb + yb * yb + zb * zb)
-    reward = course_mod.step_reward(xb, yb, zb, yaw, vx, progress, passed, ev["cross_y"],
-                                    ev["cross_z"], outcome, progress_weight)
-    since = 0 if passed[0] else int(steps_since_pass) + 1
-    code = int(apply_timeout(int(outcome[0]), since, int(max_steps)))
-    return float(reward[0]), code, bool(passed[0]), since
+    p = prev_state
+    reward, outcome, passed = course_mod.period_one(course, float(p[0]), float(p[1]),
+                                                    float(p[2]), state, int(target), rules,
+                                                    progress_weight)
+    since = 0 if passed else int(steps_since_pass) + 1
+    return reward, int(apply_timeout(outcome, since, int(max_steps))), bool(passed), since
+
+
+def course_frame_state(world, origin):
+    """A world state (8,) in the course frame whose pose in the world is ``origin``; the yaw is
+    not wrapped (the course rules and observation wrap it), so an identity origin changes no
+    bit."""
+    s = np.empty(spec.STATE_DIM)
+    s[0:3] = frames.world_to_gate_position(world[0:3], origin)
+    s[3] = world[3] - origin.yaw
+    s[4:7] = frames.world_to_gate_vector(world[4:7], origin)
+    s[7] = world[7]
+    return s
 
 
 def _executor():
@@ -98,12 +103,15 @@ def wait_for_master(timeout_s):
 class GateBridgeEnv(gym.Env):
     """The gate task through a gate_sim node in lockstep mode (:mod:`gate_sim.lockstep_node`).
 
-    * ``step(action)``: the normalised action -> :func:`gate_sim.frames.action_to_world_command`
-      (clipped, scaled, world ENU) -> one ``TwistStamped`` on ``CMD_TOPIC``; the answer is the
-      next pose + velocity pair (same ``header.stamp``) as the gate-frame float32 observation.
-    * Reward and outcome: :func:`gate_sim.reward.step_outcome` on that observation; the node's
-      ``~outcome`` is only cross-checked (:attr:`disagreements`; raised with ``strict=True``).
-      Truncation after ``config.max_episode_steps``; ``step`` after the end raises RuntimeError.
+    * ``step(action)``: the normalised action in the target gate's frame ->
+      :func:`gate_sim.frames.action_to_world_command` (clipped, scaled, world ENU) -> one
+      ``TwistStamped`` on ``CMD_TOPIC``; the answer is the next pose + velocity pair (same
+      ``header.stamp``), turned into the float32 observation (the single gate: the gate-frame
+      state).
+    * Reward and outcome: :func:`course_period` on the course-frame states (the single gate:
+      Algorithm 1); the node's ``~outcome`` is only cross-checked (:attr:`disagreements`; raised
+      with ``strict=True``). Truncation after ``config.max_episode_steps`` without a pass;
+      ``step`` after the end raises RuntimeError.
     * ``reset(seed=..., options={"state": [...]})`` calls ``<node>/reset`` with a seed drawn from
       ``np_random`` (``info["node_seed"]``: ``GateFlightEnv.reset(seed=...)`` gives the same
       episode). All waits use wall time (sim time stands still between commands).
@@ -150,32 +158,39 @@ class GateBridgeEnv(gym.Env):
             raise ValueError("observation %r needs a course (the single-gate bridge gives the "
                              "paper's 8 values)" % (observation,))
         self.progress_weight = float(progress_weight)
-        self.course = None  #: the current episode's Course (course mode)
-        self.target = 0  #: course mode: the target gate's index
+        self.course = None  #: the current episode's Course (the single gate: the paper's)
+        self.target = 0  #: the target gate's index
         self.gates_passed = 0
         self._since_pass = 0
-        self._course_request = ""
-        self._courses = {}  # the node's course_yaml -> Course
-        self.last_world = np.zeros(spec.STATE_DIM)  #: course mode: the last world state
-        self._outcome_names = OUTCOMES
-        if self.course_source is not None:
+        # the task. The single gate: the paper course in the gate frame (the gate pose is the
+        # origin), Algorithm 1, its info keys; the node's answer "" is its single gate. A course:
+        # in the world frame, asked for at each reset.
+        src = self.course_source
+        if src is None:
+            paper = course_mod.parse_course_arg("paper", config=self.config).fixed
+            self.rules, self._weight, self.origin = course_mod.PAPER_RULES, 0.0, self.gate
+            self._course_request, self._courses, self._info_keys = "", {"": paper}, ()
+            self.observation_space = observation_space(self.config)
+        else:
             from gate_sim.course_env import course_observation_space
 
-            src = self.course_source
+            self.rules, self._weight = course_mod.COURSE_RULES, self.progress_weight
+            self.origin = GatePose()  #: the course frame's pose in the world
             self._course_request = (course_mod.course_to_yaml(src.fixed) if src.fixed is not None
                                     else src.label)
-            self._outcome_names = course_mod.COURSE_OUTCOMES
+            self._courses = {}  # the node's course_yaml -> Course
+            self._info_keys = ("target", "gates_passed", "n_gates", "course", "passed")
             self.observation_space = course_observation_space(len(self.obs_names),
                                                               src.max_extent_m)
-        else:
-            self.observation_space = observation_space(self.config)
+        self._outcome_names = self.rules.outcome_names
+        self.last_world = np.zeros(spec.STATE_DIM)  #: the last world state
+        self._frame_state = np.zeros(spec.STATE_DIM)  # ... in the course frame
         self.action_space = gym.spaces.Box(-1.0, 1.0, (spec.ACTION_DIM,), np.float32)
         self.cmd_topic = CMD_TOPIC
         self.pose_topic = pose_topic(self.body)
         self.velocity_topic = VELOCITY_TOPIC
         self.reset_service = self.node + "/reset"
         self.outcome_topic = self.node + "/outcome"
-        self._bounds = self.config.bounds.tolist()
         self._max_steps = int(self.config.max_episode_steps)
         self._cond = threading.Condition()
         self._pose = self._vel = None
@@ -199,7 +214,8 @@ class GateBridgeEnv(gym.Env):
         self._pending_bridge = {}
         self._pending_node = {}
         self.disagreements = 0
-        self.last_state = np.zeros(spec.STATE_DIM)  #: float64 gate-frame state of the last pair
+        #: float64 state of the last pair in the target gate's frame
+        self.last_state = np.zeros(spec.STATE_DIM)
         if connect:
             self.connect()
 
@@ -368,8 +384,7 @@ class GateBridgeEnv(gym.Env):
             return self._pairs, self._pose_cnt, self._vel_cnt
 
     def _wait_pair(self, mark, what):
-        """The first pose/velocity pair completed after ``mark``: ``(gate-frame state, ns)``; in
-        course mode ``(world state, ns)``."""
+        """The first pose/velocity pair completed after ``mark``: ``(world state, ns)``."""
         deadline = time.monotonic() + self.timeout_s
         with self._cond:
             while True:
@@ -390,12 +405,7 @@ class GateBridgeEnv(gym.Env):
                         % (" and ".join(late) or "pose/velocity (stamps do not pair)",
                            self.timeout_s, what, self.node))
                 self._cond.wait(remaining)
-        from gate_sim.ros_conversions import msgs_to_gate_state
-
-        if self.course_source is not None:
-            return world_state_of(pose, vel), ns
-        state = msgs_to_gate_state(pose, vel, self.gate)
-        return state, ns
+        return world_state_of(pose, vel), ns
 
     def _record_outcome(self, ns, outcome):
         """Cross-check the bridge's outcome at stamp ``ns`` with the node's ``~outcome``."""
@@ -437,8 +447,7 @@ class GateBridgeEnv(gym.Env):
         req.seed = int(self.np_random.integers(0, 2 ** 63 - 1))
         req.use_state = state is not None
         req.state = (state if state is not None else np.zeros(spec.STATE_DIM)).tolist()
-        if self.course_source is not None:
-            req.course = self._course_request
+        req.course = self._course_request
         mark = self._mark()
         try:
             resp = self._call_reset(req)
@@ -451,83 +460,49 @@ class GateBridgeEnv(gym.Env):
                 raise
             self._proxy = rospy.ServiceProxy(self.reset_service, self._srv_cls, persistent=True)
             resp = self._call_reset(req)
-        s, ns = self._wait_pair(mark, "calling %s" % self.reset_service)
+        world, ns = self._wait_pair(mark, "calling %s" % self.reset_service)
         self._record_outcome(ns, NONE)
         self._tau = np.asarray(resp.tau, dtype=np.float64)
         self._steps = 0
         self._needs_reset = False
         self._over = False
-        if self.course_source is not None:
-            return self._course_reset(resp, s, req.seed)
-        self.last_state = s
-        return s.astype(np.float32), {"tau": self._tau.copy(), "node_seed": req.seed}
+        self.course = self._course_of(resp)
+        self.target = self.gates_passed = self._since_pass = 0
+        self.last_world, self._frame_state = world, course_frame_state(world, self.origin)
+        info = self._info()
+        info.update(tau=self._tau.copy(), node_seed=req.seed)
+        return self._observe().astype(np.float32), info
 
-    # -- course mode -------------------------------------------------------------------------------
     def _course_of(self, resp):
         """The Course the node says it flies (its course_yaml, parsed once per text)."""
         text = resp.course_yaml
-        if not text:
-            raise RuntimeError(
-                "%s answered a course reset with the single gate: is the gate_sim node's "
-                "lockstep mode course-aware (rebuild the workspace)?" % self.reset_service)
         c = self._courses.get(text)
         if c is None:
+            if not text:
+                raise RuntimeError(
+                    "%s answered a course reset with the single gate: is the gate_sim node's "
+                    "lockstep mode course-aware (rebuild the workspace)?" % self.reset_service)
             import yaml
 
             c = course_mod.course_from_dict(yaml.safe_load(text),
                                             source="%s (%s)" % (resp.course, self.reset_service))
-            if len(self._courses) > 64:
-                self._courses.clear()
+            if len(self._courses) > 64:  # keep the single gate's answer ""
+                self._courses = {k: v for k, v in self._courses.items() if not k}
             self._courses[text] = c
         return c
 
-    def _course_obs(self, world):
-        c = self.course
-        return course_mod.observe(c.batch(), world[None, :], np.array([self.target]),
-                                  self.layout)[0]
-
-    def _course_info(self):
-        return {"target": self.target, "gates_passed": self.gates_passed,
-                "n_gates": self.course.n_gates, "course": self.course.name}
-
-    def _course_reset(self, resp, world, seed):
-        self.course = self._course_of(resp)
-        self.target = self.gates_passed = self._since_pass = 0
-        self.last_world = world
-        self.last_state = self._course_obs(world)[:spec.STATE_DIM].copy()
-        info = self._course_info()
-        info.update(tau=self._tau.copy(), node_seed=seed)
-        return self._course_obs(world).astype(np.float32), info
-
-    def _course_step(self, act):
-        from gate_sim.ros_conversions import command_to_twist_stamped
-
-        cmd = frames.action_to_world_command(act, self.course.gate(self.target))
-        command_to_twist_stamped(cmd, max(self._last_ns, 0), self.frame_id, self._cmd_msg)
-        mark = self._mark()
-        self._cmd_pub.publish(self._cmd_msg)
-        world, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
-        reward, outcome, passed, self._since_pass = course_period(
-            self.course, self.last_world, world, self.target, self._since_pass,
-            self._max_steps, self.progress_weight)
-        self.last_world = world
-        self._steps += 1
-        self.target += int(passed)
-        self.gates_passed += int(passed)
-        obs = self._course_obs(world)
+    def _observe(self):
+        """The observation of the last state (float64; its first 8 values: :attr:`last_state`)."""
+        obs = course_mod.observe(self.course.batch(), self._frame_state[None, :],
+                                 np.array([self.target]), self.layout)[0]
         self.last_state = obs[:spec.STATE_DIM].copy()
-        terminated, truncated = episode_end(outcome)
-        info = self._course_info()
-        info["passed"] = passed
-        if terminated or truncated:
-            self._over = True
-            info["outcome"] = course_mod.COURSE_OUTCOMES[outcome]
-            info["tau"] = self._tau.copy()
-        self._record_outcome(ns, outcome)
-        if self.strict and getattr(self, "_mismatch", None):
-            text, self._mismatch = self._mismatch, None
-            raise OutcomeMismatch(text)
-        return obs.astype(np.float32), reward, bool(terminated), bool(truncated), info
+        return obs
+
+    def _info(self, **step):
+        """``info``'s course entries (none for the single gate: the paper's info keys)."""
+        values = dict(target=self.target, gates_passed=self.gates_passed,
+                      n_gates=self.course.n_gates, course=self.course.name, **step)
+        return {k: values[k] for k in self._info_keys if k in values}
 
     def step(self, action):
         if self._needs_reset:
@@ -536,39 +511,45 @@ class GateBridgeEnv(gym.Env):
             raise RuntimeError("the episode has ended (terminated or truncated): "
                                "call reset() first")
         act = check_action(action)
-        if self.course_source is not None:
-            return self._course_step(act)
         from gate_sim.ros_conversions import command_to_twist_stamped
 
-        cmd = frames.action_to_world_command(act, self.gate)
+        # the action in the target gate's frame, turned into the course frame, then the world
+        cmd = frames.gate_command_to_world(
+            frames.action_to_world_command(act, self.course.gate(self.target)), self.origin)
         command_to_twist_stamped(cmd, max(self._last_ns, 0), self.frame_id, self._cmd_msg)
         mark = self._mark()
         self._cmd_pub.publish(self._cmd_msg)
-        s, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
-        self.last_state = s
+        world, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
+        prev = self._frame_state
+        self.last_world, self._frame_state = world, course_frame_state(world, self.origin)
+        reward, outcome, passed, self._since_pass = course_period(
+            self.course, prev, self._frame_state, self.target, self._since_pass,
+            self._max_steps, self._weight, self.rules)
         self._steps += 1
-        reward, outcome, terminated, truncated = step_outcome(s, self._steps, self._max_steps,
-                                                              self._bounds)
-        info = {}
+        self.target += int(passed)
+        self.gates_passed += int(passed)
+        obs = self._observe()
+        terminated, truncated = episode_end(outcome)
+        info = self._info(passed=passed)
         if terminated or truncated:
             self._over = True
-            info["outcome"] = OUTCOMES[outcome]
+            info["outcome"] = self._outcome_names[outcome]
             info["tau"] = self._tau.copy()
         self._record_outcome(ns, outcome)
         if self.strict and getattr(self, "_mismatch", None):
             text, self._mismatch = self._mismatch, None
             raise OutcomeMismatch(text)
-        return s.astype(np.float32), float(reward), bool(terminated), bool(truncated), info
+        return obs.astype(np.float32), reward, bool(terminated), bool(truncated), info
 
     @property
     def state(self):
-        """Copy of the last float64 gate-frame state received (course mode: in the target gate's
-        frame)."""
+        """Copy of the last float64 state received in the target gate's frame (the single gate:
+        the gate-frame state)."""
         return self.last_state.copy()
 
     @property
     def world_state(self):
-        """Course mode: copy of the last float64 world state received."""
+        """Copy of the last float64 world state received."""
         return self.last_world.copy()
 
 

@@ -323,17 +323,14 @@ class VecGateCourse:
         np.clip(act.T, -1.0, 1.0, out=cmd)
         cmd *= self._scale  # spec.scale_action, component-first
         live = self.active.copy()
-        total = np.zeros(self.num_envs)
-        outcome = np.zeros(self.num_envs, dtype=np.int8)
-        for _ in range(int(repeat)):
+        total, outcome = self._substep(cmd, live)  # the first period: its reward and outcome
+        for _ in range(int(repeat) - 1):  # a drone whose episode ended is frozen from then on
+            live &= outcome == NONE
+            if not live.any():
+                break
             r, out = self._substep(cmd, live)
             total += r
-            ended = out != NONE
-            if ended.any():
-                outcome[ended] = out[ended]
-                live &= ~ended
-                if not live.any():
-                    break
+            outcome = np.where(live, out, outcome)
         terminated, truncated = episode_end(outcome)
         self.episode_return += total
         obs = self._observation()

@@ -1,6 +1,7 @@
 """The lockstep gate_sim node's course episodes and the training bridge's course mode, wired
-together in one process without a ROS master (the messages are handed over in memory; the
-rostest tests/ros/gate_sim_course.test does the same through ROS):
+together in one process without a ROS master (the messages are handed over in memory by
+``tests/parity/parity_lib.wire``; the rostest tests/ros/gate_sim_course.test does the same
+through ROS):
 
 * the bridge's course observation (8 and 12 values), reward, outcome, target and gates passed
   equal GateCourseEnv's for the same node seed and actions (course_period == VecGateCourse);
@@ -11,67 +12,31 @@ rostest tests/ros/gate_sim_course.test does the same through ROS):
   same-step autoreset);
 * the single-gate node path is unchanged (outcome fields of the single gate).
 """
-import copy
-
 import numpy as np
 import pytest
 
-rospy = pytest.importorskip("rospy")
-pytest.importorskip("gate_sim.srv")
+try:  # not importorskip: a missing workspace must fail, not skip this module silently
+    import rospy
 
-from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
+    from gate_sim.srv import ResetRequest  # the generated messages of the built devel space
+except ImportError as _e:
+    _missing = _e
+else:
+    _missing = None
+if _missing is not None:
+    pytest.fail("tests/test_course_ros_bridge.py needs rospy and the workspace's generated "
+                "gate_sim.msg / gate_sim.srv (%s): build it (make bootstrap) and run the tests "
+                "inside `source scripts/env.sh`" % _missing, pytrace=False)
+
+from parity.parity_lib import wire  # noqa: E402 (tests/parity: the in-memory node + bridge)
 
 from gate_sim import spec  # noqa: E402
 from gate_sim.config import SimConfig  # noqa: E402
 from gate_sim.course import load_course  # noqa: E402
 from gate_sim.course_env import GateCourseEnv  # noqa: E402
 from gate_sim.course_vec_env import VecGateCourse  # noqa: E402
-from gate_sim.lockstep_node import LockstepNode  # noqa: E402
-from gate_sim.msg import EpisodeOutcome  # noqa: E402
-from gate_sim.sim_params import read_params  # noqa: E402
-from gate_sim.srv import ResetRequest, ResetResponse  # noqa: E402
 from gate_td3.backends import BridgeVecEnv  # noqa: E402
-from gate_td3.bridge_env import GateBridgeEnv, course_period  # noqa: E402
-
-
-class Pub:
-    """A publisher that hands a copy of each message to ``deliver`` (and keeps it)."""
-
-    def __init__(self, deliver=None):
-        self.deliver = deliver
-        self.sent = []
-
-    def publish(self, msg):
-        m = copy.deepcopy(msg)
-        self.sent.append(m)
-        if self.deliver is not None:
-            self.deliver(m)
-
-    def get_num_connections(self):
-        return 1
-
-
-def wire(params, course=None, observation="gate", config=None):
-    """A LockstepNode and a GateBridgeEnv talking through in-memory publishers."""
-    node = LockstepNode(read_params(params.get))
-    node._rospy = rospy
-    node._clock_pub = None
-    node._pose_msg, node._twist_msg = PoseStamped(), TwistStamped()
-    node._outcome_cls, node._response_cls = EpisodeOutcome, ResetResponse
-    kw = {} if course is None else {"course": course, "observation": observation}
-    g = node.gate
-    bridge = GateBridgeEnv(g.x, g.y, g.z, g.yaw, connect=False, config=config or node.config,
-                           timeout_s=5.0, **kw)
-    node._pose_pub = Pub(bridge._on_pose)
-    node._vel_pub = Pub(bridge._on_vel)
-    node._outcome_pub = Pub(bridge._on_outcome)
-    bridge._cmd_msg, bridge._req_cls = TwistStamped(), ResetRequest
-    bridge._cmd_pub = Pub(node._on_cmd)
-    bridge._call_reset = node._on_reset
-    bridge._connected = True
-    with node._lock:
-        node._begin(node.params.seed, None, node.params.course_source)
-    return node, bridge
+from gate_td3.bridge_env import course_period  # noqa: E402
 
 
 def pd(obs):

@@ -28,6 +28,10 @@ COURSE_OUTCOMES = ("none", "finished", "gate_crash", "ground_crash", "out_of_bou
 assert COURSE_OUTCOMES[GATE_CRASH] == reward.OUTCOMES[GATE_CRASH]
 assert COURSE_OUTCOMES[TIMEOUT] == reward.OUTCOMES[TIMEOUT]
 
+#: Reward per metre the distance to the target gate's centre shrinks in a period (1/m; the course
+#: reward, docs/course.md; Algorithm 1's constants stay in gate_sim.reward).
+PROGRESS_WEIGHT_PER_M = 1.0
+
 
 @dataclass(frozen=True)
 class Rules:
@@ -42,12 +46,15 @@ class Rules:
     :param outcome_names: names of the outcome codes (code 1 is "success" or "finished").
     :param random_start: starts drawn from ``SimConfig.start_region`` (the paper's), else the
         course's start, at rest.
+    :param progress_weight: the reward's progress weight, 1/m (0: Algorithm 1 alone); the envs'
+        ``progress_weight`` argument overrides it.
     """
 
     pass_rule: str = "crossing"
     additive_penalties: bool = False
     outcome_names: Tuple[str, ...] = COURSE_OUTCOMES
     random_start: bool = False
+    progress_weight: float = PROGRESS_WEIGHT_PER_M
 
     def __post_init__(self):
         if self.pass_rule not in ("crossing", "overlap"):
@@ -58,8 +65,8 @@ class Rules:
 #: A race course's rules.
 COURSE_RULES = Rules()
 #: The paper's single gate: box-overlap success, Algorithm 1's penalties, its start region and
-#: outcome names (with :func:`paper_course` and no progress term).
-PAPER_RULES = Rules("overlap", True, reward.OUTCOMES, True)
+#: outcome names, no progress term (with :func:`paper_course`).
+PAPER_RULES = Rules("overlap", True, reward.OUTCOMES, True, 0.0)
 
 # -- defaults and the random generator's rules (issue 11), SI units -----------------------------
 #: Default flight volume (world ENU), rows x, y, z; columns min, max, m (16 x 12 x 3.5 m).
@@ -90,9 +97,6 @@ RANDOM_GATE_TRIES = 256
 _RANDOM_BLOCK = 64
 RANDOM_COURSE_TRIES = 200
 
-# -- course reward (docs/course.md); Algorithm 1's constants stay in gate_sim.reward ------------
-#: Reward per metre the distance to the target gate's centre shrinks in a period (1/m).
-PROGRESS_WEIGHT_PER_M = 1.0
 
 # -- geometry, from spec.py ---------------------------------------------------------------------
 _OX, _OY, _OZ = (float(v) for v in reward.OVERLAP_M)  # box-overlap distances, m
@@ -674,7 +678,7 @@ def reward_outcome(x, y, z, yaw, vx, bounds=spec.BOUNDS_M):
         episode goes on).
     """
     s = (x, y, z, yaw, vx, 0.0, 0.0, 0.0)
-    r, outcome, _ = period_one(_paper(bounds), x, y, z, s, 0, PAPER_RULES, 0.0)
+    r, outcome, _ = period_one(_paper(bounds), x, y, z, s, 0, PAPER_RULES)
     return r, outcome
 
 
@@ -952,15 +956,17 @@ def _tables(course):
     return t
 
 
-def period_one(course, x0, y0, z0, s, target, rules=COURSE_RULES,
-               progress_weight=PROGRESS_WEIGHT_PER_M):
+def period_one(course, x0, y0, z0, s, target, rules=COURSE_RULES, progress_weight=None):
     """One drone's period in Python floats: :func:`events_columns` then :func:`step_reward`, the
     same operations (and bits) as the vectorised envs, without numpy's per-call cost.
 
     :param x0, y0, z0: world position before the period, m. :param s: the world state after it
         (8 values). :param target: the target gate index at the period's start.
+    :param progress_weight: default ``rules.progress_weight``.
     :return: ``(reward, outcome code, passed)`` (no timeout: the caller's).
     """
+    if progress_weight is None:
+        progress_weight = rules.progress_weight
     targets, gates, lo, hi, floor, n = _tables(course)
     tx, ty, tz, tyaw, c, sn = targets[target]
     x1, y1, z1 = float(s[0]), float(s[1]), float(s[2])

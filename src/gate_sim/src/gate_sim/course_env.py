@@ -17,7 +17,6 @@ from . import noise, spec
 from .config import SimConfig
 from .course import (
     COURSE_RULES,
-    PROGRESS_WEIGHT_PER_M,
     VIRTUAL_GATE_DISTANCE_M,
     _tables,
     obs_layout_names,
@@ -54,7 +53,7 @@ class GateCourseEnv(gym.Env):
     :param stochastic: the paper's stochastic model; ignored when ``config`` is given.
     :param config: a :class:`gate_sim.config.SimConfig`; keyword ``overrides`` apply on top;
         ``max_episode_steps`` is the limit of steps without passing the target (timeout).
-    :param progress_weight: reward progress weight, 1/m.
+    :param progress_weight: reward progress weight, 1/m (default ``rules.progress_weight``).
     :param rules: :class:`gate_sim.course.Rules` (pass rule, penalties, starts, outcome names).
 
     ``reset(options={"course": ..., "state": [8 values]})``: the course source from now on, and
@@ -67,7 +66,7 @@ class GateCourseEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, course="random:5", observation="gate", stochastic=False, config=None,
-                 progress_weight=PROGRESS_WEIGHT_PER_M, render_mode=None, rules=COURSE_RULES,
+                 progress_weight=None, render_mode=None, rules=COURSE_RULES,
                  **overrides):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError("render_mode must be one of %s, got %r"
@@ -79,7 +78,8 @@ class GateCourseEnv(gym.Env):
         self.rules = rules
         self.layout = observation
         self.obs_names = obs_layout_names(observation)
-        self.progress_weight = float(progress_weight)
+        self.progress_weight = float(rules.progress_weight if progress_weight is None
+                                     else progress_weight)
         self._source = parse_course_arg(course, config=cfg)
         self._extent = self._source.max_extent_m
         self.observation_space = course_observation_space(len(self.obs_names), self._extent)

@@ -18,7 +18,6 @@ from . import noise, spec
 from .config import SimConfig
 from .course import (
     COURSE_RULES,
-    PROGRESS_WEIGHT_PER_M,
     CourseBatch,
     CourseError,
     _to_frame,
@@ -47,14 +46,15 @@ class VecGateCourse:
         ``"paper"`` course only); ``overrides`` apply on top. ``max_episode_steps`` is the limit
         of periods without passing the target gate (timeout).
     :param autoreset: reset finished drones in the same step; False freezes them until reset.
-    :param progress_weight: the reward's progress weight, 1/m (:func:`course.step_reward`).
+    :param progress_weight: the reward's progress weight, 1/m (:func:`course.step_reward`;
+        default ``rules.progress_weight``).
     :param rules: :class:`gate_sim.course.Rules` (pass rule, penalties, starts, outcome names).
 
     The state is stored component-first, (8, N); :attr:`world_state` is an (N, 8) view.
     """
 
     def __init__(self, num_envs, course="random:5", observation="gate", stochastic=False,
-                 config=None, autoreset=True, progress_weight=PROGRESS_WEIGHT_PER_M,
+                 config=None, autoreset=True, progress_weight=None,
                  rules=COURSE_RULES, **overrides):
         if int(num_envs) < 1:
             raise ValueError("num_envs must be >= 1, got %r" % (num_envs,))
@@ -81,7 +81,8 @@ class VecGateCourse:
         self.layout = observation
         self.obs_names = obs_layout_names(observation)
         self.obs_dim = len(self.obs_names)
-        self.progress_weight = float(progress_weight)
+        self.progress_weight = float(rules.progress_weight if progress_weight is None
+                                     else progress_weight)
         self._sources = self._parse_sources(course)
         self._wcmd = np.zeros((4, n))
         self.steps_since_pass = np.zeros(n, dtype=np.int64)

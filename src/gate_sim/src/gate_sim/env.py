@@ -48,8 +48,7 @@ class GateFlightEnv(GateCourseEnv):
 
     def __init__(self, stochastic=False, config=None, render_mode=None, renderer=None, **overrides):
         super().__init__(course="paper", observation="gate", stochastic=stochastic, config=config,
-                         progress_weight=0.0, render_mode=render_mode, rules=PAPER_RULES,
-                         **overrides)
+                         render_mode=render_mode, rules=PAPER_RULES, **overrides)
         from .render_ursina import human_mode_usable, select_renderer
 
         self._renderer = select_renderer(render_mode, renderer)

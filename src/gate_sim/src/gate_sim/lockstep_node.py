@@ -25,7 +25,6 @@ from . import frames, spec
 from .course import (
     COURSE_RULES,
     PAPER_RULES,
-    PROGRESS_WEIGHT_PER_M,
     CourseError,
     course_from_dict,
     course_to_yaml,
@@ -200,13 +199,13 @@ class LockstepNode:
             self._sources[text] = src
         return src
 
-    def _env_for(self, source, rules, progress_weight):
+    def _env_for(self, source, rules):
         """The env of ``rules``, (re)made when ``source`` has a larger flight volume than it
         allows."""
         env, extent = self._envs.get(rules, (None, 0.0))
         if env is None or source.max_extent_m > extent + 1e-9:
             env = GateCourseEnv(course=source, observation="gate", config=self.config,
-                                progress_weight=progress_weight, rules=rules)
+                                rules=rules)
             self._envs[rules] = (env, source.max_extent_m)
         return env
 
@@ -225,10 +224,10 @@ class LockstepNode:
         frame; None: the task's start)."""
         # the single gate: the paper course in the gate frame, the gate pose its origin; a course:
         # in the world frame
-        source, rules, weight, self._origin, self._named = (
-            (self._paper, PAPER_RULES, 0.0, self.gate, False) if source is None else
-            (source, COURSE_RULES, PROGRESS_WEIGHT_PER_M, frames.GatePose(), True))
-        self.env = env = self._env_for(source, rules, weight)
+        source, rules, self._origin, self._named = (
+            (self._paper, PAPER_RULES, self.gate, False) if source is None else
+            (source, COURSE_RULES, frames.GatePose(), True))
+        self.env = env = self._env_for(source, rules)
         opts = {"course": source}
         if state is not None:
             opts["state"] = state

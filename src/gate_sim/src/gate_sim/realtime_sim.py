@@ -144,7 +144,7 @@ class RealtimeSim(object):
         if self.outcome is not None:
             return None
         reward, code, passed = period_one(self._course, x0, y0, z0, after, self._target,
-                                          self._rules, 0.0)
+                                          self._rules)
         self.episode_return += reward
         self._target += passed
         self._passed += passed

@@ -22,5 +22,4 @@ class VecGateFlight(VecGateCourse):
 
     def __init__(self, num_envs, stochastic=False, config=None, autoreset=True, **overrides):
         super().__init__(num_envs, course="paper", observation="gate", stochastic=stochastic,
-                         config=config, autoreset=autoreset, progress_weight=0.0,
-                         rules=PAPER_RULES, **overrides)
+                         config=config, autoreset=autoreset, rules=PAPER_RULES, **overrides)

@@ -168,7 +168,8 @@ class GateBridgeEnv(gym.Env):
         src = self.course_source
         if src is None:
             paper = course_mod.parse_course_arg("paper", config=self.config).fixed
-            self.rules, self._weight, self.origin = course_mod.PAPER_RULES, 0.0, self.gate
+            self.rules, self.origin = course_mod.PAPER_RULES, self.gate
+            self._weight = self.rules.progress_weight
             self._course_request, self._courses, self._info_keys = "", {"": paper}, ()
             self.observation_space = observation_space(self.config)
         else:

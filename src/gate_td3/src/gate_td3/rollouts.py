@@ -21,7 +21,6 @@ from gate_sim.config import SimConfig
 from gate_sim.course import (
     COURSE_RULES,
     PAPER_RULES,
-    PROGRESS_WEIGHT_PER_M,
     Rules,
     parse_course_arg,
 )
@@ -48,7 +47,7 @@ class Task:
 
     :param course: a course argument (:func:`gate_sim.course.parse_course_arg`; ``"paper"`` is
         built by the env from its SimConfig).
-    :param rules: :class:`gate_sim.course.Rules`; ``progress_weight``: the reward's, 1/m.
+    :param rules: :class:`gate_sim.course.Rules` (its ``progress_weight`` is the reward's).
     :param observation: the env's layout (None: the policy's); a policy of another layout gets
         :func:`gate_policy.controllers.adapt_observation` of it (the virtual next gate).
     :param row: the keys of :func:`summarize`'s row, in order.
@@ -57,7 +56,6 @@ class Task:
 
     course: Any = "paper"
     rules: Rules = PAPER_RULES
-    progress_weight: float = 0.0
     observation: Optional[str] = "gate"
     row: Tuple[str, ...] = PAPER_ROW
     kind: str = "gate"
@@ -71,7 +69,7 @@ class Task:
 PAPER = Task()
 #: Race courses: the course reward, plane crossing, starts at rest; the env takes the policy's
 #: observation layout.
-COURSE = Task("random:5", COURSE_RULES, PROGRESS_WEIGHT_PER_M, None, COURSE_ROW, "course")
+COURSE = Task("random:5", COURSE_RULES, None, COURSE_ROW, "course")
 
 
 def course_task(course) -> Task:
@@ -103,8 +101,7 @@ def run_episodes(policy: Callable[[np.ndarray], np.ndarray], episodes: int, seed
     cfg = SimConfig.from_dict(sim or {}, base=SimConfig(stochastic=bool(stochastic)))
     n = int(episodes)
     env = VecGateCourse(n, course=task.course, observation=task.observation or observation,
-                        config=cfg, autoreset=False, progress_weight=task.progress_weight,
-                        rules=task.rules)
+                        config=cfg, autoreset=False, rules=task.rules)
     obs, _ = env.reset(seed=seed)
     out = {"outcome": np.zeros(n, np.int8), "ret": np.zeros(n), "steps": np.zeros(n, np.int64),
            "gates_passed": np.zeros(n, np.int64), "final_state": np.zeros((n, spec.STATE_DIM))}

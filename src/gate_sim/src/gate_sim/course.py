@@ -101,6 +101,8 @@ RANDOM_COURSE_TRIES = 200
 # -- geometry, from spec.py ---------------------------------------------------------------------
 _OX, _OY, _OZ = (float(v) for v in reward.OVERLAP_M)  # box-overlap distances, m
 _SY, _SZ = reward.SUCCESS_Y_M, reward.SUCCESS_Z_M  # drone box inside the opening, m
+_OVERLAP3 = np.array([[_OX], [_OY], [_OZ]])  # the same, as columns for (3, N) arrays
+_OPENING2 = np.array([[_SY], [_SZ]])
 _GHX, _GHY, _GHZ = (float(v) for v in spec.GATE_HALF_M)
 _DHX, _DHY, _DHZ = (float(v) for v in spec.DRONE_HALF_M)
 _GATE_REACH_M2 = 4.0 * (_GHX * _GHX + _GHY * _GHY)  # (2 half diagonals of the footprint)^2
@@ -776,16 +778,19 @@ class CourseBatch(object):
         self.lo[:, i], self.hi[:, i] = course.flight_volume[:, 0], course.flight_volume[:, 1]
         self.floor[i] = course.floor_z
 
-    def target_arrays(self, target, rows=None):
-        """``(x, y, z, yaw, cos, sin)`` (N,) of each drone's target gate (virtual past the end);
+    def target_table(self, target, rows=None):
+        """(6, N) ``x, y, z, yaw, cos, sin`` of each drone's target gate (virtual past the end);
         with ``rows``, of those drones only (``target`` then holds their targets)."""
-        t = self.t[:, self.rows if rows is None else rows, target]
-        return t[0], t[1], t[2], t[3], t[4], t[5]
+        return self.t[:, self.rows if rows is None else rows, target]
+
+    def target_arrays(self, target, rows=None):
+        """:meth:`target_table` as a tuple of six (N,) arrays."""
+        return tuple(self.target_table(target, rows))
 
 
 def _to_frame(px, py, pz, gx, gy, gz, c, s):
     dx, dy = px - gx, py - gy
-    return c * dx + s * dy, -s * dx + c * dy, pz - gz
+    return c * dx + s * dy, c * dy - s * dx, pz - gz  # (c * dy - s * dx == -s * dx + c * dy)
 
 
 def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg=None,
@@ -805,24 +810,40 @@ def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg
         tg = b.target_arrays(target)
     tx, ty, tz, _, tc, ts = tg
     xa, ya, za = _to_frame(x0, y0, z0, tx, ty, tz, tc, ts) if before is None else before
-    xb, yb, zb = _to_frame(x1, y1, z1, tx, ty, tz, tc, ts)
-    ayb, azb = np.abs(yb), np.abs(zb)
-    # the drone box overlaps the target gate's box (a real gate)
-    box = (np.abs(xb) < _OX) & (ayb < _OY) & (azb < _OZ) & (target < b.n_gates)
-    if overlap_rule:  # ... inside its opening
+    P = np.empty((3,) + np.shape(x1))  # the target-frame position after the period
+    dx, dy = x1 - tx, y1 - ty
+    np.multiply(tc, dx, out=P[0])  # (_to_frame's operations, without temporaries)
+    P[0] += ts * dy
+    np.multiply(tc, dy, out=P[1])
+    P[1] -= ts * dx
+    np.subtract(z1, tz, out=P[2])
+    xb, yb, zb = P
+    A = np.abs(P)
+    real = target < b.n_gates
+    # the drone box overlaps the target gate's box (a real gate) ...
+    near = A < _OVERLAP3
+    box = near[0] & near[1]
+    box &= near[2]
+    box &= real
+    opening = A[1:] <= _OPENING2  # ... with the drone box inside the opening
+    inside = opening[0] & opening[1]
+    if overlap_rule:
         yc, zc = yb, zb
-        passed = box & (ayb <= _SY) & (azb <= _SZ)
+        passed = box & inside
     else:
-        crossed = (xa < 0.0) & (xb >= 0.0) & (target < b.n_gates)
-        den = np.where(crossed, xb - xa, 1.0)
-        t = np.where(crossed, -xa / den, 0.0)
-        yc = ya + t * (yb - ya)
-        zc = za + t * (zb - za)
-        passed = crossed & (np.abs(yc) <= _SY) & (np.abs(zc) <= _SZ)
+        crossed = (xa < 0.0) & (xb >= 0.0) & real
+        if np.count_nonzero(crossed):  # (np.count_nonzero: the cheapest "any" on a mask)
+            den = np.where(crossed, xb - xa, 1.0)
+            t = np.where(crossed, -xa / den, 0.0)
+            yc = ya + t * (yb - ya)
+            zc = za + t * (zb - za)
+            passed = crossed & (np.abs(yc) <= _SY) & (np.abs(zc) <= _SZ)
+        else:  # no crossing: the crossing point is the start (t = 0)
+            yc, zc, passed = ya, za, crossed
     # every real gate's frame, passed ones included: drone box overlaps the gate box outside
     # its opening (gate_sim.reward's box test)
     if b.capacity == 1:  # each drone's one gate is its target while it flies: its frame (same bits)
-        crash = box & ((ayb > _SY) | (azb > _SZ))
+        crash = box & ~inside
     else:
         DX, DY = x1[:, None] - b.gx, y1[:, None] - b.gy
         ay = np.abs(b.gc * DY - b.gs * DX)
@@ -831,13 +852,18 @@ def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg
         crash = (overlap & ((ay > _SY) | (az > _SZ))).any(axis=1)
     ground = z1 < b.floor
     p1 = np.stack((x1, y1, z1)) if p1 is None else p1
-    oob = ((p1 < b.lo) | (p1 > b.hi)).any(axis=0)
+    o = p1 < b.lo
+    o |= p1 > b.hi
+    oob = o[0] | o[1] | o[2]
     outcome = np.zeros(x1.shape, dtype=np.int8)
-    outcome[passed & (target + 1 >= b.n_gates)] = FINISHED
-    outcome[oob] = OUT_OF_BOUNDS
-    outcome[ground] = GROUND_CRASH
-    outcome[crash] = GATE_CRASH
-    passed &= ~(crash | ground | oob)
+    if np.count_nonzero(passed):
+        outcome[passed & (target + 1 >= b.n_gates)] = FINISHED
+    ended = crash | ground | oob
+    if np.count_nonzero(ended):
+        outcome[oob] = OUT_OF_BOUNDS
+        outcome[ground] = GROUND_CRASH
+        outcome[crash] = GATE_CRASH
+        passed &= ~ended
     return {"outcome": outcome, "passed": passed, "cross_y": yc, "cross_z": zc,
             "before": (xa, ya, za), "after": (xb, yb, zb), "target": tg, "crash": crash,
             "ground": ground, "oob": oob}
@@ -917,10 +943,11 @@ def step_reward(x, y, z, yaw, vx, progress_m, passed, cross_y, cross_z, outcome,
     r = reward.YAW_WEIGHT * (math.pi / 4.0 - ayaw)
     approach = (x < 0.0) & (vx > 0.0)
     prox = reward.PROXIMITY_WEIGHT * (1.0 - (x * x + y * y + z * z) / reward.PROXIMITY_NORM_M2)
-    r = np.where(approach, r + prox,
-                 np.where(x > 0.0, r - reward.PASSED_PENALTY, r - reward.IDLE_PENALTY))
-    r = r + progress_weight * progress_m
-    if passed.any():
+    # r + prox while approaching, else r - the passed / idle penalty (r + (-p) == r - p)
+    r += np.where(approach, prox, np.where(x > 0.0, _NEG_PASSED, _NEG_IDLE))
+    if progress_weight:
+        r += progress_weight * progress_m
+    if np.count_nonzero(passed):
         # Python float power on the (rare) pass rows: the same bits for any N
         idx = np.flatnonzero(passed)
         bonus = [reward.SUCCESS_BONUS
@@ -930,13 +957,21 @@ def step_reward(x, y, z, yaw, vx, progress_m, passed, cross_y, cross_z, outcome,
                  for a, b, w in zip(cross_y[idx].tolist(), cross_z[idx].tolist(),
                                     ayaw[idx].tolist())]
         r[idx] += bonus
+    # the penalties on the (rare) rows that have them: r[m] - p, as np.where(m, r - p, r)
     if additive is not None:
-        crash, ground, oob = additive
-        r = np.where(crash, r - reward.CRASH_PENALTY, r)
-        r = np.where(ground, r - reward.CRASH_PENALTY, r)
-        return np.where(oob, r - reward.OUT_OF_BOUNDS_PENALTY, r)
-    r = np.where((outcome == GATE_CRASH) | (outcome == GROUND_CRASH), r - reward.CRASH_PENALTY, r)
-    return np.where(outcome == OUT_OF_BOUNDS, r - reward.OUT_OF_BOUNDS_PENALTY, r)
+        for mask, penalty in zip(additive, _ADDITIVE_PENALTIES):
+            if np.count_nonzero(mask):
+                r[mask] -= penalty
+        return r
+    if np.count_nonzero(outcome):
+        crash = (outcome == GATE_CRASH) | (outcome == GROUND_CRASH)
+        r[crash] -= reward.CRASH_PENALTY
+        r[outcome == OUT_OF_BOUNDS] -= reward.OUT_OF_BOUNDS_PENALTY
+    return r
+
+
+_NEG_PASSED, _NEG_IDLE = -reward.PASSED_PENALTY, -reward.IDLE_PENALTY
+_ADDITIVE_PENALTIES = (reward.CRASH_PENALTY, reward.CRASH_PENALTY, reward.OUT_OF_BOUNDS_PENALTY)
 
 
 # -- one drone ----------------------------------------------------------------------------------

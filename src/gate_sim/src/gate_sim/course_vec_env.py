@@ -33,6 +33,16 @@ from .sim_step import CommandDelay, advance_period, batch_noise
 from .spec import wrap_angle
 
 
+def _frame(S, T):
+    """(5, k) target-frame ``[x, y, z, yaw, vx]`` of world states ``S`` (8, k) with targets ``T``
+    (6, k) (:func:`gate_sim.course.observe_columns`' operations)."""
+    F = np.empty((5, S.shape[1]))
+    F[0], F[1], F[2] = _to_frame(S[0], S[1], S[2], T[0], T[1], T[2], T[4], T[5])
+    F[3] = wrap_angle(S[3] - T[3])
+    F[4] = T[4] * S[4] + T[5] * S[5]
+    return F
+
+
 class VecGateCourse:
     """Vectorised course task: ``num_envs`` independent drones, each on its own course.
 
@@ -90,9 +100,10 @@ class VecGateCourse:
         self.gates_passed = np.zeros(n, dtype=np.int64)
         self._passed_now = np.zeros(n, dtype=np.int64)  # gates passed in the current step call
         self._batch = None
-        self._tg = None  # the targets' arrays (CourseBatch.target_arrays), None: to look up
-        # the target frame after the last period: ((x, y, z), (yaw, vx) or None), None: stale
-        self._after = None
+        self._T = np.zeros((6, n))  # the targets' x, y, z, yaw, cos, sin (CourseBatch.t)
+        # the target-frame [x, y, z, yaw, vx] after the last period (None: to compute)
+        self._F = None
+        self._w_ok = False  # _wcmd holds the command rotated with the current targets
 
     # (N, .) views of the component-first arrays
     world_state = property(lambda self: self._S.T,
@@ -121,7 +132,7 @@ class VecGateCourse:
 
     def gate_state(self):
         """(N, 8) float64 states in each drone's target-gate frame (the observation's first 8)."""
-        return observe_columns(self._batch, self._S, self.target, "gate")
+        return observe_columns(self._batch, self._S, self.target, "gate", tuple(self._T))
 
     def seed_list(self, seed):
         """Per-drone seeds: an int ``s`` gives ``s, s+1, ...``; a sequence is taken as is."""
@@ -162,7 +173,8 @@ class VecGateCourse:
 
     def _begin(self, idx, states=None, first=False):
         """Episode start of drones ``idx``: course first, then the episode key, from each drone's
-        generator; state, lag, delay, counters."""
+        generator; state, lag, delay, counters. Returns the rows' observations (not on
+        ``first``)."""
         courses, keys = [], []
         for i in idx:
             courses.append(self._sources[i].draw(self._rngs[i]))
@@ -188,55 +200,45 @@ class VecGateCourse:
         self.target[idx] = 0
         self.gates_passed[idx] = 0
         if first:
-            self._tg = self._after = None
+            self._T[:] = self._batch.target_table(self.target)
+            self._F = None
             return None
-        # the new episodes' rows of the cached target arrays and target frame
-        tg = self._batch.target_arrays(self.target[idx], idx)
-        o = observe_columns(self._batch, self._S[:, idx], self.target[idx], self.layout, tg,
-                            idx)
-        if self._tg is not None:
-            for full, rows in zip(self._tg, tg):
+        # the new episodes' rows of the target table and target frame
+        T = self._T[:, idx] = self._batch.target_table(self.target[idx], idx)
+        S = self._S[:, idx]
+        F = _frame(S, T)
+        if self._F is not None:
+            for full, rows in zip(self._F, F):
                 full[idx] = rows
-        if self._after is not None and self._after[1] is not None:
-            (x, y, z), (yaw, vx) = self._after
-            x[idx], y[idx], z[idx], yaw[idx], vx[idx] = o[:, 0], o[:, 1], o[:, 2], o[:, 3], o[:, 4]
-        else:
-            self._after = None
-        return o
+        return self._assemble(F, S, T, idx)
 
     def _retarget(self, rows):
-        """Refresh the cached target arrays and target frame of drones ``rows`` (new targets)."""
-        tg = self._batch.target_arrays(self.target[rows], rows)
-        for full, part in zip(self._tg, tg):
+        """Refresh the target table and target frame of drones ``rows`` (new targets)."""
+        T = self._T[:, rows] = self._batch.target_table(self.target[rows], rows)
+        for full, part in zip(self._F, _frame(self._S[:, rows], T)):
             full[rows] = part
-        S = self._S[:, rows]
-        (x, y, z), (yaw, vx) = self._after
-        x[rows], y[rows], z[rows] = _to_frame(S[0], S[1], S[2], tg[0], tg[1], tg[2], tg[4], tg[5])
-        yaw[rows] = wrap_angle(S[3] - tg[3])
-        vx[rows] = tg[4] * S[4] + tg[5] * S[5]
+        self._w_ok = False
 
-    def _targets(self):
-        if self._tg is None:
-            self._tg = self._batch.target_arrays(self.target)
-        return self._tg
-
-    def _observation(self):
-        """(N, D) float32 observations (:func:`gate_sim.course.observe_columns`), from the
-        target frame the last period computed when it still holds."""
-        tg = self._targets()
-        if self._after is None or self._after[1] is None:
-            return observe_columns(self._batch, self._S, self.target, self.layout,
-                                   tg).astype(np.float32)
-        S = self._S
-        (x, y, z), (yaw, vx) = self._after
-        out = np.empty((self.num_envs, self.obs_dim), dtype=np.float32)
-        out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4] = x, y, z, yaw, vx
-        out[:, 5] = -tg[5] * S[4] + tg[4] * S[5]
+    def _assemble(self, F, S, T, rows=None):
+        """(k, D) float32 observations from the target frame ``F`` (5, k), the states ``S`` and
+        targets ``T`` of drones ``rows`` (None: all; :func:`gate_sim.course.observe_columns`'s
+        values)."""
+        out = np.empty((S.shape[1], self.obs_dim), dtype=np.float32)
+        out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4] = F
+        out[:, 5] = T[4] * S[5] - T[5] * S[4]  # (== -s * vx + c * vy, the same bits)
         out[:, 6] = S[6]
         out[:, 7] = S[7]
         if self.obs_dim > 8:
-            out[:, 8:12] = self._batch.nxt[self._batch.rows, self.target]
+            b = self._batch
+            out[:, 8:12] = b.nxt[b.rows if rows is None else rows,
+                                 self.target if rows is None else self.target[rows]]
         return out
+
+    def _observation(self):
+        """(N, D) float32 observations, from the target frame the last period computed."""
+        if self._F is None:
+            self._F = list(_frame(self._S, self._T))
+        return self._assemble(self._F, self._S, self._T)
 
     # ------------------------------------------------------------------------------------
     def _substep(self, cmd, live):
@@ -247,33 +249,31 @@ class VecGateCourse:
         :return: ``(reward (N,), outcome (N,) int8)``.
         """
         cfg, rules = self.config, self.rules
-        S = self._S
-        frozen = None if live.all() else ~live
+        S, T = self._S, self._T
+        frozen = None if np.count_nonzero(live) == self.num_envs else ~live
         if frozen is not None:
             saved = (S[:, frozen], self._prev[:, frozen], self.steps[frozen],
                      self.steps_since_pass[frozen], self.target[frozen],
                      self.gates_passed[frozen])
-        tg = self._targets()
-        if self._after is None:
-            self._after = _to_frame(S[0], S[1], S[2], tg[0], tg[1], tg[2], tg[4], tg[5]), None
-        before = self._after[0]
-        _, _, _, tyaw, c, s = tg
-        w = self._wcmd  # frames.gate_command_to_world, vectorised, with the current target
-        w[0] = c * cmd[0] - s * cmd[1]
-        w[1] = s * cmd[0] + c * cmd[1]
-        w[2] = cmd[2]
-        w[3] = cmd[3]
+        if self._F is None:
+            self._F = list(_frame(S, T))
+        c, s = T[4], T[5]
+        w = self._wcmd  # frames.gate_command_to_world, vectorised, with the current targets
+        if not self._w_ok:  # (rows 2, 3: step() copies them)
+            w[0] = c * cmd[0] - s * cmd[1]
+            w[1] = s * cmd[0] + c * cmd[1]
+            self._w_ok = True
         self.steps += 1
         self.steps_since_pass += 1
         vn, kick, kick_cols = batch_noise(cfg, self.keys, self.steps)
         advance_period(S, self._prev, self._a, self._b, w, cfg.ts_s, self._delay, vn, kick,
                        kick_cols)
         ev = events_columns(self._batch, None, None, None, S[0], S[1], S[2], self.target,
-                            rules.pass_rule == "overlap", tg, before, S[0:3])
+                            rules.pass_rule == "overlap", tuple(T), self._F[0:3], S[0:3])
         outcome, passed = ev["outcome"], ev["passed"]
         xa, ya, za = ev["before"]
         xb, yb, zb = ev["after"]
-        yaw = wrap_angle(S[3] - tyaw)
+        yaw = wrap_angle(S[3] - T[3])
         vx = c * S[4] + s * S[5]
         progress = 0.0
         if self.progress_weight:
@@ -281,8 +281,8 @@ class VecGateCourse:
         additive = (ev["crash"], ev["ground"], ev["oob"]) if rules.additive_penalties else None
         reward = step_reward(xb, yb, zb, yaw, vx, progress, passed, ev["cross_y"], ev["cross_z"],
                              outcome, self.progress_weight, additive)
-        self._after = ev["after"], (yaw, vx)  # the target frame after the period
-        if passed.any():
+        self._F = [xb, yb, zb, yaw, vx]  # the target frame after the period
+        if np.count_nonzero(passed):
             self.target += passed
             self.gates_passed += passed
             self.steps_since_pass[passed] = 0
@@ -295,7 +295,8 @@ class VecGateCourse:
             reward[frozen] = 0.0
             outcome[frozen] = NONE
             passed &= live
-            self._tg = self._after = None
+            self._T[:] = self._batch.target_table(self.target)
+            self._F, self._w_ok = None, False
         self._passed_now += passed
         return reward, outcome
 
@@ -323,11 +324,13 @@ class VecGateCourse:
         cmd = self._cmd
         np.clip(act.T, -1.0, 1.0, out=cmd)
         cmd *= self._scale  # spec.scale_action, component-first
+        self._wcmd[2:4] = cmd[2:4]  # z and yaw rate: the same in every frame
+        self._w_ok = False
         live = self.active.copy()
         total, outcome = self._substep(cmd, live)  # the first period: its reward and outcome
         for _ in range(int(repeat) - 1):  # a drone whose episode ended is frozen from then on
             live &= outcome == NONE
-            if not live.any():
+            if not np.count_nonzero(live):
                 break
             r, out = self._substep(cmd, live)
             total += r
@@ -338,7 +341,7 @@ class VecGateCourse:
         done = terminated | truncated
         info = {"outcome": outcome, "target": self.target.copy(),
                 "gates_passed": self.gates_passed.copy(), "passed": self._passed_now}
-        if done.any():
+        if np.count_nonzero(done):
             idx = np.flatnonzero(done)
             info["final_observation"] = obs.copy()
             info["episode_return"] = self.episode_return.copy()

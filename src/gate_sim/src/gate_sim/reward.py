@@ -46,7 +46,9 @@ def apply_timeout(outcome, steps, max_steps):
     returns the outcome(s).
     """
     if isinstance(outcome, np.ndarray):
-        outcome[(outcome == NONE) & (steps >= max_steps)] = TIMEOUT
+        late = steps >= max_steps
+        if np.count_nonzero(late):
+            outcome[late & (outcome == NONE)] = TIMEOUT
         return outcome
     return TIMEOUT if outcome == NONE and steps >= max_steps else outcome
 

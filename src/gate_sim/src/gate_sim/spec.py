@@ -95,9 +95,16 @@ def wrap_float(angle):
 
 
 def wrap_angle(angle):
-    """Wrap angles (rad) to [-pi, pi)."""
+    """Wrap angles (rad) to [-pi, pi): ``(angle + pi) % 2pi - pi``, +pi mapped to -pi."""
     if type(angle) is np.float64 or type(angle) is float:  # one angle: scalar math, same bits
         return np.asarray(wrap_float(float(angle)))
-    w = (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
-    # the float remainder can round up to exactly +pi for angles just below -pi
-    return np.where(w >= math.pi, w - 2.0 * math.pi, w)
+    a = np.asarray(angle, dtype=np.float64)
+    s = a + math.pi
+    w = s - math.pi  # == s % 2pi - pi (the same bits) where 0 <= s < 2pi: no remainder needed
+    out = s < 0.0
+    out |= s >= 2.0 * math.pi
+    if np.count_nonzero(out):  # the remainder on the other rows only (NaN stays NaN)
+        r = s[out] % (2.0 * math.pi) - math.pi
+        # the float remainder can round up to exactly +pi for angles just below -pi
+        w[out] = np.where(r >= math.pi, r - 2.0 * math.pi, r)
+    return w

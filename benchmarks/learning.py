@@ -1,4 +1,4 @@
-"""Learning rows: TD3 updates/s (plain and fused paths at the trainer's thread count), TFLite
+"""Learning rows: TD3 updates/s (the fused update at the trainer's thread count), TFLite
 inference time and, behind ``--train``, the wall time for the ``default`` preset to first reach
 95 % success over 1000 stochastic evaluation episodes (local backend, or ``--train-ros`` through
 the ROS bridge; docs/benchmarks.md).
@@ -16,18 +16,20 @@ import torch
 from . import table
 
 
-def td3_update_rate(seconds, impl="fused", bf16=False, threads=None, batch_size=256):
+def td3_update_rate(seconds, bf16=False, threads=None, batch_size=256):
     """Critic updates/s (actor and targets every 2nd) on random data, paper networks, with
-    ``threads`` torch threads (default: the trainer's ``TrainConfig.torch_threads``)."""
+    ``threads`` torch threads (default: the trainer's ``TrainConfig.torch_threads``). The row
+    names keep "fused" (the one update since issue 18) so that tables before and after compare."""
+    from gate_td3.buffers import ReplayBuffer
     from gate_td3.config import TrainConfig
-    from gate_td3.td3 import TD3, ReplayBuffer
+    from gate_td3.td3 import TD3
 
     threads = int(threads or TrainConfig().torch_threads)
     before = torch.get_num_threads()
     torch.set_num_threads(threads)
     try:
         torch.manual_seed(0)
-        agent = TD3(1e-3, 1e-3, 0.99, 5e-3, update_impl=impl, bf16=bf16)
+        agent = TD3(1e-3, 1e-3, 0.99, 5e-3, bf16=bf16)
         buf = ReplayBuffer(10_000, rng=np.random.default_rng(0))
         rng = np.random.default_rng(0)
         n = 10_000
@@ -49,15 +51,14 @@ def td3_update_rate(seconds, impl="fused", bf16=False, threads=None, batch_size=
         rate = table.time_loop(step, seconds, warmup=0.2)
     finally:
         torch.set_num_threads(before)
-    name = "TD3 updates %s%s (batch %d, 400-300 nets)" % (impl, " bf16" if bf16 else "",
-                                                          batch_size)
+    name = "TD3 updates fused%s (batch %d, 400-300 nets)" % (" bf16" if bf16 else "", batch_size)
     return name, rate, "updates/s", "%.2f ms per update, %d torch thread%s" % (
         1e3 / rate, threads, "" if threads == 1 else "s")
 
 
-def _td3_row(impl, bf16=False, threads=None):
+def _td3_row(bf16=False, threads=None):
     def row(seconds):
-        return td3_update_rate(seconds, impl, bf16, threads)
+        return td3_update_rate(seconds, bf16, threads)
 
     return row
 
@@ -140,13 +141,13 @@ def _ttp_row(backend, seed, max_minutes):
 
 
 def register_rows():
-    """TD3 updates, plain and fused (group ``td3``), and TFLite inference (group ``policy``)."""
-    # plain (the reference) and fused (the default) at the trainer's thread count; bf16 (opt-in)
-    # and two threads for comparison (docs/training.md, "Fast updates")
-    table.register(_td3_row("plain"), name="td3 updates plain", group="td3")
-    table.register(_td3_row("fused"), name="td3 updates fused", group="td3")
-    table.register(_td3_row("fused", bf16=True), name="td3 updates fused bf16", group="td3")
-    table.register(_td3_row("fused", threads=1), name="td3 updates fused 1 thread",
+    """TD3 updates (group ``td3``) and TFLite inference (group ``policy``)."""
+    # the update at the trainer's thread count; bf16 (opt-in) and one thread for comparison
+    # (docs/training.md, "Fast updates"). The plain reference's row went with it into the tests
+    # (issue 18; docs/benchmarks.md)
+    table.register(_td3_row(), name="td3 updates fused", group="td3")
+    table.register(_td3_row(bf16=True), name="td3 updates fused bf16", group="td3")
+    table.register(_td3_row(threads=1), name="td3 updates fused 1 thread",
                    group="td3")
     table.register(tflite_inference, name="tflite inference", group="policy")
 

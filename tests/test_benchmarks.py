@@ -62,9 +62,10 @@ def test_registered_row_set(rows):
     suite.register_all()
     names = [r.name for r in table.ROWS]
     for want in ("single raw deterministic steer", "vec N=4096 stochastic steer",
-                 "course vec N=1024 stochastic steer", "td3 updates plain", "td3 updates fused",
+                 "course vec N=1024 stochastic steer", "td3 updates fused",
                  "tflite inference"):
         assert want in names
+    assert "td3 updates plain" not in names  # the plain reference is a test oracle (issue 18)
     assert any(n.startswith("bridge") for n in names)
     assert any(n.startswith("node latency") for n in names)
     assert not any(n.startswith("time to policy") for n in names)

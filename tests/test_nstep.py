@@ -1,4 +1,4 @@
-"""n-step returns (gate_td3.td3.NStepWindow, ``TrainConfig.n_step``): the window's transitions
+"""n-step returns (gate_td3.buffers.NStepWindow, ``TrainConfig.n_step``): the window's transitions
 against a brute-force reference over whole episodes, the gamma^m bootstrap of the target, old
 buffers, and a tiny training run; docs/training.md, "scratch".
 """
@@ -6,11 +6,13 @@ buffers, and a tiny training run; docs/training.md, "scratch".
 import numpy as np
 import pytest
 import torch
+from td3_oracle import PlainTD3
 
 from gate_sim.config import SimConfig
 from gate_sim.vec_env import VecGateFlight
+from gate_td3.buffers import NStepWindow, ReplayBuffer
 from gate_td3.config import TrainConfig
-from gate_td3.td3 import TD3, NStepWindow, ReplayBuffer
+from gate_td3.td3 import TD3
 from gate_td3.trainer import Trainer
 
 GAMMA = 0.9
@@ -115,7 +117,7 @@ def test_update_uses_the_stored_horizon(impl):
     horizon-1 batch gives exactly the one-step update."""
     def loss(horizon):
         torch.manual_seed(0)
-        agent = TD3(1e-3, 1e-3, GAMMA, 5e-3, update_impl=impl)
+        agent = {"plain": PlainTD3, "fused": TD3}[impl](1e-3, 1e-3, GAMMA, 5e-3)
         g = torch.Generator().manual_seed(1)
         b = [torch.randn(32, 8, generator=g), torch.rand(32, 4, generator=g) * 2 - 1,
              torch.randn(32, generator=g), torch.randn(32, 8, generator=g), torch.zeros(32),

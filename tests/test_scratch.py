@@ -6,6 +6,7 @@ Tiny 2-drone runs and stubbed evaluations; docs/training.md, "scratch" and "Stab
 import numpy as np
 import pytest
 import torch
+from td3_oracle import PlainTD3
 
 from gate_sim.config import SimConfig
 from gate_sim.vec_env import VecGateFlight
@@ -150,8 +151,8 @@ def test_schedule_fields_validated(key, bad):
 
 
 def test_set_lrs_both_impls_and_rejects_bad():
-    for impl in ("fused", "plain"):
-        agent = TD3(1e-3, 1e-3, 0.99, 5e-3, update_impl=impl)
+    for cls in (TD3, PlainTD3):
+        agent = cls(1e-3, 1e-3, 0.99, 5e-3)
         agent.set_lrs(3e-4, 4e-4)
         assert agent.lrs() == (3e-4, 4e-4)
         with pytest.raises(ValueError, match="learning rate"):

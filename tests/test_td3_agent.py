@@ -1,7 +1,8 @@
 """Unit tests of the TD3 learner (gate_td3.td3): Bellman target, delayed updates and Polyak
-averaging, Ornstein-Uhlenbeck exploration, the replay buffer and Q-filtered behaviour cloning;
-the fused update path against the plain reference (same mathematics, checkpoints of either
-layout), bf16 opt-in, and the 12-input (course) learner.
+averaging, Ornstein-Uhlenbeck exploration (gate_td3.action_noise), the replay buffer
+(gate_td3.buffers) and Q-filtered behaviour cloning; the fused update against the plain oracle
+(tests/td3_oracle.py: same mathematics, checkpoints of either layout), bf16 opt-in, the
+deprecated ``update_impl`` and old import paths, and the 12-input (course) learner.
 
 Everything here is small: random batches of 64 (256 for the equivalence tests) and a few hundred
 OU samples per chain.
@@ -13,11 +14,17 @@ import math
 import numpy as np
 import pytest
 import torch
+from td3_oracle import PlainTD3
 
 from gate_sim import spec
-from gate_td3.config import UPDATE_IMPLS, TrainConfig
+from gate_td3.action_noise import OUNoise
+from gate_td3.buffers import ReplayBatch, ReplayBuffer
+from gate_td3.config import TrainConfig
 from gate_td3.networks import Critic
-from gate_td3.td3 import TD3, OUNoise, ReplayBuffer, polyak_update
+from gate_td3.td3 import TD3, polyak_update
+
+#: the learners: the plain oracle (tests/td3_oracle.py) and the one production update
+IMPLS = ("plain", "fused")
 
 NETS = ("actor", "critic1", "critic2", "actor_targ", "critic1_targ", "critic2_targ")
 
@@ -30,12 +37,13 @@ def _seed():
     yield
 
 
-def make_agent(**kw):
-    """A learner; the plain reference path unless ``update_impl`` says otherwise."""
+def make_agent(impl="plain", **kw):
+    """A learner: the plain oracle (:class:`PlainTD3`) unless ``impl`` is ``"fused"``
+    (:class:`TD3`)."""
     args = dict(actor_lr=1e-3, critic_lr=1e-3, gamma=0.9, polyak_tau=0.1, policy_delay=2,
-                target_noise=0.0, target_noise_clip=0.5, update_impl="plain")
+                target_noise=0.0, target_noise_clip=0.5)
     args.update(kw)
-    return TD3(**args)
+    return {"plain": PlainTD3, "fused": TD3}[impl](**args)
 
 
 def net_params(agent, name):
@@ -195,11 +203,11 @@ def test_target_smoothing_noise_statistics(monkeypatch):
 # ------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+@pytest.mark.parametrize("impl", IMPLS)
 def test_delayed_update_and_polyak_targets(impl):
     tau = 0.1
-    agent = make_agent(polyak_tau=tau, policy_delay=2, update_impl=impl)
-    batch = make_batch()
+    agent = make_agent(polyak_tau=tau, policy_delay=2, impl=impl)
+    batch = ReplayBatch(*make_batch())
     names = ("actor_targ", "critic1_targ", "critic2_targ")
     t0 = {n: net_params(agent, n) for n in names}
     actor0, c1_0, c2_0 = (net_params(agent, n) for n in ("actor", "critic1", "critic2"))
@@ -213,7 +221,7 @@ def test_delayed_update_and_polyak_targets(impl):
     assert not same(net_params(agent, "critic1"), c1_0)
     assert not same(net_params(agent, "critic2"), c2_0)
 
-    obs = batch[0]
+    obs = batch.obs
     with torch.no_grad():
         pi_before = agent.actor(obs).clone()
     out2 = agent.update(batch)
@@ -242,18 +250,18 @@ def test_delayed_update_and_polyak_targets(impl):
     assert not same(net_params(agent, "actor_targ"), t2["actor_targ"])
 
 
-@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+@pytest.mark.parametrize("impl", IMPLS)
 def test_policy_delay_three(impl):
-    agent = make_agent(policy_delay=3, update_impl=impl)
+    agent = make_agent(policy_delay=3, impl=impl)
     batch = make_batch()
     got = ["actor_loss" in agent.update(batch) for _ in range(6)]
     assert got == [False, False, True, False, False, True]
 
 
-@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+@pytest.mark.parametrize("impl", IMPLS)
 def test_update_critic_regresses_to_target(impl):
     """Repeated critic steps on one batch reduce the critic loss (sign of the critic step)."""
-    agent = make_agent(critic_lr=1e-3, policy_delay=10_000, update_impl=impl)
+    agent = make_agent(critic_lr=1e-3, policy_delay=10_000, impl=impl)
     batch = make_batch()
     first = agent.update(batch)["critic_loss"]
     for _ in range(30):
@@ -354,9 +362,9 @@ def test_act_matches_actor():
     np.testing.assert_array_equal(after, agent.actor(torch.as_tensor(obs[:5])).detach().numpy())
 
 
-@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+@pytest.mark.parametrize("impl", IMPLS)
 def test_targets_start_equal_to_online(impl):
-    agent = make_agent(update_impl=impl)
+    agent = make_agent(impl=impl)
     for online in ("actor", "critic1", "critic2"):
         assert same(net_params(agent, online), net_params(agent, online + "_targ"))
     assert agent.actor_targ is not agent.actor
@@ -364,13 +372,13 @@ def test_targets_start_equal_to_online(impl):
     assert not set(map(id, online_critic_params(agent))) & set(map(id, target_net_params(agent)))
 
 
-@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+@pytest.mark.parametrize("impl", IMPLS)
 def test_td3_state_dict_round_trip(impl):
-    a1 = make_agent(update_impl=impl)
+    a1 = make_agent(impl=impl)
     batch = make_batch()
     for _ in range(2):
         a1.update(batch)
-    a2 = make_agent(update_impl=impl)
+    a2 = make_agent(impl=impl)
     a2.load_state_dict(copy.deepcopy(a1.state_dict()))
     assert a2.updates == 2
     for n in NETS:
@@ -382,13 +390,11 @@ def test_td3_state_dict_round_trip(impl):
     assert o1 == o2  # optimiser state restored too
 
 
-@pytest.mark.parametrize("impl", UPDATE_IMPLS)
-def test_from_config_wires_hyperparameters(impl):
+def test_from_config_wires_hyperparameters():
     cfg = TrainConfig(actor_lr=1e-4, critic_lr=3e-4, gamma=0.95, polyak_tau=0.02, policy_delay=3,
-                      target_noise=0.1, target_noise_clip=0.3, grad_clip=1.0, bc_weight=0.5,
-                      update_impl=impl)
+                      target_noise=0.1, target_noise_clip=0.3, grad_clip=1.0, bc_weight=0.5)
     agent = TD3.from_config(cfg)
-    assert agent.update_impl == impl and agent.obs_dim == 8 and not agent.bf16
+    assert agent.update_impl == "fused" and agent.obs_dim == 8 and not agent.bf16
     assert agent.actor_opt.param_groups[0]["lr"] == 1e-4
     assert agent.critic_opt.param_groups[0]["lr"] == 3e-4
     assert (agent.gamma, agent.tau, agent.policy_delay) == (0.95, 0.02, 3)
@@ -397,7 +403,7 @@ def test_from_config_wires_hyperparameters(impl):
     # one optimiser over both critics
     opt_params = [p for g in agent.critic_opt.param_groups for p in g["params"]]
     assert set(map(id, opt_params)) == set(map(id, online_critic_params(agent)))
-    assert agent.critic_opt.param_groups[0]["fused"] is (True if impl == "fused" else None)
+    assert agent.critic_opt.param_groups[0]["fused"] is True
 
 
 # ------------------------------------------------------------------------------------------------
@@ -524,9 +530,9 @@ def test_bc_scale_floor():
     assert float(loss.detach()) == pytest.approx(1e-3 * 1.0)  # mean|Q| clamped at 1e-3
 
 
-@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+@pytest.mark.parametrize("impl", IMPLS)
 def test_update_with_demo_batch_reports_bc_share(impl):
-    agent = make_agent(bc_weight=1.0, update_impl=impl)
+    agent = make_agent(bc_weight=1.0, impl=impl)
     obs, act, rew, next_obs, term = make_batch()
     expert, demo = torch.zeros(B, 4), torch.ones(B)
     agent.update((obs, act, rew, next_obs, term, expert, demo))
@@ -563,9 +569,9 @@ def equivalence_pair(**kw):
     args = dict(target_noise=0.2, polyak_tau=5e-3, gamma=0.99)
     args.update(kw)
     torch.manual_seed(3)
-    plain = make_agent(update_impl="plain", **args)
+    plain = make_agent(impl="plain", **args)
     torch.manual_seed(3)
-    fused = make_agent(update_impl="fused", **args)
+    fused = make_agent(impl="fused", **args)
     return plain, fused
 
 
@@ -647,7 +653,7 @@ def test_fused_target_matches_plain():
     torch.testing.assert_close(q, plain.q_targets(next_obs, act), rtol=0, atol=1e-5)
     assert (q[0] < q[1]).any() and (q[1] < q[0]).any()  # the min picks either critic
     torch.manual_seed(7)
-    fresh = make_agent(update_impl="fused", target_noise=0.2, polyak_tau=5e-3, gamma=0.99)
+    fresh = make_agent(impl="fused", target_noise=0.2, polyak_tau=5e-3, gamma=0.99)
     assert not torch.allclose(fresh.target(rew, next_obs, term), y_p, atol=1e-3)
 
 
@@ -677,14 +683,14 @@ def test_checkpoint_resumes_across_impls(direction, layer_norm):
     src_impl, dst_impl = direction.split("->")
     kw = dict(target_noise=0.2, bc_weight=1.0, actor_lr=1e-4, critic_lr=1e-4,
               critic_layer_norm=layer_norm)
-    writer = make_agent(update_impl=src_impl, **kw)
-    reader_twin = make_agent(update_impl=src_impl, **kw)
+    writer = make_agent(impl=src_impl, **kw)
+    reader_twin = make_agent(impl=src_impl, **kw)
     for i in range(3):  # an odd count: the next update is an actor step
         writer.update(demo_batch(n=64, seed=i))
     state = writer.state_dict()
     if src_impl == "plain" and not layer_norm:
         state = strip_to_old_layout(state)
-    resumed = make_agent(update_impl=dst_impl, **kw)
+    resumed = make_agent(impl=dst_impl, **kw)
     resumed.load_state_dict(save_load(state))
     assert resumed.updates == 3
     # the resumed learner keeps its own Adam implementation
@@ -697,40 +703,63 @@ def test_checkpoint_resumes_across_impls(direction, layer_norm):
 
 
 def test_checkpoint_mismatch_errors_name_the_problem():
-    state = make_agent(update_impl="plain").state_dict()
+    state = make_agent(impl="plain").state_dict()
     bad = copy.deepcopy(state)
     bad["critic_opt"]["param_groups"][0]["params"] = list(range(6))
     with pytest.raises(ValueError, match="critic optimiser state has"):
-        make_agent(update_impl="fused").load_state_dict(bad)
+        make_agent(impl="fused").load_state_dict(bad)
     bad = copy.deepcopy(state)
     bad["critic2"]["l2.weight"] = torch.zeros(300, 300)
     with pytest.raises(ValueError, match="critic l2.weight has shape"):
-        make_agent(update_impl="fused").load_state_dict(bad)
+        make_agent(impl="fused").load_state_dict(bad)
     with pytest.raises(ValueError, match="obs_dim 8, this learner has obs_dim 12"):
-        make_agent(update_impl="fused", obs_dim=12).load_state_dict(state)
+        make_agent(impl="fused", obs_dim=12).load_state_dict(state)
     old = strip_to_old_layout(state)  # no obs_dim key: read off the actor's first layer
     with pytest.raises(ValueError, match="obs_dim 8, this learner has obs_dim 12"):
-        make_agent(update_impl="plain", obs_dim=12).load_state_dict(old)
+        make_agent(impl="plain", obs_dim=12).load_state_dict(old)
 
 
-def test_update_impl_and_bf16_validation():
+def test_update_impl_is_deprecated_and_runs_fused():
+    """``update_impl`` (TrainConfig and TD3) only selects the fused update now: ``plain`` warns
+    and is read as ``fused`` (old run folders load), anything else is an error naming it."""
     with pytest.raises(ValueError, match="update_impl must be one of fused, plain, got 'jit'"):
-        make_agent(update_impl="jit")
+        make_agent(impl="fused", update_impl="jit")
     with pytest.raises(ValueError, match="update_impl must be one of"):
         TrainConfig(update_impl="compiled")
-    with pytest.raises(ValueError, match="update_bf16 needs update_impl 'fused'"):
-        TrainConfig(update_impl="plain", update_bf16=True)
-    with pytest.raises(ValueError, match="bf16 needs update_impl 'fused'"):
-        make_agent(update_impl="plain", bf16=True)
+    with pytest.warns(DeprecationWarning, match="update_impl 'plain' is deprecated"):
+        cfg = TrainConfig(update_impl="plain", update_bf16=True)
+    assert cfg.update_impl == "fused" and cfg.update_bf16 is True
+    with pytest.warns(DeprecationWarning, match="update_impl 'plain' is deprecated"):
+        agent = make_agent(impl="fused", update_impl="plain")
+    assert type(agent) is TD3 and agent.update_impl == "fused" and hasattr(agent, "critics")
+    with pytest.raises(ValueError, match="bf16 needs the fused update"):
+        make_agent(impl="plain", bf16=True)
     assert TrainConfig().update_impl == "fused" and TrainConfig().update_bf16 is False
     assert TD3.from_config(TrainConfig(update_bf16=True)).bf16
+
+
+@pytest.mark.parametrize("name, new", [("ReplayBuffer", "gate_td3.buffers"),
+                                       ("NStepWindow", "gate_td3.buffers"),
+                                       ("OUNoise", "gate_td3.action_noise")])
+def test_old_import_paths_warn(name, new):
+    """``from gate_td3.td3 import ReplayBuffer`` (and the others moved in issue 18) still gives
+    the class, with a DeprecationWarning naming its new module."""
+    import importlib
+
+    from gate_td3 import td3
+
+    with pytest.warns(DeprecationWarning, match="%s.%s" % (new, name)):
+        cls = getattr(td3, name)
+    assert cls is getattr(importlib.import_module(new), name)
+    with pytest.raises(AttributeError, match="no_such_name"):
+        td3.no_such_name  # noqa: B018
 
 
 def test_bf16_update_is_close_but_not_float32():
     """bf16 autocast (opt-in) learns the same thing approximately; it is not the fp32 maths."""
     plain, fused = equivalence_pair(actor_lr=1e-3, critic_lr=1e-3, bc_weight=1.0)
     torch.manual_seed(3)
-    bf = make_agent(update_impl="fused", bf16=True, target_noise=0.2, polyak_tau=5e-3,
+    bf = make_agent(impl="fused", bf16=True, target_noise=0.2, polyak_tau=5e-3,
                     gamma=0.99, actor_lr=1e-3, critic_lr=1e-3, bc_weight=1.0)
     losses = []
     for i in range(4):
@@ -756,9 +785,9 @@ def test_bf16_update_is_close_but_not_float32():
 # ------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+@pytest.mark.parametrize("impl", IMPLS)
 def test_twelve_input_learner(impl):
-    agent = make_agent(update_impl=impl, obs_dim=12, bc_weight=1.0)
+    agent = make_agent(impl=impl, obs_dim=12, bc_weight=1.0)
     assert agent.actor.l1.in_features == 12 and agent.obs_dim == 12
     assert net_params(agent, "critic1")[0].shape == (400, 16)
     for i in range(2):
@@ -769,11 +798,11 @@ def test_twelve_input_learner(impl):
         agent.act(np.zeros((3, 8), np.float32))  # 8 inputs into a 12-input actor
     state = agent.state_dict()
     assert state["obs_dim"] == 12
-    other = make_agent(update_impl=impl, obs_dim=12)
+    other = make_agent(impl=impl, obs_dim=12)
     other.load_state_dict(save_load(state))
     assert same(net_params(other, "actor"), net_params(agent, "actor"))
     with pytest.raises(ValueError, match="obs_dim 12, this learner has obs_dim 8"):
-        make_agent(update_impl=impl).load_state_dict(state)
+        make_agent(impl=impl).load_state_dict(state)
 
 
 def test_from_config_obs_dim():
@@ -795,9 +824,9 @@ def test_from_config_obs_dim():
 def test_eight_input_learner_unchanged_by_obs_dim():
     """obs_dim=8 (explicit) is the default learner, weight for weight and update for update."""
     torch.manual_seed(4)
-    a = make_agent(update_impl="fused")
+    a = make_agent(impl="fused")
     torch.manual_seed(4)
-    b = make_agent(update_impl="fused", obs_dim=8)
+    b = make_agent(impl="fused", obs_dim=8)
     for n in NETS:
         assert same(net_params(a, n), net_params(b, n))
     batch = demo_batch(n=64)
@@ -816,12 +845,12 @@ def test_cpu_bf16_flags(tmp_path):
     assert cpu_has_bf16_matmul(str(tmp_path / "missing")) is False
 
 
-@pytest.mark.parametrize("impl", UPDATE_IMPLS)
+@pytest.mark.parametrize("impl", IMPLS)
 def test_critic_layer_norm(impl):
     """Layer norm adds a gain and a bias per hidden layer to each critic (and its target), the
     updates train them, the actor is untouched, and a checkpoint with or without it refuses to
     load into a learner of the other kind, naming the setting."""
-    agent = make_agent(update_impl=impl, critic_layer_norm=True)
+    agent = make_agent(impl=impl, critic_layer_norm=True)
     sd = agent.state_dict()
     for net in ("critic1", "critic2", "critic1_targ", "critic2_targ"):
         assert sd[net]["ln1.weight"].shape == (400,) and sd[net]["ln2.bias"].shape == (300,)
@@ -831,11 +860,11 @@ def test_critic_layer_norm(impl):
         agent.update(demo_batch(n=64, seed=i))
     moved = agent.state_dict()["critic1"]["ln1.weight"]
     assert float((moved - 1.0).abs().max()) > 0  # the gains learn
-    plain = make_agent(update_impl=impl)
+    plain = make_agent(impl=impl)
     with pytest.raises(ValueError, match="critic_layer_norm"):
         plain.load_state_dict(save_load(agent.state_dict()))
     with pytest.raises(ValueError, match="critic_layer_norm"):
-        make_agent(update_impl=impl, critic_layer_norm=True).load_state_dict(
+        make_agent(impl=impl, critic_layer_norm=True).load_state_dict(
             save_load(plain.state_dict()))
     # the normalisation is in the function: the same linear weights without it give other Q
     from gate_td3.networks import Critic

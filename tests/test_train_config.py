@@ -81,3 +81,17 @@ def test_every_preset_builds_a_valid_sim_config(name):
     sim = SimConfig.from_dict(cfg.sim, base=SimConfig(stochastic=cfg.stochastic))
     assert sim.stochastic == cfg.stochastic
     assert cfg.to_dict() == make_config(name).to_dict()  # presets are not mutated by use
+
+
+def test_old_config_with_update_impl_plain_loads(tmp_path):
+    """A run folder's config written before issue 18 may say ``update_impl: plain``: it loads,
+    with a DeprecationWarning, and runs the one (fused) update."""
+    old = tmp_path / "old.yaml"
+    old.write_text("update_impl: plain\n")
+    with pytest.warns(DeprecationWarning, match="update_impl 'plain' is deprecated"):
+        cfg = make_config("default", str(old))
+    assert cfg.update_impl == "fused"
+    saved = make_config("default").to_dict()  # a checkpoint's trainer config, as train.py reads it
+    saved["update_impl"] = "plain"
+    with pytest.warns(DeprecationWarning, match="update_impl 'plain' is deprecated"):
+        assert TrainConfig(**saved) == make_config("default")

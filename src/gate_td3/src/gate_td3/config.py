@@ -7,11 +7,25 @@ overlays. Unknown keys and presets raise ``ValueError`` naming them. Presets: do
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass, field, fields
 from typing import Any, Dict, Optional
 
-#: TD3 update implementations (:class:`gate_td3.td3.TD3`): the fast default and the reference.
+#: accepted values of the deprecated ``update_impl`` (:func:`check_update_impl`)
 UPDATE_IMPLS = ("fused", "plain")
+
+
+def check_update_impl(value, stacklevel=2) -> str:
+    """The update implementation to run for ``update_impl`` = ``value``: always ``"fused"``, the
+    only one since issue 18; ``"plain"`` (the reference, now ``tests/td3_oracle.py``) warns
+    (DeprecationWarning), anything else is a ValueError."""
+    if value not in UPDATE_IMPLS:
+        raise ValueError("update_impl must be one of %s, got %r" % (", ".join(UPDATE_IMPLS), value))
+    if value == "plain":
+        warnings.warn("update_impl 'plain' is deprecated (issue 18): TD3 has one update path, the "
+                      "fused one (the same mathematics; the plain reference is tests/td3_oracle.py)"
+                      "; running 'fused'", DeprecationWarning, stacklevel=stacklevel + 1)
+    return "fused"
 
 
 @dataclass
@@ -39,7 +53,7 @@ class TrainConfig:
     polyak_tau: float = 1e-3  #: tau of Polyak averaging, theta' <- tau theta + (1-tau) theta'
     gamma: float = 0.99  #: discount per decision
     #: n-step returns: each stored transition sums up to this many decisions' rewards and
-    #: bootstraps with gamma^m (gate_td3.td3.NStepWindow); 1 = the paper's one-step target
+    #: bootstraps with gamma^m (gate_td3.buffers.NStepWindow); 1 = the paper's one-step target
     n_step: int = 1
     batch_size: int = 256
     buffer_size: int = 1_000_000
@@ -89,10 +103,11 @@ class TrainConfig:
     #: layer norm (learned gain and bias) on both critics' hidden layers, before each ReLU
     #: (gate_td3.networks.Critic); the actor, and so the exported model, is unchanged
     critic_layer_norm: bool = False
-    #: TD3 update implementation: "fused" (both critics in one batched matmul, fused Adam, in-place
-    #: Polyak; the same mathematics) or "plain" (the reference; docs/training.md, "Fast updates")
+    #: deprecated (issue 18), kept so that old run folders load: "fused", the only TD3 update
+    #: (both critics in one batched matmul, fused Adam, in-place Polyak); "plain" warns and is
+    #: read as "fused" (docs/training.md, "Fast updates")
     update_impl: str = "fused"
-    #: opt-in: forward and backward passes of the fused update in bfloat16 autocast (AMX);
+    #: opt-in: forward and backward passes of the update in bfloat16 autocast (AMX);
     #: weights, Adam state and losses stay float32. Not the same mathematics as float32
     update_bf16: bool = False
 
@@ -133,11 +148,7 @@ class TrainConfig:
         if self.select_by not in SELECT_MODES:
             raise ValueError("select_by must be one of %s, got %r"
                              % (", ".join(SELECT_MODES), self.select_by))
-        if self.update_impl not in UPDATE_IMPLS:
-            raise ValueError("update_impl must be one of %s, got %r"
-                             % (", ".join(UPDATE_IMPLS), self.update_impl))
-        if self.update_bf16 and self.update_impl != "fused":
-            raise ValueError("update_bf16 needs update_impl 'fused', got %r" % (self.update_impl,))
+        self.update_impl = check_update_impl(self.update_impl, stacklevel=4)
         if not isinstance(self.sim, dict):
             raise ValueError("sim must be a mapping of gate_sim config keys")
         from gate_sim.course import OBS_LAYOUTS

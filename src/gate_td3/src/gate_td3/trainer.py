@@ -24,10 +24,12 @@ import torch
 import gate_td3
 from gate_sim import spec
 
+from .action_noise import OUNoise
+from .buffers import NStepWindow, ReplayBuffer
 from .config import TrainConfig
 from .rollouts import evaluate
 from .selection import SELECTION_SEED_OFFSET
-from .td3 import TD3, NStepWindow, OUNoise, ReplayBuffer
+from .td3 import TD3
 
 
 def evaluate_config(cfg, policy, episodes, seed):

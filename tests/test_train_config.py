@@ -1,9 +1,19 @@
 """The training config (gate_td3.config): presets, YAML overlay, overrides and validation."""
 
+import os
+
 import pytest
 
 from gate_sim.config import SimConfig
-from gate_td3.config import PRESETS, TrainConfig, apply_overrides, make_config
+from gate_td3.config import (
+    PRESETS,
+    TrainConfig,
+    apply_overrides,
+    load_preset,
+    make_config,
+    preset_names,
+    presets_dir,
+)
 
 
 def test_unknown_preset_named():
@@ -95,3 +105,91 @@ def test_old_config_with_update_impl_plain_loads(tmp_path):
     saved["update_impl"] = "plain"
     with pytest.warns(DeprecationWarning, match="update_impl 'plain' is deprecated"):
         assert TrainConfig(**saved) == make_config("default")
+
+
+#: what each preset changed from TrainConfig's defaults when the presets were Python dicts in
+#: config.py (computed once from ``make_config(name).to_dict()`` at f8771ef, issue 18): the
+#: preset files must give exactly these configs
+_DEFAULT_DIFF = dict(
+    total_steps=1_000_000, num_envs=32, action_repeat=5, actor_lr=0.001, critic_lr=0.001,
+    polyak_tau=0.005, reward_scale=0.01, learning_starts=20_000, updates_per_decision=0.25,
+    demo_decisions=20_000, bc_weight=1.0, solved_lr_scale=0.1, solved_update_scale=0.5)
+OLD_PRESET_DIFFS = {
+    "paper": dict(eval_every_steps=25_000, eval_episodes=200, eval_screen_episodes=0,
+                  select_by="return"),
+    "default": _DEFAULT_DIFF,
+    "robust": dict(_DEFAULT_DIFF, sim=dict(
+        tau_low_s=[0.175, 0.175, 0.04, 0.04], tau_high_s=[0.9, 0.9, 0.26, 0.26],
+        latency_steps_min=0, latency_steps_max=3, noise_scale=1.5)),
+    "scratch": dict(_DEFAULT_DIFF, demo_decisions=0, bc_weight=0.0, n_step=8, batch_size=128,
+                    learning_starts=5_000, eval_every_s=10.0),
+    "course": dict(_DEFAULT_DIFF, total_steps=6_000_000, course="random:5",
+                   observation="gate+next", updates_per_decision=0.125, demo_decisions=40_000,
+                   pd_gains=dict(v_forward_min=2.0, kp_y=1.0, kd_y=0.1), eval_every_s=60.0),
+}
+
+
+def test_preset_files_are_the_presets():
+    """Every ``src/gate_td3/presets/*.yaml`` is a preset, and the shipped ones are exactly the
+    five that were Python dicts before issue 18."""
+    assert os.path.isfile(os.path.join(presets_dir(), "default.yaml"))
+    assert preset_names() == sorted(OLD_PRESET_DIFFS) == sorted(PRESETS)
+
+
+@pytest.mark.parametrize("name", sorted(OLD_PRESET_DIFFS))
+def test_preset_file_gives_the_old_config(name):
+    """Each preset file gives exactly the TrainConfig the old dict gave: every field (types too:
+    an int stays an int), nothing more, nothing less."""
+    cfg = make_config(name)
+    expected = dict(TrainConfig().to_dict(), **OLD_PRESET_DIFFS[name])
+    got = cfg.to_dict()
+    assert got == expected
+    assert {k: type(v) for k, v in got.items()} == {k: type(v) for k, v in expected.items()}
+
+
+@pytest.mark.parametrize("name", sorted(OLD_PRESET_DIFFS))
+def test_preset_file_lists_only_what_it_changes(name):
+    """A preset file lists only the keys it changes: from TrainConfig's defaults, or from the
+    preset it inherits; and it has a comment header saying what it is for."""
+    import yaml
+
+    path = os.path.join(presets_dir(), name + ".yaml")
+    text = open(path).read()
+    assert text.startswith("# %s: " % name)
+    data = yaml.safe_load(text)
+    parent = data.pop("inherit", None)
+    base = make_config(parent) if parent else TrainConfig()
+    for key, value in data.items():
+        assert getattr(base, key) != getattr(apply_overrides(base, {key: value}), key), \
+            "%s: %s repeats the value it inherits" % (name, key)
+
+
+def test_presets_mapping_is_read_only_and_fresh():
+    with pytest.raises(TypeError):
+        PRESETS["mine"] = {}
+    PRESETS["robust"]["sim"]["noise_scale"] = 99.0  # a copy: the next read is the file's
+    assert PRESETS["robust"]["sim"]["noise_scale"] == 1.5
+    assert "nope" not in PRESETS and len(PRESETS) == len(OLD_PRESET_DIFFS)
+    with pytest.raises(KeyError):
+        PRESETS["nope"]
+
+
+def test_preset_inherit_and_errors(tmp_path):
+    """``inherit`` takes the named preset's keys (top-level keys of the file win); an unknown
+    preset, an inheritance cycle and a file that is not a mapping are errors naming them."""
+    (tmp_path / "base.yaml").write_text("# base: test\nnum_envs: 4\nsim: {noise_scale: 2.0}\n")
+    (tmp_path / "child.yaml").write_text("inherit: base\nsim: {max_episode_steps: 9}\n")
+    (tmp_path / "loop1.yaml").write_text("inherit: loop2\n")
+    (tmp_path / "loop2.yaml").write_text("inherit: loop1\n")
+    (tmp_path / "list.yaml").write_text("- 1\n")
+    (tmp_path / "orphan.yaml").write_text("inherit: missing\n")
+    assert load_preset("child", str(tmp_path)) == {"num_envs": 4, "sim": {"max_episode_steps": 9}}
+    with pytest.raises(ValueError, match="cycle .*loop1 -> loop2 -> loop1"):
+        load_preset("loop1", str(tmp_path))
+    with pytest.raises(ValueError, match="list.yaml: expected a mapping"):
+        load_preset("list", str(tmp_path))
+    with pytest.raises(ValueError, match="unknown preset 'missing' \\(known: base, child, "):
+        load_preset("orphan", str(tmp_path))
+    with pytest.raises(ValueError, match="unknown preset 'nonexistent_preset' \\(known: course, "
+                                         "default, paper, robust, scratch\\)"):
+        make_config("nonexistent_preset")

@@ -17,7 +17,9 @@ catkin_install_python(PROGRAMS
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 
-foreach(dir config launch)
+# presets/: the trainer's presets (gate_td3.config.presets_dir() finds them next to the source,
+# or in share/gate_td3/presets of an install).
+foreach(dir config launch presets)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
     install(DIRECTORY ${dir} DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
   endif()

@@ -1,13 +1,14 @@
-"""Training hyperparameters: one documented dataclass (:class:`TrainConfig`), the presets
-``paper`` (the paper's recipe), ``default`` (tuned: many drones, 10 Hz decisions, PD
-demonstrations), ``robust`` (``default`` plus domain randomisation) and ``course`` (random
-5-gate race courses, 12 inputs; docs/course.md), and YAML / KEY=VALUE
-overlays. Unknown keys and presets raise ``ValueError`` naming them. Presets: docs/training.md.
+"""Training hyperparameters: one documented dataclass (:class:`TrainConfig`, the paper's
+defaults), the presets read from ``src/gate_td3/presets/*.yaml`` (:data:`PRESETS`), and YAML /
+KEY=VALUE overlays. Unknown keys and presets raise ``ValueError`` naming them. Presets:
+docs/training.md, "Presets".
 """
 from __future__ import annotations
 
 import dataclasses
+import os
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, Dict, Optional
 
@@ -191,60 +192,73 @@ class TrainConfig:
         return apply_overrides(self, overrides)
 
 
-#: ``paper``: the paper's recipe (section "Training Results"). ``default``: many drones, decisions
-#: at 10 Hz (action repeat 5, as the flight node), rewards x0.01 for learning, larger learning
-#: rates, and PD demonstrations with Q-filtered behaviour cloning, and once solved lr x0.1 and
-#: half the updates (docs/training.md, "Stability"); the actor is unchanged.
-PRESETS: Dict[str, Dict[str, Any]] = {
-    "paper": dict(
-        actor_lr=1e-5, critic_lr=2e-5, polyak_tau=1e-3, target_noise=0.2, total_steps=2_500_000,
-        num_envs=1, action_repeat=1, updates_per_decision=1.0, learning_starts=10_000,
-        reward_scale=1.0, batch_size=256, eval_every_steps=25_000, eval_episodes=200,
-        eval_screen_episodes=0, select_by="return",
-    ),
-    "default": dict(
-        actor_lr=1e-3, critic_lr=1e-3, polyak_tau=5e-3, target_noise=0.2, gamma=0.99,
-        total_steps=1_000_000, num_envs=32, action_repeat=5, updates_per_decision=0.25,
-        learning_starts=20_000, demo_decisions=20_000, bc_weight=1.0, reward_scale=0.01,
-        batch_size=256, stop_at_success=0.0, solved_lr_scale=0.1, solved_update_scale=0.5,
-    ),
-}
-#: ``default`` plus domain randomisation, drawn per episode: tau from 0.5x the paper's lower to
-#: 2x its upper stochastic bound, 0-3 periods (0-60 ms) of command latency, noise x1.5. The
-#: trainer's evaluations (and so the exported best actor) use the same randomised model.
-PRESETS["robust"] = dict(
-    PRESETS["default"],
-    sim=dict(
-        tau_low_s=[0.5 * v for v in (0.35, 0.35, 0.08, 0.08)],
-        tau_high_s=[2.0 * v for v in (0.45, 0.45, 0.13, 0.13)],
-        latency_steps_min=0, latency_steps_max=3, noise_scale=1.5,
-    ),
-)
+#: the key of a preset file that names the preset it starts from (``inherit: default``)
+INHERIT_KEY = "inherit"
 
 
-#: ``scratch``: TD3 alone, no demonstrations, no behaviour cloning, no controller in the loop:
-#: ``default``'s levers (32 drones, 10 Hz decisions, rewards x0.01, Adam 1e-3, 0.25 updates per
-#: decision, after solving lr x0.1 and half the updates) with 5k random warm-up decisions (not
-#: 20k), batch 128 (half the cost per update: twice the updates per wall second), 8-step returns
-#: (the gate's pass reward reaches the start of an approach in fewer updates) and evaluations
-#: every 10 s (docs/training.md, "scratch").
-PRESETS["scratch"] = dict(
-    PRESETS["default"], demo_decisions=0, bc_weight=0.0, learning_starts=5_000, batch_size=128,
-    n_step=8, eval_every_s=10.0,
-)
+def presets_dir():
+    """The folder of the preset files: ``src/gate_td3/presets`` next to this source (source and
+    devel space), else ``<prefix>/share/gate_td3/presets`` of an install (as
+    :func:`gate_sim.course.courses_dir`)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    source = os.path.normpath(os.path.join(here, "..", "..", "presets"))
+    installed = os.path.normpath(os.path.join(here, "..", "..", "..", "..", "share", "gate_td3",
+                                              "presets"))
+    return installed if not os.path.isdir(source) and os.path.isdir(installed) else source
 
 
-#: ``course``: random 5-gate courses with the 12-input observation (docs/course.md, "Training"):
-#: ``default``'s TD3 levers; PD demonstrations chained gate by gate (on the first 8 inputs) from
-#: a demonstrator that keeps full forward speed (v_forward_min 2 m/s, softer lateral gains: it
-#: clears a passed gate's frame before it turns, 63 % completion instead of the baseline's 4 %);
-#: 40k demonstration decisions; 0.125 critic updates per decision (updates are the cost, fresh
-#: transitions nearly free); more steps; evaluations every 60 s.
-PRESETS["course"] = dict(
-    PRESETS["default"], course="random:5", observation="gate+next", total_steps=6_000_000,
-    eval_every_s=60.0, pd_gains=dict(v_forward_min=2.0, kp_y=1.0, kd_y=0.1),
-    demo_decisions=40_000, updates_per_decision=0.125,
-)
+def preset_names(directory=None):
+    """The preset names: the ``*.yaml`` files of :func:`presets_dir`, sorted."""
+    directory = directory or presets_dir()
+    return sorted(f[:-5] for f in os.listdir(directory) if f.endswith(".yaml"))
+
+
+def load_preset(name, directory=None, _seen=()) -> Dict[str, Any]:
+    """The config keys preset ``name`` changes from :class:`TrainConfig`'s defaults: its file's
+    keys over those of the preset it names under ``inherit`` (top-level keys replace the
+    inherited ones; a ``sim`` or ``pd_gains`` mapping as a whole). ValueError for an unknown
+    preset (naming the known ones), a file that is not a mapping, or an inheritance cycle."""
+    import yaml
+
+    directory = directory or presets_dir()
+    known = preset_names(directory)
+    if name not in known:
+        raise ValueError("unknown preset %r (known: %s)" % (name, ", ".join(known)))
+    path = os.path.join(directory, name + ".yaml")
+    with open(path) as f:
+        data = yaml.safe_load(f) or {}
+    if not isinstance(data, dict):
+        raise ValueError("%s: expected a mapping of config keys" % path)
+    parent = data.pop(INHERIT_KEY, None)
+    if parent is None:
+        return data
+    if parent in _seen + (name,):
+        raise ValueError("%s: inherit %r makes a cycle (%s)"
+                         % (path, parent, " -> ".join(_seen + (name, parent))))
+    return dict(load_preset(parent, directory, _seen + (name,)), **data)
+
+
+class _Presets(Mapping):
+    """Read-only mapping preset name -> :func:`load_preset` (read from the file on each access,
+    so a caller's changes to a returned dict reach no other caller)."""
+
+    def __getitem__(self, name):
+        if name not in preset_names():
+            raise KeyError(name)
+        return load_preset(name)
+
+    def __iter__(self):
+        return iter(preset_names())
+
+    def __len__(self):
+        return len(preset_names())
+
+
+#: the presets (src/gate_td3/presets/*.yaml; docs/training.md, "Presets"): ``paper`` (the
+#: paper's recipe), ``default`` (tuned: many drones, 10 Hz decisions, PD demonstrations),
+#: ``robust`` (``default`` plus domain randomisation), ``scratch`` (``default`` without
+#: demonstrations) and ``course`` (random 5-gate race courses, 12 inputs; docs/course.md)
+PRESETS: Mapping = _Presets()
 
 
 def apply_overrides(base: TrainConfig, overrides: Optional[Dict[str, Any]]) -> TrainConfig:
@@ -273,9 +287,7 @@ def apply_overrides(base: TrainConfig, overrides: Optional[Dict[str, Any]]) -> T
 def make_config(preset: str = "default", yaml_path: Optional[str] = None,
                 overrides: Optional[Dict[str, Any]] = None) -> TrainConfig:
     """Preset, then a YAML file, then explicit overrides."""
-    if preset not in PRESETS:
-        raise ValueError("unknown preset %r (known: %s)" % (preset, ", ".join(sorted(PRESETS))))
-    cfg = apply_overrides(TrainConfig(), PRESETS[preset])
+    cfg = apply_overrides(TrainConfig(), load_preset(preset))
     if yaml_path:
         import yaml
 

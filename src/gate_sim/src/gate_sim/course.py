@@ -1002,7 +1002,14 @@ def period_one(course, x0, y0, z0, s, target, rules=COURSE_RULES, progress_weigh
     """
     if progress_weight is None:
         progress_weight = rules.progress_weight
-    targets, gates, lo, hi, floor, n = _tables(course)
+    return period_tables(_tables(course), x0, y0, z0, s, target, rules, progress_weight)[:3]
+
+
+def period_tables(tables, x0, y0, z0, s, target, rules, progress_weight):
+    """:func:`period_one` on the course's :func:`_tables`; also returns the state after the
+    period in the frame of the target it started with: ``(reward, outcome, passed, (x, y, z, yaw,
+    vx))`` (the observation's first five values while the target stays)."""
+    targets, gates, lo, hi, floor, n = tables
     tx, ty, tz, tyaw, c, sn = targets[target]
     x1, y1, z1 = float(s[0]), float(s[1]), float(s[2])
     dx, dy = x0 - tx, y0 - ty
@@ -1060,7 +1067,7 @@ def period_one(course, x0, y0, z0, s, target, rules=COURSE_RULES, progress_weigh
         r = r - reward.CRASH_PENALTY
     elif outcome == OUT_OF_BOUNDS:
         r = r - reward.OUT_OF_BOUNDS_PENALTY
-    return r, outcome, passed
+    return r, outcome, passed, (xb, yb, zb, yaw, vx)
 
 
 class CourseProgress(object):

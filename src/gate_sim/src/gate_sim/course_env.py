@@ -21,7 +21,7 @@ from .course import (
     _tables,
     obs_layout_names,
     parse_course_arg,
-    period_one,
+    period_tables,
 )
 from .episode import check_action, check_state, episode_init
 from .reward import NONE, TIMEOUT
@@ -97,7 +97,7 @@ class GateCourseEnv(gym.Env):
     def _info(self, passed=None):
         """The per-step ``info`` entries (``passed``: this step's, None at a reset)."""
         info = {"target": self._target, "gates_passed": self._passed,
-                "n_gates": int(self._course.n_gates), "course": self._course.name}
+                "n_gates": self._n_gates, "course": self._course.name}
         if passed is not None:
             info["passed"] = bool(passed)
         return info
@@ -118,6 +118,9 @@ class GateCourseEnv(gym.Env):
                     % (src.max_extent_m, self._extent))
             self._source = src
         self._course = course = self._source.draw(self.np_random)  # course first, then the key
+        self._tab = _tables(course)
+        self._n_gates = int(course.n_gates)
+        self._nxt = course.batch().nxt[0].tolist() if len(self.obs_names) > 8 else None
         key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
         if states is None and not self.rules.random_start:
             states = course.start_state()[None, :]
@@ -135,17 +138,19 @@ class GateCourseEnv(gym.Env):
         info.update(tau=self._tau.copy(), latency_steps=self._latency)
         return self._observe(), info
 
-    def _observe(self):
-        """The observation (:func:`gate_sim.course.observe`) in Python floats, float32."""
-        tx, ty, tz, tyaw, c, s = _tables(self._course)[0][self._target]
+    def _observe(self, frame=None):
+        """The observation (:func:`gate_sim.course.observe`) in Python floats, float32;
+        ``frame``: its first five values, if at hand (:func:`gate_sim.course.period_tables`)."""
+        tx, ty, tz, tyaw, c, s = self._tab[0][self._target]
         st = self._state
-        dx, dy = float(st[0]) - tx, float(st[1]) - ty
         vx, vy = float(st[4]), float(st[5])
-        obs = [c * dx + s * dy, -s * dx + c * dy, float(st[2]) - tz,
-               wrap_float(float(st[3]) - tyaw), c * vx + s * vy, -s * vx + c * vy,
-               float(st[6]), float(st[7])]
-        if len(self.obs_names) > 8:
-            obs += self._course.batch().nxt[0, self._target].tolist()
+        if frame is None:
+            dx, dy = float(st[0]) - tx, float(st[1]) - ty
+            frame = (c * dx + s * dy, -s * dx + c * dy, float(st[2]) - tz,
+                     wrap_float(float(st[3]) - tyaw), c * vx + s * vy)
+        obs = [*frame, -s * vx + c * vy, float(st[6]), float(st[7])]
+        if self._nxt is not None:
+            obs += self._nxt[self._target]
         return np.array(obs, dtype=np.float32)
 
     def step(self, action):
@@ -158,14 +163,14 @@ class GateCourseEnv(gym.Env):
         vn, kick = (None, None) if self._noise is None else self._noise.at(k)
         st = self._state
         x0, y0, z0 = float(st[0]), float(st[1]), float(st[2])
-        _, _, _, _, c, s = _tables(self._course)[0][self._target]
+        _, _, _, _, c, s = self._tab[0][self._target]
         cmd = spec.scale_action(act)  # in the target gate's frame, rotated into the course's
         cx, cy = float(cmd[0]), float(cmd[1])
         cmd[0], cmd[1] = c * cx - s * cy, s * cx + c * cy
         advance_period(st, self._prev_cmd, self._a, self._b, cmd, cfg.ts_s, self._delay, vn,
                        kick)
-        reward, outcome, passed = period_one(self._course, x0, y0, z0, st, self._target,
-                                             self.rules, self.progress_weight)
+        reward, outcome, passed, frame = period_tables(self._tab, x0, y0, z0, st, self._target,
+                                                       self.rules, self.progress_weight)
         self._since = 0 if passed else self._since + 1
         self._target += passed
         self._passed += passed
@@ -179,7 +184,8 @@ class GateCourseEnv(gym.Env):
             info["outcome"] = self.rules.outcome_names[outcome]
             info["tau"] = self._tau.copy()
         self._on_step()
-        return self._observe(), float(reward), bool(terminated), bool(truncated), info
+        obs = self._observe(None if passed else frame)  # a pass changes the target frame
+        return obs, float(reward), bool(terminated), bool(truncated), info
 
     def _on_reset(self):
         """Hook after a reset (rendering)."""

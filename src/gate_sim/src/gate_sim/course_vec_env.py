@@ -322,7 +322,8 @@ class VecGateCourse:
             raise ValueError("repeat must be >= 1, got %r" % (repeat,))
         self._passed_now = np.zeros(self.num_envs, dtype=np.int64)
         cmd = self._cmd
-        np.clip(act.T, -1.0, 1.0, out=cmd)
+        np.minimum(act.T, 1.0, out=cmd)  # np.clip(act.T, -1, 1), without its overhead
+        np.maximum(cmd, -1.0, out=cmd)
         cmd *= self._scale  # spec.scale_action, component-first
         self._wcmd[2:4] = cmd[2:4]  # z and yaw rate: the same in every frame
         self._w_ok = False

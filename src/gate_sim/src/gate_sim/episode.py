@@ -33,7 +33,8 @@ def check_action(action, n=None):
     want = (spec.ACTION_DIM,) if n is None else (n, spec.ACTION_DIM)
     if a.shape != want:
         raise ValueError("action must have shape %s, got %s" % (want, a.shape))
-    if not np.isfinite(a).all():
+    # one sum is finite when every value is (an overflow to inf falls back to the exact test)
+    if not np.isfinite(a.sum()) and not np.isfinite(a).all():
         raise ValueError("action must be finite (no NaN or inf), got %s" % a.tolist())
     return a
 
@@ -59,7 +60,8 @@ def episode_init(cfg: SimConfig, keys, states=None):
         ut = noise.uniforms(keys[:, None], noise.STREAM_TAU, lane4[None, :])
         tau = lo + ut * (hi - lo)
     else:
-        tau = np.broadcast_to(np.asarray(cfg.tau_nominal_s), (n, 4)).copy()
+        tau = np.empty((n, 4))
+        tau[:] = cfg.tau_nominal_s
     tau = tau * cfg.tau_scale
     a, b = tustin_coefficients(tau, cfg.ts_s)
     lmin, lmax = int(cfg.latency_steps_min), int(cfg.latency_steps_max)

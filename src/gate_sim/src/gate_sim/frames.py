@@ -120,6 +120,10 @@ def gate_command_to_world(command_gate, gate):
 def world_command_to_gate(command_world, gate):
     """A world ENU command ``[vx, vy, vz, yaw_rate]`` to the gate frame (same layout)."""
     c = np.asarray(command_world, dtype=np.float64)
+    if c.shape == (4,):  # one command (the nodes, every period): Python floats, the same bits
+        cs, sn = math.cos(-gate.yaw), math.sin(-gate.yaw)
+        x, y = float(c[0]), float(c[1])
+        return np.array([cs * x - sn * y, sn * x + cs * y, c[2], c[3]])
     out = np.empty(4, dtype=np.float64)
     out[0:3] = world_to_gate_vector(c[0:3], gate)
     out[3] = c[3]

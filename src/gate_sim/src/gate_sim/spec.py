@@ -72,14 +72,18 @@ def scale_action(action):
     :return: float64 array of the same shape, clipped to [-1, 1] and then scaled by
         :data:`ACTION_SCALE` (m/s, m/s, m/s, rad/s).
     """
-    a = np.asarray(action, dtype=np.float64)
-    return np.clip(a, -1.0, 1.0) * ACTION_SCALE
+    a = np.array(action, dtype=np.float64)
+    np.minimum(a, 1.0, out=a)  # np.clip(a, -1, 1), without its per-call overhead
+    np.maximum(a, -1.0, out=a)
+    return a * ACTION_SCALE
 
 
 def unscale_command(command):
     """Inverse of :func:`scale_action`: SI commands to normalised [-1, 1]^4 (clipped)."""
-    c = np.asarray(command, dtype=np.float64)
-    return np.clip(c / ACTION_SCALE, -1.0, 1.0)
+    a = np.asarray(command, dtype=np.float64) / ACTION_SCALE
+    np.minimum(a, 1.0, out=a)  # np.clip(a, -1, 1), without its per-call overhead
+    np.maximum(a, -1.0, out=a)
+    return a
 
 
 def clamp_command(command):

@@ -1,30 +1,37 @@
-# Defaults of the gate_sim node's private parameters (loaded by gate_bringup/launch/gate_sim.launch
-# with <rosparam>; the launch file's args override the ones it sets). See gate_sim/sim_params.py.
-mode: lockstep          # lockstep (one Ts per command, publishes /clock) | realtime
-body: drone             # pose topic /vrpn_client_node/<body>/pose
-# Gate pose in the world ENU frame (m, rad): at the origin, facing +x (east).
-gate_x: 0.0
-gate_y: 0.0
-gate_z: 0.0
-gate_yaw: 0.0
-course: ""              # race course (docs/course.md "ROS"): a shipped name, a course YAML file or
-                        # random:N (drawn from seed); empty: the single gate above
-stochastic: false       # the paper's stochastic model (tau per episode, velocity/position noise)
-seed: 0                 # the node's generator (start-up episode, resets with seed < 0); < 0: random
-sim_config: ""          # optional gate_sim YAML (SimConfig keys); ~stochastic overrides its key
-publish_clock: true     # lockstep: publish /clock (sim time) for /use_sim_time
-frame_id: world         # header.frame_id of pose and velocity
-# --- realtime mode only (the OptiTrack + PX4 stand-in, gate_sim/realtime_node.py) -------------
-pose_rate: 100.0              # Hz, /vrpn_client_node/<body>/pose (the VRPN client's default)
-state_rate: 2.0               # Hz, /mavros/state (also at once on every arming / mode change)
-marker_rate: 10.0             # Hz, ~markers (RViz)
-offboard_loss_timeout: 1.0    # s without setpoints before the OFFBOARD failsafe (PX4 COM_OF_LOSS_T)
-# start: [-5.0, 0.0, 0.5, 0.0]  # world [x, y, z, yaw] (m, rad); unset: a seeded draw from the
-#                               # start region in front of the gate (gate_sim.launch start:=...)
-# floor_z: 0.0                  # world floor height, m; unset: the gate frame's ground (z = -1.5)
-# --- realtime fault injection (defaults: none; docs/flight.md "Fault injection") ---------------
-battery_start: 1.0            # /mavros/battery: remaining fraction at start-up (0-1)
-battery_drain_per_s: 0.0      # fraction lost per second while armed (0: never drains)
-px4_frame_yaw: 0.0            # rad in [-pi, pi]: PX4's local frame (/mavros/local_position/*)
-px4_frame_offset: [0.0, 0.0, 0.0]  # and m: rotated / shifted against the mocap frame; the
-                              # velocity setpoints are flown in that frame, as PX4 would
+# The gate_sim node's private parameters, GENERATED from gate_sim/sim_params.py PARAMS by
+# scripts/gen_params.py: edit that, not this file. Loaded by gate_bringup/launch/gate_sim.launch
+# with <rosparam>; the launch file's args override the ones it sets. Units: SI; world frame ENU.
+mode: lockstep            # lockstep (one Ts per command, publishes /clock) | realtime (the
+                          # OptiTrack + PX4 stand-in, gate_sim/realtime_node.py)
+body: drone               # pose topic /vrpn_client_node/<body>/pose
+gate_x: 0.0               # m: gate position, world ENU
+gate_y: 0.0               # m: gate position, world ENU
+gate_z: 0.0               # m: gate position, world ENU
+gate_yaw: 0.0             # rad: gate normal (direction of passage), counter-clockwise from east, in
+                          # [-pi, pi] (a value outside is an error: degrees are a common slip)
+stochastic: false         # the paper's stochastic model (tau per episode, velocity/position noise)
+seed: 0                   # the node's generator (start-up episode, resets with seed < 0); < 0:
+                          # random
+sim_config: ""            # optional gate_sim YAML (SimConfig keys); ~stochastic overrides its key
+publish_clock: true       # lockstep: publish /clock (sim time) for /use_sim_time
+frame_id: world           # header.frame_id of pose and velocity
+course: ""                # race course (docs/course.md "ROS"): a shipped name, a course YAML file
+                          # or random:N (drawn from seed); empty: the single gate (gate_x/y/z/yaw)
+
+# --- realtime mode only (the OptiTrack + PX4 stand-in, gate_sim/realtime_node.py) -----------------
+# start: [-5.0, 0.0, 0.5, 0.0]  # m, rad: world [x, y, z, yaw] (also a string "x, y, z, yaw");
+                                # unset: a seeded draw from the start region in front of the gate
+                                # (gate_sim.launch start:=...)
+pose_rate: 100.0          # Hz: /vrpn_client_node/<body>/pose (the VRPN client's default)
+state_rate: 2.0           # Hz: /mavros/state (also at once on every arming / mode change)
+marker_rate: 10.0         # Hz: ~markers (RViz)
+# floor_z: 0.0            # m: world floor height; unset: the gate frame's ground (z = -1.5)
+offboard_loss_timeout: 1.0  # s: without setpoints before the OFFBOARD failsafe (PX4 COM_OF_LOSS_T)
+
+# --- realtime fault injection (defaults: none; docs/flight.md "Fault injection") ------------------
+battery_start: 1.0        # /mavros/battery: remaining fraction at start-up (0-1)
+battery_drain_per_s: 0.0  # 1/s: fraction lost per second while armed (0: never drains)
+px4_frame_yaw: 0.0        # rad: in [-pi, pi]: PX4's local frame (/mavros/local_position/*) rotated
+                          # against the mocap frame; the velocity setpoints are flown in that frame,
+                          # as PX4 would
+px4_frame_offset: [0.0, 0.0, 0.0]  # m: [x, y, z]: PX4's local frame shifted against the mocap frame

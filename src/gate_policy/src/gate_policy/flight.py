@@ -19,6 +19,7 @@ import numpy as np
 
 from gate_sim import course as course_rules
 from gate_sim import frames, spec
+from gate_sim.param_decl import param
 
 WAIT_POSE = "WAIT_POSE"
 STREAM_ZERO = "STREAM_ZERO"
@@ -212,63 +213,91 @@ def sample_time(arrival, now, stamp):
 class FlightParams:
     """Parameters of :class:`FlightCore`; every one has a safe default (SI units)."""
 
-    #: zero setpoints streamed (with valid poses) before any OFFBOARD / arming request, s (>= 1)
-    stream_zero_s: float = 1.5
-    #: request OFFBOARD from the FCU once the zero stream is done (else the pilot switches)
-    auto_offboard: bool = False
-    #: request arming once the zero stream is done (sim; on the vehicle the pilot arms)
-    auto_arm: bool = False
-    #: minimum time between two requests of the same kind, s
-    request_interval_s: float = 1.0
-    #: a pose older than this is stale, s
-    stale_pose_s: float = 0.2
-    #: consecutive poses further apart than this are a jump (tracking glitch), m
-    max_pose_jump_m: float = 0.5
-    #: "mavros" (/mavros/local_position/velocity_local) or "pose_diff" (filtered difference)
-    velocity_source: str = "mavros"
-    #: a mavros velocity older than this is stale (velocity_source "mavros"), s
-    stale_velocity_s: float = 0.5
-    #: time constant of the pose-difference low-pass filter, s (0 = unfiltered)
-    pose_diff_tau_s: float = 0.05
-    #: geofence in the gate frame, rows x, y, z, columns min, max (m); default the sim bounds
-    geofence_gate: Tuple[Tuple[float, float], ...] = tuple(
-        tuple(r) for r in spec.BOUNDS_M.tolist())
-    #: optional extra geofence in the world ENU frame (same layout; None = none)
-    geofence_world: Optional[Tuple[Tuple[float, float], ...]] = None
-    #: hover (zero setpoints) after the gate is passed, then STOP, s
-    passed_hover_s: float = 2.0
-    #: mode requested on a safety HOLD and at STOP (PX4 custom mode)
-    hold_mode: str = "AUTO.LOITER"
-    stop_mode: str = "AUTO.LOITER"
+    # Each field is also a ROS parameter of the flight node (except action_repeat and
+    # start_region, which the node takes from the controller): its default, unit and doc here are
+    # the one declaration (gate_sim.param_decl.param); config/gate_policy.yaml and docs/flight.md
+    # are generated from them (scripts/gen_params.py).
+    stream_zero_s: float = param(
+        1.5, unit="s", doc="zero setpoints streamed (with valid poses) before any OFFBOARD or "
+        "arming request (PX4 accepts OFFBOARD only after > 1 s of > 2 Hz setpoints); >= 1")
+    auto_offboard: bool = param(
+        False, doc="request OFFBOARD after the zero stream (false: the pilot switches), only when "
+        "armed and (vehicle) landed_state IN_AIR, every pre-flight check passes, and never again "
+        "once the pilot left OFFBOARD")
+    auto_arm: bool = param(
+        False, doc="request arming after the zero stream (simulation; on the vehicle the pilot "
+        "arms)")
+    request_interval_s: float = param(
+        1.0, unit="s", doc="minimum time between two identical FCU requests")
+    stale_pose_s: float = param(
+        0.2, unit="s", doc="no pose for longer than this: HOLD (ages from header stamps where set "
+        "and not in the future, else arrival times; the node logs which)")
+    max_pose_jump_m: float = param(
+        0.5, unit="m", doc="consecutive poses further apart than max(this, 1.5 * 3 m/s * dt): "
+        "HOLD (a NaN pose or an all-zero quaternion always holds)")
+    velocity_source: str = param(
+        "mavros", doc="mavros: /mavros/local_position/velocity_local; pose_diff: low-pass "
+        "filtered finite difference of the mocap pose")
+    stale_velocity_s: float = param(
+        0.5, unit="s", doc="no mavros velocity for longer than this: HOLD (velocity_source "
+        "mavros)")
+    pose_diff_tau_s: float = param(
+        0.05, unit="s", doc="pose_diff low-pass time constant (0 = unfiltered)")
+    geofence_gate: Tuple[Tuple[float, float], ...] = param(
+        tuple(tuple(r) for r in spec.BOUNDS_M.tolist()), unit="m",
+        doc="geofence box in the gate frame, rows x, y, z: [min, max]: HOLD outside; default the "
+        "simulation bounds (gate_sim.spec.BOUNDS_M), mapped into the world through the gate "
+        "frame (not on a course)")
+    geofence_world: Optional[Tuple[Tuple[float, float], ...]] = param(
+        None, ros_default=[], type="list", unit="m",
+        doc="optional extra box in the world ENU frame, same layout ([] = none), e.g. the lab's "
+        "walls: [[-4, 4], [-3, 3], [0.2, 2.8]]; on a course: intersected with its flight volume")
+    passed_hover_s: float = param(
+        2.0, unit="s", doc="after the gate (gate-frame x > spec.GATE_PASSED_X_M): hover (zero "
+        "setpoints) this long, then STOP: request stop_mode")
+    hold_mode: str = param(
+        "AUTO.LOITER", doc="PX4 mode requested on a safety HOLD (while the FCU is in OFFBOARD)")
+    stop_mode: str = param(
+        "AUTO.LOITER", doc="PX4 mode requested at STOP (again every request_interval_s while the "
+        "FCU stays in OFFBOARD, logged)")
     #: setpoint periods each actor decision is held (actor.json training_config.action_repeat)
     action_repeat: int = 1
-    #: True: the realtime gate_sim (missing battery / local pose: a warning; auto_offboard needs
-    #: no IN_AIR; no world floor / ceiling); False: the vehicle (each of those refuses FLY)
-    sim: bool = False
+    sim: bool = param(
+        False, ros_default="", type="bool",
+        doc="required: true: the realtime gate_sim (a missing battery / local pose is a warning, "
+        "auto_offboard needs no IN_AIR, no world floor / ceiling); false: the vehicle, strict "
+        "(each of those refuses FLY; the gate pose must be given). \"\" (unset): the node exits "
+        "with status 2 naming ~sim, no guess; flight.launch sets it from its sim arg")
     #: trained start region, gate frame, rows x, y, z (m), yaw (rad): [min, max]; FLY is refused
     #: outside it (the node sets it from actor.json, else gate_sim.spec.START_REGION)
     start_region: Tuple[Tuple[float, float], ...] = tuple(
         tuple(r) for r in spec.START_REGION.tolist())
-    #: consecutive poses whose yaw differs more than this are a jump, rad; both jump limits grow
-    #: with the time between the poses: max(limit, 1.5 * trained maximum rate * dt)
-    max_yaw_jump_rad: float = 0.3
-    #: more identical poses in a row than this while commanded to move: the pose is frozen (stale)
-    frozen_pose_frames: int = 25
-    #: vehicle geofence floor and ceiling, world z (m): HOLD when z -/+ the braking margin
-    #: |vz| * (fence_brake_tau_s + fence_latency_s) crosses them (not in sim)
-    world_floor_z_m: float = 0.3
-    world_ceiling_z_m: float = 2.5
-    fence_brake_tau_s: float = 0.4
-    fence_latency_s: float = 0.1
-    #: FLY longer than this without passing the gate -> HOLD, s (the training horizon)
-    max_fly_s: float = spec.MAX_EPISODE_STEPS * spec.TS_S
-    #: battery below either -> FLY refused, HOLD when flying: fraction (0-1), voltage (V, 0 = off)
-    min_battery_fraction: float = 0.25
-    min_battery_voltage_v: float = 0.0
-    #: frames agree before FLY: mocap vs /mavros/local_position/pose yaw (rad), mavros vs
-    #: pose-difference velocity (m/s)
-    frame_yaw_tol_rad: float = math.radians(5.0)
-    frame_velocity_tol_mps: float = 0.3
+    max_yaw_jump_rad: float = param(
+        0.3, unit="rad", doc="consecutive yaws further apart than max(this, 1.5 * pi/2 rad/s * "
+        "dt): HOLD")
+    frozen_pose_frames: int = param(
+        25, doc="more identical poses in a row than this while commanded to move: stale (HOLD)")
+    world_floor_z_m: float = param(
+        0.3, unit="m", doc="vehicle (sim false): world floor of the fence; HOLD when z - |vz| * "
+        "(fence_brake_tau_s + fence_latency_s) crosses it")
+    world_ceiling_z_m: float = param(2.5, unit="m", doc="the same for the ceiling (z + the margin)")
+    fence_brake_tau_s: float = param(
+        0.4, unit="s", doc="a zero command stops within about v * tau (first-order response)")
+    fence_latency_s: float = param(
+        0.1, unit="s", doc="plus v * the pose-to-setpoint latency")
+    max_fly_s: float = param(
+        spec.MAX_EPISODE_STEPS * spec.TS_S, unit="s",
+        doc="FLY longer than this without passing the (target) gate: HOLD (the training horizon; "
+        "per gate on a course)")
+    min_battery_fraction: float = param(
+        0.25, doc="/mavros/battery percentage (0-1) below this: no FLY, HOLD if flying")
+    min_battery_voltage_v: float = param(
+        0.0, unit="V", doc="battery voltage below this (0 = off): no FLY, HOLD if flying")
+    frame_yaw_tol_rad: float = param(
+        math.radians(5.0), unit="rad", doc="before FLY: mocap yaw vs /mavros/local_position/pose "
+        "yaw (5 deg)")
+    frame_velocity_tol_mps: float = param(
+        0.3, unit="m/s", doc="before FLY: mavros velocity vs pose-difference velocity")
 
     def __post_init__(self):
         for name in ("stream_zero_s", "request_interval_s", "stale_pose_s", "max_pose_jump_m",

@@ -1,7 +1,9 @@
 """The flight node's private parameters, validated, and its controller (no ROS master needed).
 
-Defaults and comments: ``config/gate_policy.yaml``; the table: docs/flight.md "Flight node
-parameters".
+:data:`PARAMS` declares every parameter once (default, type, unit, doc): here, or on its
+:class:`gate_policy.flight.FlightParams` field. ``config/gate_policy.yaml`` and the table in
+docs/flight.md "Flight node parameters" are generated from it (``scripts/gen_params.py``; print
+them with ``python -m gate_policy.node_params --yaml`` / ``--markdown``).
 """
 from __future__ import annotations
 
@@ -10,9 +12,10 @@ import os
 
 import numpy as np
 
-from gate_sim import interface, spec
+from gate_sim import interface, param_decl, spec
 from gate_sim.course import CourseError, load_course
 from gate_sim.interface import ParamError
+from gate_sim.param_decl import Param, Section
 
 from .controllers import ControllerError, load_controller
 from .flight import FlightParams, flight_task
@@ -32,6 +35,78 @@ NOT_PARAMS = ("action_repeat", "start_region")
 GATE_PARAMS = ("gate_x", "gate_y", "gate_z", "gate_yaw")
 
 
+def _flight(*names):
+    return tuple(param_decl.from_field(FlightParams, n) for n in names)
+
+
+#: Every private parameter of the node, in the order of config/gate_policy.yaml.
+PARAMS = (
+    Section("controller"),
+    Param("controller", "tflite",
+          "tflite (the trained actor) | pd (gate_policy.pd.PDController baseline)"),
+    Param("policy", "", "actor.tflite path (its actor.json beside it); \"\" = %s; missing / "
+          "corrupt / sha256 mismatch: the node exits (status 3) before it advertises anything, "
+          "so nothing is ever armed or switched" % DEFAULT_POLICY),
+    Param("action_repeat", 0, "setpoint periods each actor decision is held; 0 = actor.json "
+          "training_config.action_repeat (missing: 1, with a warning; malformed: the node exits, "
+          "status 3); the PD decides every period"),
+    Param("pd_gains", {}, "PD gain overrides (gate_policy.pd.PDGains: kp_x, kp_y, kd_y, kp_z, "
+          "kd_z, kp_yaw, kd_yaw, v_forward_max, v_forward_min, align_m; "
+          "config/pd_gains.yaml)"),
+    Section("race course (issue 11; docs/flight.md \"Flying a course\")"),
+    Param("course", "", "\"\": the single gate below; else a shipped course name (single, "
+          "slalom, hairpin) or a course file (docs/course.md): the gates in order (~gate_index), "
+          "the course's flight volume as the geofence, the course generator's start rules before "
+          "FLY, max_fly_s per gate; the gate_* params are then ignored (logged). A bad course: "
+          "exit status 2, naming the key or gates[i], before anything is advertised"),
+    Section("gate (world ENU): the observation is the drone's state in this gate's frame",
+            "Not set here on purpose: in the simulation (sim: true) they default to 0 (the gate "
+            "at the origin); on the vehicle (sim: false) each must be given (the node exits with "
+            "status 2 naming the missing ones; flight.launch sim:=false stops before anything "
+            "starts)."),
+) + tuple(Param(p.name, p.default, p.doc, p.unit, yaml="comment")
+          for p in interface.gate_pose_params()) + (
+    Section("topics and timing"),
+    Param("body", "drone", "mocap body: pose topic /vrpn_client_node/<body>/pose"),
+    Param("pose_topic", "", "\"\" = /vrpn_client_node/<body>/pose"),
+    Param("velocity_topic", "", "\"\" = %s" % interface.VELOCITY_TOPIC),
+    Param("rate", 1.0 / spec.TS_S, "setpoint rate on %s (the policy's 1/Ts), 1 to 500"
+          % interface.CMD_TOPIC, unit="Hz"),
+    Param("trigger", "pose", "pose: compute each setpoint in the pose callback (lowest latency; "
+          "a fallback timer keeps zero / hold setpoints flowing without poses); timer: compute "
+          "on a fixed-rate timer from the latest pose"),
+    Param("frame_id", interface.MAVROS_FRAME, "header.frame_id of the setpoints (mavros's local "
+          "frame)"),
+) + _flight("velocity_source", "pose_diff_tau_s") + (
+    Section("simulator or vehicle"),
+) + _flight("sim") + (
+    Section("sequence"),
+) + _flight("stream_zero_s", "auto_offboard", "auto_arm", "request_interval_s", "passed_hover_s",
+            "stop_mode", "max_fly_s", "hold_mode") + (
+    Section("safety: any of these while in control -> HOLD (zero velocity + hold_mode), final"),
+) + _flight("stale_pose_s", "max_pose_jump_m", "max_yaw_jump_rad", "frozen_pose_frames",
+            "stale_velocity_s", "geofence_gate", "geofence_world", "world_floor_z_m",
+            "world_ceiling_z_m", "fence_brake_tau_s", "fence_latency_s", "min_battery_fraction",
+            "min_battery_voltage_v", "frame_yaw_tol_rad", "frame_velocity_tol_mps")
+#: Node-only parameter defaults (the FlightParams ones: their fields).
+DEFAULTS = param_decl.defaults(PARAMS)
+
+YAML_HEADER = """\
+The gate_policy node's private parameters, GENERATED from gate_policy/node_params.py PARAMS and
+gate_policy/flight.py FlightParams by scripts/gen_params.py: edit those, not this file.
+Loaded by gate_bringup/launch/flight.launch with <rosparam>, whose args override some of them.
+Every value here is the node's own built-in default too, so the node is safe to start without
+this file. Units: SI (m, s, rad, m/s, rad/s). World frame: ENU."""
+YAML_FOOTER = """\
+Before FLY the node also refuses: the drone outside the trained start region (actor.json
+training_config start_region, else gate_sim.spec.START_REGION), another publisher of
+/mavros/setpoint_velocity/cmd_vel, mavros setpoint_velocity/mav_frame other than LOCAL_NED
+(absent: mavros's default LOCAL_NED; read at start-up and every second).
+E-stop: publish std_msgs/Empty on ~estop (rostopic pub -1 /gate_policy/estop std_msgs/Empty)
+or on the global /estop.
+The FCU leaving OFFBOARD or disarming (pilot override) also holds, without a mode request."""
+
+
 def read_params(get):
     """Validated node settings from ``get(name, default)`` (private names without ``~``).
 
@@ -46,14 +121,17 @@ def read_params(get):
         ``~course`` is given; a bad course file (the key or gate it names), or a course whose
         gates the vehicle fence (world floor / ceiling) cuts off.
     """
-    out = {"controller": interface.choice("controller", get("controller", "tflite"), CONTROLLERS)}
-    policy = interface.path("policy", get("policy", "") or DEFAULT_POLICY) or DEFAULT_POLICY
+    def arg(name):  # a node-only parameter, its declared default when unset
+        return get(name, DEFAULTS[name])
+
+    out = {"controller": interface.choice("controller", arg("controller"), CONTROLLERS)}
+    policy = interface.path("policy", arg("policy") or DEFAULT_POLICY) or DEFAULT_POLICY
     out["policy"] = os.path.abspath(os.path.expanduser(policy))
-    gains = get("pd_gains", {}) or {}
+    gains = arg("pd_gains") or {}
     if not isinstance(gains, dict):
         raise ParamError("~pd_gains must be a mapping of PD gains, got %r" % (gains,))
     out["pd_gains"] = gains
-    course_arg = get("course", "") or ""
+    course_arg = arg("course") or ""
     if not isinstance(course_arg, str):
         raise ParamError("~course must be a course name (%s) or a course file path, got %r"
                          % (", ".join(sorted(_named())), course_arg))
@@ -84,16 +162,16 @@ def read_params(get):
         if not -math.pi <= out["gate"].yaw <= math.pi:
             raise ParamError("~gate_yaw must be in [-pi, pi] rad, got %r (degrees?)"
                              % out["gate"].yaw)
-    body = interface.base_name("body", get("body", "drone"))
-    out["pose_topic"] = get("pose_topic", "") or interface.pose_topic(body)
-    out["velocity_topic"] = get("velocity_topic", "") or interface.VELOCITY_TOPIC
-    out["rate"] = interface.number("rate", get("rate", 1.0 / spec.TS_S), minimum=1.0,
+    body = interface.base_name("body", arg("body"))
+    out["pose_topic"] = arg("pose_topic") or interface.pose_topic(body)
+    out["velocity_topic"] = arg("velocity_topic") or interface.VELOCITY_TOPIC
+    out["rate"] = interface.number("rate", arg("rate"), minimum=1.0,
                                    maximum=500.0)
-    out["trigger"] = interface.choice("trigger", get("trigger", "pose"), TRIGGERS)
-    out["frame_id"] = get("frame_id", interface.MAVROS_FRAME) or interface.MAVROS_FRAME
+    out["trigger"] = interface.choice("trigger", arg("trigger"), TRIGGERS)
+    out["frame_id"] = arg("frame_id") or interface.MAVROS_FRAME
     # 0 = the trained value from actor.json
-    out["action_repeat"] = interface.integer("action_repeat", get("action_repeat", 0),
-                                             minimum=0) or None
+    out["action_repeat"] = interface.integer("action_repeat", arg("action_repeat"), minimum=0) \
+        or None
     flight = {}
     for key, default in FlightParams().to_dict().items():
         if key in NOT_PARAMS:
@@ -192,3 +270,8 @@ def controller_start_region(controller):
         return start_region_from_metadata(metadata)
     except ValueError as e:
         raise PolicyLoadError(str(e))
+
+
+
+if __name__ == "__main__":
+    param_decl.main(PARAMS, YAML_HEADER, YAML_FOOTER)

@@ -140,11 +140,23 @@ def path(name, value, must_exist=False):
     return p
 
 
+def gate_pose_params():
+    """The declarations (:class:`gate_sim.param_decl.Param`) of ``~gate_x/y/z/yaw``."""
+    from .param_decl import Param
+
+    return tuple(Param("gate_" + k, 0.0, "gate position, world ENU", unit="m")
+                 for k in ("x", "y", "z")) + (
+        Param("gate_yaw", 0.0, "gate normal (direction of passage), counter-clockwise from east, "
+              "in [-pi, pi] (a value outside is an error: degrees are a common slip)",
+              unit="rad"),)
+
+
 def gate_pose(get, prefix="gate_"):
-    """``GatePose`` from the ``~gate_x/y/z/yaw`` parameters (m, rad; default 0)."""
+    """``GatePose`` from the ``~gate_x/y/z/yaw`` parameters (:func:`gate_pose_params`)."""
     from .frames import GatePose
 
-    values = [number(prefix + k, get(prefix + k, 0.0)) for k in ("x", "y", "z", "yaw")]
+    names = [(prefix + p.name[len("gate_"):], p.default) for p in gate_pose_params()]
+    values = [number(name, get(name, default)) for name, default in names]
     try:
         return GatePose(*values)
     except ValueError as e:

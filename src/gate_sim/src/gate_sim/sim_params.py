@@ -1,4 +1,6 @@
-"""Private parameters of the gate_sim node (defaults in ``config/gate_sim.yaml``): the set both
+"""Private parameters of the gate_sim node, each declared once (:data:`PARAMS`: default, type,
+unit, doc; ``config/gate_sim.yaml`` and the docs/flight.md table are generated from it by
+``scripts/gen_params.py``, or ``python -m gate_sim.sim_params --yaml | --markdown``): the set both
 modes share (:func:`read_params`), the realtime mode's own (:func:`read_realtime_params`) and
 ``~mode`` before the node starts (:func:`read_mode`).
 
@@ -13,34 +15,39 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
 
-from . import interface
+from . import interface, param_decl
 from .config import SimConfig
 from .frames import GatePose
 from .interface import ParamError
+from .param_decl import Section, param
 
 MODES = ("lockstep", "realtime")
 
 
 @dataclass
 class NodeParams:
-    """Parameters of both modes: ``mode``, ``body`` (pose topic ``/vrpn_client_node/<body>/pose``),
-    ``gate`` (from ``gate_x/y/z/yaw``, world ENU, m and rad), ``stochastic``, ``seed`` (the node's
-    generator; < 0: random), ``sim_config`` (a gate_sim YAML; ``stochastic`` overrides its key),
-    ``publish_clock`` (lockstep), ``frame_id``; ``config`` is the resulting :class:`SimConfig`;
-    ``course`` (the ``~course`` string: empty for the single gate, else a shipped course name, a
-    course file or ``random:N``) and ``course_source`` (its :class:`gate_sim.course.CourseSource`,
-    None for the single gate; docs/course.md "ROS")."""
+    """Parameters of both modes (the fields declared with :func:`param` are ROS parameters, see
+    :data:`PARAMS`); ``gate`` is from ``gate_x/y/z/yaw``; ``config`` the resulting
+    :class:`SimConfig`; ``course_source`` the ``~course``'s :class:`gate_sim.course.CourseSource`
+    (None for the single gate; docs/course.md "ROS")."""
 
-    mode: str = "lockstep"
-    body: str = "drone"
+    mode: str = param("lockstep", doc="lockstep (one Ts per command, publishes /clock) | "
+                      "realtime (the OptiTrack + PX4 stand-in, gate_sim/realtime_node.py)")
+    body: str = param("drone", doc="pose topic /vrpn_client_node/<body>/pose")
     gate: GatePose = field(default_factory=GatePose)
-    stochastic: bool = False
-    seed: int = 0
-    sim_config: str = ""
-    publish_clock: bool = True
-    frame_id: str = interface.WORLD_FRAME
+    stochastic: bool = param(False, doc="the paper's stochastic model (tau per episode, "
+                             "velocity/position noise)")
+    seed: int = param(0, doc="the node's generator (start-up episode, resets with seed < 0); "
+                      "< 0: random")
+    sim_config: str = param("", doc="optional gate_sim YAML (SimConfig keys); ~stochastic "
+                            "overrides its key")
+    publish_clock: bool = param(True, doc="lockstep: publish /clock (sim time) for "
+                                "/use_sim_time")
+    frame_id: str = param(interface.WORLD_FRAME, doc="header.frame_id of pose and velocity")
     config: SimConfig = field(default_factory=SimConfig)
-    course: str = ""
+    course: str = param("", doc="race course (docs/course.md \"ROS\"): a shipped name, a course "
+                        "YAML file or random:N (drawn from seed); empty: the single gate "
+                        "(gate_x/y/z/yaw)")
     course_source: Any = None
 
     @property
@@ -56,7 +63,7 @@ def read_params(get):
     gate = interface.gate_pose(get)
     stochastic = interface.boolean("stochastic", get("stochastic", d.stochastic))
     seed = interface.integer("seed", get("seed", d.seed))
-    sim_config = interface.path("sim_config", get("sim_config", ""), must_exist=True)
+    sim_config = interface.path("sim_config", get("sim_config", d.sim_config), must_exist=True)
     config = SimConfig()
     if sim_config:
         try:
@@ -78,7 +85,7 @@ def read_course(get):
     course raises :class:`ParamError` naming ``~course`` and the course file's key or gate."""
     from .course import CourseError, parse_course_arg
 
-    value = get("course", "")
+    value = get("course", NodeParams.course)
     if value is None:
         value = ""
     if not isinstance(value, str):
@@ -95,26 +102,50 @@ def read_course(get):
 
 @dataclass
 class RealtimeParams:
-    """The realtime mode's own parameters: ``start`` (world ``[x, y, z, yaw]``, m and rad; None: a
-    seeded draw in front of the gate), ``pose_rate``, ``state_rate``, ``marker_rate`` (Hz),
-    ``floor_z`` (world floor height, m; None: the gate frame's ground) and
-    ``offboard_loss_timeout`` (s, PX4's COM_OF_LOSS_T).
+    """The realtime mode's own parameters (each field a ROS parameter, see :data:`PARAMS`);
+    fault injection defaults to none (PX4's local frame against the mocap frame:
+    :class:`gate_sim.realtime_sim.LocalFrame`)."""
 
-    Fault injection (defaults: none): ``battery_start`` (fraction 0-1 at start-up),
-    ``battery_drain_per_s`` (fraction per second armed), ``px4_frame_yaw`` (rad, [-pi, pi]) and
-    ``px4_frame_offset`` (m, 3 values): PX4's local frame (/mavros/local_position/*) against the
-    mocap frame (:class:`gate_sim.realtime_sim.LocalFrame`)."""
+    start: Optional[List[float]] = param(
+        None, type="list", unit="m, rad", yaml="example", example=[-5.0, 0.0, 0.5, 0.0],
+        doc="world [x, y, z, yaw] (also a string \"x, y, z, yaw\"); unset: a seeded draw from "
+        "the start region in front of the gate (gate_sim.launch start:=...)")
+    pose_rate: float = param(100.0, unit="Hz", doc="/vrpn_client_node/<body>/pose (the VRPN "
+                             "client's default)")
+    state_rate: float = param(2.0, unit="Hz", doc="/mavros/state (also at once on every arming "
+                              "/ mode change)")
+    marker_rate: float = param(10.0, unit="Hz", doc="~markers (RViz)")
+    floor_z: Optional[float] = param(
+        None, type="float", unit="m", yaml="example", example=0.0,
+        doc="world floor height; unset: the gate frame's ground (z = -1.5)")
+    offboard_loss_timeout: float = param(
+        1.0, unit="s", doc="without setpoints before the OFFBOARD failsafe (PX4 COM_OF_LOSS_T)")
+    battery_start: float = param(1.0, doc="/mavros/battery: remaining fraction at start-up (0-1)")
+    battery_drain_per_s: float = param(0.0, unit="1/s", doc="fraction lost per second while "
+                                       "armed (0: never drains)")
+    px4_frame_yaw: float = param(
+        0.0, unit="rad", doc="in [-pi, pi]: PX4's local frame (/mavros/local_position/*) "
+        "rotated against the mocap frame; the velocity setpoints are flown in that frame, as "
+        "PX4 would")
+    px4_frame_offset: List[float] = param(
+        default_factory=lambda: [0.0, 0.0, 0.0], unit="m",
+        doc="[x, y, z]: PX4's local frame shifted against the mocap frame")
 
-    start: Optional[List[float]] = None
-    pose_rate: float = 100.0
-    state_rate: float = 2.0
-    marker_rate: float = 10.0
-    floor_z: Optional[float] = None
-    offboard_loss_timeout: float = 1.0
-    battery_start: float = 1.0
-    battery_drain_per_s: float = 0.0
-    px4_frame_yaw: float = 0.0
-    px4_frame_offset: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+def _declared(cls):
+    return tuple(param_decl.from_field(cls, n) for n in param_decl.field_params(cls))
+
+
+#: Every private parameter of the node, in the order of config/gate_sim.yaml.
+PARAMS = _declared(NodeParams)[:2] + interface.gate_pose_params() + _declared(NodeParams)[2:] + (
+    Section("realtime mode only (the OptiTrack + PX4 stand-in, gate_sim/realtime_node.py)"),
+) + _declared(RealtimeParams)[:6] + (
+    Section("realtime fault injection (defaults: none; docs/flight.md \"Fault injection\")"),
+) + _declared(RealtimeParams)[6:]
+YAML_HEADER = """\
+The gate_sim node's private parameters, GENERATED from gate_sim/sim_params.py PARAMS by
+scripts/gen_params.py: edit that, not this file. Loaded by gate_bringup/launch/gate_sim.launch
+with <rosparam>; the launch file's args override the ones it sets. Units: SI; world frame ENU."""
 
 
 def read_realtime_params(get):
@@ -180,3 +211,7 @@ def read_mode(argv=None, node_name=interface.SIM_NODE_NAME):
         raise RuntimeError("cannot read %s/mode from the ROS master at %s: %s"
                            % (full, rosgraph.get_master_uri(), e))
     return interface.choice("mode", mode, MODES)
+
+
+if __name__ == "__main__":
+    param_decl.main(PARAMS, YAML_HEADER)

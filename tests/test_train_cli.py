@@ -420,3 +420,23 @@ def test_default_run_dir_and_latest_link(tmp_path, monkeypatch):
     (real / "latest").mkdir(parents=True)  # a real folder called latest is left alone
     run_folder.update_latest(str(real / "run"))
     assert (real / "latest").is_dir() and not (real / "latest").is_symlink()
+
+
+def test_from_params_builds_the_command_line_and_needs_every_param(monkeypatch, capsys):
+    """``train --from-params`` (sim_train.launch, issue 18 item 5): the command line from the
+    node's private params (a stand-in rospy here); a missing one fails loudly, exit 2."""
+    from gate_td3 import bridge_env
+
+    params = {"~preset": "robust", "~backend": "local", "~steps": 300, "~seed": "",
+              "~stochastic": False, "~course": "slalom", "~run_dir": "/tmp/r", "~sim_config": "",
+              "~extra_args": "--set num_envs=4"}
+    fake = SimpleNamespace(has_param=params.__contains__, get_param=params.__getitem__)
+    monkeypatch.setattr(bridge_env, "ensure_ros_node", lambda name: fake)
+    assert train.argv_from_params() == [
+        "--preset", "robust", "--backend", "local", "--steps", "300", "--deterministic", "--set",
+        "course=slalom", "--run-dir", "/tmp/r", "--set", "num_envs=4"]
+    del params["~seed"], params["~course"]
+    assert train.main(["--from-params"]) == 2
+    assert "~seed, ~course not set" in capsys.readouterr().err
+    assert train.main(["--from-params", "--seed", "1"]) == 2
+    assert "--from-params takes no other flags" in capsys.readouterr().err

@@ -26,16 +26,16 @@
   (each written with its two leading hyphens, which an XML comment cannot show).
 -->
 <launch>
-  <arg name="backend" default="ros" doc="ros: through the gate_sim node (lockstep, sim time); local: in-process vectorised env"/>
-  <arg name="preset" default="default" doc="trainer preset (gate_td3/config.py): default | robust | paper | course"/>
-  <arg name="course" default="" doc="race course for the trainer and the node: a shipped name, a course YAML file or random:N (empty: the preset's; the single gate for all but preset course)"/>
-  <arg name="steps" default="" doc="total simulator steps, 50 Hz periods over all drones (empty: the preset's)"/>
-  <arg name="seed" default="" doc="master seed (empty: the preset's, 0)"/>
-  <arg name="stochastic" default="true" doc="train (and evaluate) on the paper's stochastic model"/>
-  <arg name="run_dir" default="" doc="output folder (empty: ~/.ros/gate_td3/TIMESTAMP, with a 'latest' link)"/>
-  <arg name="extra_args" default="" doc="more trainer flags, e.g. --set key=value, --config FILE, --minutes M"/>
-  <arg name="sim_config" default="" doc="gate_sim YAML of SimConfig keys for the node (ros) and the trainer's evaluation (empty: defaults)"/>
-  <arg name="bridge_timeout" default="5.0" doc="ros backend: seconds to wait for the gate_sim node before failing"/>
+  <arg name="backend" default="ros" doc="ros: through the gate_sim node (lockstep, sim time); local: in-process vectorised env; --backend (the trainer's ~backend: gate_td3/cli_args.py launch_train_argv)"/>
+  <arg name="preset" default="default" doc="trainer preset (gate_td3/presets/*.yaml): default | robust | paper | course; --preset (the trainer's ~preset: gate_td3/cli_args.py launch_train_argv)"/>
+  <arg name="course" default="" doc="race course for the trainer and the node: a shipped name, a course YAML file or random:N (empty: the preset's; the single gate for all but preset course); the node's ~course and the trainer's --set course=... (the trainer's ~course: gate_td3/cli_args.py launch_train_argv)"/>
+  <arg name="steps" default="" doc="total simulator steps, 50 Hz periods over all drones (empty: the preset's); --steps (the trainer's ~steps: gate_td3/cli_args.py launch_train_argv)"/>
+  <arg name="seed" default="" doc="master seed (empty: the preset's, 0); --seed (the trainer's ~seed: gate_td3/cli_args.py launch_train_argv)"/>
+  <arg name="stochastic" default="true" doc="train (and evaluate) on the paper's stochastic model; --stochastic / --deterministic (the trainer's ~stochastic: gate_td3/cli_args.py launch_train_argv), and the node's ~stochastic"/>
+  <arg name="run_dir" default="" doc="output folder (empty: ~/.ros/gate_td3/TIMESTAMP, with a 'latest' link); --run-dir (the trainer's ~run_dir: gate_td3/cli_args.py launch_train_argv)"/>
+  <arg name="extra_args" default="" doc="more trainer flags, e.g. --set key=value, --config FILE, --minutes M, split as a shell would (the trainer's ~extra_args: gate_td3/cli_args.py launch_train_argv)"/>
+  <arg name="sim_config" default="" doc="gate_sim YAML of SimConfig keys for the node (ros) and the trainer's evaluation (empty: defaults); the node's ~sim_config and --sim-config (the trainer's ~sim_config: gate_td3/cli_args.py launch_train_argv)"/>
+  <arg name="bridge_timeout" default="5.0" doc="ros backend: seconds to wait for the gate_sim node before failing (the trainer's ~bridge_timeout: gate_td3/backends.py)"/>
   <arg name="required" default="true" doc="end the launch when training ends (rostests set false to inspect the run folder)"/>
   <arg name="rviz" default="false" doc="also start RViz (rviz.launch; needs rviz installed)"/>
   <!-- gate_sim node (backend ros) -->
@@ -67,15 +67,19 @@
     <arg name="body" value="$(arg body)"/>
   </include>
 
+  <!-- the trainer's from-params flag: it reads these private params and builds its command line
+       from them (gate_td3/cli_args.py launch_train_argv: an empty steps keeps the preset's ...) -->
   <node pkg="gate_td3" type="train" name="trainer" required="$(arg required)" output="screen"
-        args="$(eval ' '.join(['--preset', str(preset), '--backend', str(backend)]
-                              + (['--steps', str(steps)] if str(steps) != '' else [])
-                              + (['--seed', str(seed)] if str(seed) != '' else [])
-                              + (['--stochastic'] if stochastic else ['--deterministic'])
-                              + (['--set', 'course=&quot;' + str(course) + '&quot;'] if str(course) != '' else [])
-                              + (['--run-dir', '&quot;' + str(run_dir) + '&quot;'] if str(run_dir) != '' else [])
-                              + (['--sim-config', '&quot;' + str(sim_config) + '&quot;'] if str(sim_config) != '' else [])
-                              + ([str(extra_args)] if str(extra_args) != '' else [])))">
+        args="--from-params">
+    <param name="preset" value="$(arg preset)"/>
+    <param name="backend" value="$(arg backend)"/>
+    <param name="steps" value="$(arg steps)"/>
+    <param name="seed" value="$(arg seed)"/>
+    <param name="stochastic" value="$(arg stochastic)"/>
+    <param name="course" value="$(arg course)"/>
+    <param name="run_dir" value="$(arg run_dir)"/>
+    <param name="sim_config" value="$(arg sim_config)"/>
+    <param name="extra_args" value="$(arg extra_args)"/>
     <param name="bridge_timeout" value="$(arg bridge_timeout)"/>
   </node>
 </launch>

@@ -1,7 +1,14 @@
-"""Command-line helpers of the trainer and the evaluator: ROS-argv stripping and KEY=VALUE items."""
+"""Command-line helpers of the trainer and the evaluator: ROS-argv stripping, KEY=VALUE items and
+the trainer's command line from sim_train.launch's args."""
 from __future__ import annotations
 
+import shlex
 import sys
+
+#: The trainer node's private parameters under ``train --from-params`` (sim_train.launch sets each
+#: from its arg of the same name; :func:`launch_train_argv` turns them into the command line).
+LAUNCH_PARAMS = ("preset", "backend", "steps", "seed", "stochastic", "course", "run_dir",
+                 "sim_config", "extra_args")
 
 
 def command_line_args():
@@ -21,3 +28,23 @@ def parse_key_values(items, flag):
         k, v = item.split("=", 1)
         out[k.strip()] = yaml.safe_load(v)
     return out
+
+
+def launch_train_argv(preset, backend, steps, seed, stochastic, course, run_dir, sim_config,
+                      extra_args):
+    """The trainer's command line from sim_train.launch's args, as the launch loader's ``auto``
+    conversion gives them (``"400"`` an int, ``"true"`` a bool, ``""`` a str): ``--preset``,
+    ``--backend``, then ``--steps`` / ``--seed`` / ``--set course=...`` / ``--run-dir`` /
+    ``--sim-config`` only where the value is not empty, ``--stochastic`` or ``--deterministic``
+    (by truth value) and ``extra_args`` split as a shell would (its flags verbatim)."""
+    argv = ["--preset", str(preset), "--backend", str(backend)]
+    for flag, value in (("--steps", steps), ("--seed", seed)):
+        if str(value) != "":
+            argv += [flag, str(value)]
+    argv.append("--stochastic" if stochastic else "--deterministic")
+    if str(course) != "":
+        argv += ["--set", "course=%s" % course]
+    for flag, value in (("--run-dir", run_dir), ("--sim-config", sim_config)):
+        if str(value) != "":
+            argv += [flag, str(value)]
+    return argv + shlex.split(str(extra_args))

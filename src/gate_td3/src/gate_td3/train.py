@@ -1,9 +1,11 @@
 """Command line trainer: ``rosrun gate_td3 train`` or ``python -m gate_td3.train``.
 
 ``train --preset default --backend local|ros [--steps N] [--run-dir DIR]``, ``train --resume DIR``
-(``--help``, docs/training.md). Run folder: :mod:`gate_td3.run_folder`, :mod:`gate_td3.checkpoints`,
-:mod:`gate_td3.logs`. Exit status: 0 done, 2 bad arguments or run folder, 3 training diverged
-(NaN), 4 the gate_sim node stopped answering.
+(``--help``, docs/training.md); ``train --from-params`` (sim_train.launch) builds that command
+line from the node's private parameters (:data:`gate_td3.cli_args.LAUNCH_PARAMS`). Run folder:
+:mod:`gate_td3.run_folder`, :mod:`gate_td3.checkpoints`, :mod:`gate_td3.logs`. Exit status: 0
+done, 2 bad arguments or run folder, 3 training diverged (NaN), 4 the gate_sim node stopped
+answering.
 """
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ import yaml
 from . import run_folder
 from .backends import BACKENDS, make_backend
 from .checkpoints import load_checkpoint, save_checkpoint
-from .cli_args import command_line_args, parse_key_values
+from .cli_args import LAUNCH_PARAMS, command_line_args, launch_train_argv, parse_key_values
 from .config import PRESETS, TrainConfig, apply_overrides, make_config
 from .logs import RunLogger
 from .run_folder import RunError, prepare_run_dir, write_config, write_summary
@@ -48,6 +50,9 @@ def parse_args(argv=None):
     g.add_argument("--deterministic", dest="stochastic", action="store_false")
     p.add_argument("--minutes", type=float, default=0.0,
                    help="stop after this much wall time (0 = no limit)")
+    p.add_argument("--from-params", action="store_true",
+                   help="alone: build the command line from the node's private parameters "
+                        "~%s (sim_train.launch)" % ", ~".join(LAUNCH_PARAMS))
     return p.parse_args(argv)
 
 
@@ -211,10 +216,36 @@ def report_exported(run_dir, cfg):
     return row
 
 
+def argv_from_params():
+    """:func:`gate_td3.cli_args.launch_train_argv` of this node's private parameters, every one of
+    :data:`LAUNCH_PARAMS` required (sim_train.launch sets them all).
+
+    :raises RunError: naming the missing ones.
+    """
+    from .bridge_env import ensure_ros_node
+
+    rospy = ensure_ros_node("trainer")
+    missing = [n for n in LAUNCH_PARAMS if not rospy.has_param("~" + n)]
+    if missing:
+        raise RunError("--from-params: private parameter(s) %s not set (sim_train.launch sets "
+                       "them from its args)" % ", ".join("~" + n for n in missing))
+    return launch_train_argv(**{n: rospy.get_param("~" + n) for n in LAUNCH_PARAMS})
+
+
 def main(argv=None):
     if argv is None:
         argv = command_line_args()
+    try:
+        if argv == ["--from-params"]:
+            argv = argv_from_params()
+            print("[train] %s" % " ".join(argv))
+    except RunError as e:
+        print("train: error: %s" % e, file=sys.stderr)
+        return 2
     args = parse_args(argv)
+    if args.from_params:
+        print("train: error: --from-params takes no other flags", file=sys.stderr)
+        return 2
     try:
         return run(args)
     except (RunError, ValueError) as e:

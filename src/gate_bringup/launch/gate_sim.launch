@@ -29,7 +29,7 @@
   <arg name="stochastic" default="false" doc="the paper's stochastic model (tau per episode, noise)"/>
   <arg name="seed" default="0" doc="seed of the node's generator (&lt; 0: random)"/>
   <arg name="sim_config" default="" doc="optional gate_sim YAML of SimConfig keys (empty: defaults)"/>
-  <arg name="start" default="" doc="realtime mode: start [x, y, z, yaw] in the world, m and rad (empty: the course's start, else a seeded draw in front of the gate)"/>
+  <arg name="start" default="" doc="realtime mode: start [x, y, z, yaw] in the world, m and rad (empty: the course's start, else a seeded draw in front of the gate); the node's ~start, its text read as YAML (gate_sim/sim_params.py read_realtime_params, config/gate_sim.yaml)"/>
   <arg name="required" default="false" doc="end the whole launch if the node exits"/>
   <arg name="output" default="screen" doc="screen | log"/>
 
@@ -46,6 +46,6 @@
     <param name="stochastic" value="$(arg stochastic)"/>
     <param name="seed" value="$(arg seed)"/>
     <param name="sim_config" value="$(arg sim_config)"/>
-    <param if="$(eval start != '')" name="start" type="yaml" value="$(arg start)"/>
+    <param name="start" type="str" value="$(arg start)"/>
   </node>
 </launch>

@@ -118,12 +118,17 @@ class RealtimeParams:
 
 
 def read_realtime_params(get):
-    """Read the realtime parameters; ``~start`` may also be a string ``"x, y, z, yaw"``.
+    """Read the realtime parameters; ``~start`` may also be a string: YAML (``"[x, y, z, yaw]"``,
+    the text gate_sim.launch passes; ``""``: unset) or ``"x, y, z, yaw"``.
 
     :raises ValueError: (or :class:`ParamError`) naming the bad parameter.
     """
     d = RealtimeParams()
     start = get("start", [])
+    if isinstance(start, str) and start.strip():
+        import yaml  # local: only for a start given as text
+
+        start = yaml.safe_load(start)
     if isinstance(start, str):
         start = [float(v) for v in start.replace(",", " ").split()] if start.strip() else []
     floor_z = get("floor_z", None)

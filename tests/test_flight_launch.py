@@ -10,6 +10,10 @@ params).
   one stops the launch while it is read, naming the args; ``vehicle:=true`` adds vehicle.launch;
 * ``vehicle.launch``: mavros px4.launch, the VRPN client, the relay, no policy node; without
   mavros it stops with require_package's explanation.
+* issue 18 item 5 (no logic in launch XML): ``sim_train.launch`` passes its args to the trainer
+  as private params and the trainer builds the command line the launch file's ``$(eval)`` used to
+  build (written out below); ``gate_sim.launch`` passes ``start`` as text and the node reads it
+  as the YAML list the launch file used to set.
 """
 import json
 import os
@@ -178,8 +182,64 @@ def test_course_arg_reaches_the_sim_and_the_node_and_replaces_the_gate_args(stan
     p = data["params"]
     assert p["/gate_policy/course"] == "/lab/course.yaml" and p["/gate_policy/sim"] is False
     assert not any(k.startswith("/gate_policy/gate_") for k in p), sorted(p)
+    assert p["/gate_flight/gate_pose"] == "course given"  # require_args skips the gate check
     # the single gate is unchanged: course empty, the gate args reach both nodes
     rc, data, err = load("flight.launch", GATE)
     assert rc == 0, err
     p = data["params"]
     assert p["/gate_policy/course"] == "" and p["/gate_policy/gate_x"] == 1.0
+
+
+#: sim_train.launch's trainer command line as the launch file's old ``$(eval)`` built it (issue 18
+#: item 5, dumped from 2be657f), for the args beside it; now the trainer builds it from its
+#: private params (gate_td3.cli_args.launch_train_argv).
+OLD_TRAINER_ARGV = [
+    ([], ["--preset", "default", "--backend", "ros", "--stochastic"]),
+    (["steps:=400", "seed:=3", "run_dir:=/tmp/gate_sim_train_test_x", "bridge_timeout:=15.0",
+      "extra_args:=--set eval_episodes=20 --set learning_starts=20"],  # as sim_train.test
+     ["--preset", "default", "--backend", "ros", "--steps", "400", "--seed", "3", "--stochastic",
+      "--run-dir", "/tmp/gate_sim_train_test_x", "--set", "eval_episodes=20", "--set",
+      "learning_starts=20"]),
+    (["backend:=local", "course:=random:5", "stochastic:=false", "steps:=1000", "seed:=7",
+      "sim_config:=/a b/s.yaml", "run_dir:=/tmp/r 1", "preset:=robust",
+      "extra_args:=--minutes 2.5 --set 'tau=[0.1, 0.2]'"],
+     ["--preset", "robust", "--backend", "local", "--steps", "1000", "--seed", "7",
+      "--deterministic", "--set", "course=random:5", "--run-dir", "/tmp/r 1", "--sim-config",
+      "/a b/s.yaml", "--minutes", "2.5", "--set", "tau=[0.1, 0.2]"]),
+    (["stochastic:=0", "seed:=0", "course:=slalom", "preset:=course"],
+     ["--preset", "course", "--backend", "ros", "--seed", "0", "--deterministic", "--set",
+      "course=slalom"]),
+]
+
+
+@pytest.mark.parametrize("args, old_argv", OLD_TRAINER_ARGV)
+def test_sim_train_trainer_builds_the_old_command_line(args, old_argv):
+    from gate_td3.cli_args import LAUNCH_PARAMS, launch_train_argv
+
+    rc, data, err = load("sim_train.launch", args)
+    assert rc == 0, err
+    trainer = names(data)["/trainer"]
+    assert (trainer["type"], trainer["args"], trainer["required"]) == ("train", "--from-params",
+                                                                       True)
+    p = data["params"]
+    assert launch_train_argv(**{n: p["/trainer/" + n] for n in LAUNCH_PARAMS}) == old_argv
+    assert p["/trainer/bridge_timeout"] == (15.0 if "bridge_timeout:=15.0" in args else 5.0)
+    assert ("/gate_sim" in names(data)) == ("backend:=local" not in args)
+
+
+@pytest.mark.parametrize("start, old, expected", [
+    ("", None, None), ("[-5.0, 0.0, 0.5, 0.0]", [-5.0, 0.0, 0.5, 0.0], [-5.0, 0.0, 0.5, 0.0]),
+    ("[1, 2, 3, 0]", [1, 2, 3, 0], [1, 2, 3, 0]),
+    ("1.0, 2.0, 3.0, 0.5", "1.0, 2.0, 3.0, 0.5", [1.0, 2.0, 3.0, 0.5])])
+def test_gate_sim_reads_start_as_the_launch_file_set_it(start, old, expected):
+    """The old ``<param if="$(eval start != '')" type="yaml">``: no ~start for an empty arg, else
+    the arg as YAML; now the node gets the text and reads the same start."""
+    from gate_sim.sim_params import read_realtime_params
+
+    rc, data, err = load("gate_sim.launch", ["mode:=realtime", "start:=" + start])
+    assert rc == 0, err
+    p = {k[len("/gate_sim/"):]: v for k, v in data["params"].items()}
+    assert p["start"] == start
+    assert read_realtime_params(p.get).start == read_realtime_params(
+        ({} if old is None else {"start": old}).get).start
+    assert read_realtime_params(p.get).start == expected

@@ -40,10 +40,15 @@
   <arg name="controller" default="tflite" doc="tflite (the trained actor) | pd (PD baseline)"/>
   <arg name="course" default=""
        doc="empty: the single gate (gate_x..gate_yaw); else a race course: a shipped name (single, slalom, hairpin) or a course file (YAML, docs/course.md); it replaces the gate args, in the simulator and on the vehicle"/>
-  <arg name="gate_x" default="$(eval '0.0' if arg('sim') else '')" doc="gate centre in the world ENU frame, m (sim:=false: required)"/>
-  <arg name="gate_y" default="$(eval '0.0' if arg('sim') else '')" doc="gate centre in the world ENU frame, m (sim:=false: required)"/>
-  <arg name="gate_z" default="$(eval '0.0' if arg('sim') else '')" doc="gate centre in the world ENU frame, m (sim:=false: required)"/>
-  <arg name="gate_yaw" default="$(eval '0.0' if arg('sim') else '')" doc="gate normal (direction of passage), rad from east, in [-pi, pi] (sim:=false: required)"/>
+  <!-- the gate pose: 0.0 in the simulator, no default on the vehicle (one declaration each) -->
+  <arg if="$(arg sim)" name="gate_x" default="0.0" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_x (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
+  <arg unless="$(arg sim)" name="gate_x" default="" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_x (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
+  <arg if="$(arg sim)" name="gate_y" default="0.0" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_y (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
+  <arg unless="$(arg sim)" name="gate_y" default="" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_y (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
+  <arg if="$(arg sim)" name="gate_z" default="0.0" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_z (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
+  <arg unless="$(arg sim)" name="gate_z" default="" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_z (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
+  <arg if="$(arg sim)" name="gate_yaw" default="0.0" doc="gate normal (direction of passage), rad from east, in [-pi, pi] (sim: 0.0; sim:=false: required); the policy node's ~gate_yaw (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
+  <arg unless="$(arg sim)" name="gate_yaw" default="" doc="gate normal (direction of passage), rad from east, in [-pi, pi] (sim: 0.0; sim:=false: required); the policy node's ~gate_yaw (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
   <arg name="body" default="drone" doc="mocap rigid body: pose on /vrpn_client_node/BODY/pose"/>
   <arg name="pose_topic" default="" doc="pose topic of the policy node (empty: /vrpn_client_node/BODY/pose)"/>
   <arg name="velocity_source" default="mavros" doc="mavros (velocity_local) | pose_diff (filtered pose difference)"/>
@@ -53,8 +58,10 @@
   <arg name="vrpn_server" default="localhost" doc="sim:=false vehicle:=true, mocap:=vrpn: the OptiTrack (Motive) VRPN server"/>
   <arg name="vision_pose" default="false" doc="sim:=false vehicle:=true: relay the mocap pose to /mavros/vision_pose/pose (topic_tools)"/>
   <arg name="auto_offboard" default="false" doc="request OFFBOARD after the zero-setpoint stream (else the pilot switches)"/>
-  <arg name="auto_arm" default="$(eval arg('sim') and arg('auto_offboard'))"
-       doc="request arming too (default: only in the simulation with auto_offboard)"/>
+  <arg if="$(arg sim)" name="auto_arm" default="$(arg auto_offboard)"
+       doc="request arming too (default: only in the simulation with auto_offboard); the policy node's ~auto_arm (gate_policy/config/gate_policy.yaml)"/>
+  <arg unless="$(arg sim)" name="auto_arm" default="false"
+       doc="request arming too (default: only in the simulation with auto_offboard); the policy node's ~auto_arm (gate_policy/config/gate_policy.yaml)"/>
   <arg name="record" default="" doc="empty: off; a path: rosbag record of the flight topics to it"/>
   <arg name="rviz" default="false" doc="start RViz with the gate, bounds and drone markers"/>
   <arg name="start" default="" doc="sim: start [x, y, z, yaw] in the world (empty: seeded draw in front of the gate; on a course: the course file's start)"/>
@@ -84,9 +91,9 @@
 
   <!-- ================= vehicle: the policy side; vehicle.launch runs on its own ============= -->
   <group unless="$(arg sim)">
-    <!-- evaluated while this file is read: nothing starts without the gate pose -->
-    <param if="$(eval course == '')" name="gate_flight/gate_pose"
-           command="$(find gate_bringup)/scripts/require_args 'sim:=false has no default gate pose' gate_x=$(arg gate_x) gate_y=$(arg gate_y) gate_z=$(arg gate_z) gate_yaw=$(arg gate_yaw)"/>
+    <!-- evaluated while this file is read: nothing starts without the gate pose (or a course) -->
+    <param name="gate_flight/gate_pose"
+           command="$(find gate_bringup)/scripts/require_args 'sim:=false has no default gate pose' 'unless:course=$(arg course)' gate_x=$(arg gate_x) gate_y=$(arg gate_y) gate_z=$(arg gate_z) gate_yaw=$(arg gate_yaw)"/>
     <include if="$(arg vehicle)" file="$(find gate_bringup)/launch/vehicle.launch">
       <arg name="fcu_url" value="$(arg fcu_url)"/>
       <arg name="gcs_url" value="$(arg gcs_url)"/>

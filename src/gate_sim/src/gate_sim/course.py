@@ -975,7 +975,7 @@ _ADDITIVE_PENALTIES = (reward.CRASH_PENALTY, reward.CRASH_PENALTY, reward.OUT_OF
 
 
 # -- one drone ----------------------------------------------------------------------------------
-def _tables(course):
+def course_tables(course):
     """Python-float tables of ``course`` for :func:`period_one` (cached): targets ``(x, y, z,
     yaw, cos, sin)`` (gates then the two virtual ones), real gates ``(x, y, z, cos, sin)``,
     volume ``(lo, hi)`` and floor; the same numbers as :class:`CourseBatch`."""
@@ -1002,11 +1002,11 @@ def period_one(course, x0, y0, z0, s, target, rules=COURSE_RULES, progress_weigh
     """
     if progress_weight is None:
         progress_weight = rules.progress_weight
-    return period_tables(_tables(course), x0, y0, z0, s, target, rules, progress_weight)[:3]
+    return period_tables(course_tables(course), x0, y0, z0, s, target, rules, progress_weight)[:3]
 
 
 def period_tables(tables, x0, y0, z0, s, target, rules, progress_weight):
-    """:func:`period_one` on the course's :func:`_tables`; also returns the state after the
+    """:func:`period_one` on the course's :func:`course_tables`; also returns the state after the
     period in the frame of the target it started with: ``(reward, outcome, passed, (x, y, z, yaw,
     vx))`` (the observation's first five values while the target stays)."""
     targets, gates, lo, hi, floor, n = tables
@@ -1068,6 +1068,25 @@ def period_tables(tables, x0, y0, z0, s, target, rules, progress_weight):
     elif outcome == OUT_OF_BOUNDS:
         r = r - reward.OUT_OF_BOUNDS_PENALTY
     return r, outcome, passed, (xb, yb, zb, yaw, vx)
+
+
+def observe_one(course, state, target, layout="gate", frame=None):
+    """:func:`observe` of one drone in Python floats (the same bits): ``state`` (8,) in the
+    course frame, ``frame`` the first five values if at hand (:func:`period_tables`, while the
+    target stays). :return: float64 (8,) or (12,)."""
+    tx, ty, tz, tyaw, c, s = course_tables(course)[0][target]
+    vx, vy = float(state[4]), float(state[5])
+    if frame is None:
+        dx, dy = float(state[0]) - tx, float(state[1]) - ty
+        frame = (c * dx + s * dy, -s * dx + c * dy, float(state[2]) - tz,
+                 wrap_float(float(state[3]) - tyaw), c * vx + s * vy)
+    obs = [*frame, -s * vx + c * vy, float(state[6]), float(state[7])]
+    if layout != "gate":
+        nxt = course._cache.get("nxt")
+        if nxt is None:
+            nxt = course._cache["nxt"] = course.batch().nxt[0].tolist()
+        obs += nxt[target]
+    return np.array(obs)
 
 
 class CourseProgress(object):

@@ -18,15 +18,15 @@ from .config import SimConfig
 from .course import (
     COURSE_RULES,
     VIRTUAL_GATE_DISTANCE_M,
-    _tables,
+    course_tables,
     obs_layout_names,
+    observe_one,
     parse_course_arg,
     period_tables,
 )
 from .episode import check_action, check_state, episode_init
 from .reward import NONE, TIMEOUT
 from .sim_step import CommandDelay, EpisodeNoise, advance_period
-from .spec import wrap_float
 
 
 def course_observation_space(layout_dim, extent_m):
@@ -118,9 +118,8 @@ class GateCourseEnv(gym.Env):
                     % (src.max_extent_m, self._extent))
             self._source = src
         self._course = course = self._source.draw(self.np_random)  # course first, then the key
-        self._tab = _tables(course)
+        self._tab = course_tables(course)
         self._n_gates = int(course.n_gates)
-        self._nxt = course.batch().nxt[0].tolist() if len(self.obs_names) > 8 else None
         key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
         if states is None and not self.rules.random_start:
             states = course.start_state()[None, :]
@@ -139,19 +138,10 @@ class GateCourseEnv(gym.Env):
         return self._observe(), info
 
     def _observe(self, frame=None):
-        """The observation (:func:`gate_sim.course.observe`) in Python floats, float32;
-        ``frame``: its first five values, if at hand (:func:`gate_sim.course.period_tables`)."""
-        tx, ty, tz, tyaw, c, s = self._tab[0][self._target]
-        st = self._state
-        vx, vy = float(st[4]), float(st[5])
-        if frame is None:
-            dx, dy = float(st[0]) - tx, float(st[1]) - ty
-            frame = (c * dx + s * dy, -s * dx + c * dy, float(st[2]) - tz,
-                     wrap_float(float(st[3]) - tyaw), c * vx + s * vy)
-        obs = [*frame, -s * vx + c * vy, float(st[6]), float(st[7])]
-        if self._nxt is not None:
-            obs += self._nxt[self._target]
-        return np.array(obs, dtype=np.float32)
+        """The observation (:func:`gate_sim.course.observe_one`), float32; ``frame``: its first
+        five values, if at hand (:func:`gate_sim.course.period_tables`)."""
+        return observe_one(self._course, self._state, self._target, self.layout,
+                           frame).astype(np.float32)
 
     def step(self, action):
         if self._over:

@@ -44,6 +44,10 @@ def _rotate_xy(vec, angle):
     """Rotate the x, y components of ``vec`` (..., >=2) by ``angle`` rad about z."""
     v = np.array(vec, dtype=np.float64, copy=True)
     c, s = math.cos(angle), math.sin(angle)
+    if v.ndim == 1:  # one vector (the nodes and the bridge, every period): Python floats, same bits
+        x, y = float(v[0]), float(v[1])
+        v[0], v[1] = c * x - s * y, s * x + c * y
+        return v
     x, y = v[..., 0].copy(), v[..., 1].copy()
     v[..., 0] = c * x - s * y
     v[..., 1] = s * x + c * y
@@ -120,10 +124,6 @@ def gate_command_to_world(command_gate, gate):
 def world_command_to_gate(command_world, gate):
     """A world ENU command ``[vx, vy, vz, yaw_rate]`` to the gate frame (same layout)."""
     c = np.asarray(command_world, dtype=np.float64)
-    if c.shape == (4,):  # one command (the nodes, every period): Python floats, the same bits
-        cs, sn = math.cos(-gate.yaw), math.sin(-gate.yaw)
-        x, y = float(c[0]), float(c[1])
-        return np.array([cs * x - sn * y, sn * x + cs * y, c[2], c[3]])
     out = np.empty(4, dtype=np.float64)
     out[0:3] = world_to_gate_vector(c[0:3], gate)
     out[3] = c[3]

@@ -45,12 +45,20 @@ def course_period(course, prev_state, state, target, steps_since_pass, max_steps
 
     :return: ``(reward, outcome code, passed, steps_since_pass after the period)``.
     """
+    return _period(course, prev_state, state, target, steps_since_pass, max_steps,
+                   progress_weight, rules)[:4]
+
+
+def _period(course, prev_state, state, target, steps_since_pass, max_steps, progress_weight,
+            rules):
+    """:func:`course_period`, plus the state's first five observation values in the frame of
+    the target the period started with (:func:`gate_sim.course.period_tables`)."""
     p = prev_state
-    reward, outcome, passed = course_mod.period_one(course, float(p[0]), float(p[1]),
-                                                    float(p[2]), state, int(target), rules,
-                                                    progress_weight)
+    reward, outcome, passed, frame = course_mod.period_tables(
+        course_mod.course_tables(course), float(p[0]), float(p[1]), float(p[2]), state, int(target),
+        rules, progress_weight)
     since = 0 if passed else int(steps_since_pass) + 1
-    return reward, int(apply_timeout(outcome, since, int(max_steps))), bool(passed), since
+    return reward, int(apply_timeout(outcome, since, int(max_steps))), bool(passed), since, frame
 
 
 def course_frame_state(world, origin):
@@ -492,10 +500,11 @@ class GateBridgeEnv(gym.Env):
             self._courses[text] = c
         return c
 
-    def _observe(self):
-        """The observation of the last state (float64; its first 8 values: :attr:`last_state`)."""
-        obs = course_mod.observe(self.course.batch(), self._frame_state[None, :],
-                                 np.array([self.target]), self.layout)[0]
+    def _observe(self, frame=None):
+        """The observation of the last state (float64; its first 8 values: :attr:`last_state`;
+        ``frame``: its first five, if at hand)."""
+        obs = course_mod.observe_one(self.course, self._frame_state, self.target, self.layout,
+                                     frame)
         self.last_state = obs[:spec.STATE_DIM].copy()
         return obs
 
@@ -523,13 +532,13 @@ class GateBridgeEnv(gym.Env):
         world, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
         prev = self._frame_state
         self.last_world, self._frame_state = world, course_frame_state(world, self.origin)
-        reward, outcome, passed, self._since_pass = course_period(
+        reward, outcome, passed, self._since_pass, frame = _period(
             self.course, prev, self._frame_state, self.target, self._since_pass,
             self._max_steps, self._weight, self.rules)
         self._steps += 1
         self.target += int(passed)
         self.gates_passed += int(passed)
-        obs = self._observe()
+        obs = self._observe(None if passed else frame)  # a pass changes the target frame
         terminated, truncated = episode_end(outcome)
         info = self._info(passed=passed)
         if terminated or truncated:

@@ -57,10 +57,14 @@ def _vec_run(n, seed, course, layout, cfg, repeat, decisions):
 
 
 @pytest.mark.parametrize("repeat", [1, 3])
-def test_vectorised_drone_i_equals_the_single_env_with_its_seed(repeat):
+@pytest.mark.parametrize("n", [2, 5])  # 2: the rules drone by drone (SCALAR_MAX_DRONES), 5: columns
+def test_vectorised_drone_i_equals_the_single_env_with_its_seed(repeat, n):
+    from gate_sim.course_vec_env import SCALAR_MAX_DRONES
+
+    assert 2 <= SCALAR_MAX_DRONES < 5
     cfg = SimConfig(stochastic=True, latency_steps_min=0, latency_steps_max=2)
-    n, seed = 5, 40
-    first, log = _vec_run(n, seed, "random:2", "gate+next", cfg, repeat, 900 // repeat)
+    seed = 40
+    first, log = _vec_run(n, seed, "random:2", "gate+next", cfg, repeat, 4500 // n // repeat)
     episodes = outcomes = 0
     for i in range(n):
         env = GateCourseEnv(course="random:2", observation="gate+next", config=cfg)
@@ -205,3 +209,26 @@ def test_timeout_is_per_gate_and_truncates():
         _, _, term, trunc, info = venv.step(np.zeros((1, 4)))
     assert trunc[0] and not term[0] and COURSE_OUTCOMES[info["outcome"][0]] == "timeout"
     assert info["episode_length"][0] == 30
+
+
+@pytest.mark.parametrize("stochastic", [False, True])
+def test_papers_gate_few_drones_equal_many(stochastic):
+    """The paper's gate (overlap rule, additive penalties): the rules drone by drone (N = 2) give
+    the bits of the vectorised rules (N = 6) for the same drones."""
+    from gate_sim.vec_env import VecGateFlight
+
+    few, many = VecGateFlight(2, stochastic=stochastic), VecGateFlight(6, stochastic=stochastic)
+    a, _ = few.reset(seed=7)
+    b, _ = many.reset(seed=7)
+    rng = np.random.default_rng(0)
+    ends = set()
+    for _ in range(600):
+        act = rng.uniform(-1.0, 1.0, (6, 4))
+        act[:, 0] = np.abs(act[:, 0])  # toward the gate, so some episodes pass it
+        a, ra, ta, ua, ia = few.step(act[:2])
+        b, rb, tb, ub, ib = many.step(act)
+        assert np.array_equal(a, b[:2]) and np.array_equal(ra, rb[:2])
+        assert np.array_equal(ta, tb[:2]) and np.array_equal(ua, ub[:2])
+        assert np.array_equal(ia["outcome"], ib["outcome"][:2])
+        ends.update(ia["outcome"][ta | ua].tolist())
+    assert len(ends) >= 2, ends  # more than one kind of episode end compared

@@ -778,6 +778,10 @@ class CourseBatch(object):
         self.lo[:, i], self.hi[:, i] = course.flight_volume[:, 0], course.flight_volume[:, 1]
         self.floor[i] = course.floor_z
 
+    def tables(self, i):
+        """Drone ``i``'s course as :func:`course_tables`."""
+        return course_tables(self.courses[i])
+
     def target_table(self, target, rows=None):
         """(6, N) ``x, y, z, yaw, cos, sin`` of each drone's target gate (virtual past the end);
         with ``rows``, of those drones only (``target`` then holds their targets)."""
@@ -803,7 +807,8 @@ def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg
     :param before: the target-frame ``(x, y, z)`` before the period, if at hand (then ``x0, y0,
         z0`` are not used). :param p1: ``x1, y1, z1`` as one (3, N) array, if at hand.
     :return: dict ``outcome, passed, cross_y, cross_z, before (x, y, z), after (x, y, z),
-        target (x, y, z, yaw, cos, sin), crash, ground, oob`` (the last three: (N,) bool).
+        target (x, y, z, yaw, cos, sin), crash, ground, oob`` (these three: (N,) bool) and
+        ``after_xyz`` (``after`` as one (3, N) array).
     """
     b = batch
     if tg is None:
@@ -866,7 +871,7 @@ def events_columns(batch, x0, y0, z0, x1, y1, z1, target, overlap_rule=False, tg
         passed &= ~ended
     return {"outcome": outcome, "passed": passed, "cross_y": yc, "cross_z": zc,
             "before": (xa, ya, za), "after": (xb, yb, zb), "target": tg, "crash": crash,
-            "ground": ground, "oob": oob}
+            "ground": ground, "oob": oob, "after_xyz": P}
 
 
 def gate_events(batch, prev_pos, pos, target):
@@ -924,7 +929,7 @@ def observe(batch, world_state, target, layout="gate"):
 
 
 def step_reward(x, y, z, yaw, vx, progress_m, passed, cross_y, cross_z, outcome,
-                progress_weight=PROGRESS_WEIGHT_PER_M, additive=None):
+                progress_weight=PROGRESS_WEIGHT_PER_M, additive=None, dist2=None):
     """The course reward of one period for N drones (docs/course.md), in the frame of the
     target gate the period started with.
 
@@ -937,12 +942,15 @@ def step_reward(x, y, z, yaw, vx, progress_m, passed, cross_y, cross_z, outcome,
 
     :param additive: Algorithm 1's penalties that add up (:class:`Rules`): ``(crash, ground,
         oob)`` (N,) bool masks (:func:`events_columns`); None: one penalty by ``outcome``.
+    :param dist2: ``x * x + y * y + z * z``, if at hand.
     :return: (N,) float64 rewards.
     """
     ayaw = np.abs(yaw)
     r = reward.YAW_WEIGHT * (math.pi / 4.0 - ayaw)
     approach = (x < 0.0) & (vx > 0.0)
-    prox = reward.PROXIMITY_WEIGHT * (1.0 - (x * x + y * y + z * z) / reward.PROXIMITY_NORM_M2)
+    if dist2 is None:
+        dist2 = x * x + y * y + z * z
+    prox = reward.PROXIMITY_WEIGHT * (1.0 - dist2 / reward.PROXIMITY_NORM_M2)
     # r + prox while approaching, else r - the passed / idle penalty (r + (-p) == r - p)
     r += np.where(approach, prox, np.where(x > 0.0, _NEG_PASSED, _NEG_IDLE))
     if progress_weight:

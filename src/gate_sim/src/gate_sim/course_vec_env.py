@@ -25,12 +25,16 @@ from .course import (
     obs_layout_names,
     observe_columns,
     parse_course_arg,
+    period_tables,
     step_reward,
 )
 from .episode import check_action, check_state, episode_init
-from .reward import NONE, apply_timeout, episode_end
+from .reward import NONE, TIMEOUT, apply_timeout
 from .sim_step import CommandDelay, advance_period, batch_noise
 from .spec import wrap_angle
+
+#: Up to this many drones the rules run drone by drone in Python floats (the same bits).
+SCALAR_MAX_DRONES = 4
 
 
 def _frame(S, T):
@@ -240,6 +244,46 @@ class VecGateCourse:
             self._F = list(_frame(self._S, self._T))
         return self._assemble(self._F, self._S, self._T)
 
+    def _rules_columns(self):
+        """The period's rules and reward for all drones, vectorised (:func:`events_columns`,
+        :func:`step_reward`); sets the target frame after the period."""
+        rules, S, T = self.rules, self._S, self._T
+        ev = events_columns(self._batch, None, None, None, S[0], S[1], S[2], self.target,
+                            rules.pass_rule == "overlap", tuple(T), self._F[0:3], S[0:3])
+        outcome, passed = ev["outcome"], ev["passed"]
+        xa, ya, za = ev["before"]
+        xb, yb, zb = ev["after"]
+        yaw = wrap_angle(S[3] - T[3])
+        vx = T[4] * S[4] + T[5] * S[5]
+        sq = ev["after_xyz"] * ev["after_xyz"]
+        d2 = sq[0] + sq[1]  # (x * x + y * y) + z * z: the same bits
+        d2 += sq[2]
+        progress = 0.0
+        if self.progress_weight:
+            progress = np.sqrt(xa * xa + ya * ya + za * za) - np.sqrt(d2)
+        additive = (ev["crash"], ev["ground"], ev["oob"]) if rules.additive_penalties else None
+        reward = step_reward(xb, yb, zb, yaw, vx, progress, passed, ev["cross_y"], ev["cross_z"],
+                             outcome, self.progress_weight, additive, d2)
+        self._F = [xb, yb, zb, yaw, vx]  # the target frame after the period
+        return reward, outcome, passed
+
+    def _rules_scalar(self, p0):
+        """:meth:`_rules_columns` drone by drone in Python floats (:func:`period_tables`, the
+        same bits), cheaper than numpy's per-call cost for a few drones; ``p0``: the (N, 3)
+        course-frame positions before the period, as lists."""
+        n = self.num_envs
+        states, targets = self._S.T.tolist(), self.target.tolist()
+        reward, passed = np.zeros(n), np.zeros(n, dtype=bool)
+        outcome = np.zeros(n, dtype=np.int8)
+        after = np.empty((5, n))
+        for i in range(n):
+            x0, y0, z0 = p0[i]
+            reward[i], outcome[i], passed[i], after[:, i] = period_tables(
+                self._batch.tables(i), x0, y0, z0, states[i], targets[i], self.rules,
+                self.progress_weight)
+        self._F = list(after)
+        return reward, outcome, passed
+
     # ------------------------------------------------------------------------------------
     def _substep(self, cmd, live):
         """One period for all drones with gate-frame SI commands ``cmd`` (4, N), rotated into
@@ -248,7 +292,7 @@ class VecGateCourse:
 
         :return: ``(reward (N,), outcome (N,) int8)``.
         """
-        cfg, rules = self.config, self.rules
+        cfg = self.config
         S, T = self._S, self._T
         frozen = None if np.count_nonzero(live) == self.num_envs else ~live
         if frozen is not None:
@@ -266,26 +310,19 @@ class VecGateCourse:
         self.steps += 1
         self.steps_since_pass += 1
         vn, kick, kick_cols = batch_noise(cfg, self.keys, self.steps)
+        scalar = self.num_envs <= SCALAR_MAX_DRONES
+        p0 = S[0:3].T.tolist() if scalar else None
         advance_period(S, self._prev, self._a, self._b, w, cfg.ts_s, self._delay, vn, kick,
                        kick_cols)
-        ev = events_columns(self._batch, None, None, None, S[0], S[1], S[2], self.target,
-                            rules.pass_rule == "overlap", tuple(T), self._F[0:3], S[0:3])
-        outcome, passed = ev["outcome"], ev["passed"]
-        xa, ya, za = ev["before"]
-        xb, yb, zb = ev["after"]
-        yaw = wrap_angle(S[3] - T[3])
-        vx = c * S[4] + s * S[5]
-        progress = 0.0
-        if self.progress_weight:
-            progress = np.sqrt(xa * xa + ya * ya + za * za) - np.sqrt(xb * xb + yb * yb + zb * zb)
-        additive = (ev["crash"], ev["ground"], ev["oob"]) if rules.additive_penalties else None
-        reward = step_reward(xb, yb, zb, yaw, vx, progress, passed, ev["cross_y"], ev["cross_z"],
-                             outcome, self.progress_weight, additive)
-        self._F = [xb, yb, zb, yaw, vx]  # the target frame after the period
+        if scalar:
+            reward, outcome, passed = self._rules_scalar(p0)
+        else:
+            reward, outcome, passed = self._rules_columns()
         if np.count_nonzero(passed):
             self.target += passed
             self.gates_passed += passed
             self.steps_since_pass[passed] = 0
+            self._passed_now += passed
             self._retarget(np.flatnonzero(passed))
         apply_timeout(outcome, self.steps_since_pass, cfg.max_episode_steps)
         if frozen is not None:
@@ -294,10 +331,9 @@ class VecGateCourse:
              self.gates_passed[frozen]) = saved
             reward[frozen] = 0.0
             outcome[frozen] = NONE
-            passed &= live
+            self._passed_now[frozen] -= passed[frozen]
             self._T[:] = self._batch.target_table(self.target)
             self._F, self._w_ok = None, False
-        self._passed_now += passed
         return reward, outcome
 
     def step(self, actions, repeat=1):
@@ -336,10 +372,11 @@ class VecGateCourse:
             r, out = self._substep(cmd, live)
             total += r
             outcome = np.where(live, out, outcome)
-        terminated, truncated = episode_end(outcome)
+        done = outcome != NONE
+        truncated = outcome == TIMEOUT
+        terminated = done ^ truncated  # reward.episode_end's split
         self.episode_return += total
         obs = self._observation()
-        done = terminated | truncated
         info = {"outcome": outcome, "target": self.target.copy(),
                 "gates_passed": self.gates_passed.copy(), "passed": self._passed_now}
         if np.count_nonzero(done):

@@ -2,7 +2,7 @@
 
 * :class:`PointMass` for the FlightCore tests (tests/test_flight_core.py,
   tests/test_flight_safety_core.py, tests/test_flight_course_core.py): the simulator's PX4
-  stand-in (:class:`gate_sim.px4_model.PX4Model`) in front of a first-order point-mass drone in
+  stand-in (:class:`gate_sim.ros.px4_model.PX4Model`) in front of a first-order point-mass drone in
   the world frame. Each test's loop feeds FlightCore its inputs like the policy node does, then
   calls :meth:`PointMass.fly`. docs/flight.md describes the node.
 * :func:`in_control` for the realtime simulator's tests (tests/test_realtime_sim.py,
@@ -10,8 +10,8 @@
 """
 import numpy as np
 
-from gate_sim import frames, spec
-from gate_sim.px4_model import OFFBOARD, PX4Model
+from gate_sim.core import frames, spec
+from gate_sim.ros.px4_model import OFFBOARD, PX4Model
 
 DT_S = spec.TS_S  #: one setpoint period, s
 PRE_STREAM_PERIODS = 60  #: setpoint periods streamed before OFFBOARD (1.2 s; PX4 wants > 1 s)

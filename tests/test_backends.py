@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from gate_sim import frames, spec
-from gate_sim.env import GateFlightEnv
-from gate_sim.frames import GatePose
-from gate_sim.reward import OUTCOMES
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core import frames, spec
+from gate_sim.core.frames import GatePose
+from gate_sim.core.reward import OUTCOMES
+from gate_sim.envs.course_vec_env import VecGateFlight
+from gate_sim.envs.env import GateFlightEnv
 from gate_td3.backends import BridgeVecEnv, make_backend
 from gate_td3.config import make_config
 
@@ -104,7 +104,7 @@ def test_bridge_vec_env_reset_with_state():
 # -- gate_sim node parameters --------------------------------------------------------------------
 
 def _params(**kw):
-    from gate_sim.sim_params import read_params
+    from gate_sim.ros.sim_params import read_params
 
     return read_params(lambda name, default: kw.get(name, default))
 
@@ -131,14 +131,14 @@ def test_node_params_values_and_sim_config(tmp_path):
     ("gate_z", True), ("stochastic", "maybe"), ("seed", 1.5), ("sim_config", "/no/such/file.yaml"),
 ])
 def test_node_params_errors_name_the_param(name, value):
-    from gate_sim.interface import ParamError
+    from gate_sim.ros.interface import ParamError
 
     with pytest.raises(ParamError, match="~" + name):
         _params(**{name: value})
 
 
 def test_node_params_bad_sim_config_content(tmp_path):
-    from gate_sim.interface import ParamError
+    from gate_sim.ros.interface import ParamError
 
     path = tmp_path / "bad.yaml"
     path.write_text("no_such_key: 1\n")
@@ -149,7 +149,7 @@ def test_node_params_bad_sim_config_content(tmp_path):
 # -- message conversions -------------------------------------------------------------------------
 
 def test_conversions_round_trip():
-    from gate_sim import ros_conversions as rc
+    from gate_sim.ros import ros_conversions as rc
 
     gate = GatePose(1.0, 2.0, 0.5, 2.0)
     state = np.array([-3.0, 0.4, -0.2, 0.7, 1.2, -0.3, 0.1, 0.25])

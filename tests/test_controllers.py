@@ -152,7 +152,7 @@ def actor12_tflite(tmp_path_factory):
 
 
 def test_exported_inputs_are_named(actor_tflite, actor12_tflite):
-    from gate_sim.course import OBS_LAYOUTS
+    from gate_sim.core.course_obs import OBS_LAYOUTS
 
     for (_, meta), layout, n in ((actor_tflite, "gate", 8), (actor12_tflite, "gate+next", 12)):
         assert meta["input"]["layout"] == layout and meta["input"]["shape"] == [1, n]

@@ -9,20 +9,15 @@ from gymnasium.utils.env_checker import check_env
 
 import gate_sim  # noqa: F401  (registers the ids)
 from gate_policy.pd import PDController
-from gate_sim import spec
-from gate_sim.config import SimConfig
-from gate_sim.course import (
-    COURSE_OUTCOMES,
-    FINISHED,
-    NONE,
-    OBS_LAYOUTS,
-    CourseError,
-    load_course,
-    random_course,
-)
-from gate_sim.course_env import GateCourseEnv
-from gate_sim.course_vec_env import VecGateCourse
-from gate_sim.repeat import step_repeated
+from gate_sim.core import spec
+from gate_sim.core.course_file import CourseError, load_course
+from gate_sim.core.course_obs import OBS_LAYOUTS
+from gate_sim.core.course_rules import COURSE_OUTCOMES, FINISHED
+from gate_sim.core.course_source import random_course
+from gate_sim.core.reward import NONE
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_env import GateCourseEnv, step_repeated
+from gate_sim.envs.course_vec_env import VecGateCourse
 
 
 @pytest.mark.parametrize("course,layout", [("random:3", "gate"), ("random:2", "gate+next"),
@@ -59,7 +54,7 @@ def _vec_run(n, seed, course, layout, cfg, repeat, decisions):
 @pytest.mark.parametrize("repeat", [1, 3])
 @pytest.mark.parametrize("n", [2, 5])  # 2: the rules drone by drone (SCALAR_MAX_DRONES), 5: columns
 def test_vectorised_drone_i_equals_the_single_env_with_its_seed(repeat, n):
-    from gate_sim.course_vec_env import SCALAR_MAX_DRONES
+    from gate_sim.envs.course_vec_env import SCALAR_MAX_DRONES
 
     assert 2 <= SCALAR_MAX_DRONES < 5
     cfg = SimConfig(stochastic=True, latency_steps_min=0, latency_steps_max=2)
@@ -127,7 +122,7 @@ def test_physics_in_the_world_frame_with_gate_frame_commands():
     course = {"name": "north", "flight_volume": {"x": [-6, 6], "y": [-8, 8], "z": [0, 4]},
               "floor_z": 0.0, "start": [0.0, -6.0, 1.5, math.pi / 2],
               "gates": [[0.0, 0.0, 1.5, math.pi / 2]]}
-    from gate_sim.course import course_from_dict
+    from gate_sim.core.course_file import course_from_dict
 
     env = GateCourseEnv(course=course_from_dict(course))
     obs, info = env.reset(seed=0)
@@ -215,7 +210,7 @@ def test_timeout_is_per_gate_and_truncates():
 def test_papers_gate_few_drones_equal_many(stochastic):
     """The paper's gate (overlap rule, additive penalties): the rules drone by drone (N = 2) give
     the bits of the vectorised rules (N = 6) for the same drones."""
-    from gate_sim.vec_env import VecGateFlight
+    from gate_sim.envs.course_vec_env import VecGateFlight
 
     few, many = VecGateFlight(2, stochastic=stochastic), VecGateFlight(6, stochastic=stochastic)
     a, _ = few.reset(seed=7)

@@ -3,7 +3,7 @@
 * the realtime drone on a course (RealtimeSim(course=...)) flies exactly like GateCourseEnv for
   the same seed and commands (stochastic model), passes gates in order with the course's rules
   and reports ``finished`` / ``gate_crash`` with the target and gates passed;
-* ``~course`` is read and validated by gate_sim.sim_params (a bad course names ~course and the
+* ``~course`` is read and validated by gate_sim.ros.sim_params (a bad course names ~course and the
   course file's key or gate; the node exits 2 before anything runs);
 * course markers: every gate's four bars, the target highlighted, passed gates greyed, the
   flight volume as bounds.
@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 from flight_helpers import in_control
 
-from gate_sim import frames, spec
-from gate_sim.config import SimConfig
-from gate_sim.course import load_course
-from gate_sim.course_env import GateCourseEnv
-from gate_sim.interface import EXIT_BAD_PARAM, ParamError
-from gate_sim.realtime_sim import WORLD_POSE, RealtimeSim, course_start_state
-from gate_sim.sim_params import read_params
+from gate_sim.core import frames, spec
+from gate_sim.core.course_file import load_course
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_env import GateCourseEnv
+from gate_sim.ros.interface import EXIT_BAD_PARAM, ParamError
+from gate_sim.ros.realtime_sim import WORLD_POSE, RealtimeSim, course_start_state
+from gate_sim.ros.sim_params import read_params
 
 TS = spec.TS_S
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -168,7 +168,7 @@ def test_bad_course_exits_2_before_anything_runs(tmp_path, mode):
 # -- markers -------------------------------------------------------------------------------------
 def test_course_markers_all_gates_target_highlighted():
     pytest.importorskip("visualization_msgs")
-    from gate_sim import markers
+    from gate_sim.ros import markers
 
     course = load_course("hairpin")
     arr = markers.course_marker_array(course, 2, "world", (np.array([0.0, 0.0, 1.0]), 0.3))
@@ -205,8 +205,8 @@ def test_course_markers_all_gates_target_highlighted():
 
 def test_single_gate_markers_unchanged():
     pytest.importorskip("visualization_msgs")
-    from gate_sim import markers
-    from gate_sim.frames import GatePose
+    from gate_sim.core.frames import GatePose
+    from gate_sim.ros import markers
 
     gate = GatePose(1.0, -2.0, 1.5, 0.6)
     arr = markers.marker_array(gate, SimConfig().bounds, "world", (np.array([0.0, 0.0, 1.0]), 0.2))

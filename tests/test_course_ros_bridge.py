@@ -30,11 +30,11 @@ if _missing is not None:
 
 from parity.parity_lib import wire  # noqa: E402 (tests/parity: the in-memory node + bridge)
 
-from gate_sim import spec  # noqa: E402
-from gate_sim.config import SimConfig  # noqa: E402
-from gate_sim.course import load_course  # noqa: E402
-from gate_sim.course_env import GateCourseEnv  # noqa: E402
-from gate_sim.course_vec_env import VecGateCourse  # noqa: E402
+from gate_sim.core import spec  # noqa: E402
+from gate_sim.core.course_file import load_course  # noqa: E402
+from gate_sim.core.sim_config import SimConfig  # noqa: E402
+from gate_sim.envs.course_env import GateCourseEnv  # noqa: E402
+from gate_sim.envs.course_vec_env import VecGateCourse  # noqa: E402
 from gate_td3.backends import BridgeVecEnv  # noqa: E402
 from gate_td3.bridge_env import course_period  # noqa: E402
 

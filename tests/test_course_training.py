@@ -67,7 +67,7 @@ def test_course_preset_trains_and_reports_course_metrics(course_run):
 
 def test_course_export_names_12_inputs_and_loads_in_gate_policy(course_run):
     from gate_policy.controllers import load_controller
-    from gate_sim.course import OBS_LAYOUTS
+    from gate_sim.core.course_obs import OBS_LAYOUTS
 
     run_dir, rc, _, err = course_run
     assert rc == 0, err
@@ -79,7 +79,7 @@ def test_course_export_names_12_inputs_and_loads_in_gate_policy(course_run):
     assert c.obs_dim == 12 and c.action_repeat == 5
     a = c(np.array([-3.0, 0.2, 0.1, 0.1, 1.0, 0.0, 0.0, 0.0, 4.0, 1.0, 0.3, 0.4]))
     assert a.shape == (4,) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
-    from gate_td3.controllers import load_controller as load_any
+    from gate_td3.torch_policy import load_controller as load_any
 
     torch_ctl = load_any(str(run_dir / "actor.pt"))
     assert torch_ctl.obs_dim == 12 and torch_ctl.layout == "gate+next"

@@ -8,10 +8,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import gate_sim
-from gate_sim import render, spec
-from gate_sim.env import GateFlightEnv
-from gate_sim.reward import OUTCOMES
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core import spec
+from gate_sim.core.reward import OUTCOMES
+from gate_sim.envs import render
+from gate_sim.envs.course_vec_env import VecGateFlight
+from gate_sim.envs.env import GateFlightEnv
 
 ENV_ID = "gate_sim/GateFlight-v0"
 

@@ -20,12 +20,12 @@ import torch
 import yaml
 
 from gate_policy.pd import PDController, PDGains
-from gate_sim.reward import SUCCESS
+from gate_sim.core.reward import SUCCESS
 from gate_td3 import evaluate as ev
-from gate_td3.controllers import load_controller
 from gate_td3.networks import Actor
 from gate_td3.report import METRICS
 from gate_td3.rollouts import SWEEPS, build_sweeps, run_episodes, summarize
+from gate_td3.torch_policy import load_controller
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -253,8 +253,8 @@ def test_pd_flies_every_stochastic_episode():
 
 
 def test_robust_preset_randomises_tau_latency_and_noise():
-    from gate_sim import spec
-    from gate_sim.config import SimConfig
+    from gate_sim.core import spec
+    from gate_sim.core.sim_config import SimConfig
     from gate_td3.config import make_config
 
     cfg = make_config("robust")

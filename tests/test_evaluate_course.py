@@ -11,12 +11,15 @@ import pytest
 import torch
 import yaml
 
-from gate_sim.course import FINISHED, GATE_CRASH, TIMEOUT, load_course, parse_course_arg
+from gate_sim.core.course_file import load_course
+from gate_sim.core.course_rules import FINISHED
+from gate_sim.core.course_source import parse_course_arg
+from gate_sim.core.reward import GATE_CRASH, TIMEOUT
 from gate_td3 import evaluate as ev
-from gate_td3.controllers import load_controller
 from gate_td3.course_rollouts import lap_time_vs, run_controller, summarize_course
 from gate_td3.networks import Actor
 from gate_td3.report import COURSE_METRICS
+from gate_td3.torch_policy import load_controller
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

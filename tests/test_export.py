@@ -21,7 +21,7 @@ from torch import nn
 
 from gate_policy import tflite_policy
 from gate_policy.tflite_policy import PolicyLoadError, TFLitePolicy, bench_inference
-from gate_sim import spec
+from gate_sim.core import spec
 from gate_td3 import export as export_mod
 from gate_td3.export import ExportError, export_actor, metadata_path, sample_observations
 from gate_td3.networks import Actor

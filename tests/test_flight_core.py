@@ -1,6 +1,6 @@
 """gate_policy.flight: the flight node's state machine and safety logic, without ROS.
 
-The closed-loop tests fly the core against gate_sim.px4_model.PX4Model (the simulator's PX4
+The closed-loop tests fly the core against gate_sim.ros.px4_model.PX4Model (the simulator's PX4
 stand-in) and a first-order velocity response in the world frame.
 """
 import math
@@ -24,9 +24,9 @@ from gate_policy.flight import (
     PoseDiffVelocity,
 )
 from gate_policy.pd import PDController
-from gate_sim import frames, spec
-from gate_sim.frames import GatePose
-from gate_sim.px4_model import AUTO_LOITER, OFFBOARD
+from gate_sim.core import frames, spec
+from gate_sim.core.frames import GatePose
+from gate_sim.ros.px4_model import AUTO_LOITER, OFFBOARD
 
 DT = spec.TS_S
 

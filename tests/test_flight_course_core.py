@@ -28,12 +28,12 @@ from gate_policy.flight import (
     course_fence,
     course_start_faults,
 )
-from gate_sim import course as course_rules
-from gate_sim import frames, spec
-from gate_sim.course import Course, CourseProgress, load_course
-from gate_sim.frames import GatePose
-from gate_sim.interface import ParamError
-from gate_sim.px4_model import OFFBOARD
+from gate_sim.core import course_file, course_obs, course_rules, frames, reward, spec
+from gate_sim.core.course_file import Course, load_course
+from gate_sim.core.course_progress import CourseProgress
+from gate_sim.core.frames import GatePose
+from gate_sim.ros.interface import ParamError
+from gate_sim.ros.px4_model import OFFBOARD
 
 DT = spec.TS_S
 
@@ -190,7 +190,7 @@ def test_twelve_input_controller_gets_the_next_gate():
     nxt0 = frames.world_to_gate_position(TWO.gates[1].position, TWO.gates[0])
     assert np.allclose(obs[0][8:11], nxt0) and obs[0][11] == pytest.approx(0.2)
     assert np.allclose(obs[-1][8:12], [4.0, 0.0, 0.0, 0.0])
-    assert d.core.observation_names == course_rules.OBS_LAYOUTS["gate+next"]
+    assert d.core.observation_names == course_obs.OBS_LAYOUTS["gate+next"]
 
 
 def test_touching_a_gate_frame_holds():
@@ -246,7 +246,7 @@ def test_geofence_is_the_course_volume_not_the_gate_box():
     d = Drone(controller=away)
     out = d.run_until((HOLD, STOP), timeout_s=20.0)
     assert out.state == HOLD and "flight volume" in d.core.reason
-    assert d.core.progress.outcome == course_rules.NONE  # the fence came first
+    assert d.core.progress.outcome == reward.NONE  # the fence came first
 
 
 def test_vehicle_floor_and_ceiling_apply_inside_the_course_volume():
@@ -312,7 +312,7 @@ def test_course_param_loads_a_name_or_file_and_replaces_the_gate(tmp_path):
     assert s["course"].name == "slalom" and s["gate"] == s["course"].gates[0]
     assert s["ignored"] == []
     path = tmp_path / "lab.yaml"
-    path.write_text(course_rules.course_to_yaml(TWO))
+    path.write_text(course_file.course_to_yaml(TWO))
     # on the vehicle a course needs no gate args; given ones are reported as ignored
     s = node_params.read_params({"course": str(path), "sim": False, "gate_x": 1.0}.get)
     assert s["course"].n_gates == 2 and s["ignored"] == ["gate_x"]

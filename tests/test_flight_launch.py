@@ -234,7 +234,7 @@ def test_sim_train_trainer_builds_the_old_command_line(args, old_argv):
 def test_gate_sim_reads_start_as_the_launch_file_set_it(start, old, expected):
     """The old ``<param if="$(eval start != '')" type="yaml">``: no ~start for an empty arg, else
     the arg as YAML; now the node gets the text and reads the same start."""
-    from gate_sim.sim_params import read_realtime_params
+    from gate_sim.ros.sim_params import read_realtime_params
 
     rc, data, err = load("gate_sim.launch", ["mode:=realtime", "start:=" + start])
     assert rc == 0, err

@@ -11,8 +11,9 @@ from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Int32, String  # noqa: E402
 
 from gate_policy import flight_plots  # noqa: E402
-from gate_sim import frames, interface  # noqa: E402
-from gate_sim.course import course_to_yaml, load_course  # noqa: E402
+from gate_sim.core import frames  # noqa: E402
+from gate_sim.core.course_file import course_to_yaml, load_course  # noqa: E402
+from gate_sim.ros import interface  # noqa: E402
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -27,10 +27,11 @@ from gate_policy.flight import (
 )
 from gate_policy.pd import PDController
 from gate_policy.tflite_policy import PolicyLoadError
-from gate_sim import interface, spec
-from gate_sim.frames import GatePose
-from gate_sim.interface import ParamError
-from gate_sim.px4_model import AUTO_LOITER, OFFBOARD, POSCTL
+from gate_sim.core import spec
+from gate_sim.core.frames import GatePose
+from gate_sim.ros import interface
+from gate_sim.ros.interface import ParamError
+from gate_sim.ros.px4_model import AUTO_LOITER, OFFBOARD, POSCTL
 
 DT = spec.TS_S
 LANDED_STATE_ON_GROUND = 1

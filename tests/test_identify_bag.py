@@ -3,7 +3,7 @@ test core (gate_policy.step_test) flying gate_sim behind the PX4 model, safety s
 
 No roscore: the flight is simulated in-process. GateFlightEnv (the trainer's model, stochastic
 noise on, tau fixed: low = high, latency fixed: min = max) is flown by
-:class:`gate_policy.step_test.StepTestCore` through :class:`gate_sim.px4_model.PX4Model` (zero
+:class:`gate_policy.step_test.StepTestCore` through :class:`gate_sim.ros.px4_model.PX4Model` (zero
 setpoints, OFFBOARD and arming requests, like the realtime simulator), every 20 ms. The setpoint
 (TwistStamped on /mavros/setpoint_velocity/cmd_vel, stamped 2 ms after the velocity it answers),
 the velocity (TwistStamped on /mavros/local_position/velocity_local, plus estimator noise) and
@@ -22,10 +22,10 @@ import rospy  # noqa: E402
 from geometry_msgs.msg import TwistStamped  # noqa: E402
 
 from gate_policy import step_test as st  # noqa: E402
-from gate_sim import frames, spec  # noqa: E402
-from gate_sim.config import SimConfig  # noqa: E402
-from gate_sim.env import GateFlightEnv  # noqa: E402
-from gate_sim.px4_model import PX4Model  # noqa: E402
+from gate_sim.core import frames, spec  # noqa: E402
+from gate_sim.core.sim_config import SimConfig  # noqa: E402
+from gate_sim.envs.env import GateFlightEnv  # noqa: E402
+from gate_sim.ros.px4_model import PX4Model  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "src" / "gate_sim" / "nodes" / "identify"

@@ -1,5 +1,6 @@
-"""The workspace's import structure: no import cycles, and one-way layering
-gate_sim -> gate_policy -> gate_td3 (README "Layout").
+"""The workspace's import structure: no import cycles, one-way layering
+gate_sim -> gate_policy -> gate_td3 (README "Layout"), and inside gate_sim the sub-packages
+core <- envs <- ros <- tools (docs/layout.md); nothing imports a deprecated shim.
 
 Walks the sources statically (every ``import`` statement, function-level ones included) in
 ``src/*/src``, the ``nodes/`` and ``scripts/`` entry points and ``benchmarks/``.
@@ -142,10 +143,81 @@ def back_edges(graph):
 GRAPH = import_graph()
 
 
+#: gate_sim's sub-packages (issue 18) and the ones each may import: core <- envs <- ros, and
+#: tools (a leaf) on top; the top-level modules (gate_sim/__init__, the deprecated shims) are free.
+SUBPACKAGES = {"core": set(), "envs": {"core"}, "ros": {"core", "envs"},
+               "tools": {"core", "envs", "ros"}}
+
+
+def subpackage_of(name):
+    parts = name.split(":")[0].split(".")
+    ok = parts[0] == "gate_sim" and len(parts) > 1 and parts[1] in SUBPACKAGES
+    return parts[1] if ok else None
+
+
+def subpackage_back_edges(graph):
+    """``(importer, imported)`` pairs in gate_sim against core <- envs <- ros <- tools."""
+    bad = []
+    for src, targets in graph.items():
+        p = subpackage_of(src)
+        if p not in SUBPACKAGES:
+            continue
+        for dst in targets:
+            q = subpackage_of(dst)  # None: not gate_sim, gate_sim itself or a shim (see below)
+            if q is not None and q != p and q not in SUBPACKAGES[p]:
+                bad.append((src, dst))
+    return sorted(bad)
+
+
+def shim_modules(root=ROOT):
+    """The deprecated old module paths: modules whose body calls ``moved(__name__, ...)``."""
+    out = set()
+    for name, path in module_files(root).items():
+        if ":" in name:
+            continue
+        tree = ast.parse(path.read_text())
+        if any(isinstance(n, ast.Expr) and isinstance(n.value, ast.Call)
+               and getattr(n.value.func, "id", None) == "moved" for n in tree.body):
+            out.add(name)
+    return out
+
+
 def test_graph_covers_the_workspace():
-    assert {"gate_sim.env", "gate_policy.flight", "gate_td3.td3"} <= set(GRAPH)
+    assert {"gate_sim.envs.env", "gate_policy.flight", "gate_td3.td3"} <= set(GRAPH)
     assert any(":nodes/" in n for n in GRAPH), "no nodes/ scripts found"
-    assert "gate_sim.spec" in GRAPH["gate_sim.env"]
+    assert "gate_sim.core.spec" in GRAPH["gate_sim.envs.env"]
+
+
+def test_gate_sim_subpackages_core_envs_ros_tools():
+    """core imports nothing from envs / ros / tools, envs nothing from ros / tools, ros nothing
+    from tools, and every gate_sim module but the package's __init__ and the shims is in one."""
+    bad = subpackage_back_edges(GRAPH)
+    assert not bad, ("imports against core <- envs <- ros <- tools:\n"
+                     + "\n".join("%s imports %s" % e for e in bad))
+    loose = {n for n in GRAPH if package_of(n) == "gate_sim" and ":" not in n
+             and subpackage_of(n) is None} - shim_modules() - {"gate_sim", "gate_sim._moved"}
+    assert not loose, "gate_sim modules outside core/envs/ros/tools: %s" % sorted(loose)
+
+
+def test_no_workspace_module_imports_a_shim():
+    shims = shim_modules()
+    assert len(shims) >= 28, sorted(shims)
+    users = sorted((s, d) for s, ds in GRAPH.items() for d in ds if d in shims and s not in shims)
+    assert not users, "imports of deprecated module paths:\n" + "\n".join(
+        "%s imports %s" % e for e in users)
+
+
+def test_no_two_modules_share_a_name():
+    """Module file names are unique across the workspace's packages (shims and __init__ aside)."""
+    shims = shim_modules()
+    seen = {}
+    for name, path in module_files().items():
+        if ":" in name or name in shims or path.name in ("__init__.py", "setup.py"):
+            continue
+        if package_of(name) == "benchmarks":
+            continue
+        seen.setdefault(path.name, []).append(name)
+    assert not {k: v for k, v in seen.items() if len(v) > 1}
 
 
 def test_no_import_cycles():
@@ -185,5 +257,27 @@ def test_checker_finds_a_cycle_and_a_back_edge(tmp_path):
     graph = import_graph(tmp_path)
     cycles = find_cycles(graph)
     assert ["gate_sim.a", "gate_sim.b"] in cycles
+    assert not subpackage_back_edges(graph)
     assert ["gate_sim.c", "gate_td3.t"] in cycles
     assert ("gate_sim.c", "gate_td3.t") in back_edges(graph)
+
+
+def test_subpackage_check_finds_a_back_edge(tmp_path):
+    """The sub-package check can fail: core importing envs (relative and absolute), envs
+    importing ros, ros importing tools."""
+    d = tmp_path / "src" / "gate_sim" / "src" / "gate_sim"
+    files = {"__init__.py": "", "core/__init__.py": "", "envs/__init__.py": "",
+             "ros/__init__.py": "", "tools/__init__.py": "",
+             "core/spec.py": "def f():\n    from ..envs import env\n",
+             "core/frames.py": "from gate_sim.envs.env import E\nfrom . import spec\n",
+             "envs/env.py": "from ..core import spec\nfrom ..ros import node\n",
+             "ros/node.py": "from ..envs.env import E\nfrom gate_sim.tools import fit\n",
+             "tools/fit.py": "from ..ros import node\nfrom ..core.spec import f\n"}
+    for name, text in files.items():
+        (d / name).parent.mkdir(parents=True, exist_ok=True)
+        (d / name).write_text(text)
+    bad = subpackage_back_edges(import_graph(tmp_path))
+    assert {(subpackage_of(a), subpackage_of(b)) for a, b in bad} == {
+        ("core", "envs"), ("envs", "ros"), ("ros", "tools")}
+    assert {a for a, _ in bad} == {"gate_sim.core.spec", "gate_sim.core.frames",
+                                   "gate_sim.envs.env", "gate_sim.ros.node"}

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from gate_sim import spec
+from gate_sim.core import spec
 from gate_td3.networks import (
     NEXT_GATE_OFFSET,
     NEXT_GATE_SCALE,
@@ -131,7 +131,7 @@ def save_actor(path, actor, wrap=None):
 
 @pytest.mark.parametrize("obs_dim", [8, 12])
 def test_actor_pt_loader_rebuilds_obs_dim(tmp_path, obs_dim):
-    from gate_td3.controllers import load_torch
+    from gate_td3.torch_policy import load_torch
 
     actor = Actor(obs_dim=obs_dim)
     with torch.no_grad():
@@ -146,7 +146,7 @@ def test_actor_pt_loader_rebuilds_obs_dim(tmp_path, obs_dim):
 
 
 def test_actor_pt_loader_rejects_mismatched_obs_dim(tmp_path):
-    from gate_td3.controllers import PolicyLoadError, load_torch
+    from gate_td3.torch_policy import PolicyLoadError, load_torch
 
     path = str(tmp_path / "actor.pt")
     save_actor(path, Actor(obs_dim=12), {"obs_dim": 8})

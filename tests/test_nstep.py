@@ -8,8 +8,8 @@ import pytest
 import torch
 from td3_oracle import PlainTD3
 
-from gate_sim.config import SimConfig
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_vec_env import VecGateFlight
 from gate_td3.buffers import NStepWindow, ReplayBuffer
 from gate_td3.config import TrainConfig
 from gate_td3.td3 import TD3

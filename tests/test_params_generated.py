@@ -1,6 +1,6 @@
 """Each ROS parameter declared once (issue 18 item 4): the checked-in config/*.yaml and the
 docs/flight.md tables are what scripts/gen_params.py generates from the declarations
-(gate_sim.param_decl), and the declarations cover every parameter the nodes read."""
+(gate_sim.ros.param_decl), and the declarations cover every parameter the nodes read."""
 import dataclasses
 import importlib.util
 import json
@@ -11,7 +11,7 @@ import yaml
 
 from gate_policy import node_params
 from gate_policy.flight import FlightParams
-from gate_sim import param_decl, sim_params
+from gate_sim.ros import param_decl, sim_params
 
 ROOT = Path(__file__).resolve().parents[1]
 

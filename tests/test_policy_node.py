@@ -10,7 +10,7 @@ import yaml
 from gate_policy import node_params, policy_node, step_test_node
 from gate_policy.flight import FlightParams
 from gate_policy.tflite_policy import PolicyLoadError
-from gate_sim.interface import ParamError
+from gate_sim.ros.interface import ParamError
 
 ROOT = Path(__file__).resolve().parents[1]
 

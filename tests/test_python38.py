@@ -83,7 +83,8 @@ def vehicle_sources():
     """Python files of the vehicle-side packages: src/*/src modules and the nodes/ scripts."""
     files = []
     for pkg in VEHICLE_PACKAGES:
-        files += sorted(glob.glob(str(ROOT / "src" / pkg / "src" / pkg / "*.py")))
+        files += sorted(glob.glob(str(ROOT / "src" / pkg / "src" / pkg / "**" / "*.py"),
+                                  recursive=True))
         for f in sorted(glob.glob(str(ROOT / "src" / pkg / "nodes" / "*"))):
             with open(f, "rb") as fh:
                 if b"python" in fh.readline():
@@ -156,8 +157,10 @@ def test_vehicle_code_is_python38_static():
 def test_vehicle_code_under_python38():
     python = _venv38(PYTHON38)
     path = os.pathsep.join(str(ROOT / "src" / p / "src") for p in VEHICLE_PACKAGES)
-    pure = [f"{pkg}.{Path(f).stem}" for pkg in VEHICLE_PACKAGES
-            for f in sorted(glob.glob(str(ROOT / "src" / pkg / "src" / pkg / "*.py")))
+    pure = [".".join(Path(f).relative_to(ROOT / "src" / pkg / "src").with_suffix("").parts)
+            for pkg in VEHICLE_PACKAGES
+            for f in sorted(glob.glob(str(ROOT / "src" / pkg / "src" / pkg / "**" / "*.py"),
+                                      recursive=True))
             if Path(f).stem != "__init__"]
     proc = _run([python, "-c", IMPORT_ALL, *pure], timeout=300, PYTHONPATH=path)
     assert proc.returncode == 0, f"importing pure modules under Python 3.8 failed:\n{proc.stdout}"

@@ -1,4 +1,4 @@
-"""gate_sim.realtime_sim without ROS: the realtime drone (RealtimeSim) behind the PX4 model.
+"""gate_sim.ros.realtime_sim without ROS: the realtime drone (RealtimeSim) behind the PX4 model.
 
 The drone must fly exactly like GateFlightEnv (same start draw, tau, noise and latency for the same
 seed) while under offboard control; it holds otherwise, keeps flying after an outcome (published
@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from flight_helpers import in_control
 
-from gate_sim import frames, spec
-from gate_sim.config import SimConfig
-from gate_sim.env import GateFlightEnv
-from gate_sim.frames import GatePose
-from gate_sim.px4_model import OFFBOARD, PX4Model
-from gate_sim.realtime_sim import RealtimeSim, start_state
+from gate_sim.core import frames, spec
+from gate_sim.core.frames import GatePose
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.env import GateFlightEnv
+from gate_sim.ros.px4_model import OFFBOARD, PX4Model
+from gate_sim.ros.realtime_sim import RealtimeSim, start_state
 
 GATE = GatePose(1.0, -2.0, 1.5, 0.6)
 TS = spec.TS_S
@@ -147,7 +147,7 @@ def test_start_pose_and_seeded_draw():
 
 def test_markers_and_px4_defaults():
     pytest.importorskip("visualization_msgs")
-    from gate_sim.markers import marker_array
+    from gate_sim.ros.markers import marker_array
 
     arr = marker_array(GATE, spec.BOUNDS_M, "world", (np.array([0.0, 0.0, 1.0]), 0.3))
     ns = [(m.ns, m.id) for m in arr.markers]
@@ -161,7 +161,7 @@ def test_markers_and_px4_defaults():
 
 
 def test_battery_drains_only_while_armed():
-    from gate_sim.realtime_sim import BATTERY_EMPTY_V, BATTERY_FULL_V, SimBattery
+    from gate_sim.ros.realtime_sim import BATTERY_EMPTY_V, BATTERY_FULL_V, SimBattery
 
     b = SimBattery()
     assert b.fraction == 1.0 and b.voltage == pytest.approx(BATTERY_FULL_V)
@@ -177,7 +177,7 @@ def test_battery_drains_only_while_armed():
 
 
 def test_local_frame_rotates_pose_velocity_and_setpoints():
-    from gate_sim.realtime_sim import LocalFrame
+    from gate_sim.ros.realtime_sim import LocalFrame
 
     ident = LocalFrame()
     assert ident.identity
@@ -197,8 +197,8 @@ def test_local_frame_rotates_pose_velocity_and_setpoints():
 
 
 def test_fault_injection_params():
-    from gate_sim.interface import ParamError
-    from gate_sim.sim_params import read_realtime_params
+    from gate_sim.ros.interface import ParamError
+    from gate_sim.ros.sim_params import read_realtime_params
 
     d = read_realtime_params({}.get)
     assert (d.battery_start, d.battery_drain_per_s, d.px4_frame_yaw) == (1.0, 0.0, 0.0)
@@ -221,7 +221,7 @@ def test_gate_sim_yaml_has_the_fault_defaults():
 
     import yaml
 
-    from gate_sim.sim_params import read_realtime_params
+    from gate_sim.ros.sim_params import read_realtime_params
 
     cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "src" / "gate_sim" / "config"
                           / "gate_sim.yaml").read_text())

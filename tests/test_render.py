@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 import yaml
 
-from gate_sim import render, render_ursina, spec
-from gate_sim.env import GateFlightEnv
+from gate_sim.core import spec
+from gate_sim.envs import render, render_ursina
+from gate_sim.envs.env import GateFlightEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 BRINGUP = ROOT / "src" / "gate_bringup"
@@ -169,8 +170,8 @@ def test_ursina_drone_follows_state_and_yaw():
 def test_human_window_under_xvfb():
     code = textwrap.dedent("""
         import numpy as np
-        from gate_sim.env import GateFlightEnv
-        from gate_sim import render, render_ursina
+        from gate_sim.envs.env import GateFlightEnv
+        from gate_sim.envs import render, render_ursina
         env = GateFlightEnv(render_mode="human")
         env.reset(seed=0)
         for _ in range(5):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gate_policy import replay
-from gate_sim import render, render_ursina
+from gate_sim.envs import render, render_ursina
 
 ROOT = Path(__file__).resolve().parents[1]
 needs_ursina = pytest.mark.skipif(

@@ -16,7 +16,7 @@ import pytest
 import torch
 from td3_oracle import PlainTD3
 
-from gate_sim import spec
+from gate_sim.core import spec
 from gate_td3.action_noise import OUNoise
 from gate_td3.buffers import ReplayBatch, ReplayBuffer
 from gate_td3.config import TrainConfig

@@ -4,7 +4,7 @@ import os
 
 import pytest
 
-from gate_sim.config import SimConfig
+from gate_sim.core.sim_config import SimConfig
 from gate_td3.config import (
     PRESETS,
     TrainConfig,

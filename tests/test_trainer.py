@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from gate_sim.config import SimConfig
-from gate_sim.reward import GROUND_CRASH, TIMEOUT
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core.reward import GROUND_CRASH, TIMEOUT
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_vec_env import VecGateFlight
 from gate_td3.config import TrainConfig
 from gate_td3.trainer import Trainer
 

@@ -32,7 +32,7 @@ catkin_install_python(PROGRAMS
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 
-# courses/: the shipped race courses (gate_sim.course.courses_dir() finds them next to the
+# courses/: the shipped race courses (gate_sim.core.course_file.courses_dir() finds them next to the
 # source, or in share/gate_sim/courses of an install).
 foreach(dir config launch courses)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})

@@ -3,6 +3,6 @@ from catkin_pkg.python_setup import generate_distutils_setup
 from setuptools import setup
 
 setup(**generate_distutils_setup(
-    packages=["gate_sim"],
+    packages=["gate_sim", "gate_sim.core", "gate_sim.envs", "gate_sim.ros", "gate_sim.tools"],
     package_dir={"": "src"},
 ))

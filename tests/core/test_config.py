@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from gate_sim import spec
-from gate_sim.config import SimConfig
+from gate_sim.core import spec
+from gate_sim.core.sim_config import SimConfig
 
 
 def test_defaults_follow_the_paper():

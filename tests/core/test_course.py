@@ -8,24 +8,13 @@ import sys
 import numpy as np
 import pytest
 
-from gate_sim import course as C
-from gate_sim import frames, reward, spec
-from gate_sim.course import (
-    FINISHED,
-    GATE_CRASH,
-    GROUND_CRASH,
-    NONE,
-    OUT_OF_BOUNDS,
-    TIMEOUT,
-    Course,
-    CourseError,
-    CourseProgress,
-    course_from_dict,
-    load_course,
-    period_one,
-    random_course,
-)
-from gate_sim.frames import GatePose
+from gate_sim.core import course_file, course_obs, course_rules, course_source, frames, reward, spec
+from gate_sim.core.course_file import Course, CourseError, course_from_dict, load_course
+from gate_sim.core.course_progress import CourseProgress
+from gate_sim.core.course_rules import FINISHED, period_one
+from gate_sim.core.course_source import random_course
+from gate_sim.core.frames import GatePose
+from gate_sim.core.reward import GATE_CRASH, GROUND_CRASH, NONE, OUT_OF_BOUNDS, TIMEOUT
 
 
 def base_dict():
@@ -46,7 +35,7 @@ def two_gates():
 
 
 def test_shipped_courses_load_and_meet_the_brief():
-    named = C.named_courses()
+    named = course_file.named_courses()
     assert {"single", "slalom", "hairpin"} <= set(named)
     for name, path in named.items():
         c = load_course(name)
@@ -69,7 +58,7 @@ def test_shipped_courses_load_and_meet_the_brief():
 def test_yaml_round_trip(tmp_path):
     c = random_course(3, 4)
     p = tmp_path / "r.yaml"
-    C.save_course(c, str(p))
+    course_file.save_course(c, str(p))
     back = load_course(str(p))
     assert back.to_dict() == c.to_dict() and back.source == str(p)
 
@@ -122,9 +111,9 @@ def test_outside_the_volume_and_overlaps_are_refused():
     d = base_dict()
     d["gates"][1] = [-2.0, 1.85, 1.5, 0.0]
     course_from_dict(d)
-    assert not C.gates_overlap(GatePose(0, 0, 1, 0), GatePose(0, 1.85, 1, 0))
-    assert C.gates_overlap(GatePose(0, 0, 1, 0), GatePose(0, 1.75, 1, 0))
-    assert not C.gates_overlap(GatePose(0, 0, 1, 0), GatePose(0, 0, 2.3, 0))
+    assert not course_rules.gates_overlap(GatePose(0, 0, 1, 0), GatePose(0, 1.85, 1, 0))
+    assert course_rules.gates_overlap(GatePose(0, 0, 1, 0), GatePose(0, 1.75, 1, 0))
+    assert not course_rules.gates_overlap(GatePose(0, 0, 1, 0), GatePose(0, 0, 2.3, 0))
 
 
 def test_bad_files_and_names(tmp_path):
@@ -141,15 +130,15 @@ def test_bad_files_and_names(tmp_path):
         load_course("nope")
     for arg in ("random:0", "random:x", "random:-2"):
         with pytest.raises(CourseError, match="random:N"):
-            C.parse_course_arg(arg)
-    assert C.parse_course_arg("random:3").n_random == 3
-    assert C.parse_course_arg(base_dict()).fixed.n_gates == 2
+            course_source.parse_course_arg(arg)
+    assert course_source.parse_course_arg("random:3").n_random == 3
+    assert course_source.parse_course_arg(base_dict()).fixed.n_gates == 2
     with pytest.raises(CourseError, match="<dict>: missing key gates"):
-        C.parse_course_arg({k: v for k, v in base_dict().items() if k != "gates"})
+        course_source.parse_course_arg({k: v for k, v in base_dict().items() if k != "gates"})
 
 
 def test_cli_prints_a_summary_and_exits_2_on_bad_input(tmp_path):
-    run = [sys.executable, "-m", "gate_sim.course"]
+    run = [sys.executable, "-m", "gate_sim.core.course_source"]
     ok = subprocess.run(run + ["hairpin"], capture_output=True, text=True)
     assert ok.returncode == 0 and "lap-time lower bound" in ok.stdout
     rnd = subprocess.run(run + ["random:4", "--seed", "7", "--yaml"], capture_output=True,
@@ -167,8 +156,8 @@ def test_cli_prints_a_summary_and_exits_2_on_bad_input(tmp_path):
 
 
 def test_random_courses_follow_the_rules():
-    vol = C.DEFAULT_VOLUME_M
-    margin = C.RANDOM_MARGIN_M
+    vol = course_file.DEFAULT_VOLUME_M
+    margin = course_source.RANDOM_MARGIN_M
     eps = 1e-9
     for seed in range(300):
         n = 1 + seed % 6
@@ -195,7 +184,7 @@ def test_random_courses_follow_the_rules():
         assert abs(float(spec.wrap_angle(c.start[3] - heading[0]))) <= math.radians(30) + eps
         for i in range(n):
             for j in range(i):
-                assert not C.gates_overlap(c.gates[i], c.gates[j])
+                assert not course_rules.gates_overlap(c.gates[i], c.gates[j])
 
 
 def test_random_courses_are_deterministic_and_varied():
@@ -317,13 +306,14 @@ def test_course_progress_counts_gates_and_times_out():
     assert p.target_gate == GatePose(6.0, 0.0, 1.5, 0.0)
 
 
-@pytest.mark.parametrize("rules", [C.COURSE_RULES, C.PAPER_RULES], ids=["course", "paper"])
+@pytest.mark.parametrize("rules", [course_rules.COURSE_RULES, course_rules.PAPER_RULES],
+                         ids=["course", "paper"])
 def test_one_drone_period_equals_the_vectorised_rules_and_reward_bit_for_bit(rules):
     """period_one (the single env, the bridge, the nodes) == events_columns + step_reward (the
     vectorised env): reward, outcome and pass, for both rule sets, on mixed courses and the
     paper's."""
-    courses = [random_course(s, 1 + s % 4) for s in range(5)] + [C.paper_course()]
-    batch = C.CourseBatch(courses)
+    courses = [random_course(s, 1 + s % 4) for s in range(5)] + [course_file.paper_course()]
+    batch = course_rules.CourseBatch(courses)
     rng = np.random.default_rng(1)
     seen = set()
     for _ in range(300):
@@ -333,12 +323,13 @@ def test_one_drone_period_equals_the_vectorised_rules_and_reward_bit_for_bit(rul
         s1 = np.zeros((len(courses), 8))
         s1[:, 0:3] = p0 + rng.uniform(-0.3, 0.3, p0.shape)
         s1[:, 3:8] = rng.uniform(-3.0, 3.0, (len(courses), 5))
-        ev = C.events_columns(batch, p0[:, 0], p0[:, 1], p0[:, 2], s1[:, 0], s1[:, 1], s1[:, 2],
-                              target, rules.pass_rule == "overlap")
+        ev = course_rules.events_columns(batch, p0[:, 0], p0[:, 1], p0[:, 2],
+                                         s1[:, 0], s1[:, 1], s1[:, 2],
+                                         target, rules.pass_rule == "overlap")
         (xa, ya, za), (xb, yb, zb) = ev["before"], ev["after"]
         tg = ev["target"]
         progress = np.sqrt(xa * xa + ya * ya + za * za) - np.sqrt(xb * xb + yb * yb + zb * zb)
-        r = C.step_reward(xb, yb, zb, spec.wrap_angle(s1[:, 3] - tg[3]),
+        r = course_obs.step_reward(xb, yb, zb, spec.wrap_angle(s1[:, 3] - tg[3]),
                           tg[4] * s1[:, 4] + tg[5] * s1[:, 5], progress, ev["passed"],
                           ev["cross_y"], ev["cross_z"], ev["outcome"], 0.7,
                           (ev["crash"], ev["ground"], ev["oob"]) if rules.additive_penalties
@@ -352,14 +343,14 @@ def test_one_drone_period_equals_the_vectorised_rules_and_reward_bit_for_bit(rul
 
 def test_vectorised_rules_match_one_drone_on_mixed_courses():
     courses = [random_course(s, 1 + s % 4) for s in range(6)]
-    batch = C.CourseBatch(courses)
+    batch = course_rules.CourseBatch(courses)
     rng = np.random.default_rng(0)
     for _ in range(400):
         target = np.array([rng.integers(0, c.n_gates + 1) for c in courses])
         p0 = np.array([c.gate(t).position for c, t in zip(courses, target)])
         p0 += rng.uniform(-1.0, 1.0, p0.shape)
         p1 = p0 + rng.uniform(-0.3, 0.3, p0.shape)
-        out, passed, _ = C.gate_events(batch, p0, p1, target)
+        out, passed, _ = course_rules.gate_events(batch, p0, p1, target)
         for i, c in enumerate(courses):
             assert course_step(c, p0[i], p1[i], target[i]) == (out[i], target[i] + passed[i])
     # set() grows the padding for a course with more gates
@@ -371,11 +362,12 @@ def test_vectorised_rules_match_one_drone_on_mixed_courses():
 
 
 def test_observation_layouts_and_the_virtual_gate():
-    assert len(C.OBS_LAYOUTS["gate"]) == 8 and len(C.OBS_LAYOUTS["gate+next"]) == 12
-    assert C.OBS_LAYOUTS["gate"] == spec.STATE_NAMES
-    assert C.OBS_LAYOUTS["gate+next"][8:] == ("next_x", "next_y", "next_z", "next_yaw")
+    assert len(course_obs.OBS_LAYOUTS["gate"]) == 8
+    assert len(course_obs.OBS_LAYOUTS["gate+next"]) == 12
+    assert course_obs.OBS_LAYOUTS["gate"] == spec.STATE_NAMES
+    assert course_obs.OBS_LAYOUTS["gate+next"][8:] == ("next_x", "next_y", "next_z", "next_yaw")
     with pytest.raises(ValueError, match="gate\\+next"):
-        C.obs_layout_names("next")
+        course_obs.obs_layout_names("next")
     c = random_course(5, 3)
     p = CourseProgress(c)
     pos, yaw, vel, wz = np.array([0.3, -1.0, 1.2]), 2.0, np.array([0.5, -1.0, 0.2]), 0.3
@@ -412,7 +404,7 @@ def test_lap_time_lower_bound_on_a_hand_computed_course():
     d["gates"] = [[-2.0, -3.0, 1.5, math.pi / 2], [1.0, 2.0, 1.0, math.pi / 2]]
     c = course_from_dict(d)
     assert c.lower_bound_s() == pytest.approx(2.0 + 2.5)
-    assert C.lap_time_lower_bound_s(load_course("single")) == pytest.approx(3.0)
+    assert course_rules.lap_time_lower_bound_s(load_course("single")) == pytest.approx(3.0)
 
 
 def test_step_reward_bonus_at_a_pass_and_penalties():
@@ -420,16 +412,16 @@ def test_step_reward_bonus_at_a_pass_and_penalties():
     zero = np.zeros(1)
     no = np.zeros(1, bool)
     kw = dict(progress_weight=1.0)
-    r_fly = C.step_reward(-3 * one, zero, zero, zero, one, 0.04 * one, no, zero, zero,
+    r_fly = course_obs.step_reward(-3 * one, zero, zero, zero, one, 0.04 * one, no, zero, zero,
                           np.zeros(1, np.int8), **kw)
     expect = (reward.YAW_WEIGHT * math.pi / 4 + reward.PROXIMITY_WEIGHT * (1 - 9 / 15.0) + 0.04)
     assert r_fly[0] == pytest.approx(expect)
-    r_pass = C.step_reward(0.01 * one, zero, zero, zero, one, 0.04 * one, ~no, zero, zero,
+    r_pass = course_obs.step_reward(0.01 * one, zero, zero, zero, one, 0.04 * one, ~no, zero, zero,
                            np.zeros(1, np.int8), **kw)
     base = reward.YAW_WEIGHT * math.pi / 4 - reward.PASSED_PENALTY + 0.04
     assert r_pass[0] == pytest.approx(base + 400.0)  # 100 + 200 + 100 at the centre, yaw 0
     for code, pen in ((GATE_CRASH, 20.0), (GROUND_CRASH, 20.0), (OUT_OF_BOUNDS, 5.0)):
-        r = C.step_reward(-3 * one, zero, zero, zero, one, 0.04 * one, no, zero, zero,
+        r = course_obs.step_reward(-3 * one, zero, zero, zero, one, 0.04 * one, no, zero, zero,
                           np.full(1, code, np.int8), **kw)
         assert r[0] == pytest.approx(expect - pen)
 
@@ -441,13 +433,14 @@ def test_course_is_immutable_and_validated_on_construction():
     with pytest.raises(ValueError):
         c.start[0] = 1.0
     with pytest.raises(CourseError, match="gates"):
-        Course("x", C.DEFAULT_VOLUME_M, 0.0, [0, 0, 1, 0], ())
+        Course("x", course_file.DEFAULT_VOLUME_M, 0.0, [0, 0, 1, 0], ())
     d = copy.deepcopy(base_dict())
     assert course_from_dict(d).to_dict()["gates"] == d["gates"]
 
 
 def test_courses_dir_can_be_overridden(tmp_path, monkeypatch):
-    (tmp_path / "mine.yaml").write_text(C.course_to_yaml(two_gates()))
+    (tmp_path / "mine.yaml").write_text(course_file.course_to_yaml(two_gates()))
     monkeypatch.setenv("GATE_SIM_COURSES_DIR", str(tmp_path))
-    assert C.courses_dir() == str(tmp_path) and list(C.named_courses()) == ["mine"]
+    assert course_file.courses_dir() == str(tmp_path)
+    assert list(course_file.named_courses()) == ["mine"]
     assert load_course("mine").n_gates == 2

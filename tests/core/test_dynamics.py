@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from gate_sim import dynamics, spec
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core import dynamics, spec
+from gate_sim.envs.course_vec_env import VecGateFlight
 
 TS = spec.TS_S
 ONE_MINUS_INV_E = 1.0 - math.exp(-1.0)  # 63.2 %

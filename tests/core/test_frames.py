@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from gate_sim import frames
-from gate_sim.frames import GatePose
+from gate_sim.core import frames
+from gate_sim.core.frames import GatePose
 
 GATES = [
     GatePose(),

@@ -6,10 +6,10 @@ so a sweep that silently did nothing would report false robustness.
 import numpy as np
 import pytest
 
-from gate_sim import spec
-from gate_sim.config import SimConfig
-from gate_sim.dynamics import step_response
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core import spec
+from gate_sim.core.dynamics import step_response
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_vec_env import VecGateFlight
 
 START = [-8.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
 STEP_ACTION = [0.5, -0.25, 0.5, 0.2]  # normalised; 1 m/s, -0.5 m/s, 0.5 m/s, 0.1 pi rad/s

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from gate_sim import noise, spec
-from gate_sim.config import SimConfig
-from gate_sim.dynamics import tustin_coefficients
-from gate_sim.episode import position_noise, velocity_noise
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core import noise, spec
+from gate_sim.core.dynamics import tustin_coefficients
+from gate_sim.core.episode import position_noise, velocity_noise
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_vec_env import VecGateFlight
 
 KEYS = np.array([1, 2, 0xDEADBEEF, 2**63 + 5, 2**64 - 1], dtype=np.uint64)
 

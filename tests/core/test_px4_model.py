@@ -3,8 +3,8 @@ import math
 
 import pytest
 
-from gate_sim import px4_model
-from gate_sim.px4_model import AUTO_LOITER, MANUAL, OFFBOARD, ZERO_COMMAND, PX4Model
+from gate_sim.ros import px4_model
+from gate_sim.ros.px4_model import AUTO_LOITER, MANUAL, OFFBOARD, ZERO_COMMAND, PX4Model
 
 CMD = (1.0, -0.5, 0.2, 0.3)
 

@@ -12,15 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from gate_sim import reward, spec
-from gate_sim.course import reward_outcome, reward_outcome_batch
-from gate_sim.reward import (
-    GATE_CRASH,
-    GROUND_CRASH,
-    NONE,
-    OUT_OF_BOUNDS,
-    SUCCESS,
-)
+from gate_sim.core import reward, spec
+from gate_sim.core.course_progress import reward_outcome, reward_outcome_batch
+from gate_sim.core.reward import GATE_CRASH, GROUND_CRASH, NONE, OUT_OF_BOUNDS, SUCCESS
 
 Q = math.pi / 4
 

@@ -1,6 +1,6 @@
-"""gate_sim.sysid: tau and delay recovered from gate_sim's own model; bad inputs refused.
+"""gate_sim.tools.sysid: tau and delay recovered from gate_sim's own model; bad inputs refused.
 
-numpy only (Python 3.8): the data come from :class:`gate_sim.vec_env.VecGateFlight` (the same
+numpy only (Python 3.8): the data come from :class:`gate_sim.course_vec_env.VecGateFlight` (the same
 Tustin response and latency the trainer uses), stepped with SI commands.
 """
 import math
@@ -8,9 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from gate_sim import spec, sysid
-from gate_sim.config import SimConfig
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core import spec
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_vec_env import VecGateFlight
+from gate_sim.tools import sysid
 
 TS = spec.TS_S
 START = [-5.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]  # middle of the bounds, at rest
@@ -67,7 +68,7 @@ def test_simulate_matches_the_simulator_exactly():
 def test_simulate_step_response_matches_dynamics():
     n = 60
     v = sysid.simulate(np.ones(n), 0.4, 0)
-    from gate_sim.dynamics import step_response
+    from gate_sim.core.dynamics import step_response
 
     np.testing.assert_allclose(v[1:], step_response(0.4, TS, n - 1), atol=1e-12)
     v3 = sysid.simulate(np.ones(n), 0.4, 3)

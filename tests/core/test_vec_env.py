@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from gate_sim import reward, spec
-from gate_sim.reward import GATE_CRASH, GROUND_CRASH, NONE, OUT_OF_BOUNDS, SUCCESS, TIMEOUT
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core import reward, spec
+from gate_sim.core.reward import GATE_CRASH, GROUND_CRASH, NONE, OUT_OF_BOUNDS, SUCCESS, TIMEOUT
+from gate_sim.envs.course_vec_env import VecGateFlight
 
 
 def fly(start, action, max_steps=3000, **kw):

@@ -44,7 +44,7 @@ VEC_CODES = {
     "course": ("none", "finished", "gate_crash", "ground_crash", "out_of_bounds", "timeout"),
 }
 #: The policy's own action scaling (SI full scale per normalised unit), not the simulator's
-#: (``gate_sim.spec``), so that a change there changes the trajectories instead of the policy.
+#: (``gate_sim.core.spec``), so that a change there changes the trajectories instead of the policy.
 _SCALE = np.array([2.0, 2.0, 1.0, math.pi / 2.0])
 
 
@@ -323,7 +323,7 @@ def module_files():
     import importlib
 
     out = {}
-    for name in ("gate_sim", "gate_sim.env", "gate_sim.course_env", "gate_sim.vec_env",
+    for name in ("gate_sim", "gate_sim.envs.env", "gate_sim.envs.course_env",
                  "gate_sim.course_vec_env", "gate_sim.lockstep_node", "gate_td3.bridge_env",
                  "gate_sim.msg", "gate_sim.srv"):
         try:
@@ -380,8 +380,8 @@ def wire(params, course=None, observation="gate", config=None):
     """A LockstepNode and a GateBridgeEnv talking through in-memory publishers (no ROS master;
     the node's messages are handed over as copies)."""
     rospy, PoseStamped, TwistStamped, EpisodeOutcome, ResetRequest, ResetResponse = ros_modules()
-    from gate_sim.lockstep_node import LockstepNode
-    from gate_sim.sim_params import read_params
+    from gate_sim.ros.lockstep_node import LockstepNode
+    from gate_sim.ros.sim_params import read_params
     from gate_td3.bridge_env import GateBridgeEnv
 
     node = LockstepNode(read_params(params.get))
@@ -632,10 +632,10 @@ def run_ros(cfg, full_idx=None):
 # -- vectorised runners ------------------------------------------------------------------------
 def make_vec_env(cfg, n, autoreset):
     if cfg["env"] == "flight":
-        from gate_sim.vec_env import VecGateFlight
+        from gate_sim.envs.course_vec_env import VecGateFlight
 
         return VecGateFlight(n, stochastic=cfg["stochastic"], autoreset=autoreset)
-    from gate_sim.course_vec_env import VecGateCourse
+    from gate_sim.envs.course_vec_env import VecGateCourse
 
     return VecGateCourse(n, course=cfg["course"], observation=cfg["observation"],
                          stochastic=cfg["stochastic"], autoreset=autoreset)

@@ -65,7 +65,7 @@ def main(argv=None):
         print("  %-26s %s" % (name, f))
     root = src_root
     if root is None:
-        root = Path(files["gate_sim.env"]).resolve().parents[4]
+        root = Path(files["gate_sim.envs.env"]).resolve().parents[5]
     elif not all(str(Path(files[m]).resolve()).startswith(str(src_root) + os.sep)
                  for m in files if not m.endswith((".msg", ".srv"))):
         sys.exit("record.py: some simulator modules do not come from %s (see above)" % src_root)

@@ -127,8 +127,8 @@ def test_parity(name, replays):
         hist_ref, hist_new = pl.histogram(ref), pl.histogram(new)
         mods = json.loads(str(new["m_modules"]))
         head = ("%s: the replay differs from the fixture (recorded at %s)\n  outcomes recorded "
-                "%s\n  outcomes now      %s\n  replayed with gate_sim.env from %s" % (
-                    name, _meta().get("commit"), hist_ref, hist_new, mods.get("gate_sim.env")))
+                "%s\n  outcomes now      %s\n  replayed with gate_sim.envs.env from %s" % (
+                    name, _meta().get("commit"), hist_ref, hist_new, mods.get("gate_sim.envs.env")))
         pytest.fail("\n\n".join([head] + problems), pytrace=False)
     # the fixture itself is what the configuration promises
     assert np.isin(ref["m_outcome_names"][ref["x_outcome"]], ["success", "finished"]).any()

@@ -24,9 +24,9 @@ from geometry_msgs.msg import TwistStamped
 from mavros_msgs.msg import State
 from std_msgs.msg import Int32, String
 
-from gate_sim import interface
-from gate_sim.course import course_from_dict, load_course
+from gate_sim.core.course_file import course_from_dict, load_course
 from gate_sim.msg import EpisodeOutcome
+from gate_sim.ros import interface
 
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
 from ros_checks import policy_node_cmd, poll  # noqa: E402

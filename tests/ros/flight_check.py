@@ -23,9 +23,10 @@ from geometry_msgs.msg import TwistStamped
 from mavros_msgs.msg import State
 from std_msgs.msg import Float64MultiArray, String
 
-from gate_sim import frames, interface, spec
-from gate_sim.frames import GatePose
+from gate_sim.core import frames, spec
+from gate_sim.core.frames import GatePose
 from gate_sim.msg import EpisodeOutcome
+from gate_sim.ros import interface
 
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
 from ros_checks import poll, twist_vector  # noqa: E402

@@ -20,7 +20,7 @@ import rostest
 from mavros_msgs.msg import State
 from std_msgs.msg import String
 
-from gate_sim import interface
+from gate_sim.ros import interface
 
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
 from ros_checks import HERE, ctrl_c, policy_node_cmd, start, wait_for  # noqa: E402

@@ -33,8 +33,9 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from mavros_msgs.msg import State
 from std_msgs.msg import Empty, String
 
-from gate_sim import frames, interface, spec
-from gate_sim.frames import GatePose
+from gate_sim.core import frames, spec
+from gate_sim.core.frames import GatePose
+from gate_sim.ros import interface
 
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
 from ros_checks import REPO, ctrl_c, policy_node_cmd, start, twist_vector, wait_for  # noqa: E402

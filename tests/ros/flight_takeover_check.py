@@ -26,7 +26,7 @@ from mavros_msgs.msg import State
 from mavros_msgs.srv import CommandBool, SetMode
 from std_msgs.msg import String
 
-from gate_sim import interface
+from gate_sim.ros import interface
 
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
 from ros_checks import twist_vector, wait_for  # noqa: E402

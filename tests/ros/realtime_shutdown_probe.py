@@ -12,7 +12,7 @@ import time
 
 import rospy
 
-from gate_sim import interface, realtime_node, sim_params
+from gate_sim.ros import interface, realtime_node, sim_params
 
 
 def main():

@@ -29,7 +29,7 @@ import rostest
 from std_msgs.msg import String
 
 from gate_policy import step_test_node
-from gate_sim import interface
+from gate_sim.ros import interface
 
 
 class StepTestIdentify(unittest.TestCase):
@@ -83,8 +83,8 @@ class StepTestIdentify(unittest.TestCase):
         log = proc.stdout
         rospy.loginfo("identify:\n%s", log)
         self.assertEqual(proc.returncode, 0, log)
-        from gate_sim.config import SimConfig
-        from gate_sim.sysid import AXES
+        from gate_sim.core.sim_config import SimConfig
+        from gate_sim.tools.sysid import AXES
 
         cfg = SimConfig.from_yaml(out)
         got = cfg.tau_nominal_s[AXES.index(axis)]

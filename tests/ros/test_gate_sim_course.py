@@ -21,11 +21,12 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from mavros_msgs.srv import CommandBool, SetMode
 from visualization_msgs.msg import MarkerArray
 
-from gate_sim import frames, markers
-from gate_sim import ros_conversions as rc
-from gate_sim.course import load_course
-from gate_sim.interface import ARMING_SERVICE, CMD_TOPIC, SET_MODE_SERVICE, pose_topic
+from gate_sim.core import frames
+from gate_sim.core.course_file import load_course
 from gate_sim.msg import EpisodeOutcome
+from gate_sim.ros import markers
+from gate_sim.ros import ros_conversions as rc
+from gate_sim.ros.interface import ARMING_SERVICE, CMD_TOPIC, SET_MODE_SERVICE, pose_topic
 
 NODE = "/gate_sim"
 WAIT_S = 10.0

@@ -26,11 +26,11 @@ import rostest
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rosgraph_msgs.msg import Clock
 
-from gate_sim import frames, spec
-from gate_sim import ros_conversions as rc
-from gate_sim.env import GateFlightEnv
-from gate_sim.interface import CMD_TOPIC, VELOCITY_TOPIC
+from gate_sim.core import frames, spec
+from gate_sim.envs.env import GateFlightEnv
 from gate_sim.msg import EpisodeOutcome
+from gate_sim.ros import ros_conversions as rc
+from gate_sim.ros.interface import CMD_TOPIC, VELOCITY_TOPIC
 from gate_sim.srv import Reset, ResetRequest
 from gate_td3.bridge_env import BridgeTimeout, GateBridgeEnv
 
@@ -301,7 +301,7 @@ class TestGateSimNode(unittest.TestCase):
 
 
     def test_13_course_reset_via_the_service(self):
-        from gate_sim.course import load_course
+        from gate_sim.core.course_file import load_course
 
         slalom = load_course("slalom")
         resp = self.raw.reset(seed=2, course="slalom")
@@ -326,7 +326,7 @@ class TestGateSimNode(unittest.TestCase):
         self.assertEqual(list(resp.state), state)
 
     def test_14_course_bridge_equals_the_course_env_and_outcome_fields(self):
-        from gate_sim.course_env import GateCourseEnv
+        from gate_sim.envs.course_env import GateCourseEnv
 
         env = GateBridgeEnv.from_node_params(NODE, timeout_s=WAIT_S, course="random:3",
                                              observation="gate+next")

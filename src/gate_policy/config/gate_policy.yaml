@@ -86,7 +86,7 @@ frozen_pose_frames: 25    # more identical poses in a row than this while comman
 stale_velocity_s: 0.5     # s: no mavros velocity for longer than this: HOLD (velocity_source
                           # mavros)
 # m: geofence box in the gate frame, rows x, y, z: [min, max]: HOLD outside; default the simulation
-# bounds (gate_sim.spec.BOUNDS_M), mapped into the world through the gate frame (not on a course)
+# bounds (gate_sim.core.spec.BOUNDS_M), mapped into the world through the gate frame (not on a course)
 geofence_gate: [[-10.0, 2.0], [-3.0, 3.0], [-1.5, 2.5]]
 geofence_world: []        # m: optional extra box in the world ENU frame, same layout ([] = none),
                           # e.g. the lab's walls: [[-4, 4], [-3, 3], [0.2, 2.8]]; on a course:
@@ -103,7 +103,7 @@ frame_yaw_tol_rad: 0.08726646259971647
 frame_velocity_tol_mps: 0.3  # m/s: before FLY: mavros velocity vs pose-difference velocity
 
 # Before FLY the node also refuses: the drone outside the trained start region (actor.json
-# training_config start_region, else gate_sim.spec.START_REGION), another publisher of
+# training_config start_region, else gate_sim.core.spec.START_REGION), another publisher of
 # /mavros/setpoint_velocity/cmd_vel, mavros setpoint_velocity/mav_frame other than LOCAL_NED
 # (absent: mavros's default LOCAL_NED; read at start-up and every second).
 # E-stop: publish std_msgs/Empty on ~estop (rostopic pub -1 /gate_policy/estop std_msgs/Empty)

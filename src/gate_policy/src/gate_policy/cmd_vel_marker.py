@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import sys
 
-from gate_sim import interface
+from gate_sim.ros import interface
 
 #: Arrow colour (RGBA 0-1): orange, unlike the drone (blue) and the gate (maroon).
 ARROW_RGBA = (1.0, 0.55, 0.0, 1.0)

@@ -14,8 +14,9 @@ import warnings
 
 import numpy as np
 
-from gate_sim import spec
-from gate_sim.course import OBS_LAYOUTS, VIRTUAL_GATE_DISTANCE_M
+from gate_sim.core import spec
+from gate_sim.core.course_file import VIRTUAL_GATE_DISTANCE_M
+from gate_sim.core.course_obs import OBS_LAYOUTS
 
 from .tflite_policy import PolicyLoadError
 
@@ -208,7 +209,7 @@ def load_tflite(path, label=None, action_repeat=None):
     """An exported actor through :class:`gate_policy.tflite_policy.TFLitePolicy`.
 
     ``action_repeat`` None: from its actor.json. Refuses an actor exported with another action
-    scale than :data:`gate_sim.spec.ACTION_SCALE`.
+    scale than :data:`gate_sim.core.spec.ACTION_SCALE`.
     :raises PolicyLoadError: missing, corrupt or mismatched files.
     """
     from .tflite_policy import TFLitePolicy

@@ -2,13 +2,13 @@
 
 Only the newest request of each kind waits; a state change drops the waiting ones
 (:meth:`LatestRequests.invalidate`), so a stale mode never runs late. Used by the flight node and
-the step test node; services: :mod:`gate_sim.interface`.
+the step test node; services: :mod:`gate_sim.ros.interface`.
 """
 from __future__ import annotations
 
 import threading
 
-from gate_sim import interface
+from gate_sim.ros import interface
 
 #: Request kinds: ("arm", bool) and ("mode", PX4 custom mode); "set_mode" is the step test's name.
 MODE_KINDS = ("mode", "set_mode")

@@ -17,9 +17,17 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from gate_sim import course as course_rules
-from gate_sim import frames, spec
-from gate_sim.param_decl import param
+from gate_sim.core import (
+    course_file,
+    course_obs,
+    course_progress,
+    course_rules,
+    course_source,
+    frames,
+    reward,
+    spec,
+)
+from gate_sim.ros.param_decl import param
 
 WAIT_POSE = "WAIT_POSE"
 STREAM_ZERO = "STREAM_ZERO"
@@ -74,17 +82,17 @@ def course_start_faults(course, position, yaw):
         out.append("course start: the drone is not in front of gates[0] (gate-frame x %.3f m "
                    ">= 0)" % gx)
     d = math.hypot(g.x - p[0], g.y - p[1])
-    lo, hi = course_rules.RANDOM_FIRST_DISTANCE_M
+    lo, hi = course_source.RANDOM_FIRST_DISTANCE_M
     if not lo - COURSE_START_TOL_M <= d <= hi + COURSE_START_TOL_M:
         out.append("course start: horizontal distance to gates[0] %.3f m not in [%.2f, %.2f] m"
                    % (d, lo, hi))
     h = float(p[2]) - course.floor_z
-    lo, hi = course_rules.RANDOM_START_HEIGHT_M
+    lo, hi = course_source.RANDOM_START_HEIGHT_M
     if not lo - COURSE_START_TOL_M <= h <= hi + COURSE_START_TOL_M:
         out.append("course start: height above floor_z %.3f m not in [%.2f, %.2f] m" % (h, lo, hi))
     heading = math.atan2(g.y - p[1], g.x - p[0])
     off = abs(_wrap(float(yaw) - heading))
-    lim = course_rules.RANDOM_START_YAW_JITTER_RAD
+    lim = course_source.RANDOM_START_YAW_JITTER_RAD
     if off > lim + COURSE_START_TOL_RAD:
         out.append("course start: yaw %.1f deg off the heading to gates[0] (limit %.1f deg)"
                    % (math.degrees(off), math.degrees(lim)))
@@ -164,7 +172,7 @@ def flight_task(gate, params, course=None, layout="gate"):
     fence :func:`course_fence`: :raises ValueError: it does not fit the params)."""
     if course is None:
         world = params.geofence_world
-        return FlightTask(course_rules.paper_course(), gate, "gate", course_rules.PAPER_RULES,
+        return FlightTask(course_file.paper_course(), gate, "gate", course_rules.PAPER_RULES,
                           PAPER_PASSED_X_M, np.asarray(params.geofence_gate, dtype=np.float64),
                           None if world is None else np.asarray(world, dtype=np.float64),
                           _PAPER_TEXTS)
@@ -246,7 +254,7 @@ class FlightParams:
     geofence_gate: Tuple[Tuple[float, float], ...] = param(
         tuple(tuple(r) for r in spec.BOUNDS_M.tolist()), unit="m",
         doc="geofence box in the gate frame, rows x, y, z: [min, max]: HOLD outside; default the "
-        "simulation bounds (gate_sim.spec.BOUNDS_M), mapped into the world through the gate "
+        "simulation bounds (gate_sim.core.spec.BOUNDS_M), mapped into the world through the gate "
         "frame (not on a course)")
     geofence_world: Optional[Tuple[Tuple[float, float], ...]] = param(
         None, ros_default=[], type="list", unit="m",
@@ -269,7 +277,7 @@ class FlightParams:
         "(each of those refuses FLY; the gate pose must be given). \"\" (unset): the node exits "
         "with status 2 naming ~sim, no guess; flight.launch sets it from its sim arg")
     #: trained start region, gate frame, rows x, y, z (m), yaw (rad): [min, max]; FLY is refused
-    #: outside it (the node sets it from actor.json, else gate_sim.spec.START_REGION)
+    #: outside it (the node sets it from actor.json, else gate_sim.core.spec.START_REGION)
     start_region: Tuple[Tuple[float, float], ...] = tuple(
         tuple(r) for r in spec.START_REGION.tolist())
     max_yaw_jump_rad: float = param(
@@ -488,9 +496,9 @@ class FlightCore(object):
     :param controller: callable, observation (8 or 12,) -> normalised action (4,) in [-1, 1]
         (a :class:`gate_policy.controllers.Controller`; its ``layout`` picks the course
         observation, default ``"gate"``).
-    :param gate: :class:`gate_sim.frames.GatePose` in the world (ignored on a course: gate 0).
+    :param gate: :class:`gate_sim.core.frames.GatePose` in the world (ignored on a course: gate 0).
     :param params: :class:`FlightParams`.
-    :param course: a :class:`gate_sim.course.Course`, or None (the single gate).
+    :param course: a :class:`gate_sim.core.course_file.Course`, or None (the single gate).
     :raises ValueError: a course that does not fit the params (:func:`course_fence`).
     """
 
@@ -500,10 +508,11 @@ class FlightCore(object):
         p = self.params
         self.course = course
         self.layout = getattr(controller, "layout", "gate")
-        course_rules.obs_layout_names(self.layout)  # ValueError on an unknown layout
+        course_obs.obs_layout_names(self.layout)  # ValueError on an unknown layout
         self.task = flight_task(gate, p, course, self.layout)
         # target, gates passed, outcome (set by _gate_progress; the timeout is max_fly_s, per gate)
-        self.progress = course_rules.CourseProgress(self.task.course, max_steps_without_pass=None)
+        self.progress = course_progress.CourseProgress(self.task.course,
+                                                       max_steps_without_pass=None)
         self.gate = self.task.gate(0)  # the target gate in the world
         self._start_region = np.asarray(p.start_region, dtype=np.float64)
         self._course_prev = None  # course-frame position of the last pass-rule update
@@ -676,7 +685,7 @@ class FlightCore(object):
     def observation_names(self):
         """Names of the observation values (``gate_sim.course.OBS_LAYOUTS``; 8 on the single
         gate, where a 12-input controller gets the virtual next gate appended)."""
-        return course_rules.obs_layout_names(self.task.layout)
+        return course_obs.obs_layout_names(self.task.layout)
 
     @property
     def fence_world(self):
@@ -883,7 +892,7 @@ class FlightCore(object):
         index, n, name = pr.target, task.course.n_gates, task.course.name
         if task.passed_x_m is not None:  # the paper's gate (PAPER_PASSED_X_M): no crash outcomes
             passed = bool(obs[0] > task.passed_x_m)
-            outcome = course_rules.FINISHED if passed and index + 1 >= n else course_rules.NONE
+            outcome = course_rules.FINISHED if passed and index + 1 >= n else reward.NONE
         else:
             s = np.zeros(spec.STATE_DIM)
             s[0:3] = frames.world_to_gate_position(world, task.origin)
@@ -904,7 +913,7 @@ class FlightCore(object):
         if outcome == course_rules.FINISHED:
             self._goto(t, PASSED, task.texts["finished"] % {
                 "x": obs[0], "limit": task.passed_x_m, "name": name, "n": pr.gates_passed})
-        elif outcome != course_rules.NONE:
+        elif outcome != reward.NONE:
             self._goto(t, HOLD, "course %s: %s at world %s (target gates[%d])"
                        % (name, task.rules.outcome_names[outcome], np.round(world, 3).tolist(),
                           pr.target))

@@ -14,7 +14,8 @@ import sys
 
 import numpy as np
 
-from gate_sim import frames, interface, spec
+from gate_sim.core import frames, spec
+from gate_sim.ros import interface
 
 DEFAULT_NODE = "/" + interface.POLICY_NODE_NAME
 #: State names marked in the plots, with their labels and colours.
@@ -106,7 +107,7 @@ def load_flight(bag_path, node=DEFAULT_NODE, pose_topic=None):
     if course_text:
         import yaml
 
-        from gate_sim.course import CourseError, course_from_dict
+        from gate_sim.core.course_file import CourseError, course_from_dict
 
         try:
             out["course"] = course_from_dict(yaml.safe_load(course_text),
@@ -129,7 +130,7 @@ def plot_flight(bag_path, out_dir=None, node=DEFAULT_NODE, pose_topic=None, gate
                 prefix=None):
     """Write the velocity and position PNGs of a flight bag; returns their paths.
 
-    :param gate: :class:`gate_sim.frames.GatePose` for the world-frame fallback's target.
+    :param gate: :class:`gate_sim.core.frames.GatePose` for the world-frame fallback's target.
     """
     import matplotlib
 

@@ -12,10 +12,11 @@ import os
 
 import numpy as np
 
-from gate_sim import interface, param_decl, spec
-from gate_sim.course import CourseError, load_course
-from gate_sim.interface import ParamError
-from gate_sim.param_decl import Param, Section
+from gate_sim.core import spec
+from gate_sim.core.course_file import CourseError, load_course
+from gate_sim.ros import interface, param_decl
+from gate_sim.ros.interface import ParamError
+from gate_sim.ros.param_decl import Param, Section
 
 from .controllers import ControllerError, load_controller
 from .flight import FlightParams, flight_task
@@ -99,7 +100,7 @@ Every value here is the node's own built-in default too, so the node is safe to 
 this file. Units: SI (m, s, rad, m/s, rad/s). World frame: ENU."""
 YAML_FOOTER = """\
 Before FLY the node also refuses: the drone outside the trained start region (actor.json
-training_config start_region, else gate_sim.spec.START_REGION), another publisher of
+training_config start_region, else gate_sim.core.spec.START_REGION), another publisher of
 /mavros/setpoint_velocity/cmd_vel, mavros setpoint_velocity/mav_frame other than LOCAL_NED
 (absent: mavros's default LOCAL_NED; read at start-up and every second).
 E-stop: publish std_msgs/Empty on ~estop (rostopic pub -1 /gate_policy/estop std_msgs/Empty)
@@ -204,7 +205,7 @@ def read_params(get):
 
 
 def _named():
-    from gate_sim.course import named_courses
+    from gate_sim.core.course_file import named_courses
 
     return named_courses()
 
@@ -239,7 +240,7 @@ def load_node_controller(settings):
 def start_region_from_metadata(metadata):
     """The trained start region (4 rows x, y, z, yaw: [min, max], gate frame) of an actor.json
     dict: ``training_config.start_region`` or ``training_config.sim.start_region``; else
-    :data:`gate_sim.spec.START_REGION`.
+    :data:`gate_sim.core.spec.START_REGION`.
 
     :return: ``(region as a tuple of rows, source text)``.
     :raises ValueError: a malformed start region.
@@ -256,7 +257,7 @@ def start_region_from_metadata(metadata):
                 raise ValueError("actor.json %s.start_region must be 4 [min, max] rows "
                                  "(x, y, z, yaw), got %r" % (where, d["start_region"]))
             return tuple(tuple(r) for r in region.tolist()), "actor.json " + where
-    return tuple(tuple(r) for r in spec.START_REGION.tolist()), "gate_sim.spec.START_REGION"
+    return tuple(tuple(r) for r in spec.START_REGION.tolist()), "gate_sim.core.spec.START_REGION"
 
 
 def controller_start_region(controller):

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-from gate_sim import spec
+from gate_sim.core import spec
 
 
 @dataclass

@@ -15,8 +15,9 @@ import time
 
 import numpy as np
 
-from gate_sim import frames, interface
-from gate_sim.interface import ParamError
+from gate_sim.core import frames
+from gate_sim.ros import interface
+from gate_sim.ros.interface import ParamError
 
 from .fcu_requests import FcuRequests
 from .flight import FINAL_STATES, LOCAL_NED, FlightCore, FlightParams, sample_time
@@ -128,7 +129,7 @@ class PolicyNode(object):
         self._course_pub = rospy.Publisher("~course", String, queue_size=1, latch=True)
         course = self.core.course
         if course is not None:  # the course travels with every bag (plot_flight's top view)
-            from gate_sim.course import course_to_yaml
+            from gate_sim.core.course_file import course_to_yaml
 
             self._course_pub.publish(String(data=course_to_yaml(course)))
         self._publish_gate_index()
@@ -180,7 +181,7 @@ class PolicyNode(object):
     def _on_pose(self, msg):
         t0 = time.perf_counter()
         t = time.monotonic()
-        from gate_sim.ros_conversions import pose_to_numpy
+        from gate_sim.ros.ros_conversions import pose_to_numpy
 
         q = msg.pose.orientation
         position, yaw = pose_to_numpy(msg)
@@ -192,7 +193,7 @@ class PolicyNode(object):
                 self._tick_locked(t, t0)
 
     def _on_velocity(self, msg):
-        from gate_sim.ros_conversions import twist_to_numpy
+        from gate_sim.ros.ros_conversions import twist_to_numpy
 
         v, rate = twist_to_numpy(msg)
         t = self._stamp_time("mavros velocity", msg, time.monotonic())
@@ -200,7 +201,7 @@ class PolicyNode(object):
             self.core.on_velocity(t, v, rate)
 
     def _on_local_pose(self, msg):
-        from gate_sim.ros_conversions import pose_to_numpy
+        from gate_sim.ros.ros_conversions import pose_to_numpy
 
         position, yaw = pose_to_numpy(msg)
         t = self._stamp_time("mavros local pose", msg, time.monotonic())
@@ -283,7 +284,7 @@ class PolicyNode(object):
         else:
             self._next_due += self.period
         rospy = self._rospy
-        from gate_sim.ros_conversions import command_to_twist_stamped
+        from gate_sim.ros.ros_conversions import command_to_twist_stamped
 
         try:
             out = self.core.step(t)
@@ -349,7 +350,7 @@ class PolicyNode(object):
             # zero setpoints: PX4's offboard-loss failsafe takes it from here
             sent = 0
             try:
-                from gate_sim.ros_conversions import command_to_twist_stamped
+                from gate_sim.ros.ros_conversions import command_to_twist_stamped
 
                 for _ in range(SHUTDOWN_ZEROS):
                     command_to_twist_stamped(np.zeros(4), self._rospy.Time.now(),

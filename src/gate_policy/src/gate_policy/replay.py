@@ -13,9 +13,9 @@ import sys
 
 import numpy as np
 
-from gate_sim import spec
-from gate_sim.interface import EXIT_BAD_PARAM, EXIT_POLICY
-from gate_sim.repeat import step_repeated
+from gate_sim.core import spec
+from gate_sim.envs.course_env import step_repeated
+from gate_sim.ros.interface import EXIT_BAD_PARAM, EXIT_POLICY
 
 from .controllers import ControllerError, PolicyLoadError, load_controller
 
@@ -96,7 +96,7 @@ def run_episode(policy, action_repeat=1, seed=0, stochastic=True, renderer=None,
                 max_steps=None, on_frame=None):
     """Fly one episode with rendering; call ``on_frame(rgb)`` every ``frame_every`` periods (and
     on the first and last state). Returns a summary dict (outcome, steps, return, frames)."""
-    from gate_sim.env import GateFlightEnv
+    from gate_sim.envs.env import GateFlightEnv
 
     env = GateFlightEnv(stochastic=stochastic, render_mode="rgb_array", renderer=renderer)
     obs, info = env.reset(seed=seed)

@@ -19,8 +19,9 @@ import subprocess
 import sys
 import time
 
-from gate_sim import interface, spec
-from gate_sim.course import CourseError, load_course
+from gate_sim.core import spec
+from gate_sim.core.course_file import CourseError, load_course
+from gate_sim.ros import interface
 
 FINAL = ("STOP", "HOLD")
 NODES = ("/" + interface.POLICY_NODE_NAME, "/" + interface.SIM_NODE_NAME)

@@ -12,7 +12,7 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from gate_sim import spec
+from gate_sim.core import spec
 
 AXES = ("vx", "vy", "vz", "yaw_rate")
 OFFBOARD = "OFFBOARD"

@@ -12,8 +12,9 @@ import threading
 import time
 from dataclasses import fields
 
-from gate_sim import interface, spec
-from gate_sim.interface import ParamError
+from gate_sim.core import spec
+from gate_sim.ros import interface
+from gate_sim.ros.interface import ParamError
 
 from .fcu_requests import FcuRequests
 from .step_test import ABORT, StepTestCore, StepTestParams
@@ -55,7 +56,7 @@ def main():
     from mavros_msgs.msg import State
     from std_msgs.msg import String
 
-    from gate_sim.ros_conversions import command_to_twist_stamped, pose_to_numpy
+    from gate_sim.ros.ros_conversions import command_to_twist_stamped, pose_to_numpy
 
     rospy.init_node(NODE_NAME)
     try:

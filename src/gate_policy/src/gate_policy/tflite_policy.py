@@ -19,7 +19,7 @@ import numpy as np
 #: the paper's (and the default of an actor.json without an input shape); a course actor's
 #: input is ``(1, 12)`` (``input.shape`` of its actor.json, :attr:`TFLitePolicy.input_shape`).
 INPUT_SHAPE = (1, 8)
-#: Observation sizes an exported actor may take (gate_sim.course.OBS_LAYOUTS: "gate" 8,
+#: Observation sizes an exported actor may take (gate_sim.core.course_obs.OBS_LAYOUTS: "gate" 8,
 #: "gate+next" 12).
 INPUT_SIZES = (8, 12)
 OUTPUT_SHAPE = (1, 4)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gate_sim import spec
+from gate_sim.core import spec
 
 
 class OUNoise:

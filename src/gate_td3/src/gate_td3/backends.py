@@ -1,6 +1,7 @@
 """Training backends: where the trainer's transitions come from (docs/training.md "Backends").
 
-``make_backend(name, cfg)`` returns an object with the :class:`gate_sim.vec_env.VecGateFlight`
+``make_backend(name, cfg)`` returns an object with the
+:class:`gate_sim.envs.course_vec_env.VecGateFlight`
 interface the trainer uses: ``local`` is a ``VecGateFlight`` of ``cfg.num_envs`` drones in this
 process, or with ``cfg.course`` set a :class:`gate_sim.course_vec_env.VecGateCourse` (each drone
 on its own course; observation layout ``cfg.observation``); ``ros`` is a :class:`BridgeVecEnv`
@@ -11,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from gate_sim.config import SimConfig
-from gate_sim.episode import check_action
-from gate_sim.repeat import step_repeated
-from gate_sim.reward import NONE, episode_end
+from gate_sim.core.episode import check_action
+from gate_sim.core.reward import NONE, episode_end
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_env import step_repeated
 
 BACKENDS = ("local", "ros")
 
@@ -163,15 +164,15 @@ class NextGateObs:
 def local_backend(cfg):
     """The in-process vectorised env of ``cfg``: courses (``cfg.course``) or the single gate.
 
-    :raises gate_sim.course.CourseError: a bad course (named), before anything runs.
+    :raises gate_sim.core.course_file.CourseError: a bad course (named), before anything runs.
     """
     source = cfg.course_source()
     if source is not None:
-        from gate_sim.course_vec_env import VecGateCourse
+        from gate_sim.envs.course_vec_env import VecGateCourse
 
         return VecGateCourse(cfg.num_envs, course=source, observation=cfg.observation,
                              config=sim_config(cfg))
-    from gate_sim.vec_env import VecGateFlight
+    from gate_sim.envs.course_vec_env import VecGateFlight
 
     env = VecGateFlight(cfg.num_envs, config=sim_config(cfg))
     return env if cfg.observation == "gate" else NextGateObs(env)

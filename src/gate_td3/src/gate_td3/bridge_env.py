@@ -12,7 +12,7 @@ frame and each reset asks the node for it (the reset service's ``course`` field)
 observation (8 or 12 values, ``observation=``; for the paper's course the gate-frame state),
 reward, rules and timeout are :func:`gate_sim.course.period_one`'s on the pose turned into the
 course frame; on a course ``info`` carries ``target``, ``gates_passed``, ``passed`` like
-:class:`gate_sim.course_env.GateCourseEnv`.
+:class:`gate_sim.envs.course_env.GateCourseEnv`.
 """
 from __future__ import annotations
 
@@ -23,14 +23,13 @@ import time
 import gymnasium as gym
 import numpy as np
 
-from gate_sim import course as course_mod
-from gate_sim import frames, spec
-from gate_sim.config import SimConfig
-from gate_sim.env import observation_space
-from gate_sim.episode import check_action, check_state
-from gate_sim.frames import GatePose
-from gate_sim.interface import CMD_TOPIC, SIM_NODE_NAME, VELOCITY_TOPIC, WORLD_FRAME, pose_topic
-from gate_sim.reward import NONE, apply_timeout, episode_end
+from gate_sim.core import course_file, course_obs, course_rules, course_source, frames, spec
+from gate_sim.core.episode import check_action, check_state
+from gate_sim.core.frames import GatePose
+from gate_sim.core.reward import NONE, apply_timeout, episode_end
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.env import observation_space
+from gate_sim.ros.interface import CMD_TOPIC, SIM_NODE_NAME, VELOCITY_TOPIC, WORLD_FRAME, pose_topic
 
 #: Default name of the gate_sim node (its service is ``<node>/reset``).
 DEFAULT_NODE = "/" + SIM_NODE_NAME
@@ -38,7 +37,8 @@ DEFAULT_TIMEOUT_S = 5.0
 
 
 def course_period(course, prev_state, state, target, steps_since_pass, max_steps,
-                  progress_weight=course_mod.PROGRESS_WEIGHT_PER_M, rules=course_mod.COURSE_RULES):
+                  progress_weight=course_rules.PROGRESS_WEIGHT_PER_M,
+                  rules=course_rules.COURSE_RULES):
     """One period of an episode from two course-frame states (8,), as
     :class:`gate_sim.course_vec_env.VecGateCourse` steps it (:func:`gate_sim.course.period_one`),
     then the timeout after ``max_steps`` periods without a pass.
@@ -52,10 +52,11 @@ def course_period(course, prev_state, state, target, steps_since_pass, max_steps
 def _period(course, prev_state, state, target, steps_since_pass, max_steps, progress_weight,
             rules):
     """:func:`course_period`, plus the state's first five observation values in the frame of
-    the target the period started with (:func:`gate_sim.course.period_tables`)."""
+    the target the period started with (:func:`gate_sim.core.course_rules.period_tables`)."""
     p = prev_state
-    reward, outcome, passed, frame = course_mod.period_tables(
-        course_mod.course_tables(course), float(p[0]), float(p[1]), float(p[2]), state, int(target),
+    reward, outcome, passed, frame = course_rules.period_tables(
+        course_rules.course_tables(course), float(p[0]), float(p[1]), float(p[2]), state,
+        int(target),
         rules, progress_weight)
     since = 0 if passed else int(steps_since_pass) + 1
     return reward, int(apply_timeout(outcome, since, int(max_steps))), bool(passed), since, frame
@@ -109,10 +110,10 @@ def wait_for_master(timeout_s):
 
 
 class GateBridgeEnv(gym.Env):
-    """The gate task through a gate_sim node in lockstep mode (:mod:`gate_sim.lockstep_node`).
+    """The gate task through a gate_sim node in lockstep mode (:mod:`gate_sim.ros.lockstep_node`).
 
     * ``step(action)``: the normalised action in the target gate's frame ->
-      :func:`gate_sim.frames.action_to_world_command` (clipped, scaled, world ENU) -> one
+      :func:`gate_sim.core.frames.action_to_world_command` (clipped, scaled, world ENU) -> one
       ``TwistStamped`` on ``CMD_TOPIC``; the answer is the next pose + velocity pair (same
       ``header.stamp``), turned into the float32 observation (the single gate: the gate-frame
       state).
@@ -148,7 +149,7 @@ class GateBridgeEnv(gym.Env):
     def __init__(self, gate_x=0.0, gate_y=0.0, gate_z=0.0, gate_yaw=0.0, body="drone",
                  node=DEFAULT_NODE, config=None, timeout_s=DEFAULT_TIMEOUT_S, strict=False,
                  connect=True, frame_id=WORLD_FRAME, course=None, observation="gate",
-                 progress_weight=course_mod.PROGRESS_WEIGHT_PER_M):
+                 progress_weight=course_rules.PROGRESS_WEIGHT_PER_M):
         self.gate = GatePose(float(gate_x), float(gate_y), float(gate_z), float(gate_yaw))
         self.body = str(body)
         self.node = "/" + str(node).strip("/")
@@ -159,9 +160,9 @@ class GateBridgeEnv(gym.Env):
         self.strict = bool(strict)
         self.frame_id = frame_id
         #: course mode: where each episode's course comes from (None: the single gate)
-        self.course_source = None if course is None else course_mod.parse_course_arg(course)
+        self.course_source = None if course is None else course_source.parse_course_arg(course)
         self.layout = observation
-        self.obs_names = course_mod.obs_layout_names(observation)
+        self.obs_names = course_obs.obs_layout_names(observation)
         if self.course_source is None and observation != "gate":
             raise ValueError("observation %r needs a course (the single-gate bridge gives the "
                              "paper's 8 values)" % (observation,))
@@ -175,17 +176,17 @@ class GateBridgeEnv(gym.Env):
         # in the world frame, asked for at each reset.
         src = self.course_source
         if src is None:
-            paper = course_mod.parse_course_arg("paper", config=self.config).fixed
-            self.rules, self.origin = course_mod.PAPER_RULES, self.gate
+            paper = course_source.parse_course_arg("paper", config=self.config).fixed
+            self.rules, self.origin = course_rules.PAPER_RULES, self.gate
             self._weight = self.rules.progress_weight
             self._course_request, self._courses, self._info_keys = "", {"": paper}, ()
             self.observation_space = observation_space(self.config)
         else:
-            from gate_sim.course_env import course_observation_space
+            from gate_sim.envs.course_env import course_observation_space
 
-            self.rules, self._weight = course_mod.COURSE_RULES, self.progress_weight
+            self.rules, self._weight = course_rules.COURSE_RULES, self.progress_weight
             self.origin = GatePose()  #: the course frame's pose in the world
-            self._course_request = (course_mod.course_to_yaml(src.fixed) if src.fixed is not None
+            self._course_request = (course_file.course_to_yaml(src.fixed) if src.fixed is not None
                                     else src.label)
             self._courses = {}  # the node's course_yaml -> Course
             self._info_keys = ("target", "gates_passed", "n_gates", "course", "passed")
@@ -493,7 +494,7 @@ class GateBridgeEnv(gym.Env):
                     "lockstep mode course-aware (rebuild the workspace)?" % self.reset_service)
             import yaml
 
-            c = course_mod.course_from_dict(yaml.safe_load(text),
+            c = course_file.course_from_dict(yaml.safe_load(text),
                                             source="%s (%s)" % (resp.course, self.reset_service))
             if len(self._courses) > 64:  # keep the single gate's answer ""
                 self._courses = {k: v for k, v in self._courses.items() if not k}
@@ -503,7 +504,7 @@ class GateBridgeEnv(gym.Env):
     def _observe(self, frame=None):
         """The observation of the last state (float64; its first 8 values: :attr:`last_state`;
         ``frame``: its first five, if at hand)."""
-        obs = course_mod.observe_one(self.course, self._frame_state, self.target, self.layout,
+        obs = course_obs.observe_one(self.course, self._frame_state, self.target, self.layout,
                                      frame)
         self.last_state = obs[:spec.STATE_DIM].copy()
         return obs
@@ -521,7 +522,7 @@ class GateBridgeEnv(gym.Env):
             raise RuntimeError("the episode has ended (terminated or truncated): "
                                "call reset() first")
         act = check_action(action)
-        from gate_sim.ros_conversions import command_to_twist_stamped
+        from gate_sim.ros.ros_conversions import command_to_twist_stamped
 
         # the action in the target gate's frame, turned into the course frame, then the world
         cmd = frames.gate_command_to_world(
@@ -565,7 +566,7 @@ class GateBridgeEnv(gym.Env):
 
 def world_state_of(pose_msg, twist_msg):
     """Pose + velocity messages -> the world state ``[x, y, z, yaw, vx, vy, vz, yaw_rate]``."""
-    from gate_sim.ros_conversions import pose_to_numpy, twist_to_numpy
+    from gate_sim.ros.ros_conversions import pose_to_numpy, twist_to_numpy
 
     position, yaw = pose_to_numpy(pose_msg)
     velocity, yaw_rate = twist_to_numpy(twist_msg)
@@ -578,7 +579,7 @@ def node_params_kwargs(node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S):
     """Constructor keywords (gate pose, body, config) from the gate_sim node's parameters."""
     rospy = ensure_ros_node()
     wait_for_master(timeout_s)
-    from gate_sim.sim_params import read_params
+    from gate_sim.ros.sim_params import read_params
 
     prefix = "/" + str(node).strip("/") + "/"
     p = read_params(lambda name, default: rospy.get_param(prefix + name, default))

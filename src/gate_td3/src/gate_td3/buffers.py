@@ -12,7 +12,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 import torch
 
-from gate_sim import spec
+from gate_sim.core import spec
 
 
 class ReplayBatch(NamedTuple):

@@ -42,9 +42,9 @@ class TrainConfig:
     sim: Dict[str, Any] = field(default_factory=dict)  #: gate_sim SimConfig overrides
     #: race course (issue 11, docs/course.md): "" = the paper's single-gate task (VecGateFlight),
     #: else a shipped course name, a course YAML path or "random:N" (a new random N-gate course
-    #: per episode, gate_sim.course_vec_env.VecGateCourse)
+    #: per episode, gate_sim.envs.course_vec_env.VecGateCourse)
     course: str = ""
-    #: observation layout (gate_sim.course.OBS_LAYOUTS): "gate" = the paper's 8 inputs,
+    #: observation layout (gate_sim.core.course_obs.OBS_LAYOUTS): "gate" = the paper's 8 inputs,
     #: "gate+next" = 12 (plus the next gate's pose in the current gate's frame)
     observation: str = "gate"
 
@@ -152,7 +152,7 @@ class TrainConfig:
         self.update_impl = check_update_impl(self.update_impl, stacklevel=4)
         if not isinstance(self.sim, dict):
             raise ValueError("sim must be a mapping of gate_sim config keys")
-        from gate_sim.course import OBS_LAYOUTS
+        from gate_sim.core.course_obs import OBS_LAYOUTS
 
         if self.observation not in OBS_LAYOUTS:
             raise ValueError("observation must be one of %s, got %r"
@@ -164,7 +164,7 @@ class TrainConfig:
     @property
     def obs_dim(self) -> int:
         """Observation size of :attr:`observation` (8 or 12): the replay buffer's and the nets'."""
-        from gate_sim.course import obs_layout_names
+        from gate_sim.core.course_obs import obs_layout_names
 
         return len(obs_layout_names(self.observation))
 
@@ -199,7 +199,7 @@ INHERIT_KEY = "inherit"
 def presets_dir():
     """The folder of the preset files: ``src/gate_td3/presets`` next to this source (source and
     devel space), else ``<prefix>/share/gate_td3/presets`` of an install (as
-    :func:`gate_sim.course.courses_dir`)."""
+    :func:`gate_sim.core.course_file.courses_dir`)."""
     here = os.path.dirname(os.path.abspath(__file__))
     source = os.path.normpath(os.path.join(here, "..", "..", "presets"))
     installed = os.path.normpath(os.path.join(here, "..", "..", "..", "..", "share", "gate_td3",

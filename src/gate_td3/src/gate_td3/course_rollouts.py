@@ -1,7 +1,7 @@
 """The race-course names of :mod:`gate_td3.rollouts` (the one rollout loop and summary)."""
 from __future__ import annotations
 
-from gate_sim import spec
+from gate_sim.core import spec
 
 from .rollouts import COURSE, lap_time_vs, run_controller, summarize  # noqa: F401
 

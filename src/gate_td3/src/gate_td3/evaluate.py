@@ -19,12 +19,11 @@ import sys
 import time
 from typing import List
 
-from gate_sim.config import SimConfig
-from gate_sim.course import CourseError
+from gate_sim.core.course_file import CourseError
+from gate_sim.core.sim_config import SimConfig
 
 from . import report
 from .cli_args import command_line_args, parse_key_values
-from .controllers import Controller, ControllerError, PolicyLoadError, load_controller
 from .rollouts import (
     PAPER,
     SWEEP_DEFAULTS,
@@ -36,6 +35,7 @@ from .rollouts import (
     summarize,
 )
 from .run_folder import writable_dir_problem
+from .torch_policy import Controller, ControllerError, PolicyLoadError, load_controller
 
 
 class EvalError(RuntimeError):

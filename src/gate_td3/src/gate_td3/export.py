@@ -24,8 +24,8 @@ import time
 import numpy as np
 import torch
 
-from gate_sim import spec
-from gate_sim.course import OBS_LAYOUTS, OBS_UNITS
+from gate_sim.core import spec
+from gate_sim.core.course_obs import OBS_LAYOUTS, OBS_UNITS
 
 from .networks import OBS_DIMS
 
@@ -63,8 +63,8 @@ def layout_of(obs_dim):
 def check_observation_range(obs_dim=spec.STATE_DIM):
     """(low, high) float32 (obs_dim,) box of the export check's observations.
 
-    Positions within :data:`gate_sim.spec.BOUNDS_M`, yaw within [-pi, pi], linear and yaw rates
-    within twice the command limits (:data:`gate_sim.spec.ACTION_SCALE`), the same velocity
+    Positions within :data:`gate_sim.core.spec.BOUNDS_M`, yaw within [-pi, pi], linear and yaw rates
+    within twice the command limits (:data:`gate_sim.core.spec.ACTION_SCALE`), the same velocity
     range as the simulator's observation space: a superset of what a flight sees. For 12 inputs
     the next gate's pose within :data:`NEXT_GATE_CHECK_LOW` / ``_HIGH`` follows.
     """

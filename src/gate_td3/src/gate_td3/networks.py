@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gate_sim import spec
+from gate_sim.core import spec
 
 #: Fixed input scaling: roughly the half range of each observation entry (m, rad, m/s, rad/s).
 OBS_SCALE = np.array([5.0, 3.0, 2.0, np.pi / 2, 2.0, 2.0, 1.0, np.pi / 2], dtype=np.float32)

@@ -14,8 +14,8 @@ from typing import Dict, List
 
 import numpy as np
 
-from gate_sim import spec
-from gate_sim.reward import OUTCOMES
+from gate_sim.core import spec
+from gate_sim.core.reward import OUTCOMES
 
 #: Table rows: (summary key, label, format).
 METRICS = (
@@ -280,7 +280,7 @@ def plot_course_trajectories(path, panels: List, ncols=3):
     plt = _plt()
     from matplotlib.lines import Line2D
 
-    from gate_sim.course import COURSE_OUTCOMES, FINISHED
+    from gate_sim.core.course_rules import COURSE_OUTCOMES, FINISHED
 
     ncols = max(1, min(ncols, len(panels)))
     nrows = int(math.ceil(len(panels) / ncols))

@@ -3,7 +3,8 @@
 The one rollout loop and summary of the trainer's evaluations and the evaluator's tables
 (docs/evaluation.md, docs/course.md "Evaluation") on :class:`gate_sim.course_vec_env.VecGateCourse`.
 A :class:`Task` is configuration: the paper's single gate (:data:`PAPER`, what
-:class:`gate_sim.vec_env.VecGateFlight` configures) or race courses (:func:`course_task`). Drone
+:class:`gate_sim.envs.course_vec_env.VecGateFlight` configures) or race courses
+(:func:`course_task`). Drone
 ``i`` of a run is seeded ``seed + i`` (its course drawn first), so policies flown with the same
 seed meet the same courses and noise. Returns are the task's reward, unscaled.
 """
@@ -16,16 +17,12 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from gate_sim import spec
-from gate_sim.config import SimConfig
-from gate_sim.course import (
-    COURSE_RULES,
-    PAPER_RULES,
-    Rules,
-    parse_course_arg,
-)
-from gate_sim.course_vec_env import VecGateCourse
-from gate_sim.reward import SUCCESS
+from gate_sim.core import spec
+from gate_sim.core.course_rules import COURSE_RULES, PAPER_RULES, Rules
+from gate_sim.core.course_source import parse_course_arg
+from gate_sim.core.reward import SUCCESS
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_vec_env import VecGateCourse
 
 #: Summary row of the single gate (:func:`summarize`): outcome shares (%), time to gate (s,
 #: successes), centre offset and |yaw| at the gate, return.
@@ -74,7 +71,7 @@ COURSE = Task("random:5", COURSE_RULES, None, COURSE_ROW, "course")
 
 def course_task(course) -> Task:
     """:data:`COURSE` on ``course`` (parsed now: a bad one raises
-    :class:`gate_sim.course.CourseError`, named); a :class:`Task` is returned as is."""
+    :class:`gate_sim.core.course_file.CourseError`, named); a :class:`Task` is returned as is."""
     if isinstance(course, Task):
         return course
     return dataclasses.replace(COURSE, course=parse_course_arg(course))

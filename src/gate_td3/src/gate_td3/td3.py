@@ -28,7 +28,7 @@ from typing import Dict
 import numpy as np
 import torch
 
-from gate_sim import spec
+from gate_sim.core import spec
 
 from .buffers import ReplayBatch, as_replay_batch
 from .config import check_update_impl

@@ -80,7 +80,7 @@ def resolve_config(args) -> TrainConfig:
 
 def load_sim_overrides(path):
     """gate_sim config keys from a YAML file (optionally under ``gate_sim:``), validated."""
-    from gate_sim.config import SimConfig
+    from gate_sim.core.sim_config import SimConfig
 
     try:
         with open(path) as f:
@@ -205,8 +205,8 @@ def report_exported(run_dir, cfg):
     path = os.path.join(run_dir, "actor.pt")
     if cfg.report_episodes <= 0 or not os.path.isfile(path):
         return None
-    from .controllers import load_torch
     from .selection import REPORT_SEED_OFFSET
+    from .torch_policy import load_torch
     from .trainer import evaluate_config
 
     actor = load_torch(path, action_repeat=cfg.action_repeat)

@@ -1,6 +1,6 @@
 """The TD3 training loop (Algorithm 2), independent of the backend (docs/training.md).
 
-A backend is any object with the :class:`gate_sim.vec_env.VecGateFlight` interface:
+A backend is any object with the :class:`gate_sim.envs.course_vec_env.VecGateFlight` interface:
 ``num_envs``, ``reset(seed) -> (obs, info)`` and ``step(actions, repeat) -> (obs, reward,
 terminated, truncated, info)`` with same-step autoreset and ``info["final_observation"]`` /
 ``info["done_index"]`` for finished drones (:mod:`gate_td3.backends`).
@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 import gate_td3
-from gate_sim import spec
+from gate_sim.core import spec
 
 from .action_noise import OUNoise
 from .buffers import NStepWindow, ReplayBuffer

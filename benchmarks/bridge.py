@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 
-from gate_sim.interface import SIM_NODE_NAME
+from gate_sim.ros.interface import SIM_NODE_NAME
 
 from . import sim, table
 

@@ -92,9 +92,10 @@ class CourseGoals:
     def measure(self):
         if self.results is not None:
             return self.results
-        from gate_sim.course import named_courses, parse_course_arg
-        from gate_td3.controllers import load_controller
+        from gate_sim.core.course_file import named_courses
+        from gate_sim.core.course_source import parse_course_arg
         from gate_td3.rollouts import evaluate_controller, lap_time_vs, run_controller, summarize
+        from gate_td3.torch_policy import load_controller
 
         res = {"train": None}
         policy = self.policy
@@ -201,7 +202,7 @@ def _train_row(goals):
 
 def register_rows(policy=None, episodes=1000, train=False, max_minutes=20.0):
     """The goal rows (group ``course``); they share one :class:`CourseGoals` measurement."""
-    from gate_sim.course import named_courses
+    from gate_sim.core.course_file import named_courses
 
     goals = CourseGoals(policy, episodes, train, max_minutes)
     if train:

@@ -16,9 +16,9 @@ import time
 import numpy as np
 
 from gate_policy.flight import FLY, WAIT_OFFBOARD, FlightCore, FlightParams
-from gate_sim import frames, spec
-from gate_sim.frames import GatePose
-from gate_sim.interface import MAVROS_FRAME, POLICY_NODE_NAME
+from gate_sim.core import frames, spec
+from gate_sim.core.frames import GatePose
+from gate_sim.ros.interface import MAVROS_FRAME, POLICY_NODE_NAME
 
 from . import table
 
@@ -37,7 +37,7 @@ def bench_pipeline(controller=None, n=5000, warmup=200, gate=None, seed=0):
     """
     from geometry_msgs.msg import PoseStamped, TwistStamped
 
-    from gate_sim import ros_conversions as rc
+    from gate_sim.ros import ros_conversions as rc
 
     if controller is None:
         from gate_policy.pd import PDController

@@ -13,10 +13,9 @@ import sys
 
 import numpy as np
 
-from gate_sim.course import FINISHED
-from gate_sim.course_vec_env import VecGateCourse
-from gate_sim.reward import OUTCOMES, SUCCESS
-from gate_sim.vec_env import VecGateFlight
+from gate_sim.core.course_rules import FINISHED
+from gate_sim.core.reward import OUTCOMES, SUCCESS
+from gate_sim.envs.course_vec_env import VecGateCourse, VecGateFlight
 
 from . import table
 
@@ -106,7 +105,7 @@ def _kind(stochastic):
 def _single_raw(stochastic, policy):
     def row(seconds):
         _need_gymnasium()
-        from gate_sim.env import GateFlightEnv
+        from gate_sim.envs.env import GateFlightEnv
 
         rate, note = single_rate(GateFlightEnv(stochastic=stochastic), policy, seconds)
         return ("single GateFlightEnv (raw), %s, %s" % (_kind(stochastic), policy), rate,

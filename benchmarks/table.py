@@ -15,7 +15,7 @@ from typing import Callable, List, Optional
 
 import numpy as np
 
-from gate_sim import spec
+from gate_sim.core import spec
 
 
 class SkipRow(Exception):

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Write the files generated from the ROS parameter declarations (gate_sim.param_decl):
+"""Write the files generated from the ROS parameter declarations (gate_sim.ros.param_decl):
 ``src/gate_policy/config/gate_policy.yaml`` and ``src/gate_sim/config/gate_sim.yaml``, and the
 parameter tables in docs/flight.md (between their ``BEGIN generated`` / ``END generated``
 markers).
@@ -18,7 +18,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 def generated(root=ROOT):
     """``{path relative to root: the text it must have}``."""
     from gate_policy import node_params
-    from gate_sim import param_decl, sim_params
+    from gate_sim.ros import param_decl, sim_params
 
     out = {
         "src/gate_policy/config/gate_policy.yaml": param_decl.render_yaml(

@@ -86,7 +86,8 @@ frozen_pose_frames: 25    # more identical poses in a row than this while comman
 stale_velocity_s: 0.5     # s: no mavros velocity for longer than this: HOLD (velocity_source
                           # mavros)
 # m: geofence box in the gate frame, rows x, y, z: [min, max]: HOLD outside; default the simulation
-# bounds (gate_sim.core.spec.BOUNDS_M), mapped into the world through the gate frame (not on a course)
+# bounds (gate_sim.core.spec.BOUNDS_M), mapped into the world through the gate frame (not on a
+# course)
 geofence_gate: [[-10.0, 2.0], [-3.0, 3.0], [-1.5, 2.5]]
 geofence_world: []        # m: optional extra box in the world ENU frame, same layout ([] = none),
                           # e.g. the lab's walls: [[-4, 4], [-3, 3], [0.2, 2.8]]; on a course:

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Write the files generated from the ROS parameter declarations (gate_sim.ros.param_decl):
 ``src/gate_policy/config/gate_policy.yaml`` and ``src/gate_sim/config/gate_sim.yaml``, and the
-parameter tables in docs/flight.md (between their ``BEGIN generated`` / ``END generated``
-markers).
+parameter tables in docs/flight.md and docs/sysid.md (between their ``BEGIN generated`` / ``END
+generated`` markers).
 
 ``python3 scripts/gen_params.py`` (inside ``source scripts/env.sh``) rewrites them;
 ``--check`` only reports the stale ones (exit 1). ``tests/test_params_generated.py`` runs the
@@ -17,7 +17,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def generated(root=ROOT):
     """``{path relative to root: the text it must have}``."""
-    from gate_policy import node_params
+    from gate_policy import cmd_vel_marker, node_params, step_test_node
     from gate_sim.ros import param_decl, sim_params
 
     out = {
@@ -29,10 +29,16 @@ def generated(root=ROOT):
     doc = "docs/flight.md"
     with open(os.path.join(root, doc)) as f:
         text = f.read()
-    for key, table in (("gate_policy", node_params.PARAMS), ("gate_sim", sim_params.PARAMS)):
+    for key, table in (("gate_policy", node_params.PARAMS), ("gate_sim", sim_params.PARAMS),
+                       ("cmd_vel_marker", cmd_vel_marker.PARAMS)):
         text = param_decl.replace_block(text, key + " parameters",
                                         param_decl.render_markdown(table))
     out[doc] = text
+    doc = "docs/sysid.md"
+    with open(os.path.join(root, doc)) as f:
+        text = f.read()
+    out[doc] = param_decl.replace_block(text, "step_test parameters",
+                                        param_decl.render_markdown(step_test_node.PARAMS))
     return out
 
 

@@ -61,6 +61,33 @@ def test_gate_sim_node_declares_every_param_it_reads():
     assert asked == declared
 
 
+def test_step_test_node_declares_every_param_it_reads():
+    from gate_policy import step_test_node
+    from gate_policy.step_test import StepTestParams
+
+    declared = _names(step_test_node.PARAMS)
+    assert {f.name for f in dataclasses.fields(StepTestParams)} <= declared
+    assert _read_names(step_test_node.read_params) == declared
+    # with nothing set the node gets the declared defaults
+    params, settings = step_test_node.read_params({}.get)
+    assert params == StepTestParams()
+    assert settings["rate"] == param_decl.defaults(step_test_node.PARAMS)["rate"]
+
+
+def test_cmd_vel_marker_declares_every_param_it_reads():
+    from gate_policy import cmd_vel_marker
+    from gate_sim.ros.interface import ParamError
+
+    assert _read_names(cmd_vel_marker.read_params) == _names(cmd_vel_marker.PARAMS)
+    p = cmd_vel_marker.read_params({}.get)
+    assert (p["scale"], p["rate"], p["lifetime"]) == (0.5, 20.0, 0.5)
+    assert p["pose_topic"] == "/vrpn_client_node/drone/pose"
+    with pytest.raises(ParamError, match="scale"):
+        cmd_vel_marker.read_params({"scale": 0.0}.get)
+    with pytest.raises(ParamError, match="rate"):
+        cmd_vel_marker.read_params({"rate": "fast"}.get)
+
+
 def _norm(settings):
     """Settings comparable across tuples and lists (a dict: as JSON text)."""
     if isinstance(settings, dict):

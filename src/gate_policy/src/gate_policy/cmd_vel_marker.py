@@ -2,14 +2,41 @@
 
 RViz (Noetic) has no TwistStamped display: each setpoint on ``~cmd_topic`` becomes a Marker ARROW
 on ``~marker`` from the latest ``~pose_topic`` pose, ``~scale`` s of travel long (DELETE for a
-zero command; ``~rate``, ``~lifetime``). Used by ``rviz.launch``; docs/flight.md.
+zero command; ``~rate``, ``~lifetime``; :data:`PARAMS`). Used by ``rviz.launch``; docs/flight.md.
 """
 from __future__ import annotations
 
 import math
 import sys
 
-from gate_sim.ros import interface
+from gate_sim.ros import interface, param_decl
+from gate_sim.ros.param_decl import Param
+
+#: The node's parameters, each declared once (the table in docs/flight.md is generated from it).
+PARAMS = (
+    Param("body", "drone", "rigid-body name: the pose topic is /vrpn_client_node/<body>/pose"),
+    Param("cmd_topic", interface.CMD_TOPIC, "the setpoints to draw"),
+    Param("pose_topic", "", "pose the arrow starts at; empty: the body's OptiTrack topic"),
+    Param("scale", 0.5, "arrow length per m/s of command (seconds of travel)", unit="s"),
+    Param("rate", 20.0, "most markers per second (0: every setpoint)", unit="Hz"),
+    Param("lifetime", 0.5, "marker lifetime in RViz", unit="s"),
+)
+
+
+def read_params(get):
+    """``{name: value}`` of :data:`PARAMS` from ``get(name, default)``.
+
+    :raises interface.ParamError: a bad parameter."""
+    d = param_decl.defaults(PARAMS)
+    body = interface.base_name("body", get("body", d["body"]))
+    return {
+        "cmd_topic": str(get("cmd_topic", d["cmd_topic"])),
+        "pose_topic": get("pose_topic", d["pose_topic"]) or interface.pose_topic(body),
+        "scale": interface.number("scale", get("scale", d["scale"]), positive=True),
+        "rate": interface.number("rate", get("rate", d["rate"]), minimum=0.0),
+        "lifetime": interface.number("lifetime", get("lifetime", d["lifetime"]),
+                                    minimum=0.0),
+    }
 
 #: Arrow colour (RGBA 0-1): orange, unlike the drone (blue) and the gate (maroon).
 ARROW_RGBA = (1.0, 0.55, 0.0, 1.0)
@@ -56,13 +83,13 @@ def main():
     from visualization_msgs.msg import Marker
 
     rospy.init_node("cmd_vel_marker")
-    get = interface.private_getter()
-    body = get("body", "drone")
-    cmd_topic = get("cmd_topic", interface.CMD_TOPIC)
-    pose_topic = get("pose_topic", "") or interface.pose_topic(body)
-    scale = float(get("scale", 0.5))
-    rate = float(get("rate", 20.0))
-    lifetime = float(get("lifetime", 0.5))
+    try:
+        p = read_params(interface.private_getter())
+    except interface.ParamError as e:
+        rospy.logfatal("cmd_vel_marker: bad parameter: %s", e)
+        return interface.EXIT_BAD_PARAM
+    cmd_topic, pose_topic, scale = p["cmd_topic"], p["pose_topic"], p["scale"]
+    rate, lifetime = p["rate"], p["lifetime"]
     min_period = rospy.Duration(1.0 / rate) if rate > 0 else rospy.Duration(0)
     pub = rospy.Publisher("~marker", Marker, queue_size=1)
     state = {"pose": None, "last": None}

@@ -13,6 +13,7 @@ from typing import Any, Dict, List, Optional, Tuple
 import numpy as np
 
 from gate_sim.core import spec
+from gate_sim.ros.param_decl import param
 
 AXES = ("vx", "vy", "vz", "yaw_rate")
 OFFBOARD = "OFFBOARD"
@@ -45,38 +46,33 @@ def _four(value, name, positive=True):
 class StepTestParams:
     """Parameters of :class:`StepTestCore` (SI units); defaults are the paper-style test."""
 
-    #: axes to test, in order (names from AXES)
-    axes: Tuple[str, ...] = AXES
-    #: step height per axis (vx, vy, vz, yaw_rate): m/s and rad/s, at most MAX_STEP
-    step: Tuple[float, ...] = (0.5, 0.5, 0.3, 0.5)
-    #: length of each +step and -step per axis, s
-    step_s: Tuple[float, ...] = (1.5, 1.5, 1.0, 1.0)
-    #: zero command after each step (the open-loop decay), s
-    zero_s: float = 1.0
-    #: position hold between axes, s
-    hold_s: float = 2.0
-    #: position hold at the start before the first step, s
-    settle_s: float = 1.0
-    #: times the whole axis sequence is flown
-    repeat: int = 1
-    #: position-hold gains (1/s) and limits (m/s, rad/s)
-    kp_pos: float = 1.0
-    kp_yaw: float = 1.0
-    hold_max_speed: float = 0.5
-    hold_max_yaw_rate: float = 0.5
-    #: half sizes of the safety box around the start (x, y, z), m
-    box_m: Tuple[float, ...] = (1.5, 1.5, 1.5)
-    #: a pose older than this is stale, s
-    stale_pose_s: float = 0.2
-    #: zero setpoints streamed before any OFFBOARD / arming request, s (>= 1)
-    stream_zero_s: float = 1.5
-    #: request OFFBOARD / arming once the zero stream is done (sim; on the vehicle: the pilot)
-    auto_offboard: bool = False
-    auto_arm: bool = False
-    #: minimum time between two requests of the same kind, s
-    request_interval_s: float = 1.0
-    #: mode requested at DONE and on ABORT (PX4 custom mode)
-    hold_mode: str = "AUTO.LOITER"
+    axes: Tuple[str, ...] = param(AXES, doc="axes to test, in order (names from AXES: vx, vy, "
+                                  "vz, yaw_rate; a list or a comma-separated text)")
+    step: Tuple[float, ...] = param((0.5, 0.5, 0.3, 0.5), unit="m/s, rad/s",
+                                    doc="step height per axis (vx, vy, vz, yaw_rate), at most "
+                                        "half the trained limit")
+    step_s: Tuple[float, ...] = param((1.5, 1.5, 1.0, 1.0), unit="s",
+                                      doc="length of each +step and -step per axis")
+    zero_s: float = param(1.0, unit="s", doc="zero command after each step (the open-loop decay)")
+    hold_s: float = param(2.0, unit="s", doc="position hold between axes")
+    settle_s: float = param(1.0, unit="s", doc="position hold at the start, before the first step")
+    repeat: int = param(1, doc="times the whole axis sequence is flown")
+    kp_pos: float = param(1.0, unit="1/s", doc="position-hold gain")
+    kp_yaw: float = param(1.0, unit="1/s", doc="yaw-hold gain")
+    hold_max_speed: float = param(0.5, unit="m/s", doc="speed limit of the position hold")
+    hold_max_yaw_rate: float = param(0.5, unit="rad/s", doc="yaw-rate limit of the position hold")
+    box_m: Tuple[float, ...] = param((1.5, 1.5, 1.5), unit="m",
+                                     doc="half sizes (x, y, z) of the safety box around the start")
+    stale_pose_s: float = param(0.2, unit="s", doc="a pose older than this is stale (ABORT)")
+    stream_zero_s: float = param(1.5, unit="s", doc="zero setpoints streamed before any OFFBOARD "
+                                 "/ arming request (>= 1)")
+    auto_offboard: bool = param(False, doc="request OFFBOARD once the zero stream is done (sim; on "
+                                "the vehicle: the pilot switches)")
+    auto_arm: bool = param(False, doc="request arming once the zero stream is done (sim)")
+    request_interval_s: float = param(1.0, unit="s",
+                                      doc="minimum time between two requests of the same kind")
+    hold_mode: str = param("AUTO.LOITER", doc="mode requested at DONE and on ABORT (PX4 custom "
+                           "mode)")
 
     def __post_init__(self):
         axes = self.axes

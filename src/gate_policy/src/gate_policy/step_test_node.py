@@ -1,9 +1,9 @@
 """The step test's ROS node (``rosrun gate_policy step_test``): :mod:`gate_policy.step_test`.
 
 Pose and ``/mavros/state`` in; setpoints (``~rate``, from the first tick), ``~status`` and FCU
-requests out. Parameters: the :class:`StepTestParams` fields plus ``body``, ``pose_topic``,
-``rate``, ``frame_id``, ``exit_when_done``; docs/sysid.md. Exit status: 0 done, 1 aborted, 2 a
-bad parameter.
+requests out. Parameters: :data:`PARAMS` (the :class:`StepTestParams` fields plus ``body``,
+``pose_topic``, ``rate``, ``frame_id``, ``exit_when_done``; the table in docs/sysid.md is generated
+from it). Exit status: 0 done, 1 aborted, 2 a bad parameter.
 """
 from __future__ import annotations
 
@@ -13,8 +13,9 @@ import time
 from dataclasses import fields
 
 from gate_sim.core import spec
-from gate_sim.ros import interface
+from gate_sim.ros import interface, param_decl
 from gate_sim.ros.interface import ParamError
+from gate_sim.ros.param_decl import Param
 
 from .fcu_requests import FcuRequests
 from .step_test import ABORT, StepTestCore, StepTestParams
@@ -22,6 +23,17 @@ from .step_test import ABORT, StepTestCore, StepTestParams
 NODE_NAME = "step_test"
 #: Exit status when the test ended in ABORT.
 EXIT_ABORTED = 1
+
+#: The node's parameters, each declared once (the test's on :class:`StepTestParams`).
+PARAMS = tuple(param_decl.from_field(StepTestParams, n)
+               for n in param_decl.field_params(StepTestParams)) + (
+    Param("body", "drone", "rigid-body name: the pose topic is /vrpn_client_node/<body>/pose"),
+    Param("pose_topic", "", "pose topic; empty: the body's OptiTrack topic"),
+    Param("rate", 1.0 / spec.TS_S, "setpoint rate", unit="Hz"),
+    Param("frame_id", interface.WORLD_FRAME, "frame_id of the setpoints"),
+    Param("exit_when_done", True, "exit when the test is done and the FCU has left OFFBOARD"),
+)
+_DEFAULTS = param_decl.defaults(PARAMS)
 
 
 def read_params(get):
@@ -39,12 +51,14 @@ def read_params(get):
         params = StepTestParams.from_dict(d)
     except (TypeError, ValueError) as e:
         raise ParamError(str(e))
-    body = interface.base_name("body", get("body", "drone"))
+    dflt = _DEFAULTS
+    body = interface.base_name("body", get("body", dflt["body"]))
     settings = {
-        "pose_topic": get("pose_topic", "") or interface.pose_topic(body),
-        "rate": interface.number("rate", get("rate", 1.0 / spec.TS_S), positive=True),
-        "frame_id": str(get("frame_id", interface.WORLD_FRAME)),
-        "exit_when_done": interface.boolean("exit_when_done", get("exit_when_done", True)),
+        "pose_topic": get("pose_topic", dflt["pose_topic"]) or interface.pose_topic(body),
+        "rate": interface.number("rate", get("rate", dflt["rate"]), positive=True),
+        "frame_id": str(get("frame_id", dflt["frame_id"])),
+        "exit_when_done": interface.boolean("exit_when_done",
+                                            get("exit_when_done", dflt["exit_when_done"])),
     }
     return params, settings
 

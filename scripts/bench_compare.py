@@ -4,8 +4,10 @@ median of every row, with the speed ratio new / old (old / new for times).
 
 ``python3 scripts/bench_compare.py OLD_TREE NEW_TREE [--rounds 5] [--out DIR]``. Each tree is a
 checkout with its own catkin build (for another commit: ``git worktree add /tmp/old REV`` and
-``ln -s $PWD/.venv /tmp/old/.venv``; ``make bench`` builds it). ``--parse DIR`` only reads the
-``old_*.txt`` / ``new_*.txt`` outputs of an earlier run. Time nothing else while it runs.
+``ln -s $PWD/.venv /tmp/old/.venv``; ``make bench`` builds it). More trees interleave too, named
+by ``--tags`` (default ``old,new``; e.g. three trees ``--tags base17,base18,new``). ``--parse DIR
+[--pair OLD,NEW]`` only reads the ``OLD_*.txt`` / ``NEW_*.txt`` outputs of an earlier run (default
+``old,new``). Time nothing else while it runs.
 """
 import argparse
 import glob
@@ -33,11 +35,11 @@ def read_table(path):
     return rows
 
 
-def table(out_dir):
-    old = [read_table(p) for p in sorted(glob.glob(os.path.join(out_dir, "old_*.txt")))]
-    new = [read_table(p) for p in sorted(glob.glob(os.path.join(out_dir, "new_*.txt")))]
+def table(out_dir, old_tag="old", new_tag="new"):
+    old = [read_table(p) for p in sorted(glob.glob(os.path.join(out_dir, old_tag + "_*.txt")))]
+    new = [read_table(p) for p in sorted(glob.glob(os.path.join(out_dir, new_tag + "_*.txt")))]
     if not old or not new:
-        raise SystemExit("no old_*.txt / new_*.txt in %s" % out_dir)
+        raise SystemExit("no %s_*.txt / %s_*.txt in %s" % (old_tag, new_tag, out_dir))
     lines = ["| row | unit | old median | new median | speed new/old |",
              "|---|---|---:|---:|---:|"]
     below = 0
@@ -57,26 +59,29 @@ def table(out_dir):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("old", nargs="?")
-    p.add_argument("new", nargs="?")
+    p.add_argument("trees", nargs="*", help="OLD_TREE NEW_TREE (or more, with --tags)")
+    p.add_argument("--tags", default="old,new", help="a name per tree (comma-separated)")
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--out", default="bench_compare")
     p.add_argument("--parse", metavar="DIR", help="only print the table of an earlier run")
+    p.add_argument("--pair", default="old,new", help="with --parse: the two tags to compare")
     args = p.parse_args(argv)
     if args.parse:
-        print(table(args.parse))
+        old_tag, new_tag = args.pair.split(",")
+        print(table(args.parse, old_tag, new_tag))
         return 0
-    if not (args.old and args.new):
-        p.error("give OLD_TREE and NEW_TREE (or --parse DIR)")
+    tags = args.tags.split(",")
+    if len(args.trees) < 2 or len(tags) != len(args.trees):
+        p.error("give OLD_TREE and NEW_TREE (or more trees with as many --tags), or --parse DIR")
     os.makedirs(args.out, exist_ok=True)
     for i in range(1, args.rounds + 1):
-        for tag, tree in (("old", args.old), ("new", args.new)):
+        for tag, tree in zip(tags, args.trees):
             path = os.path.join(args.out, "%s_%d.txt" % (tag, i))
             with open(path, "w") as f:
                 rc = subprocess.call(["make", "-C", tree, "bench"], stdout=f,
                                      stderr=subprocess.STDOUT)
             print("round %d %s: rc %d (%s)" % (i, tag, rc, path), file=sys.stderr, flush=True)
-    print(table(args.out))
+    print(table(args.out, tags[0], tags[-1]))
     return 0
 
 

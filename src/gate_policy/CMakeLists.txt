@@ -27,6 +27,7 @@ if(CATKIN_ENABLE_TESTING)
     ../../tests/ros/flight_check.py
     ../../tests/ros/flight_faults_check.py
     ../../tests/ros/flight_safety_check.py
+    ../../tests/ros/flight_stall_check.py
     ../../tests/ros/flight_takeover_check.py
     ../../tests/ros/step_test_check.py
     DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}

@@ -32,6 +32,10 @@ from .tflite_policy import PolicyLoadError
 
 #: Zero setpoints the node sends when it shuts down.
 SHUTDOWN_ZEROS = 3
+#: Send queue of each cmd_vel subscriber (rospy drops the oldest when a subscriber lags).
+CMD_QUEUE_SIZE = 5
+#: How long the shutdown hook lets the send threads deliver its zero setpoints, s.
+SHUTDOWN_FLUSH_S = 0.1
 #: Period of the master checks (mav_frame, other cmd_vel publishers), s.
 CHECK_PERIOD_S = 1.0
 
@@ -101,8 +105,6 @@ class PolicyNode(object):
         self.setpoints = 0
 
     def start(self):
-        import warnings
-
         import rospy
         from geometry_msgs.msg import PoseStamped, TwistStamped
         from mavros_msgs.msg import ExtendedState, State
@@ -112,10 +114,11 @@ class PolicyNode(object):
         self._String, self._Array = String, Float64MultiArray
         self._cmd_msg = TwistStamped()
         self._obs_msg, self._gcmd_msg = Float64MultiArray(), Float64MultiArray()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", SyntaxWarning)  # queue_size=None: synchronous
-            self._cmd_pub = rospy.Publisher(interface.CMD_TOPIC, TwistStamped, queue_size=None,
-                                            tcp_nodelay=True)
+        # queued (never queue_size=None): rospy gives each subscriber its own send thread, so a
+        # viewer that stops reading (RViz on Wi-Fi) cannot block publish() under self._lock and
+        # stop the setpoints to mavros (issue 19, defect 1; tests/ros/flight_stall.test)
+        self._cmd_pub = rospy.Publisher(interface.CMD_TOPIC, TwistStamped,
+                                        queue_size=CMD_QUEUE_SIZE, tcp_nodelay=True)
         self._state_pub = rospy.Publisher("~state", String, queue_size=10, latch=True)
         self._status_pub = rospy.Publisher("~status", String, queue_size=10, latch=True)
         self._obs_pub = rospy.Publisher("~observation", Float64MultiArray, queue_size=10,
@@ -358,10 +361,11 @@ class PolicyNode(object):
                     sent += 1
             except Exception as e:  # shutting down: the publisher may be gone already
                 self._rospy.logwarn("gate_policy: shutdown: zero setpoint failed: %s", e)
-            self._rospy.loginfo("gate_policy: shutting down in %s: sent %d zero setpoint(s) on "
+            self._rospy.loginfo("gate_policy: shutting down in %s: queued %d zero setpoint(s) on "
                                 "%s", self.core.state, sent, interface.CMD_TOPIC)
             self._stopping = True
             self._requests.stop()
+        time.sleep(SHUTDOWN_FLUSH_S)  # the per-subscriber send threads deliver the zeros
         s = self.latency.summary_ms()
         if s[3]:
             self._rospy.loginfo("gate_policy: pose-in to setpoint-out latency p50 %.3f ms, p99 "

@@ -101,8 +101,6 @@ class RealtimeNode(object):
         self._battery_pub = None
 
     def start(self):
-        import warnings
-
         import rospy
         from geometry_msgs.msg import PoseStamped, TwistStamped
         from mavros_msgs.msg import ExtendedState, State
@@ -118,14 +116,14 @@ class RealtimeNode(object):
         self._pose_msg, self._local_msg = PoseStamped(), PoseStamped()
         self._vel_msg = TwistStamped()
         fid = self.params.frame_id
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", SyntaxWarning)  # queue_size=None (synchronous)
-            self._pose_pub = rospy.Publisher(pose_topic(self.params.body), PoseStamped,
-                                             queue_size=None, tcp_nodelay=True)
-            self._local_pub = rospy.Publisher(LOCAL_POSE_TOPIC, PoseStamped, queue_size=None,
-                                              tcp_nodelay=True)
-            self._vel_pub = rospy.Publisher(VELOCITY_TOPIC, TwistStamped, queue_size=None,
-                                            tcp_nodelay=True)
+        # queued, a send thread per subscriber: a stalled viewer cannot stop the pose stream
+        # (issue 19; tests/ros/flight_stall.test)
+        self._pose_pub = rospy.Publisher(pose_topic(self.params.body), PoseStamped,
+                                         queue_size=10, tcp_nodelay=True)
+        self._local_pub = rospy.Publisher(LOCAL_POSE_TOPIC, PoseStamped, queue_size=10,
+                                          tcp_nodelay=True)
+        self._vel_pub = rospy.Publisher(VELOCITY_TOPIC, TwistStamped, queue_size=10,
+                                        tcp_nodelay=True)
         self._state_pub = rospy.Publisher(STATE_TOPIC, State, queue_size=10, tcp_nodelay=True,
                                           latch=True)
         self._ext_pub = rospy.Publisher(EXTENDED_STATE_TOPIC, ExtendedState, queue_size=10,

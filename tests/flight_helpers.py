@@ -5,6 +5,8 @@
   stand-in (:class:`gate_sim.px4_model.PX4Model`) in front of a first-order point-mass drone in
   the world frame. Each test's loop feeds FlightCore its inputs like the policy node does, then
   calls :meth:`PointMass.fly`. docs/flight.md describes the node.
+* :class:`Heartbeat`: ``/mavros/state`` as mavros delivers it, with PX4's heartbeat (~1 Hz, with
+  jitter), for the core tests that must not assume a fresh FCU state on every step.
 * :func:`in_control` for the realtime simulator's tests (tests/test_realtime_sim.py,
   tests/test_course_ros.py): a RealtimeSim's PX4 model taken to OFFBOARD, armed.
 """
@@ -67,3 +69,21 @@ class PointMass(object):
         self.pos = self.pos + self.vel * DT_S
         self.yaw = float(spec.wrap_angle(self.yaw + self.rate * DT_S))
         self.t = t + DT_S
+
+
+class Heartbeat(object):
+    """When ``/mavros/state`` arrives: with PX4's heartbeat, every ``period_s`` +- ``jitter_s``
+    (uniform, seeded), the first at t = 0. :meth:`due` says whether one arrives at ``t`` (call it
+    once per step, in time order); :attr:`last` / :attr:`next` are the last and next arrival."""
+
+    def __init__(self, period_s=1.0, jitter_s=0.3, seed=0):
+        self.period_s, self.jitter_s = float(period_s), float(jitter_s)
+        self._rng = np.random.default_rng(seed)
+        self.last, self.next = None, 0.0
+
+    def due(self, t):
+        if t + 1e-9 < self.next:
+            return False
+        self.last = t
+        self.next = t + self.period_s + float(self._rng.uniform(-self.jitter_s, self.jitter_s))
+        return True

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from flight_helpers import PointMass, world_start
+from flight_helpers import Heartbeat, PointMass, world_start
 
 from gate_policy import node_params, policy_node
 from gate_policy.fcu_requests import LatestRequests
@@ -43,7 +43,7 @@ class Vehicle(PointMass):
     state, battery, mav_frame, cmd_vel publishers."""
 
     def __init__(self, start_gate=(-4.0, 0.2, 0.0, 0.1), gate=GATE, controller=None,
-                 battery=(15.8, 0.9), **params):
+                 battery=(15.8, 0.9), heartbeat=None, pose_jitter_s=0.0, **params):
         params.setdefault("sim", False)
         self.gate = gate
         self.core = FlightCore(controller or PDController(), gate, FlightParams(**params))
@@ -57,16 +57,21 @@ class Vehicle(PointMass):
         self.apply_requests = True
         self.pose_fn = None  # (t, pos, yaw) -> (pos, yaw, quaternion) override
         self.all_requests = []
+        self.heartbeat = heartbeat  # None: /mavros/state on every step; else a Heartbeat
+        self.pose_jitter_s = pose_jitter_s  # pose stamps up to this much before the step
+        self._rng = np.random.default_rng(7)
 
     def step(self):
         t, core = self.t, self.core
         pos, yaw, quat = self.pos, self.yaw, None
         if self.pose_fn is not None:
             pos, yaw, quat = self.pose_fn(t, pos, yaw)
-        core.on_pose(t, pos, yaw, quaternion=quat)
+        stamp = t - float(self._rng.uniform(0.0, self.pose_jitter_s)) if self.pose_jitter_s else t
+        core.on_pose(stamp, pos, yaw, quaternion=quat)
         core.on_local_pose(t, self.pos, self.yaw + self.local_yaw_offset)
         core.on_velocity(t, self.vel + self.velocity_offset, self.rate)
-        core.on_fcu_state(t, self.px4.connected, self.px4.armed, self.px4.mode)
+        if self.heartbeat is None or self.heartbeat.due(t):
+            core.on_fcu_state(t, self.px4.connected, self.px4.armed, self.px4.mode)
         landed = self.landed
         if landed is None:
             landed = LANDED_STATE_IN_AIR if self.px4.armed else LANDED_STATE_ON_GROUND
@@ -542,3 +547,66 @@ def test_a_blocker_whose_numbers_change_is_not_logged_every_step():
     assert len(logged) == 1  # 2 s of changing numbers: logged once
     assert len({out.status for out in outs}) > 1  # while the status follows them
     assert "start region" in v.core.status
+
+
+# -- issue 19: FCU state at PX4's heartbeat (~1 Hz, jitter), pose stamps with jitter ------------
+
+
+def heartbeat_flight(seed=1):
+    """A vehicle whose /mavros/state comes at ~1 Hz, flown by the pilot's switch: in FLY."""
+    v = Vehicle(heartbeat=Heartbeat(seed=seed), pose_jitter_s=0.005)
+    to_wait_offboard(v)
+    v.pilot(arm=True)
+    v.steps(int(1.5 / DT))
+    v.pilot(mode=OFFBOARD)
+    v.run_until(FLY, timeout_s=3.0)
+    return v
+
+
+def estop_right_after_a_heartbeat(v, gap_s):
+    """Fly on until a /mavros/state arrived and the next comes more than ``gap_s`` later; then
+    the e-stop: the HOLD starts on that (soon stale) OFFBOARD state. Returns the HOLD step."""
+    for _ in range(int(10.0 / DT)):
+        v.step()
+        hb = v.heartbeat
+        if hb.last == v.t - DT and hb.next - hb.last > gap_s and v.core.state == FLY:
+            break
+    else:
+        raise AssertionError("no heartbeat gap over %.2f s" % gap_s)
+    assert v.px4.mode == OFFBOARD
+    v.core.on_estop(v.t)
+    return v.step()
+
+
+def test_hold_does_not_override_the_pilot_on_a_stale_offboard_state():
+    """Defect 4: one mode request when HOLD starts; the pilot who then switches to POSCTL keeps
+    the vehicle: no request again on the heartbeat-old OFFBOARD state, none after the state that
+    shows POSCTL."""
+    v = heartbeat_flight()
+    out = estop_right_after_a_heartbeat(v, v.core.params.request_interval_s + 0.1)
+    assert out.state == HOLD and out.requests == [("mode", AUTO_LOITER)]
+    assert v.px4.mode == AUTO_LOITER
+    v.steps(10)
+    v.pilot(mode=POSCTL)  # before the next heartbeat: the node still has OFFBOARD as the last
+    modes = []
+    for _ in range(int(4.0 / DT)):
+        v.step()
+        modes.append(v.px4.mode)
+    assert set(modes) == {POSCTL}, "the node took the vehicle from the pilot: %s" % sorted(
+        set(modes))
+    assert v.all_requests.count(("mode", AUTO_LOITER)) == 1
+
+
+def test_hold_requests_again_only_after_a_fresh_state_still_shows_offboard():
+    v = heartbeat_flight(seed=2)
+    v.apply_requests = False  # the request is lost: PX4 stays in OFFBOARD
+    out = estop_right_after_a_heartbeat(v, 0.8)
+    assert out.requests == [("mode", AUTO_LOITER)]
+    t_request, next_state = v.t - DT, v.heartbeat.next
+    times = []
+    for _ in range(int(2.5 / DT)):
+        t = v.t
+        if ("mode", AUTO_LOITER) in v.step().requests:
+            times.append(t)
+    assert times and times[0] >= next_state - 1e-9  # not before a state after the request
+    assert times[0] - t_request >= v.core.params.request_interval_s - 1e-9

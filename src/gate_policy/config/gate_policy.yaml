@@ -68,11 +68,13 @@ auto_arm: false           # request arming after the zero stream (simulation; on
 request_interval_s: 1.0   # s: minimum time between two identical FCU requests
 passed_hover_s: 2.0       # s: after the gate (gate-frame x > spec.GATE_PASSED_X_M): hover (zero
                           # setpoints) this long, then STOP: request stop_mode
-stop_mode: AUTO.LOITER    # PX4 mode requested at STOP (again every request_interval_s while the FCU
-                          # stays in OFFBOARD, logged)
+stop_mode: AUTO.LOITER    # PX4 mode requested at STOP, by the hold_mode rule (a repeat is logged)
 max_fly_s: 40.0           # s: FLY longer than this without passing the (target) gate: HOLD (the
                           # training horizon; per gate on a course)
-hold_mode: AUTO.LOITER    # PX4 mode requested on a safety HOLD (while the FCU is in OFFBOARD)
+hold_mode: AUTO.LOITER    # PX4 mode requested on a safety HOLD: once when it starts if the last
+                          # /mavros/state showed OFFBOARD; again (every request_interval_s) only
+                          # while a /mavros/state received after the request still shows OFFBOARD;
+                          # never after one that shows another mode (the pilot's)
 
 # --- safety: any of these while in control -> HOLD (zero velocity + hold_mode), final -------------
 stale_pose_s: 0.2         # s: no pose for longer than this: HOLD (ages from header stamps where set

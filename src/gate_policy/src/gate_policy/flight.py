@@ -256,10 +256,13 @@ class FlightParams:
         2.0, unit="s", doc="after the gate (gate-frame x > spec.GATE_PASSED_X_M): hover (zero "
         "setpoints) this long, then STOP: request stop_mode")
     hold_mode: str = param(
-        "AUTO.LOITER", doc="PX4 mode requested on a safety HOLD (while the FCU is in OFFBOARD)")
+        "AUTO.LOITER", doc="PX4 mode requested on a safety HOLD: once when it starts if the last "
+        "/mavros/state showed OFFBOARD; again (every request_interval_s) only while a "
+        "/mavros/state received after the request still shows OFFBOARD; never after one that "
+        "shows another mode (the pilot's)")
     stop_mode: str = param(
-        "AUTO.LOITER", doc="PX4 mode requested at STOP (again every request_interval_s while the "
-        "FCU stays in OFFBOARD, logged)")
+        "AUTO.LOITER", doc="PX4 mode requested at STOP, by the hold_mode rule (a repeat is "
+        "logged)")
     #: setpoint periods each actor decision is held (actor.json training_config.action_repeat)
     action_repeat: int = 1
     sim: bool = param(
@@ -528,6 +531,9 @@ class FlightCore(object):
         self._cmd_publishers = None  # (t, [other node names])
         self._fcu = {"connected": False, "armed": False, "mode": ""}
         self._fcu_seen = False
+        self._fcu_count = 0  # /mavros/state messages received
+        self._final_request = None  # STOP / HOLD: (t, _fcu_count) of the last mode request
+        self._final_done = False  # STOP / HOLD: no more mode requests (another mode was seen)
         self._estop = False
         # takeover
         self._edge = None  # text of an OFFBOARD edge seen in WAIT_OFFBOARD, not yet handled
@@ -636,7 +642,10 @@ class FlightCore(object):
         prev, seen = self._fcu, self._fcu_seen
         self._fcu = {"connected": bool(connected), "armed": bool(armed), "mode": str(mode)}
         self._fcu_seen = True
+        self._fcu_count += 1
         now = self._fcu
+        if self.state in FINAL_STATES and now["mode"] != OFFBOARD:
+            self._final_done = True
         if now["mode"] == OFFBOARD and self.state != WAIT_POSE:
             self._had_offboard = True
         elif (self._had_offboard and self._pilot_left is None and prev["mode"] == OFFBOARD
@@ -861,7 +870,7 @@ class FlightCore(object):
             command = frames.action_to_world_command(self._action, self.gate)
         if self.state in (STOP, HOLD):
             mode = p.stop_mode if self.state == STOP else p.hold_mode
-            if self._fcu["mode"] == OFFBOARD and self._request(t, requests, "mode", mode):
+            if self._final_mode_request(t, requests, mode):
                 if self.state == STOP:
                     self._stop_requests += 1
                     if self._stop_requests > 1:
@@ -1010,6 +1019,23 @@ class FlightCore(object):
                 return "velocity stale: none for %.3f s (limit %.3g s)" % (age, p.stale_velocity_s)
         return None
 
+    def _final_mode_request(self, t, requests, mode):
+        """STOP / HOLD: request ``mode`` once when the state starts, if the last /mavros/state
+        showed OFFBOARD; again (every request_interval_s) only when a /mavros/state received
+        after the last request still shows OFFBOARD; never once one received in STOP / HOLD
+        showed another mode (the pilot's or PX4's choice: issue 19, defect 4). Returns whether
+        it requested."""
+        if self._final_done or self._fcu["mode"] != OFFBOARD:
+            self._final_done = True
+            return False
+        last = self._final_request
+        if last is not None and (self._fcu_count <= last[1]
+                                 or t - last[0] < self.params.request_interval_s):
+            return False
+        self._final_request = (t, self._fcu_count)
+        requests.append(("mode", mode))
+        return True
+
     def _request(self, t, requests, kind, value):
         last = self._last_request.get((kind, value))
         if last is None or t - last >= self.params.request_interval_s:
@@ -1025,5 +1051,6 @@ class FlightCore(object):
         self.state = state
         self.state_since = t
         self.reason = reason
+        self._final_request, self._final_done = None, False  # STOP / HOLD: a new first request
         self._edge = None
         self.transitions.append((t, state, reason))

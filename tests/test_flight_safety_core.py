@@ -57,6 +57,7 @@ class Vehicle(PointMass):
         self.apply_requests = True
         self.pose_fn = None  # (t, pos, yaw) -> (pos, yaw, quaternion) override
         self.all_requests = []
+        self.fcu_fn = None  # (connected, armed, mode) -> what mavros publishes, override
         self.heartbeat = heartbeat  # None: /mavros/state on every step; else a Heartbeat
         self.pose_jitter_s = pose_jitter_s  # pose stamps up to this much before the step
         self._rng = np.random.default_rng(7)
@@ -71,7 +72,8 @@ class Vehicle(PointMass):
         core.on_local_pose(t, self.pos, self.yaw + self.local_yaw_offset)
         core.on_velocity(t, self.vel + self.velocity_offset, self.rate)
         if self.heartbeat is None or self.heartbeat.due(t):
-            core.on_fcu_state(t, self.px4.connected, self.px4.armed, self.px4.mode)
+            fcu = (self.px4.connected, self.px4.armed, self.px4.mode)
+            core.on_fcu_state(t, *(fcu if self.fcu_fn is None else self.fcu_fn(*fcu)))
         landed = self.landed
         if landed is None:
             landed = LANDED_STATE_IN_AIR if self.px4.armed else LANDED_STATE_ON_GROUND
@@ -610,3 +612,23 @@ def test_hold_requests_again_only_after_a_fresh_state_still_shows_offboard():
             times.append(t)
     assert times and times[0] >= next_state - 1e-9  # not before a state after the request
     assert times[0] - t_request >= v.core.params.request_interval_s - 1e-9
+
+
+def test_a_reconnect_to_an_armed_offboard_fcu_is_no_takeover_edge():
+    """Defect 5: mavros's heartbeat timeout publishes connected=False, armed=False, mode="";
+    the reconnect to PX4, armed in OFFBOARD meanwhile, is no switch: zeros until the pilot leaves
+    OFFBOARD and re-enters."""
+    v = Vehicle()
+    to_wait_offboard(v)
+    v.fcu_fn = lambda connected, armed, mode: (False, False, "")  # the link is lost
+    v.steps(5)
+    v.pilot(arm=True, mode=OFFBOARD)
+    v.steps(5)
+    v.fcu_fn = None  # reconnected: armed + OFFBOARD
+    out = v.steps(20)
+    assert out.state == WAIT_OFFBOARD and np.all(out.command == 0)
+    assert "before the node was ready" in v.core.status
+    v.pilot(mode=POSCTL)
+    v.step()
+    v.pilot(mode=OFFBOARD)
+    assert v.steps(2).state == FLY

@@ -651,7 +651,12 @@ class FlightCore(object):
         elif (self._had_offboard and self._pilot_left is None and prev["mode"] == OFFBOARD
               and now["mode"] != OFFBOARD):
             self._pilot_left = now["mode"]
-        if not (seen and now["connected"] and self.state == WAIT_OFFBOARD):
+        if not (seen and self.state == WAIT_OFFBOARD):
+            return
+        if not (now["connected"] and prev["connected"]):
+            # mavros's heartbeat timeout publishes connected=False, armed=False, mode="": a
+            # reconnect to an armed OFFBOARD FCU is no switch by the pilot (issue 19, defect 5)
+            self._edge = None
             return
         if now["armed"] and now["mode"] == OFFBOARD:
             if prev["mode"] != OFFBOARD:

@@ -632,3 +632,18 @@ def test_a_reconnect_to_an_armed_offboard_fcu_is_no_takeover_edge():
     v.step()
     v.pilot(mode=OFFBOARD)
     assert v.steps(2).state == FLY
+
+
+def test_unknown_battery_from_px4_is_no_battery_state():
+    """Defect 3: PX4 without a charge estimate: mavros sends percentage -0.01 and 65.535 V
+    (UINT16_MAX mV). Both are unknown: refused on the vehicle, a warning in the simulator."""
+    v = Vehicle(battery=(65.535, -0.01))
+    to_wait_offboard(v)
+    assert pilot_takes_over(v) == WAIT_OFFBOARD and "no battery state" in v.core.status
+    v = Vehicle(battery=(65.535, -0.01), min_battery_voltage_v=14.0)
+    to_wait_offboard(v)
+    assert pilot_takes_over(v) == WAIT_OFFBOARD and "no battery state" in v.core.status
+    v = Vehicle(battery=(65.535, -0.01), sim=True)
+    out = to_wait_offboard(v)
+    assert any("warning (sim): no battery state" in e for e in out.events)
+    assert pilot_takes_over(v) == FLY

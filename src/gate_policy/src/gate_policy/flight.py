@@ -39,6 +39,8 @@ VELOCITY_SOURCES = ("mavros", "pose_diff")
 ZERO = np.zeros(4)
 #: mavros_msgs/ExtendedState.LANDED_STATE_IN_AIR.
 LANDED_STATE_IN_AIR = 2
+#: mavros's /mavros/battery voltage when PX4 does not know it (UINT16_MAX mV), V.
+BATTERY_VOLTAGE_UNKNOWN_V = 65.535
 #: The only mavros ``setpoint_velocity/mav_frame`` the node flies with (mavros's default).
 LOCAL_NED = "LOCAL_NED"
 #: Largest trained speed (m/s) and yaw rate (rad/s): the jump limits scale with them.
@@ -622,10 +624,14 @@ class FlightCore(object):
 
     def on_battery(self, t, voltage, percentage):
         """``/mavros/battery``: voltage (V) and remaining fraction (0-1); NaN / negative =
-        unknown."""
+        unknown, and so is a voltage of 0 or :data:`BATTERY_VOLTAGE_UNKNOWN_V` (PX4's UINT16_MAX
+        mV: mavros sends ``percentage = -0.01`` with it when PX4 does not know the charge)."""
         def known(x):
             return None if x is None or not math.isfinite(float(x)) or float(x) < 0 else float(x)
-        self._battery = (float(t), known(voltage), known(percentage))
+        volt = known(voltage)
+        if volt is not None and not 0.0 < volt < BATTERY_VOLTAGE_UNKNOWN_V - 0.01:
+            volt = None
+        self._battery = (float(t), volt, known(percentage))
 
     def on_mav_frame(self, t, frame):
         """mavros's ``setpoint_velocity/mav_frame`` as read at ``t`` (None: the param is absent,
@@ -777,7 +783,7 @@ class FlightCore(object):
                 self._pose[1], o), self._pose[2] - o.yaw))
         bat = self._battery
         if bat is None or (bat[1] is None and bat[2] is None):
-            soft.append("no battery state on /mavros/battery")
+            soft.append("no battery state on /mavros/battery (or PX4 does not know the charge)")
         else:
             low = self._battery_low()
             if low:

@@ -647,3 +647,23 @@ def test_unknown_battery_from_px4_is_no_battery_state():
     out = to_wait_offboard(v)
     assert any("warning (sim): no battery state" in e for e in out.events)
     assert pilot_takes_over(v) == FLY
+
+
+@pytest.mark.parametrize("drift, seconds, words", [
+    ((0.5, 0.0, 0.0, 0.0), 2.0, "speed 0.50 m/s"),
+    ((0.0, 0.0, 0.0, 0.5), 0.6, "yaw rate 0.50 rad/s")])
+def test_a_start_not_at_rest_refuses_fly(drift, seconds, words):
+    """Defect 6: every training episode starts at rest: a drone drifting at 0.5 m/s or turning
+    at 0.5 rad/s (limits 0.3 by default) is refused, naming it; at rest a fresh edge flies."""
+    v = Vehicle(start_gate=(-5.0, 0.2, 0.0, 0.0))
+    to_wait_offboard(v)
+    command = v.px4.command
+    v.px4.command = lambda t: drift  # carried by hand / drifting in position hold
+    v.steps(int(seconds / DT))
+    assert pilot_takes_over(v) == WAIT_OFFBOARD
+    assert "not at rest" in v.core.status and words in v.core.status
+    v.px4.command = command
+    v.pilot(mode=POSCTL)
+    v.steps(int(1.0 / DT))
+    v.pilot(mode=OFFBOARD)
+    assert v.steps(2).state == FLY

@@ -103,6 +103,9 @@ min_battery_voltage_v: 0.0  # V: battery voltage below this (0 = off): no FLY, H
 # rad: before FLY: mocap yaw vs /mavros/local_position/pose yaw (5 deg)
 frame_yaw_tol_rad: 0.08726646259971647
 frame_velocity_tol_mps: 0.3  # m/s: before FLY: mavros velocity vs pose-difference velocity
+start_max_speed_mps: 0.3  # m/s: before FLY: the drone's speed (velocity_source) must be at most
+                          # this: every training episode starts at rest
+start_max_yaw_rate_rad_s: 0.3  # rad/s: before FLY: the same for the yaw rate
 
 # Before FLY the node also refuses: the drone outside the trained start region (actor.json
 # training_config start_region, else gate_sim.spec.START_REGION), another publisher of

@@ -303,11 +303,17 @@ class FlightParams:
         "yaw (5 deg)")
     frame_velocity_tol_mps: float = param(
         0.3, unit="m/s", doc="before FLY: mavros velocity vs pose-difference velocity")
+    start_max_speed_mps: float = param(
+        0.3, unit="m/s", doc="before FLY: the drone's speed (velocity_source) must be at most "
+        "this: every training episode starts at rest")
+    start_max_yaw_rate_rad_s: float = param(
+        0.3, unit="rad/s", doc="before FLY: the same for the yaw rate")
 
     def __post_init__(self):
         for name in ("stream_zero_s", "request_interval_s", "stale_pose_s", "max_pose_jump_m",
                      "stale_velocity_s", "passed_hover_s", "max_yaw_jump_rad", "max_fly_s",
-                     "frame_yaw_tol_rad", "frame_velocity_tol_mps"):
+                     "frame_yaw_tol_rad", "frame_velocity_tol_mps", "start_max_speed_mps",
+                     "start_max_yaw_rate_rad_s"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0):
                 raise ValueError("%s must be finite and > 0, got %r" % (name, v))
@@ -770,6 +776,16 @@ class FlightCore(object):
         elif mf[1] != LOCAL_NED:
             refuse.append("mavros setpoint_velocity/mav_frame is %r, must be %s (else the "
                           "commands are flown in another frame)" % (mf[1], LOCAL_NED))
+        if self._vel is None:
+            refuse.append("no velocity yet (the start must be at rest)")
+        else:
+            speed, rate = float(np.linalg.norm(self._vel[1])), abs(self._vel[2])
+            if speed > p.start_max_speed_mps:
+                refuse.append("not at rest: speed %.2f m/s > start_max_speed_mps %.2f m/s (the "
+                              "actor was trained from rest)" % (speed, p.start_max_speed_mps))
+            if rate > p.start_max_yaw_rate_rad_s:
+                refuse.append("not at rest: yaw rate %.2f rad/s > start_max_yaw_rate_rad_s %.2f "
+                              "rad/s" % (rate, p.start_max_yaw_rate_rad_s))
         if self.task.rules.random_start:  # trained from the start region: FLY only inside it
             region = self._start_region  # in gates[0]'s frame (the observation before FLY)
             for i, name in enumerate(("x", "y", "z", "yaw")):

@@ -87,7 +87,8 @@ PARAMS = (
 ) + _flight("stale_pose_s", "max_pose_jump_m", "max_yaw_jump_rad", "frozen_pose_frames",
             "stale_velocity_s", "geofence_gate", "geofence_world", "world_floor_z_m",
             "world_ceiling_z_m", "fence_brake_tau_s", "fence_latency_s", "min_battery_fraction",
-            "min_battery_voltage_v", "frame_yaw_tol_rad", "frame_velocity_tol_mps")
+            "min_battery_voltage_v", "frame_yaw_tol_rad", "frame_velocity_tol_mps",
+            "start_max_speed_mps", "start_max_yaw_rate_rad_s")
 #: Node-only parameter defaults (the FlightParams ones: their fields).
 DEFAULTS = param_decl.defaults(PARAMS)
 

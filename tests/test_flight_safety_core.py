@@ -460,7 +460,8 @@ def test_estop_topics():
 # -- gap 11: zero setpoints on shutdown ------------------------------------------------------------
 
 
-def test_shutdown_sends_zero_setpoints_and_logs():
+@pytest.mark.parametrize("flying", [False, True])
+def test_shutdown_sends_zero_setpoints_and_logs(flying):
     from geometry_msgs.msg import TwistStamped
 
     class FakeRospy(object):
@@ -485,16 +486,31 @@ def test_shutdown_sends_zero_setpoints_and_logs():
             self.sent.append([msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
                               msg.twist.angular.z])
 
+    class FakeRequests(object):
+        def __init__(self):
+            self.sent = []
+
+        def stop(self):
+            pass
+
+        def send_now(self, kind, value, timeout=1.0):
+            self.sent.append((kind, value))
+
     settings = node_params.read_params({"controller": "pd"}.get)
     settings["flight"]["sim"] = True
     ctrl = node_params.load_node_controller(settings)
     node = policy_node.PolicyNode(settings, ctrl, 1)
     node._rospy, node._cmd_pub, node._cmd_msg = FakeRospy(), FakePub(), TwistStamped()
     node._cmd_msg.twist.linear.x = 1.0
-    node._requests = type("R", (), {"stop": lambda self: None})()
+    node._requests = FakeRequests()
+    if flying:  # the core flies, the FCU is armed in OFFBOARD
+        node.core.on_fcu_state(0.0, True, True, OFFBOARD)
+        node.core.state = FLY
     node._on_shutdown()
     assert node._cmd_pub.sent == [[0.0] * 4] * policy_node.SHUTDOWN_ZEROS
     assert any("zero setpoint" in text for text in node._rospy.logs)
+    # defect 8: Ctrl-C in FLY asks for hold_mode (not PX4's offboard-loss action); else nothing
+    assert node._requests.sent == ([("mode", "AUTO.LOITER")] if flying else [])
 
 
 # -- gap 12: mav_frame ---------------------------------------------------------------------------
@@ -667,3 +683,14 @@ def test_a_start_not_at_rest_refuses_fly(drift, seconds, words):
     v.steps(int(1.0 / DT))
     v.pilot(mode=OFFBOARD)
     assert v.steps(2).state == FLY
+
+
+def test_ctrl_c_in_fly_requests_hold_mode():
+    """Defect 8: the core's shutdown in FLY (FCU in OFFBOARD) is a HOLD with hold_mode."""
+    v = Vehicle()
+    to_wait_offboard(v)
+    assert pilot_takes_over(v) == FLY
+    assert v.core.shutdown(v.t) == [("mode", AUTO_LOITER)] and v.core.state == HOLD
+    v = Vehicle()  # not in OFFBOARD: nothing to ask
+    to_wait_offboard(v)
+    assert v.core.shutdown(v.t) == []

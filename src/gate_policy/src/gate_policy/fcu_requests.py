@@ -99,35 +99,46 @@ class FcuRequests(object):
         """End the worker (at its next poll)."""
         self._stopping = True
 
-    def _run(self):
+    def send_now(self, kind, value, timeout=1.0):
+        """Send ``(kind, value)`` from the calling thread (the shutdown hook: the worker is
+        stopping); returns whether the service answered."""
+        self.stop()
+        return self._send({}, request_kind(kind), value, timeout)
+
+    def _send(self, proxies, kind, value, timeout=1.0, generation=None):
+        """One service call (``proxies``: the cache); None when dropped, else whether it was
+        answered."""
         rospy = self._rospy
         from mavros_msgs.srv import CommandBool, SetMode
 
-        services = {"arm": (interface.ARMING_SERVICE, CommandBool),
-                    "mode": (interface.SET_MODE_SERVICE, SetMode)}
+        service, srv_type = {"arm": (interface.ARMING_SERVICE, CommandBool),
+                             "mode": (interface.SET_MODE_SERVICE, SetMode)}[kind]
+        try:
+            if kind not in proxies:
+                rospy.wait_for_service(service, timeout=timeout)
+                proxies[kind] = rospy.ServiceProxy(service, srv_type)
+            if generation is not None and not self.pending.current(generation):
+                rospy.loginfo("%s: %s(%s) dropped: the state changed", self.name, service, value)
+                return None
+            if kind == "arm":
+                resp = proxies[kind](value=bool(value))
+                rospy.loginfo("%s: %s(%s) -> success=%s result=%d", self.name, service, value,
+                              resp.success, resp.result)
+            else:
+                resp = proxies[kind](base_mode=0, custom_mode=str(value))
+                rospy.loginfo("%s: %s(%s) -> mode_sent=%s", self.name, service, value,
+                              resp.mode_sent)
+            return True
+        except (rospy.ROSException, rospy.ServiceException) as e:
+            proxies.pop(kind, None)
+            rospy.logwarn("%s: %s(%s) failed: %s", self.name, service, value, e)
+            return False
+
+    def _run(self):
+        rospy = self._rospy
         proxies = {}
         while not rospy.is_shutdown() and not self._stopping:
             item = self.pending.take(timeout=0.2)
-            if item is None:
-                continue
-            kind, value, generation = item
-            service, srv_type = services[kind]
-            try:
-                if kind not in proxies:
-                    rospy.wait_for_service(service, timeout=1.0)
-                    proxies[kind] = rospy.ServiceProxy(service, srv_type)
-                if not self.pending.current(generation):
-                    rospy.loginfo("%s: %s(%s) dropped: the state changed", self.name, service,
-                                  value)
-                    continue
-                if kind == "arm":
-                    resp = proxies[kind](value=bool(value))
-                    rospy.loginfo("%s: %s(%s) -> success=%s result=%d", self.name, service, value,
-                                  resp.success, resp.result)
-                else:
-                    resp = proxies[kind](base_mode=0, custom_mode=str(value))
-                    rospy.loginfo("%s: %s(%s) -> mode_sent=%s", self.name, service, value,
-                                  resp.mode_sent)
-            except (rospy.ROSException, rospy.ServiceException) as e:
-                proxies.pop(kind, None)
-                rospy.logwarn("%s: %s(%s) failed: %s", self.name, service, value, e)
+            if item is not None:
+                kind, value, generation = item
+                self._send(proxies, kind, value, generation=generation)

@@ -678,6 +678,16 @@ class FlightCore(object):
         else:
             self._edge = None
 
+    def shutdown(self, t):
+        """The node is stopping (Ctrl-C): HOLD, and the FCU requests to send before it exits
+        (``hold_mode`` when the last /mavros/state showed OFFBOARD, by the HOLD rule), so what
+        follows does not depend on PX4's offboard-loss parameters (issue 19, defect 8)."""
+        requests = []
+        self._goto(float(t), HOLD, "node shutting down")
+        if self.state == HOLD:
+            self._final_mode_request(float(t), requests, self.params.hold_mode)
+        return requests
+
     def on_estop(self, t):
         """E-stop: HOLD now (latched)."""
         self._estop = True

@@ -364,8 +364,12 @@ class PolicyNode(object):
             self._rospy.loginfo("gate_policy: shutting down in %s: queued %d zero setpoint(s) on "
                                 "%s", self.core.state, sent, interface.CMD_TOPIC)
             self._stopping = True
+            requests = self.core.shutdown(time.monotonic())
             self._requests.stop()
         time.sleep(SHUTDOWN_FLUSH_S)  # the per-subscriber send threads deliver the zeros
+        for kind, value in requests:  # e.g. hold_mode in FLY: not PX4's offboard-loss action
+            self._rospy.logwarn("gate_policy: shutting down: requesting %s %s", kind, value)
+            self._requests.send_now(kind, value, timeout=1.0)
         s = self.latency.summary_ms()
         if s[3]:
             self._rospy.loginfo("gate_policy: pose-in to setpoint-out latency p50 %.3f ms, p99 "

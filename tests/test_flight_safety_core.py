@@ -57,6 +57,7 @@ class Vehicle(PointMass):
         self.apply_requests = True
         self.pose_fn = None  # (t, pos, yaw) -> (pos, yaw, quaternion) override
         self.all_requests = []
+        self.mavros_dead = False  # True: nothing from mavros (state, battery, velocity, pose)
         self.fcu_fn = None  # (connected, armed, mode) -> what mavros publishes, override
         self.heartbeat = heartbeat  # None: /mavros/state on every step; else a Heartbeat
         self.pose_jitter_s = pose_jitter_s  # pose stamps up to this much before the step
@@ -69,6 +70,8 @@ class Vehicle(PointMass):
             pos, yaw, quat = self.pose_fn(t, pos, yaw)
         stamp = t - float(self._rng.uniform(0.0, self.pose_jitter_s)) if self.pose_jitter_s else t
         core.on_pose(stamp, pos, yaw, quaternion=quat)
+        if self.mavros_dead:
+            return self._step_core(t)
         core.on_local_pose(t, self.pos, self.yaw + self.local_yaw_offset)
         core.on_velocity(t, self.vel + self.velocity_offset, self.rate)
         if self.heartbeat is None or self.heartbeat.due(t):
@@ -80,6 +83,10 @@ class Vehicle(PointMass):
         core.on_extended_state(t, landed)
         if self.battery is not None:
             core.on_battery(t, *self.battery)
+        return self._step_core(t)
+
+    def _step_core(self, t):
+        core = self.core
         core.on_mav_frame(t, self.mav_frame)
         core.on_cmd_publishers(t, self.publishers)
         out = core.step(t)
@@ -694,3 +701,16 @@ def test_ctrl_c_in_fly_requests_hold_mode():
     v = Vehicle()  # not in OFFBOARD: nothing to ask
     to_wait_offboard(v)
     assert v.core.shutdown(v.t) == []
+
+
+def test_a_dead_mavros_holds_with_pose_diff_velocities():
+    """Defect 9: with velocity_source pose_diff only /mavros/state and the battery show that
+    mavros died: HOLD within stale_fcu_state_s (before FLY the frames check already refuses)."""
+    v = Vehicle(velocity_source="pose_diff", start_gate=(-5.0, 0.2, 0.0, 0.1))
+    to_wait_offboard(v)
+    assert pilot_takes_over(v) == FLY
+    v.mavros_dead = True
+    t_dead = v.t
+    out = v.run_until(HOLD, timeout_s=5.0)
+    assert "mavros stale: no /mavros/state" in v.core.reason and np.all(out.command == 0)
+    assert v.t - t_dead <= v.core.params.stale_fcu_state_s + 2 * DT

@@ -87,6 +87,10 @@ frozen_pose_frames: 25    # more identical poses in a row than this while comman
                           # (HOLD)
 stale_velocity_s: 0.5     # s: no mavros velocity for longer than this: HOLD (velocity_source
                           # mavros)
+stale_fcu_state_s: 3.0    # s: no /mavros/state (PX4's ~1 Hz heartbeat through mavros) for longer
+                          # than this: mavros or the link is dead: no FLY, HOLD if flying (any
+                          # velocity_source)
+stale_battery_s: 5.0      # s: no /mavros/battery for longer than this, after one came: the same
 # m: geofence box in the gate frame, rows x, y, z: [min, max]: HOLD outside; default the simulation
 # bounds (gate_sim.spec.BOUNDS_M), mapped into the world through the gate frame (not on a course)
 geofence_gate: [[-10.0, 2.0], [-3.0, 3.0], [-1.5, 2.5]]

@@ -303,6 +303,11 @@ class FlightParams:
         "yaw (5 deg)")
     frame_velocity_tol_mps: float = param(
         0.3, unit="m/s", doc="before FLY: mavros velocity vs pose-difference velocity")
+    stale_fcu_state_s: float = param(
+        3.0, unit="s", doc="no /mavros/state (PX4's ~1 Hz heartbeat through mavros) for longer "
+        "than this: mavros or the link is dead: no FLY, HOLD if flying (any velocity_source)")
+    stale_battery_s: float = param(
+        5.0, unit="s", doc="no /mavros/battery for longer than this, after one came: the same")
     start_max_speed_mps: float = param(
         0.3, unit="m/s", doc="before FLY: the drone's speed (velocity_source) must be at most "
         "this: every training episode starts at rest")
@@ -313,7 +318,7 @@ class FlightParams:
         for name in ("stream_zero_s", "request_interval_s", "stale_pose_s", "max_pose_jump_m",
                      "stale_velocity_s", "passed_hover_s", "max_yaw_jump_rad", "max_fly_s",
                      "frame_yaw_tol_rad", "frame_velocity_tol_mps", "start_max_speed_mps",
-                     "start_max_yaw_rate_rad_s"):
+                     "start_max_yaw_rate_rad_s", "stale_fcu_state_s", "stale_battery_s"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0):
                 raise ValueError("%s must be finite and > 0, got %r" % (name, v))
@@ -540,6 +545,7 @@ class FlightCore(object):
         self._fcu = {"connected": False, "armed": False, "mode": ""}
         self._fcu_seen = False
         self._fcu_count = 0  # /mavros/state messages received
+        self._fcu_t = None  # when the last one came
         self._final_request = None  # STOP / HOLD: (t, _fcu_count) of the last mode request
         self._final_done = False  # STOP / HOLD: no more mode requests (another mode was seen)
         self._estop = False
@@ -655,6 +661,7 @@ class FlightCore(object):
         self._fcu = {"connected": bool(connected), "armed": bool(armed), "mode": str(mode)}
         self._fcu_seen = True
         self._fcu_count += 1
+        self._fcu_t = float(t)
         now = self._fcu
         if self.state in FINAL_STATES and now["mode"] != OFFBOARD:
             self._final_done = True
@@ -770,10 +777,27 @@ class FlightCore(object):
         vel = None if self._vel is None else self._vel[1]
         return self.geofence_fault(obs, position, vel) is None
 
+    def mavros_fault(self, t):
+        """Text when mavros looks dead: its /mavros/state (or, once one came, /mavros/battery)
+        older than ``stale_fcu_state_s`` / ``stale_battery_s``; else None. With velocity_source
+        pose_diff nothing else from mavros is aged (issue 19, defect 9)."""
+        p = self.params
+        if self._fcu_t is not None and t - self._fcu_t > p.stale_fcu_state_s:
+            return ("mavros stale: no /mavros/state for %.2f s (limit %.3g s)"
+                    % (t - self._fcu_t, p.stale_fcu_state_s))
+        bat = self._battery
+        if bat is not None and t - bat[0] > p.stale_battery_s:
+            return ("mavros stale: no /mavros/battery for %.2f s (limit %.3g s)"
+                    % (t - bat[0], p.stale_battery_s))
+        return None
+
     def preflight_checks(self, t, obs):
         """Pre-flight checks before a takeover: ``(refusals, warnings)``, lists of texts."""
         p = self.params
         refuse, warn = [], []
+        stale = self.mavros_fault(t)
+        if stale:
+            refuse.append(stale)
         soft = warn if p.sim else refuse  # missing data: a warning in sim, a refusal on the vehicle
         pubs = self._cmd_publishers
         if pubs is None or t - pubs[0] > NODE_CHECK_MAX_AGE_S:
@@ -868,6 +892,8 @@ class FlightCore(object):
                 f = self._fcu
                 self._goto(t, HOLD, "FCU left OFFBOARD or disarmed (armed=%s mode=%r connected=%s)"
                            % (f["armed"], f["mode"], f["connected"]))
+            elif self.state in (FLY, PASSED) and self.mavros_fault(t):
+                self._goto(t, HOLD, self.mavros_fault(t))
             elif low:
                 self._goto(t, HOLD, low)
             elif self.state == FLY and t - self._target_since > p.max_fly_s:

@@ -85,7 +85,8 @@ PARAMS = (
             "stop_mode", "max_fly_s", "hold_mode") + (
     Section("safety: any of these while in control -> HOLD (zero velocity + hold_mode), final"),
 ) + _flight("stale_pose_s", "max_pose_jump_m", "max_yaw_jump_rad", "frozen_pose_frames",
-            "stale_velocity_s", "geofence_gate", "geofence_world", "world_floor_z_m",
+            "stale_velocity_s", "stale_fcu_state_s", "stale_battery_s", "geofence_gate",
+            "geofence_world", "world_floor_z_m",
             "world_ceiling_z_m", "fence_brake_tau_s", "fence_latency_s", "min_battery_fraction",
             "min_battery_voltage_v", "frame_yaw_tol_rad", "frame_velocity_tol_mps",
             "start_max_speed_mps", "start_max_yaw_rate_rad_s")

@@ -57,11 +57,13 @@ class PointMass(object):
 
     def fly(self, out, t, apply_requests=True):
         """One period after ``FlightCore.step(t)`` returned ``out``: its requests (unless
-        ``apply_requests`` is False) and setpoint to the PX4 stand-in, the drone's response to
-        PX4's command, one Euler step of the pose; the clock moves on to ``t + DT_S``."""
+        ``apply_requests`` is False) and setpoint (when ``out.publish``) to the PX4 stand-in,
+        the drone's response to PX4's command, one Euler step of the pose; the clock moves on to
+        ``t + DT_S``."""
         if apply_requests:
             self.send_requests(out.requests, t)
-        self.px4.setpoint(out.command, t)
+        if getattr(out, "publish", True):
+            self.px4.setpoint(out.command, t)
         cmd = np.asarray(self.px4.command(t))
         a = DT_S / (spec.TAU_NOMINAL_S + DT_S)
         self.vel += a[0:3] * (cmd[0:3] - self.vel)

@@ -57,6 +57,7 @@ class Vehicle(PointMass):
         self.apply_requests = True
         self.pose_fn = None  # (t, pos, yaw) -> (pos, yaw, quaternion) override
         self.all_requests = []
+        self.pose_on = True  # False: no mocap pose reaches the node
         self.mavros_dead = False  # True: nothing from mavros (state, battery, velocity, pose)
         self.fcu_fn = None  # (connected, armed, mode) -> what mavros publishes, override
         self.heartbeat = heartbeat  # None: /mavros/state on every step; else a Heartbeat
@@ -69,7 +70,8 @@ class Vehicle(PointMass):
         if self.pose_fn is not None:
             pos, yaw, quat = self.pose_fn(t, pos, yaw)
         stamp = t - float(self._rng.uniform(0.0, self.pose_jitter_s)) if self.pose_jitter_s else t
-        core.on_pose(stamp, pos, yaw, quaternion=quat)
+        if self.pose_on:
+            core.on_pose(stamp, pos, yaw, quaternion=quat)
         if self.mavros_dead:
             return self._step_core(t)
         core.on_local_pose(t, self.pos, self.yaw + self.local_yaw_offset)
@@ -714,3 +716,31 @@ def test_a_dead_mavros_holds_with_pose_diff_velocities():
     out = v.run_until(HOLD, timeout_s=5.0)
     assert "mavros stale: no /mavros/state" in v.core.reason and np.all(out.command == 0)
     assert v.t - t_dead <= v.core.params.stale_fcu_state_s + 2 * DT
+
+
+def test_offboard_before_a_valid_pose_is_refused_then_a_fresh_switch_flies():
+    """Defect 7: no setpoints before a valid pose, so PX4 refuses OFFBOARD; an FCU in OFFBOARD
+    anyway (another stream) is no HOLD: WAIT_POSE says why; with poses, leaving OFFBOARD and
+    entering again flies."""
+    v = Vehicle()
+    v.pose_on = False
+    v.steps(int(2.0 / DT))
+    v.pilot(arm=True)
+    accepted = v.px4.set_mode(OFFBOARD, v.t)
+    v.steps(10)
+    assert v.core.state == WAIT_POSE
+    assert not accepted, "PX4 accepted OFFBOARD on the node's setpoints before a valid pose"
+    for i in range(int(1.5 / DT)):  # another setpoint source: PX4 accepts OFFBOARD
+        v.px4.setpoint((0.0, 0.0, 0.0, 0.0), v.t + i * DT)
+    v.t += 1.5
+    v.pilot(mode=OFFBOARD)
+    out = v.steps(10)
+    assert out.state == WAIT_POSE and not out.requests
+    assert "OFFBOARD refused: no pose yet" in v.core.status
+    v.pose_on = True
+    v.run_until(WAIT_OFFBOARD, timeout_s=3.0)
+    assert v.steps(5).state == WAIT_OFFBOARD and "before the node was ready" in v.core.status
+    v.pilot(mode=POSCTL)
+    v.step()
+    v.pilot(mode=OFFBOARD)
+    assert v.steps(2).state == FLY

@@ -480,6 +480,9 @@ class StepOutput:
     fault: Optional[str] = None
     #: the state and why it is there or what blocks the next one (``~status``)
     status: str = ""
+    #: publish ``command``: False in WAIT_POSE (no setpoints before a valid pose, so PX4 cannot
+    #: accept OFFBOARD on them)
+    publish: bool = True
 
 
 class FlightCore(object):
@@ -883,7 +886,7 @@ class FlightCore(object):
             self._goto(t, HOLD, "e-stop")
         elif self.state == STOP:
             pass  # the run is over and stopping (zero + stop_mode): a pose gap is no fault
-        elif self.state in IN_CONTROL_STATES or (self.state in PRE_FLIGHT_STATES
+        elif self.state in IN_CONTROL_STATES or (self.state in (STREAM_ZERO, WAIT_OFFBOARD)
                                                  and self.fcu_offboard):
             low = self._battery_low() if self.state in (FLY, PASSED) else None
             if fault is not None:
@@ -915,6 +918,10 @@ class FlightCore(object):
             self._edge = None  # only changes seen from now on hand over
         if self.state == WAIT_OFFBOARD:
             self._wait_offboard(t, obs, fault if geofence else None, requests)
+        elif self.state == WAIT_POSE and self.fcu_offboard:
+            # no setpoints yet, so not the node's OFFBOARD: no HOLD, no request (issue 19, 7)
+            self._say(t, "OFFBOARD refused: %s (no setpoints before a valid pose); leave OFFBOARD "
+                      "and switch back once the pose is valid" % (fault or "no valid pose"))
         else:
             self.blocker = None
         if self.state == FLY:
@@ -944,7 +951,8 @@ class FlightCore(object):
         self._moving = bool(np.any(command != 0.0))
         return StepOutput(command=np.array(command, dtype=np.float64), state=self.state,
                           observation=obs, requests=requests, events=list(self._events),
-                          decided=decided, fault=fault, status=self.status)
+                          decided=decided, fault=fault, status=self.status,
+                          publish=self.state != WAIT_POSE)
 
     # -- helpers -------------------------------------------------------------------------------
     def _gate_progress(self, t, obs):

@@ -297,10 +297,11 @@ class PolicyNode(object):
                                      self._cmd_msg)
             self._cmd_pub.publish(self._cmd_msg)
             return
-        command_to_twist_stamped(out.command, rospy.Time.now(), self.settings["frame_id"],
-                                 self._cmd_msg)
-        self._cmd_pub.publish(self._cmd_msg)
-        self.setpoints += 1
+        if out.publish:  # none in WAIT_POSE
+            command_to_twist_stamped(out.command, rospy.Time.now(), self.settings["frame_id"],
+                                     self._cmd_msg)
+            self._cmd_pub.publish(self._cmd_msg)
+            self.setpoints += 1
         if t_pose is not None:
             self.latency.add(time.perf_counter() - t_pose)
         for text in out.events:

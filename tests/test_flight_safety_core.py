@@ -36,6 +36,8 @@ DT = spec.TS_S
 LANDED_STATE_ON_GROUND = 1
 #: A vehicle gate 1.5 m above the floor (the default world floor is 0.3 m).
 GATE = GatePose(0.0, 0.0, 1.5, 0.0)
+#: The vehicle tests' room (the world geofence the vehicle needs), m.
+ROOM = ((-12.0, 4.0), (-4.0, 4.0), (0.0, 3.5))
 
 
 class Vehicle(PointMass):
@@ -45,6 +47,8 @@ class Vehicle(PointMass):
     def __init__(self, start_gate=(-4.0, 0.2, 0.0, 0.1), gate=GATE, controller=None,
                  battery=(15.8, 0.9), heartbeat=None, pose_jitter_s=0.0, **params):
         params.setdefault("sim", False)
+        if not params["sim"]:
+            params.setdefault("geofence_world", ROOM)
         self.gate = gate
         self.core = FlightCore(controller or PDController(), gate, FlightParams(**params))
         PointMass.__init__(self, *world_start(start_gate, gate))
@@ -249,6 +253,8 @@ def test_a_state_change_drops_waiting_requests():
 
 #: The gate parameters a vehicle node needs (no defaults with ~sim false).
 VEHICLE_GATE = {"gate_x": 0.0, "gate_y": 0.0, "gate_z": 1.5, "gate_yaw": 0.0}
+#: The vehicle's params: the gate pose and the room (issue 19: the vehicle needs a world fence).
+VEHICLE = dict(VEHICLE_GATE, geofence_world=[list(r) for r in ROOM])
 
 
 def test_vehicle_gate_pose_has_no_default():
@@ -258,7 +264,7 @@ def test_vehicle_gate_pose_has_no_default():
             node_params.read_params(dict(get, sim=False).get)
         with pytest.raises(ParamError, match=missing):  # an empty launch arg is missing too
             node_params.read_params(dict(get, sim="false", **{missing: ""}).get)
-    s = node_params.read_params(dict(VEHICLE_GATE, sim=False).get)
+    s = node_params.read_params(dict(VEHICLE, sim=False).get)
     assert s["gate"].z == 1.5 and s["flight"]["sim"] is False
     assert node_params.read_params({"sim": True}.get)["gate"].z == 0.0  # sim: the origin
 
@@ -550,7 +556,7 @@ def test_sim_must_be_set_explicitly():
     assert node_params.read_params({}.get)["flight"]["sim"] is None
     with pytest.raises(ParamError, match="~sim is not set"):
         node_params.require_sim(node_params.read_params({}.get))
-    assert node_params.require_sim(node_params.read_params({"sim": "false", **VEHICLE_GATE}.get)) \
+    assert node_params.require_sim(node_params.read_params({"sim": "false", **VEHICLE}.get)) \
         is False
     assert not hasattr(policy_node, "detect_sim")  # no guessing from the master
     assert node_params.read_params({"sim": True}.get)["flight"]["sim"] is True
@@ -744,3 +750,51 @@ def test_offboard_before_a_valid_pose_is_refused_then_a_fresh_switch_flies():
     v.step()
     v.pilot(mode=OFFBOARD)
     assert v.steps(2).state == FLY
+
+
+# -- defect 2: braking margins on every face; the vehicle needs a world geofence -----------------
+
+
+@pytest.mark.parametrize("sim", [True, False])
+def test_every_fence_face_has_the_braking_margin(sim):
+    """Defect 2: at 2.8 m/s toward a wall PX4 needs 1.1-1.5 m to stop: the fence trips the
+    speed toward each face times fence_brake_tau_s + fence_latency_s (0.5 s) before it, on the
+    gate box and the world box, in the simulator too; moving away from a face, no margin."""
+    room = ((-12.0, 4.0), (-4.0, 2.5), (0.0, 3.5))
+    core = FlightCore(PDController(), GATE, FlightParams(sim=sim, geofence_world=room))
+    obs = np.zeros(8)
+    lead = core.params.fence_brake_tau_s + core.params.fence_latency_s
+    # the world box's +y face at 2.5 m (the gate box's at 3 m): 1 m away at 2.8 m/s toward it
+    pos = np.array([-4.0, 1.5, 1.5])
+    fault = core.geofence_fault(obs, pos, np.array([0.0, 2.8, 0.0]))
+    assert fault is not None and "world position" in fault and "y 1.500" in fault
+    assert core.geofence_fault(obs, pos, np.array([0.0, -2.8, 0.0])) is None
+    assert core.geofence_fault(obs, pos, np.array([0.0, 1.0 / lead - 0.05, 0.0])) is None
+    # the gate box's x max (2 m, the sim bounds): 1 m before it at 2.8 m/s
+    pos = np.array([1.0, 0.0, 1.5])
+    fault = core.geofence_fault(obs, pos, np.array([2.8, 0.0, 0.0]))
+    assert fault is not None and "gate-frame" in fault
+    assert core.geofence_fault(obs, pos, np.zeros(3)) is None
+
+
+def test_the_course_volume_face_has_the_braking_margin():
+    from gate_policy.controllers import load_pd
+    from gate_sim.course import load_course
+
+    core = FlightCore(load_pd(), None, FlightParams(sim=True), course=load_course("hairpin"))
+    box = core.fence_world
+    pos = np.array([box[0, 1] - 0.5, box[1].mean(), box[2].mean()])
+    assert core.geofence_fault(None, pos, np.zeros(3)) is None
+    fault = core.geofence_fault(None, pos, np.array([2.0, 0.0, 0.0]))
+    assert fault is not None and "flight volume" in fault
+
+
+def test_the_vehicle_needs_a_world_geofence():
+    """Defect 2: sim:=false with the single gate and no ~geofence_world: exit 2 naming it (the
+    gate box is the simulator's bounds, no room); a course's flight volume counts as one."""
+    with pytest.raises(ParamError, match="geofence_world is not set"):
+        node_params.read_params(dict(VEHICLE_GATE, sim=False).get)
+    s = node_params.read_params(dict(VEHICLE, sim=False).get)
+    assert s["flight"]["geofence_world"] is not None
+    node_params.read_params({"sim": True}.get)
+    node_params.read_params({"sim": False, "course": "slalom"}.get)

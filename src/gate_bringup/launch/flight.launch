@@ -7,7 +7,8 @@
     roslaunch gate_bringup flight.launch controller:=pd auto_offboard:=true rviz:=true
     roslaunch gate_bringup vehicle.launch fcu_url:=/dev/ttyACM0:921600 vision_pose:=true  # once
     roslaunch gate_bringup flight.launch sim:=false gate_x:=1.0 gate_y:=0.0 gate_z:=1.5 \
-        gate_yaw:=0.0 record:=$HOME/flights/run1.bag                       # vehicle, per flight
+        gate_yaw:=0.0 geofence_world:="[[-4, 4], [-3, 3], [0.2, 2.8]]" \
+        record:=$HOME/flights/run1.bag                                     # vehicle, per flight
     roslaunch gate_bringup flight.launch course:=hairpin controller:=pd auto_offboard:=true
     roslaunch gate_bringup flight.launch sim:=false course:=$HOME/lab_course.yaml   # vehicle
 
@@ -57,6 +58,7 @@
   <arg name="mocap" default="vrpn" doc="sim:=false vehicle:=true: vrpn (vrpn_client_ros sample.launch) | none (pose from elsewhere)"/>
   <arg name="vrpn_server" default="localhost" doc="sim:=false vehicle:=true, mocap:=vrpn: the OptiTrack (Motive) VRPN server"/>
   <arg name="vision_pose" default="false" doc="sim:=false vehicle:=true: relay the mocap pose to /mavros/vision_pose/pose (topic_tools)"/>
+  <arg name="geofence_world" default="" doc="the room's box in the world ENU frame, [[xmin, xmax], [ymin, ymax], [zmin, zmax]] m (empty: the yaml's ~geofence_world); sim:=false without a course: required (the node exits with status 2)"/>
   <arg name="auto_offboard" default="false" doc="request OFFBOARD after the zero-setpoint stream (else the pilot switches)"/>
   <arg if="$(arg sim)" name="auto_arm" default="$(arg auto_offboard)"
        doc="request arming too (default: only in the simulation with auto_offboard); the policy node's ~auto_arm (gate_policy/config/gate_policy.yaml)"/>
@@ -122,6 +124,8 @@
     <param if="$(eval gate_yaw != '' and course == '')" name="gate_yaw" value="$(arg gate_yaw)"/>
     <param name="auto_offboard" value="$(arg auto_offboard)"/>
     <param name="auto_arm" value="$(arg auto_arm)"/>
+    <param if="$(eval geofence_world != '')" name="geofence_world" type="yaml"
+           value="$(arg geofence_world)"/>
   </node>
 
   <!-- ================= recording and visualisation ============================================= -->

@@ -453,6 +453,19 @@ def _wrap(angle):
     return (float(angle) + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _box_fault(x, v, box, lead_s):
+    """Text of the braking-margin violation of ``box`` (3, 2) by position ``x`` moving at ``v``
+    (the same frame): some face nearer than the speed toward it times ``lead_s``; else ""."""
+    for i, axis in enumerate("xyz"):
+        lo = float(x[i]) - max(0.0, -float(v[i])) * lead_s
+        hi = float(x[i]) + max(0.0, float(v[i])) * lead_s
+        if lo < box[i, 0] or hi > box[i, 1]:
+            return (" (%s %.3f m, braking margin %.3f m at v%s %.2f m/s, limits [%.3f, %.3f] m)"
+                    % (axis, float(x[i]), max(float(x[i]) - lo, hi - float(x[i])), axis,
+                       float(v[i]), box[i, 0], box[i, 1]))
+    return ""
+
+
 def _finite(*values):
     for v in values:
         if not np.all(np.isfinite(np.asarray(v, dtype=np.float64))):
@@ -751,22 +764,30 @@ class FlightCore(object):
         return np.concatenate((obs, self.task.course.batch().nxt[0, self.progress.target]))
 
     def geofence_fault(self, obs, position, velocity=None):
-        """Text of the geofence violation (the task's course-frame box and world box, vehicle
-        floor / ceiling with the braking margin), or None. On a course the world box is the
-        course's flight volume (:func:`course_fence`) and there is no course-frame box."""
+        """Text of the geofence violation, or None: the task's course-frame box and world box
+        (on a course: its flight volume, :func:`course_fence`; no course-frame box) and, on the
+        vehicle, the world floor / ceiling, each face with the braking margin: the speed toward
+        it times ``fence_brake_tau_s + fence_latency_s`` (issue 19, defect 2; sim and vehicle)."""
+        p = self.params
+        lead = p.fence_brake_tau_s + p.fence_latency_s
+        pos = np.asarray(position, dtype=np.float64)
+        vel = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=np.float64)
         b, w = self.task.fence, self.task.fence_world
         if b is not None:
-            x = frames.world_to_gate_position(position, self.task.origin)
-            if np.any(x < b[:, 0]) or np.any(x > b[:, 1]):
-                return "outside the geofence: gate-frame position %s" % np.round(x, 3).tolist()
-        if w is not None and (np.any(position < w[:, 0]) or np.any(position > w[:, 1])):
-            return "outside the geofence: world position %s%s" % (
-                np.round(position, 3).tolist(), self.task.texts["fence"])
-        p = self.params
+            o = self.task.origin
+            x = frames.world_to_gate_position(pos, o)
+            fault = _box_fault(x, frames.world_to_gate_position(pos + vel, o) - x, b, lead)
+            if fault:
+                return "outside the geofence: gate-frame position %s%s" % (
+                    np.round(x, 3).tolist(), fault)
+        if w is not None:
+            fault = _box_fault(pos, vel, w, lead)
+            if fault:
+                return "outside the geofence: world position %s%s%s" % (
+                    np.round(pos, 3).tolist(), fault, self.task.texts["fence"])
         if p.sim:
             return None
-        vz = 0.0 if velocity is None else float(velocity[2])
-        lead = p.fence_brake_tau_s + p.fence_latency_s
+        vz = float(vel[2])
         z = float(position[2])
         if z - max(0.0, -vz) * lead < p.world_floor_z_m:
             return ("outside the geofence: world z %.3f m, braking margin %.3f m (vz %.2f m/s), "

@@ -202,6 +202,7 @@ def read_params(get):
         except ValueError as e:
             raise ParamError("~course: %s" % e)
     out["flight"] = flight
+    require_vehicle_fence(out)
     return out
 
 
@@ -222,6 +223,21 @@ def require_sim(settings):
         raise ParamError("~sim is not set: give _sim:=true (the realtime gate_sim) or _sim:=false "
                          "(the vehicle: strict checks); flight.launch sets it from its sim arg")
     return sim
+
+
+def require_vehicle_fence(settings):
+    """On the vehicle (``~sim`` false) the single gate needs ``~geofence_world`` (the room, less
+    the braking room: docs/real_vehicle.md); a course's flight volume is its world geofence.
+
+    :raises ParamError: the vehicle, no course and no ``~geofence_world``.
+    """
+    f = settings["flight"]
+    if f["sim"] is False and settings.get("course") is None and not f.get("geofence_world"):
+        raise ParamError("~geofence_world is not set: on the vehicle (~sim false) the node needs "
+                         "the room's box, [[xmin, xmax], [ymin, ymax], [zmin, zmax]] m in the "
+                         "world ENU frame (flight.launch geofence_world:=...; the gate box alone "
+                         "is the simulator's bounds); a course's flight volume counts as one")
+    return f.get("geofence_world")
 
 
 def load_node_controller(settings):

@@ -12,7 +12,8 @@ each under its own name), in this order:
    0.3 s of the last pose, HOLD, AUTO.LOITER requested;
 5. TFLite pipeline with a random-weights actor (``python -m gate_td3.export --random``, cached in
    ``build/``): FLY with finite, limited setpoints; then the e-stop: zero velocity, HOLD, LOITER;
-6. geofence (a fence 0.4 m ahead of the drone): HOLD and LOITER once the drone crosses it.
+6. geofence (a fence 0.4 m ahead of the drone): HOLD and LOITER once the drone reaches it
+   less the braking margin (issue 19).
 """
 import hashlib
 import json
@@ -33,6 +34,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from mavros_msgs.msg import State
 from std_msgs.msg import Empty, String
 
+from gate_policy.flight import FlightParams
 from gate_sim import frames, interface, spec
 from gate_sim.frames import GatePose
 
@@ -278,12 +280,17 @@ class FlightSafety(unittest.TestCase):
             w.wait(lambda: w.node_state(name) == "FLY", 20.0, "%s in FLY" % name)
             w.wait(lambda: w.node_state(name) == "HOLD", 5.0, "HOLD at the geofence")
             x = w.gate_x()
-            self.assertGreater(x, fence_x - 0.1, "held at x %.3f before the fence %.3f"
-                               % (x, fence_x))
+            # issue 19: the fence holds the braking margin before the face, (fence_brake_tau_s +
+            # fence_latency_s) * the speed toward it (at most the trained vx)
+            lead = FlightParams().fence_brake_tau_s + FlightParams().fence_latency_s
+            self.assertGreater(x, fence_x - 0.1 - lead * spec.ACTION_SCALE[0],
+                               "held at x %.3f before the fence %.3f" % (x, fence_x))
+            self.assertLess(x, fence_x + 0.1)
             w.wait(lambda: w.mode()[0] == "AUTO.LOITER", 2.0, "AUTO.LOITER at the geofence")
         finally:
             out = stop_node(proc)
         self.assertIn("outside the geofence", out)
+        self.assertIn("braking margin", out)
 
 
 if __name__ == "__main__":

@@ -73,11 +73,12 @@ def test_holds_unless_armed_and_offboard():
         t += TS
     vel_world = frames.gate_to_world_vector(sim.state[4:7], GATE)
     assert vel_world[0] > 0.8 and abs(vel_world[1]) < 1e-9
-    # setpoints stop: after COM_OF_LOSS_T the model falls back to AUTO.LOITER and brakes
+    # setpoints stop: after COM_OF_LOSS_T the model falls back to COM_OBL_RC_ACT (PX4's default:
+    # Position mode) and brakes
     for i in range(150):
         sim.step(t)
         t += TS
-    assert sim.px4.mode == "AUTO.LOITER"
+    assert sim.px4.mode == "POSCTL"
     assert np.all(np.abs(sim.state[4:8]) < 0.01)
 
 
@@ -226,3 +227,19 @@ def test_gate_sim_yaml_has_the_fault_defaults():
     cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "src" / "gate_sim" / "config"
                           / "gate_sim.yaml").read_text())
     assert read_realtime_params(cfg.get) == read_realtime_params({}.get)
+
+
+@pytest.mark.parametrize("action, mode", [(None, "POSCTL"), ("position", "POSCTL"),
+                                          ("hold", "AUTO.LOITER"), ("land", "AUTO.LAND")])
+def test_offboard_loss_takes_com_obl_rc_act(action, mode):
+    """Issue 19: the PX4 stand-in's offboard-loss mode is COM_OBL_RC_ACT-like, PX4's default
+    Position mode unless set; the vehicle holds still in each."""
+    px4 = PX4Model() if action is None else PX4Model(offboard_loss_action=action)
+    for i in range(60):
+        px4.setpoint((1.0, 0.0, 0.0, 0.0), i * TS)
+    assert px4.set_mode(OFFBOARD, 60 * TS) and px4.arm(True, 60 * TS)
+    assert px4.command(61 * TS) == (1.0, 0.0, 0.0, 0.0)
+    assert px4.update(60 * TS + px4.loss_timeout_s + 0.1) == mode
+    assert px4.command(60 * TS + 2.0) == (0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="offboard_loss_action"):
+        PX4Model(offboard_loss_action="rtl")

@@ -6,24 +6,28 @@ Per scenario this node starts ``gate_sim_node`` (realtime, fault params) and ``g
 (sim, PD, auto_offboard + auto_arm: it would take off by itself if nothing refused), waits for
 WAIT_OFFBOARD, checks for 3 s that the node neither flies nor requests anything (the FCU stays
 disarmed in MANUAL) and that ``~status`` names the check, then SIGINTs both: neither prints a
-traceback, the policy node logs its zero setpoints.
+traceback, and a subscriber of cmd_vel receives at least the zero setpoints the policy node says
+it queued on shutdown (issue 19: counted, not the log line), and nothing else after the Ctrl-C.
 """
 import os
+import re
 import subprocess
 import sys
 import threading
 import time
 import unittest
 
+import numpy as np
 import rospy
 import rostest
+from geometry_msgs.msg import TwistStamped
 from mavros_msgs.msg import State
 from std_msgs.msg import String
 
 from gate_sim import interface
 
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # ros_checks (module doc)
-from ros_checks import HERE, ctrl_c, policy_node_cmd, start, wait_for  # noqa: E402
+from ros_checks import HERE, ctrl_c, policy_node_cmd, start, twist_vector, wait_for  # noqa: E402
 
 PROBE = os.path.join(HERE, "realtime_shutdown_probe.py")
 START = "_start:=[-4.0,0.3,0.3,0.1]"
@@ -34,7 +38,13 @@ class World(object):
         self.lock = threading.Lock()
         self.fcu = []
         self.nodes = {}
+        self.cmds = []  # (t, command (4,)) received on cmd_vel
         rospy.Subscriber(interface.STATE_TOPIC, State, self._on_fcu)
+        rospy.Subscriber(interface.CMD_TOPIC, TwistStamped, self._on_cmd, tcp_nodelay=True)
+
+    def _on_cmd(self, msg):
+        with self.lock:
+            self.cmds.append((time.monotonic(), twist_vector(msg)))
 
     def _on_fcu(self, msg):
         with self.lock:
@@ -88,10 +98,20 @@ class FlightFaults(unittest.TestCase):
                             "the FCU was armed or switched: %s" % sorted(set(fcu)))
             rospy.loginfo("flight_faults: %s: %s", name, w.get(name, "status"))
         finally:
+            t_int = time.monotonic()
             rc_p, out_p = ctrl_c(policy) if policy is not None else (None, "")
+            time.sleep(0.5)  # the last setpoints in flight
             rc_s, out_s = ctrl_c(sim)
         self.assertNotIn("Traceback", out_p)
-        self.assertIn("zero setpoint(s)", out_p)
+        # the zero setpoints a subscriber actually received after the Ctrl-C, not the log line
+        match = re.search(r"queued (\d+) zero setpoint\(s\)", out_p)
+        self.assertIsNotNone(match, out_p[-2000:])
+        with w.lock:
+            after = [c for t, c in w.cmds if t >= t_int]
+        self.assertGreaterEqual(len(after), int(match.group(1)),
+                                "%d setpoint(s) received after the Ctrl-C, the node queued %s"
+                                % (len(after), match.group(1)))
+        self.assertTrue(all(np.all(c == 0) for c in after), after)
         self.assertEqual(rc_s, 0, out_s)
         self.assertNotIn("Traceback", out_s)
         self.assertIn("fault injection", out_s)

@@ -6,7 +6,8 @@ a. Early OFFBOARD: while the policy node streams zeros (STREAM_ZERO), the "pilot
    every setpoint is zero and ``~status`` says the FCU was in OFFBOARD before the node was ready.
    Leaving OFFBOARD (POSCTL) and re-entering is the fresh edge: FLY, non-zero setpoints.
 b. Killing the policy node (SIGKILL, a crash) while it flies leaves the realtime gate_sim running:
-   the PX4 stand-in falls back to AUTO.LOITER, its velocity decays to ~0 and the mocap pose keeps
+   the PX4 stand-in falls back to COM_OBL_RC_ACT (PX4's default, Position mode), its velocity
+   decays to ~0 and the mocap pose keeps
    coming (flight.launch no longer marks either node ``required``).
 """
 import os
@@ -142,8 +143,9 @@ class FlightTakeover(unittest.TestCase):
         os.kill(pid, signal.SIGKILL)
         t_kill = time.monotonic()
         rospy.loginfo("flight_takeover: SIGKILL to %s (pid %d)", POLICY, pid)
-        w.wait(lambda: w.get("fcu") is not None and w.get("fcu")[1] == "AUTO.LOITER", 10.0,
-               "AUTO.LOITER after the policy node died (COM_OF_LOSS_T)")
+        # the PX4 stand-in takes COM_OBL_RC_ACT, PX4's default: Position mode (not AUTO.LOITER)
+        w.wait(lambda: w.get("fcu") is not None and w.get("fcu")[1] == "POSCTL", 10.0,
+               "Position mode after the policy node died (COM_OF_LOSS_T, COM_OBL_RC_ACT)")
         time.sleep(4.0)
         t_end = time.monotonic()
         poses = w.since(w.poses, t_end - 1.0)
@@ -154,8 +156,8 @@ class FlightTakeover(unittest.TestCase):
         self.assertLess(speed, 0.05, "not holding: %.3f m/s" % speed)
         drift = float(np.linalg.norm(poses[-1] - poses[0]))
         self.assertLess(drift, 0.05, "not holding: moved %.3f m in 1 s" % drift)
-        self.assertEqual(w.get("fcu"), (True, "AUTO.LOITER"))
-        rospy.loginfo("flight_takeover: %.1f s after the kill: LOITER, %.4f m/s, pose at %d Hz",
+        self.assertEqual(w.get("fcu"), (True, "POSCTL"))
+        rospy.loginfo("flight_takeover: %.1f s after the kill: POSCTL, %.4f m/s, pose at %d Hz",
                       t_end - t_kill, speed, len(poses))
 
 

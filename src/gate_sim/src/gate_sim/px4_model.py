@@ -33,6 +33,10 @@ KNOWN_MODES = (
 MANUAL_INPUT_MODES = (MANUAL, ACRO, ALTCTL, POSCTL, STABILIZED, RATTITUDE)
 
 ZERO_COMMAND = (0.0, 0.0, 0.0, 0.0)
+#: ``COM_OBL_RC_ACT``-like offboard-loss actions (with RC): the mode PX4 falls back to. PX4's
+#: default is Position mode (0); Hold (5) and Land (4) are the other ones modelled here. In every
+#: one the modelled vehicle holds still (sticks centred; no descent is modelled for Land).
+OFFBOARD_LOSS_ACTIONS = {"position": POSCTL, "hold": AUTO_LOITER, "land": AUTO_LAND}
 
 
 class PX4Model(object):
@@ -42,12 +46,21 @@ class PX4Model(object):
         (PX4 needs > 2 Hz); a longer gap restarts the warm-up.
     :param offboard_warmup_s: how long the stream must have lasted before OFFBOARD is accepted.
     :param offboard_loss_timeout_s: ``COM_OF_LOSS_T``: setpoint gap that triggers the failsafe.
-    :param hold_mode: the failsafe / hold mode (AUTO.LOITER).
+    :param hold_mode: the failsafe mode after an offboard loss; None: the one of
+        ``offboard_loss_action``.
     :param initial_mode: mode at start-up.
+    :param offboard_loss_action: ``COM_OBL_RC_ACT``: a key of :data:`OFFBOARD_LOSS_ACTIONS`
+        ("position", PX4's default: POSCTL; "hold": AUTO.LOITER; "land": AUTO.LAND).
     """
 
     def __init__(self, offboard_min_rate_hz=2.0, offboard_warmup_s=1.0,
-                 offboard_loss_timeout_s=1.0, hold_mode=AUTO_LOITER, initial_mode=MANUAL):
+                 offboard_loss_timeout_s=1.0, hold_mode=None, initial_mode=MANUAL,
+                 offboard_loss_action="position"):
+        if offboard_loss_action not in OFFBOARD_LOSS_ACTIONS:
+            raise ValueError("offboard_loss_action must be one of %s, got %r"
+                             % (sorted(OFFBOARD_LOSS_ACTIONS), offboard_loss_action))
+        if hold_mode is None:
+            hold_mode = OFFBOARD_LOSS_ACTIONS[offboard_loss_action]
         if not offboard_min_rate_hz > 0:
             raise ValueError("offboard_min_rate_hz must be > 0, got %r" % (offboard_min_rate_hz,))
         if not offboard_warmup_s >= 0:

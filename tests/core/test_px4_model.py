@@ -4,7 +4,7 @@ import math
 import pytest
 
 from gate_sim import px4_model
-from gate_sim.px4_model import AUTO_LOITER, MANUAL, OFFBOARD, ZERO_COMMAND, PX4Model
+from gate_sim.px4_model import AUTO_LOITER, MANUAL, OFFBOARD, POSCTL, ZERO_COMMAND, PX4Model
 
 CMD = (1.0, -0.5, 0.2, 0.3)
 
@@ -81,7 +81,7 @@ def test_follows_setpoint_only_when_armed_and_offboard():
 
 
 def test_offboard_loss_falls_back_to_loiter():
-    m = PX4Model(offboard_loss_timeout_s=1.0)
+    m = PX4Model(offboard_loss_timeout_s=1.0, offboard_loss_action="hold")  # COM_OBL_RC_ACT Hold
     t = offboard_armed(m)
     last = t - 1.0 / 50.0
     assert m.update(last + 0.99) == OFFBOARD
@@ -120,8 +120,8 @@ def test_non_finite_setpoints_are_dropped():
     assert not m.setpoint((math.nan, 0.0, 0.0, 0.0), t)
     assert not m.setpoint((0.0, math.inf, 0.0, 0.0), t)
     assert m.command(t) == CMD
-    # they do not keep the stream alive either
-    assert m.update(t + 1.05) == AUTO_LOITER
+    # they do not keep the stream alive either (the loss action: PX4's default, Position mode)
+    assert m.update(t + 1.05) == POSCTL
 
 
 def test_bad_parameters():

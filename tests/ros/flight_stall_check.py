@@ -14,7 +14,9 @@ once the node flies, raw TCPROS subscribers that complete the handshake and neve
 stalled viewer on Wi-Fi) connect to cmd_vel, the mocap pose and velocity_local. Over the next
 30 s a healthy subscriber of cmd_vel (standing in for mavros) must get >= 45 setpoints in every
 1 s window and never wait more than 50 ms for one; the mocap pose likewise keeps flowing. Then
-``/estop``: ``~state`` HOLD within 100 ms, the reason the e-stop (not a stale pose).
+``/estop``: ``~state`` HOLD within 100 ms, the reason the e-stop (not a stale pose). The pose-in
+to setpoint-out latency at a subscriber of both, before and during the stall, is reported (p50,
+p99), not asserted.
 """
 import io
 import json
@@ -35,6 +37,7 @@ MIN_PER_S = 45  #: setpoints (and poses) required in every 1 s window
 MAX_GAP_S = 0.05  #: longest allowed gap between two setpoints
 ESTOP_MAX_S = 0.1  #: e-stop to ~state HOLD
 INNER_TIMEOUT_S = 150.0
+UNSTALLED_S = 5.0  #: measured before the stalled subscribers connect (latency without them)
 
 
 # -- the stalled subscriber -----------------------------------------------------------------------
@@ -72,6 +75,21 @@ def windows(times, t0, span):
     a = np.asarray(times)
     starts = t0 + np.arange(0.0, span - 1.0 + 1e-9, 0.1)
     return [int(np.count_nonzero((a >= s) & (a < s + 1.0))) for s in starts]
+
+
+def latency_ms(poses, cmds, t0, t1):
+    """``[p50, p99, n]`` of mocap pose in to setpoint out, as a subscriber of both sees it: each
+    setpoint received in [t0, t1) less the latest pose received before it, ms (the node computes
+    a setpoint on the first pose of each period); None without setpoints."""
+    import numpy as np
+
+    p = np.asarray(poses)
+    c = np.asarray([t for t in cmds if t0 <= t < t1])
+    i = np.searchsorted(p, c) - 1
+    d = (c[i >= 0] - p[i[i >= 0]]) * 1e3
+    if d.size == 0:
+        return None
+    return [float(np.percentile(d, 50)), float(np.percentile(d, 99)), int(d.size)]
 
 
 def max_gap(times, t0, t1):
@@ -171,6 +189,8 @@ def _measure():
             raise RuntimeError("the node did not reach FLY (state %s, status %r)"
                                % (state(), status[0]))
         time.sleep(0.02)
+    t_fly = time.monotonic()
+    time.sleep(UNSTALLED_S)  # the latency without a stalled viewer first
     master = rosgraph.Master("/flight_stall_viewer")
     stalls = [stalled_subscriber(master, topic, cls, "/flight_stall_viewer_%d" % i)
               for i, (topic, cls) in enumerate(
@@ -203,6 +223,8 @@ def _measure():
         "status_after_estop": status[0],
         "cmds_after_estop": len([t for t in c if t > t_stop]),
         "send_queues_bytes": send_queues,
+        "latency_ms_unstalled": latency_ms(p, c, t_fly, t0),
+        "latency_ms_stalled": latency_ms(p, c, t0 + 5.0, t1),
     }
     for s in stalls:
         s.close()

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 import pytest
-from flight_helpers import PointMass, world_start
+from flight_helpers import Heartbeat, PointMass, world_start
 
 from gate_policy import node_params, policy_node
 from gate_policy.fcu_requests import LatestRequests
@@ -37,6 +37,8 @@ DT = spec.TS_S
 LANDED_STATE_ON_GROUND = 1
 #: A vehicle gate 1.5 m above the floor (the default world floor is 0.3 m).
 GATE = GatePose(0.0, 0.0, 1.5, 0.0)
+#: The vehicle tests' room (the world geofence the vehicle needs), m.
+ROOM = ((-12.0, 4.0), (-4.0, 4.0), (0.0, 3.5))
 
 
 class Vehicle(PointMass):
@@ -44,8 +46,10 @@ class Vehicle(PointMass):
     state, battery, mav_frame, cmd_vel publishers."""
 
     def __init__(self, start_gate=(-4.0, 0.2, 0.0, 0.1), gate=GATE, controller=None,
-                 battery=(15.8, 0.9), **params):
+                 battery=(15.8, 0.9), heartbeat=None, pose_jitter_s=0.0, **params):
         params.setdefault("sim", False)
+        if not params["sim"]:
+            params.setdefault("geofence_world", ROOM)
         self.gate = gate
         self.core = FlightCore(controller or PDController(), gate, FlightParams(**params))
         PointMass.__init__(self, *world_start(start_gate, gate))
@@ -58,22 +62,38 @@ class Vehicle(PointMass):
         self.apply_requests = True
         self.pose_fn = None  # (t, pos, yaw) -> (pos, yaw, quaternion) override
         self.all_requests = []
+        self.pose_on = True  # False: no mocap pose reaches the node
+        self.mavros_dead = False  # True: nothing from mavros (state, battery, velocity, pose)
+        self.fcu_fn = None  # (connected, armed, mode) -> what mavros publishes, override
+        self.heartbeat = heartbeat  # None: /mavros/state on every step; else a Heartbeat
+        self.pose_jitter_s = pose_jitter_s  # pose stamps up to this much before the step
+        self._rng = np.random.default_rng(7)
 
     def step(self):
         t, core = self.t, self.core
         pos, yaw, quat = self.pos, self.yaw, None
         if self.pose_fn is not None:
             pos, yaw, quat = self.pose_fn(t, pos, yaw)
-        core.on_pose(t, pos, yaw, quaternion=quat)
+        stamp = t - float(self._rng.uniform(0.0, self.pose_jitter_s)) if self.pose_jitter_s else t
+        if self.pose_on:
+            core.on_pose(stamp, pos, yaw, quaternion=quat)
+        if self.mavros_dead:
+            return self._step_core(t)
         core.on_local_pose(t, self.pos, self.yaw + self.local_yaw_offset)
         core.on_velocity(t, self.vel + self.velocity_offset, self.rate)
-        core.on_fcu_state(t, self.px4.connected, self.px4.armed, self.px4.mode)
+        if self.heartbeat is None or self.heartbeat.due(t):
+            fcu = (self.px4.connected, self.px4.armed, self.px4.mode)
+            core.on_fcu_state(t, *(fcu if self.fcu_fn is None else self.fcu_fn(*fcu)))
         landed = self.landed
         if landed is None:
             landed = LANDED_STATE_IN_AIR if self.px4.armed else LANDED_STATE_ON_GROUND
         core.on_extended_state(t, landed)
         if self.battery is not None:
             core.on_battery(t, *self.battery)
+        return self._step_core(t)
+
+    def _step_core(self, t):
+        core = self.core
         core.on_mav_frame(t, self.mav_frame)
         core.on_cmd_publishers(t, self.publishers)
         out = core.step(t)
@@ -234,6 +254,8 @@ def test_a_state_change_drops_waiting_requests():
 
 #: The gate parameters a vehicle node needs (no defaults with ~sim false).
 VEHICLE_GATE = {"gate_x": 0.0, "gate_y": 0.0, "gate_z": 1.5, "gate_yaw": 0.0}
+#: The vehicle's params: the gate pose and the room (issue 19: the vehicle needs a world fence).
+VEHICLE = dict(VEHICLE_GATE, geofence_world=[list(r) for r in ROOM])
 
 
 def test_vehicle_gate_pose_has_no_default():
@@ -243,7 +265,7 @@ def test_vehicle_gate_pose_has_no_default():
             node_params.read_params(dict(get, sim=False).get)
         with pytest.raises(ParamError, match=missing):  # an empty launch arg is missing too
             node_params.read_params(dict(get, sim="false", **{missing: ""}).get)
-    s = node_params.read_params(dict(VEHICLE_GATE, sim=False).get)
+    s = node_params.read_params(dict(VEHICLE, sim=False).get)
     assert s["gate"].z == 1.5 and s["flight"]["sim"] is False
     assert node_params.read_params({"sim": True}.get)["gate"].z == 0.0  # sim: the origin
 
@@ -454,7 +476,8 @@ def test_estop_topics():
 # -- gap 11: zero setpoints on shutdown ------------------------------------------------------------
 
 
-def test_shutdown_sends_zero_setpoints_and_logs():
+@pytest.mark.parametrize("flying", [False, True])
+def test_shutdown_sends_zero_setpoints_and_logs(flying):
     from geometry_msgs.msg import TwistStamped
 
     class FakeRospy(object):
@@ -479,16 +502,31 @@ def test_shutdown_sends_zero_setpoints_and_logs():
             self.sent.append([msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z,
                               msg.twist.angular.z])
 
+    class FakeRequests(object):
+        def __init__(self):
+            self.sent = []
+
+        def stop(self):
+            pass
+
+        def send_now(self, kind, value, timeout=1.0):
+            self.sent.append((kind, value))
+
     settings = node_params.read_params({"controller": "pd"}.get)
     settings["flight"]["sim"] = True
     ctrl = node_params.load_node_controller(settings)
     node = policy_node.PolicyNode(settings, ctrl, 1)
     node._rospy, node._cmd_pub, node._cmd_msg = FakeRospy(), FakePub(), TwistStamped()
     node._cmd_msg.twist.linear.x = 1.0
-    node._requests = type("R", (), {"stop": lambda self: None})()
+    node._requests = FakeRequests()
+    if flying:  # the core flies, the FCU is armed in OFFBOARD
+        node.core.on_fcu_state(0.0, True, True, OFFBOARD)
+        node.core.state = FLY
     node._on_shutdown()
     assert node._cmd_pub.sent == [[0.0] * 4] * policy_node.SHUTDOWN_ZEROS
     assert any("zero setpoint" in text for text in node._rospy.logs)
+    # defect 8: Ctrl-C in FLY asks for hold_mode (not PX4's offboard-loss action); else nothing
+    assert node._requests.sent == ([("mode", "AUTO.LOITER")] if flying else [])
 
 
 # -- gap 12: mav_frame ---------------------------------------------------------------------------
@@ -519,7 +557,7 @@ def test_sim_must_be_set_explicitly():
     assert node_params.read_params({}.get)["flight"]["sim"] is None
     with pytest.raises(ParamError, match="~sim is not set"):
         node_params.require_sim(node_params.read_params({}.get))
-    assert node_params.require_sim(node_params.read_params({"sim": "false", **VEHICLE_GATE}.get)) \
+    assert node_params.require_sim(node_params.read_params({"sim": "false", **VEHICLE}.get)) \
         is False
     assert not hasattr(policy_node, "detect_sim")  # no guessing from the master
     assert node_params.read_params({"sim": True}.get)["flight"]["sim"] is True
@@ -543,3 +581,221 @@ def test_a_blocker_whose_numbers_change_is_not_logged_every_step():
     assert len(logged) == 1  # 2 s of changing numbers: logged once
     assert len({out.status for out in outs}) > 1  # while the status follows them
     assert "start region" in v.core.status
+
+
+# -- issue 19: FCU state at PX4's heartbeat (~1 Hz, jitter), pose stamps with jitter ------------
+
+
+def heartbeat_flight(seed=1):
+    """A vehicle whose /mavros/state comes at ~1 Hz, flown by the pilot's switch: in FLY."""
+    v = Vehicle(heartbeat=Heartbeat(seed=seed), pose_jitter_s=0.005)
+    to_wait_offboard(v)
+    v.pilot(arm=True)
+    v.steps(int(1.5 / DT))
+    v.pilot(mode=OFFBOARD)
+    v.run_until(FLY, timeout_s=3.0)
+    return v
+
+
+def estop_right_after_a_heartbeat(v, gap_s):
+    """Fly on until a /mavros/state arrived and the next comes more than ``gap_s`` later; then
+    the e-stop: the HOLD starts on that (soon stale) OFFBOARD state. Returns the HOLD step."""
+    for _ in range(int(10.0 / DT)):
+        v.step()
+        hb = v.heartbeat
+        if hb.last == v.t - DT and hb.next - hb.last > gap_s and v.core.state == FLY:
+            break
+    else:
+        raise AssertionError("no heartbeat gap over %.2f s" % gap_s)
+    assert v.px4.mode == OFFBOARD
+    v.core.on_estop(v.t)
+    return v.step()
+
+
+def test_hold_does_not_override_the_pilot_on_a_stale_offboard_state():
+    """Defect 4: one mode request when HOLD starts; the pilot who then switches to POSCTL keeps
+    the vehicle: no request again on the heartbeat-old OFFBOARD state, none after the state that
+    shows POSCTL."""
+    v = heartbeat_flight()
+    out = estop_right_after_a_heartbeat(v, v.core.params.request_interval_s + 0.1)
+    assert out.state == HOLD and out.requests == [("mode", AUTO_LOITER)]
+    assert v.px4.mode == AUTO_LOITER
+    v.steps(10)
+    v.pilot(mode=POSCTL)  # before the next heartbeat: the node still has OFFBOARD as the last
+    modes = []
+    for _ in range(int(4.0 / DT)):
+        v.step()
+        modes.append(v.px4.mode)
+    assert set(modes) == {POSCTL}, "the node took the vehicle from the pilot: %s" % sorted(
+        set(modes))
+    assert v.all_requests.count(("mode", AUTO_LOITER)) == 1
+
+
+def test_hold_requests_again_only_after_a_fresh_state_still_shows_offboard():
+    v = heartbeat_flight(seed=2)
+    v.apply_requests = False  # the request is lost: PX4 stays in OFFBOARD
+    out = estop_right_after_a_heartbeat(v, 0.8)
+    assert out.requests == [("mode", AUTO_LOITER)]
+    t_request, next_state = v.t - DT, v.heartbeat.next
+    times = []
+    for _ in range(int(2.5 / DT)):
+        t = v.t
+        if ("mode", AUTO_LOITER) in v.step().requests:
+            times.append(t)
+    assert times and times[0] >= next_state - 1e-9  # not before a state after the request
+    assert times[0] - t_request >= v.core.params.request_interval_s - 1e-9
+
+
+def test_a_reconnect_to_an_armed_offboard_fcu_is_no_takeover_edge():
+    """Defect 5: mavros's heartbeat timeout publishes connected=False, armed=False, mode="";
+    the reconnect to PX4, armed in OFFBOARD meanwhile, is no switch: zeros until the pilot leaves
+    OFFBOARD and re-enters."""
+    v = Vehicle()
+    to_wait_offboard(v)
+    v.fcu_fn = lambda connected, armed, mode: (False, False, "")  # the link is lost
+    v.steps(5)
+    v.pilot(arm=True, mode=OFFBOARD)
+    v.steps(5)
+    v.fcu_fn = None  # reconnected: armed + OFFBOARD
+    out = v.steps(20)
+    assert out.state == WAIT_OFFBOARD and np.all(out.command == 0)
+    assert "before the node was ready" in v.core.status
+    v.pilot(mode=POSCTL)
+    v.step()
+    v.pilot(mode=OFFBOARD)
+    assert v.steps(2).state == FLY
+
+
+def test_unknown_battery_from_px4_is_no_battery_state():
+    """Defect 3: PX4 without a charge estimate: mavros sends percentage -0.01 and 65.535 V
+    (UINT16_MAX mV). Both are unknown: refused on the vehicle, a warning in the simulator."""
+    v = Vehicle(battery=(65.535, -0.01))
+    to_wait_offboard(v)
+    assert pilot_takes_over(v) == WAIT_OFFBOARD and "no battery state" in v.core.status
+    v = Vehicle(battery=(65.535, -0.01), min_battery_voltage_v=14.0)
+    to_wait_offboard(v)
+    assert pilot_takes_over(v) == WAIT_OFFBOARD and "no battery state" in v.core.status
+    v = Vehicle(battery=(65.535, -0.01), sim=True)
+    out = to_wait_offboard(v)
+    assert any("warning (sim): no battery state" in e for e in out.events)
+    assert pilot_takes_over(v) == FLY
+
+
+@pytest.mark.parametrize("drift, seconds, words", [
+    ((0.5, 0.0, 0.0, 0.0), 2.0, "speed 0.50 m/s"),
+    ((0.0, 0.0, 0.0, 0.5), 0.6, "yaw rate 0.50 rad/s")])
+def test_a_start_not_at_rest_refuses_fly(drift, seconds, words):
+    """Defect 6: every training episode starts at rest: a drone drifting at 0.5 m/s or turning
+    at 0.5 rad/s (limits 0.3 by default) is refused, naming it; at rest a fresh edge flies."""
+    v = Vehicle(start_gate=(-5.0, 0.2, 0.0, 0.0))
+    to_wait_offboard(v)
+    command = v.px4.command
+    v.px4.command = lambda t: drift  # carried by hand / drifting in position hold
+    v.steps(int(seconds / DT))
+    assert pilot_takes_over(v) == WAIT_OFFBOARD
+    assert "not at rest" in v.core.status and words in v.core.status
+    v.px4.command = command
+    v.pilot(mode=POSCTL)
+    v.steps(int(1.0 / DT))
+    v.pilot(mode=OFFBOARD)
+    assert v.steps(2).state == FLY
+
+
+def test_ctrl_c_in_fly_requests_hold_mode():
+    """Defect 8: the core's shutdown in FLY (FCU in OFFBOARD) is a HOLD with hold_mode."""
+    v = Vehicle()
+    to_wait_offboard(v)
+    assert pilot_takes_over(v) == FLY
+    assert v.core.shutdown(v.t) == [("mode", AUTO_LOITER)] and v.core.state == HOLD
+    v = Vehicle()  # not in OFFBOARD: nothing to ask
+    to_wait_offboard(v)
+    assert v.core.shutdown(v.t) == []
+
+
+def test_a_dead_mavros_holds_with_pose_diff_velocities():
+    """Defect 9: with velocity_source pose_diff only /mavros/state and the battery show that
+    mavros died: HOLD within stale_fcu_state_s (before FLY the frames check already refuses)."""
+    v = Vehicle(velocity_source="pose_diff", start_gate=(-5.0, 0.2, 0.0, 0.1))
+    to_wait_offboard(v)
+    assert pilot_takes_over(v) == FLY
+    v.mavros_dead = True
+    t_dead = v.t
+    out = v.run_until(HOLD, timeout_s=5.0)
+    assert "mavros stale: no /mavros/state" in v.core.reason and np.all(out.command == 0)
+    assert v.t - t_dead <= v.core.params.stale_fcu_state_s + 2 * DT
+
+
+def test_offboard_before_a_valid_pose_is_refused_then_a_fresh_switch_flies():
+    """Defect 7: no setpoints before a valid pose, so PX4 refuses OFFBOARD; an FCU in OFFBOARD
+    anyway (another stream) is no HOLD: WAIT_POSE says why; with poses, leaving OFFBOARD and
+    entering again flies."""
+    v = Vehicle()
+    v.pose_on = False
+    v.steps(int(2.0 / DT))
+    v.pilot(arm=True)
+    accepted = v.px4.set_mode(OFFBOARD, v.t)
+    v.steps(10)
+    assert v.core.state == WAIT_POSE
+    assert not accepted, "PX4 accepted OFFBOARD on the node's setpoints before a valid pose"
+    for i in range(int(1.5 / DT)):  # another setpoint source: PX4 accepts OFFBOARD
+        v.px4.setpoint((0.0, 0.0, 0.0, 0.0), v.t + i * DT)
+    v.t += 1.5
+    v.pilot(mode=OFFBOARD)
+    out = v.steps(10)
+    assert out.state == WAIT_POSE and not out.requests
+    assert "OFFBOARD refused: no pose yet" in v.core.status
+    v.pose_on = True
+    v.run_until(WAIT_OFFBOARD, timeout_s=3.0)
+    assert v.steps(5).state == WAIT_OFFBOARD and "before the node was ready" in v.core.status
+    v.pilot(mode=POSCTL)
+    v.step()
+    v.pilot(mode=OFFBOARD)
+    assert v.steps(2).state == FLY
+
+
+# -- defect 2: braking margins on every face; the vehicle needs a world geofence -----------------
+
+
+@pytest.mark.parametrize("sim", [True, False])
+def test_every_fence_face_has_the_braking_margin(sim):
+    """Defect 2: at 2.8 m/s toward a wall PX4 needs 1.1-1.5 m to stop: the fence trips the
+    speed toward each face times fence_brake_tau_s + fence_latency_s (0.5 s) before it, on the
+    gate box and the world box, in the simulator too; moving away from a face, no margin."""
+    room = ((-12.0, 4.0), (-4.0, 2.5), (0.0, 3.5))
+    core = FlightCore(PDController(), GATE, FlightParams(sim=sim, geofence_world=room))
+    obs = np.zeros(8)
+    lead = core.params.fence_brake_tau_s + core.params.fence_latency_s
+    # the world box's +y face at 2.5 m (the gate box's at 3 m): 1 m away at 2.8 m/s toward it
+    pos = np.array([-4.0, 1.5, 1.5])
+    fault = core.geofence_fault(obs, pos, np.array([0.0, 2.8, 0.0]))
+    assert fault is not None and "world position" in fault and "y 1.500" in fault
+    assert core.geofence_fault(obs, pos, np.array([0.0, -2.8, 0.0])) is None
+    assert core.geofence_fault(obs, pos, np.array([0.0, 1.0 / lead - 0.05, 0.0])) is None
+    # the gate box's x max (2 m, the sim bounds): 1 m before it at 2.8 m/s
+    pos = np.array([1.0, 0.0, 1.5])
+    fault = core.geofence_fault(obs, pos, np.array([2.8, 0.0, 0.0]))
+    assert fault is not None and "gate-frame" in fault
+    assert core.geofence_fault(obs, pos, np.zeros(3)) is None
+
+
+def test_the_course_volume_face_has_the_braking_margin():
+    from gate_policy.controllers import load_pd
+    from gate_sim.core.course_file import load_course
+
+    core = FlightCore(load_pd(), None, FlightParams(sim=True), course=load_course("hairpin"))
+    box = core.fence_world
+    pos = np.array([box[0, 1] - 0.5, box[1].mean(), box[2].mean()])
+    assert core.geofence_fault(None, pos, np.zeros(3)) is None
+    fault = core.geofence_fault(None, pos, np.array([2.0, 0.0, 0.0]))
+    assert fault is not None and "flight volume" in fault
+
+
+def test_the_vehicle_needs_a_world_geofence():
+    """Defect 2: sim:=false with the single gate and no ~geofence_world: exit 2 naming it (the
+    gate box is the simulator's bounds, no room); a course's flight volume counts as one."""
+    with pytest.raises(ParamError, match="geofence_world is not set"):
+        node_params.read_params(dict(VEHICLE_GATE, sim=False).get)
+    s = node_params.read_params(dict(VEHICLE, sim=False).get)
+    assert s["flight"]["geofence_world"] is not None
+    node_params.read_params({"sim": True}.get)
+    node_params.read_params({"sim": False, "course": "slalom"}.get)

@@ -68,11 +68,13 @@ auto_arm: false           # request arming after the zero stream (simulation; on
 request_interval_s: 1.0   # s: minimum time between two identical FCU requests
 passed_hover_s: 2.0       # s: after the gate (gate-frame x > spec.GATE_PASSED_X_M): hover (zero
                           # setpoints) this long, then STOP: request stop_mode
-stop_mode: AUTO.LOITER    # PX4 mode requested at STOP (again every request_interval_s while the FCU
-                          # stays in OFFBOARD, logged)
+stop_mode: AUTO.LOITER    # PX4 mode requested at STOP, by the hold_mode rule (a repeat is logged)
 max_fly_s: 40.0           # s: FLY longer than this without passing the (target) gate: HOLD (the
                           # training horizon; per gate on a course)
-hold_mode: AUTO.LOITER    # PX4 mode requested on a safety HOLD (while the FCU is in OFFBOARD)
+hold_mode: AUTO.LOITER    # PX4 mode requested on a safety HOLD: once when it starts if the last
+                          # /mavros/state showed OFFBOARD; again (every request_interval_s) only
+                          # while a /mavros/state received after the request still shows OFFBOARD;
+                          # never after one that shows another mode (the pilot's)
 
 # --- safety: any of these while in control -> HOLD (zero velocity + hold_mode), final -------------
 stale_pose_s: 0.2         # s: no pose for longer than this: HOLD (ages from header stamps where set
@@ -85,6 +87,10 @@ frozen_pose_frames: 25    # more identical poses in a row than this while comman
                           # (HOLD)
 stale_velocity_s: 0.5     # s: no mavros velocity for longer than this: HOLD (velocity_source
                           # mavros)
+stale_fcu_state_s: 3.0    # s: no /mavros/state (PX4's ~1 Hz heartbeat through mavros) for longer
+                          # than this: mavros or the link is dead: no FLY, HOLD if flying (any
+                          # velocity_source)
+stale_battery_s: 5.0      # s: no /mavros/battery for longer than this, after one came: the same
 # m: geofence box in the gate frame, rows x, y, z: [min, max]: HOLD outside; default the simulation
 # bounds (gate_sim.core.spec.BOUNDS_M), mapped into the world through the gate frame (not on a
 # course)
@@ -102,6 +108,9 @@ min_battery_voltage_v: 0.0  # V: battery voltage below this (0 = off): no FLY, H
 # rad: before FLY: mocap yaw vs /mavros/local_position/pose yaw (5 deg)
 frame_yaw_tol_rad: 0.08726646259971647
 frame_velocity_tol_mps: 0.3  # m/s: before FLY: mavros velocity vs pose-difference velocity
+start_max_speed_mps: 0.3  # m/s: before FLY: the drone's speed (velocity_source) must be at most
+                          # this: every training episode starts at rest
+start_max_yaw_rate_rad_s: 0.3  # rad/s: before FLY: the same for the yaw rate
 
 # Before FLY the node also refuses: the drone outside the trained start region (actor.json
 # training_config start_region, else gate_sim.core.spec.START_REGION), another publisher of

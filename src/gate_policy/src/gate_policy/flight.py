@@ -47,6 +47,8 @@ VELOCITY_SOURCES = ("mavros", "pose_diff")
 ZERO = np.zeros(4)
 #: mavros_msgs/ExtendedState.LANDED_STATE_IN_AIR.
 LANDED_STATE_IN_AIR = 2
+#: mavros's /mavros/battery voltage when PX4 does not know it (UINT16_MAX mV), V.
+BATTERY_VOLTAGE_UNKNOWN_V = 65.535
 #: The only mavros ``setpoint_velocity/mav_frame`` the node flies with (mavros's default).
 LOCAL_NED = "LOCAL_NED"
 #: Largest trained speed (m/s) and yaw rate (rad/s): the jump limits scale with them.
@@ -264,10 +266,13 @@ class FlightParams:
         2.0, unit="s", doc="after the gate (gate-frame x > spec.GATE_PASSED_X_M): hover (zero "
         "setpoints) this long, then STOP: request stop_mode")
     hold_mode: str = param(
-        "AUTO.LOITER", doc="PX4 mode requested on a safety HOLD (while the FCU is in OFFBOARD)")
+        "AUTO.LOITER", doc="PX4 mode requested on a safety HOLD: once when it starts if the last "
+        "/mavros/state showed OFFBOARD; again (every request_interval_s) only while a "
+        "/mavros/state received after the request still shows OFFBOARD; never after one that "
+        "shows another mode (the pilot's)")
     stop_mode: str = param(
-        "AUTO.LOITER", doc="PX4 mode requested at STOP (again every request_interval_s while the "
-        "FCU stays in OFFBOARD, logged)")
+        "AUTO.LOITER", doc="PX4 mode requested at STOP, by the hold_mode rule (a repeat is "
+        "logged)")
     #: setpoint periods each actor decision is held (actor.json training_config.action_repeat)
     action_repeat: int = 1
     sim: bool = param(
@@ -306,11 +311,22 @@ class FlightParams:
         "yaw (5 deg)")
     frame_velocity_tol_mps: float = param(
         0.3, unit="m/s", doc="before FLY: mavros velocity vs pose-difference velocity")
+    stale_fcu_state_s: float = param(
+        3.0, unit="s", doc="no /mavros/state (PX4's ~1 Hz heartbeat through mavros) for longer "
+        "than this: mavros or the link is dead: no FLY, HOLD if flying (any velocity_source)")
+    stale_battery_s: float = param(
+        5.0, unit="s", doc="no /mavros/battery for longer than this, after one came: the same")
+    start_max_speed_mps: float = param(
+        0.3, unit="m/s", doc="before FLY: the drone's speed (velocity_source) must be at most "
+        "this: every training episode starts at rest")
+    start_max_yaw_rate_rad_s: float = param(
+        0.3, unit="rad/s", doc="before FLY: the same for the yaw rate")
 
     def __post_init__(self):
         for name in ("stream_zero_s", "request_interval_s", "stale_pose_s", "max_pose_jump_m",
                      "stale_velocity_s", "passed_hover_s", "max_yaw_jump_rad", "max_fly_s",
-                     "frame_yaw_tol_rad", "frame_velocity_tol_mps"):
+                     "frame_yaw_tol_rad", "frame_velocity_tol_mps", "start_max_speed_mps",
+                     "start_max_yaw_rate_rad_s", "stale_fcu_state_s", "stale_battery_s"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0):
                 raise ValueError("%s must be finite and > 0, got %r" % (name, v))
@@ -445,6 +461,19 @@ def _wrap(angle):
     return (float(angle) + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _box_fault(x, v, box, lead_s):
+    """Text of the braking-margin violation of ``box`` (3, 2) by position ``x`` moving at ``v``
+    (the same frame): some face nearer than the speed toward it times ``lead_s``; else ""."""
+    for i, axis in enumerate("xyz"):
+        lo = float(x[i]) - max(0.0, -float(v[i])) * lead_s
+        hi = float(x[i]) + max(0.0, float(v[i])) * lead_s
+        if lo < box[i, 0] or hi > box[i, 1]:
+            return (" (%s %.3f m, braking margin %.3f m at v%s %.2f m/s, limits [%.3f, %.3f] m)"
+                    % (axis, float(x[i]), max(float(x[i]) - lo, hi - float(x[i])), axis,
+                       float(v[i]), box[i, 0], box[i, 1]))
+    return ""
+
+
 def _finite(*values):
     for v in values:
         if not np.all(np.isfinite(np.asarray(v, dtype=np.float64))):
@@ -472,6 +501,9 @@ class StepOutput:
     fault: Optional[str] = None
     #: the state and why it is there or what blocks the next one (``~status``)
     status: str = ""
+    #: publish ``command``: False in WAIT_POSE (no setpoints before a valid pose, so PX4 cannot
+    #: accept OFFBOARD on them)
+    publish: bool = True
 
 
 class FlightCore(object):
@@ -537,6 +569,10 @@ class FlightCore(object):
         self._cmd_publishers = None  # (t, [other node names])
         self._fcu = {"connected": False, "armed": False, "mode": ""}
         self._fcu_seen = False
+        self._fcu_count = 0  # /mavros/state messages received
+        self._fcu_t = None  # when the last one came
+        self._final_request = None  # STOP / HOLD: (t, _fcu_count) of the last mode request
+        self._final_done = False  # STOP / HOLD: no more mode requests (another mode was seen)
         self._estop = False
         # takeover
         self._edge = None  # text of an OFFBOARD edge seen in WAIT_OFFBOARD, not yet handled
@@ -625,10 +661,14 @@ class FlightCore(object):
 
     def on_battery(self, t, voltage, percentage):
         """``/mavros/battery``: voltage (V) and remaining fraction (0-1); NaN / negative =
-        unknown."""
+        unknown, and so is a voltage of 0 or :data:`BATTERY_VOLTAGE_UNKNOWN_V` (PX4's UINT16_MAX
+        mV: mavros sends ``percentage = -0.01`` with it when PX4 does not know the charge)."""
         def known(x):
             return None if x is None or not math.isfinite(float(x)) or float(x) < 0 else float(x)
-        self._battery = (float(t), known(voltage), known(percentage))
+        volt = known(voltage)
+        if volt is not None and not 0.0 < volt < BATTERY_VOLTAGE_UNKNOWN_V - 0.01:
+            volt = None
+        self._battery = (float(t), volt, known(percentage))
 
     def on_mav_frame(self, t, frame):
         """mavros's ``setpoint_velocity/mav_frame`` as read at ``t`` (None: the param is absent,
@@ -645,13 +685,22 @@ class FlightCore(object):
         prev, seen = self._fcu, self._fcu_seen
         self._fcu = {"connected": bool(connected), "armed": bool(armed), "mode": str(mode)}
         self._fcu_seen = True
+        self._fcu_count += 1
+        self._fcu_t = float(t)
         now = self._fcu
+        if self.state in FINAL_STATES and now["mode"] != OFFBOARD:
+            self._final_done = True
         if now["mode"] == OFFBOARD and self.state != WAIT_POSE:
             self._had_offboard = True
         elif (self._had_offboard and self._pilot_left is None and prev["mode"] == OFFBOARD
               and now["mode"] != OFFBOARD):
             self._pilot_left = now["mode"]
-        if not (seen and now["connected"] and self.state == WAIT_OFFBOARD):
+        if not (seen and self.state == WAIT_OFFBOARD):
+            return
+        if not (now["connected"] and prev["connected"]):
+            # mavros's heartbeat timeout publishes connected=False, armed=False, mode="": a
+            # reconnect to an armed OFFBOARD FCU is no switch by the pilot (issue 19, defect 5)
+            self._edge = None
             return
         if now["armed"] and now["mode"] == OFFBOARD:
             if prev["mode"] != OFFBOARD:
@@ -660,6 +709,16 @@ class FlightCore(object):
                 self._edge = "FCU armed in OFFBOARD"
         else:
             self._edge = None
+
+    def shutdown(self, t):
+        """The node is stopping (Ctrl-C): HOLD, and the FCU requests to send before it exits
+        (``hold_mode`` when the last /mavros/state showed OFFBOARD, by the HOLD rule), so what
+        follows does not depend on PX4's offboard-loss parameters (issue 19, defect 8)."""
+        requests = []
+        self._goto(float(t), HOLD, "node shutting down")
+        if self.state == HOLD:
+            self._final_mode_request(float(t), requests, self.params.hold_mode)
+        return requests
 
     def on_estop(self, t):
         """E-stop: HOLD now (latched)."""
@@ -714,22 +773,30 @@ class FlightCore(object):
         return np.concatenate((obs, self.task.course.batch().nxt[0, self.progress.target]))
 
     def geofence_fault(self, obs, position, velocity=None):
-        """Text of the geofence violation (the task's course-frame box and world box, vehicle
-        floor / ceiling with the braking margin), or None. On a course the world box is the
-        course's flight volume (:func:`course_fence`) and there is no course-frame box."""
+        """Text of the geofence violation, or None: the task's course-frame box and world box
+        (on a course: its flight volume, :func:`course_fence`; no course-frame box) and, on the
+        vehicle, the world floor / ceiling, each face with the braking margin: the speed toward
+        it times ``fence_brake_tau_s + fence_latency_s`` (issue 19, defect 2; sim and vehicle)."""
+        p = self.params
+        lead = p.fence_brake_tau_s + p.fence_latency_s
+        pos = np.asarray(position, dtype=np.float64)
+        vel = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=np.float64)
         b, w = self.task.fence, self.task.fence_world
         if b is not None:
-            x = frames.world_to_gate_position(position, self.task.origin)
-            if np.any(x < b[:, 0]) or np.any(x > b[:, 1]):
-                return "outside the geofence: gate-frame position %s" % np.round(x, 3).tolist()
-        if w is not None and (np.any(position < w[:, 0]) or np.any(position > w[:, 1])):
-            return "outside the geofence: world position %s%s" % (
-                np.round(position, 3).tolist(), self.task.texts["fence"])
-        p = self.params
+            o = self.task.origin
+            x = frames.world_to_gate_position(pos, o)
+            fault = _box_fault(x, frames.world_to_gate_position(pos + vel, o) - x, b, lead)
+            if fault:
+                return "outside the geofence: gate-frame position %s%s" % (
+                    np.round(x, 3).tolist(), fault)
+        if w is not None:
+            fault = _box_fault(pos, vel, w, lead)
+            if fault:
+                return "outside the geofence: world position %s%s%s" % (
+                    np.round(pos, 3).tolist(), fault, self.task.texts["fence"])
         if p.sim:
             return None
-        vz = 0.0 if velocity is None else float(velocity[2])
-        lead = p.fence_brake_tau_s + p.fence_latency_s
+        vz = float(vel[2])
         z = float(position[2])
         if z - max(0.0, -vz) * lead < p.world_floor_z_m:
             return ("outside the geofence: world z %.3f m, braking margin %.3f m (vz %.2f m/s), "
@@ -743,10 +810,27 @@ class FlightCore(object):
         vel = None if self._vel is None else self._vel[1]
         return self.geofence_fault(obs, position, vel) is None
 
+    def mavros_fault(self, t):
+        """Text when mavros looks dead: its /mavros/state (or, once one came, /mavros/battery)
+        older than ``stale_fcu_state_s`` / ``stale_battery_s``; else None. With velocity_source
+        pose_diff nothing else from mavros is aged (issue 19, defect 9)."""
+        p = self.params
+        if self._fcu_t is not None and t - self._fcu_t > p.stale_fcu_state_s:
+            return ("mavros stale: no /mavros/state for %.2f s (limit %.3g s)"
+                    % (t - self._fcu_t, p.stale_fcu_state_s))
+        bat = self._battery
+        if bat is not None and t - bat[0] > p.stale_battery_s:
+            return ("mavros stale: no /mavros/battery for %.2f s (limit %.3g s)"
+                    % (t - bat[0], p.stale_battery_s))
+        return None
+
     def preflight_checks(self, t, obs):
         """Pre-flight checks before a takeover: ``(refusals, warnings)``, lists of texts."""
         p = self.params
         refuse, warn = [], []
+        stale = self.mavros_fault(t)
+        if stale:
+            refuse.append(stale)
         soft = warn if p.sim else refuse  # missing data: a warning in sim, a refusal on the vehicle
         pubs = self._cmd_publishers
         if pubs is None or t - pubs[0] > NODE_CHECK_MAX_AGE_S:
@@ -759,6 +843,16 @@ class FlightCore(object):
         elif mf[1] != LOCAL_NED:
             refuse.append("mavros setpoint_velocity/mav_frame is %r, must be %s (else the "
                           "commands are flown in another frame)" % (mf[1], LOCAL_NED))
+        if self._vel is None:
+            refuse.append("no velocity yet (the start must be at rest)")
+        else:
+            speed, rate = float(np.linalg.norm(self._vel[1])), abs(self._vel[2])
+            if speed > p.start_max_speed_mps:
+                refuse.append("not at rest: speed %.2f m/s > start_max_speed_mps %.2f m/s (the "
+                              "actor was trained from rest)" % (speed, p.start_max_speed_mps))
+            if rate > p.start_max_yaw_rate_rad_s:
+                refuse.append("not at rest: yaw rate %.2f rad/s > start_max_yaw_rate_rad_s %.2f "
+                              "rad/s" % (rate, p.start_max_yaw_rate_rad_s))
         if self.task.rules.random_start:  # trained from the start region: FLY only inside it
             region = self._start_region  # in gates[0]'s frame (the observation before FLY)
             for i, name in enumerate(("x", "y", "z", "yaw")):
@@ -772,7 +866,7 @@ class FlightCore(object):
                 self._pose[1], o), self._pose[2] - o.yaw))
         bat = self._battery
         if bat is None or (bat[1] is None and bat[2] is None):
-            soft.append("no battery state on /mavros/battery")
+            soft.append("no battery state on /mavros/battery (or PX4 does not know the charge)")
         else:
             low = self._battery_low()
             if low:
@@ -822,7 +916,7 @@ class FlightCore(object):
             self._goto(t, HOLD, "e-stop")
         elif self.state == STOP:
             pass  # the run is over and stopping (zero + stop_mode): a pose gap is no fault
-        elif self.state in IN_CONTROL_STATES or (self.state in PRE_FLIGHT_STATES
+        elif self.state in IN_CONTROL_STATES or (self.state in (STREAM_ZERO, WAIT_OFFBOARD)
                                                  and self.fcu_offboard):
             low = self._battery_low() if self.state in (FLY, PASSED) else None
             if fault is not None:
@@ -831,6 +925,8 @@ class FlightCore(object):
                 f = self._fcu
                 self._goto(t, HOLD, "FCU left OFFBOARD or disarmed (armed=%s mode=%r connected=%s)"
                            % (f["armed"], f["mode"], f["connected"]))
+            elif self.state in (FLY, PASSED) and self.mavros_fault(t):
+                self._goto(t, HOLD, self.mavros_fault(t))
             elif low:
                 self._goto(t, HOLD, low)
             elif self.state == FLY and t - self._target_since > p.max_fly_s:
@@ -852,6 +948,10 @@ class FlightCore(object):
             self._edge = None  # only changes seen from now on hand over
         if self.state == WAIT_OFFBOARD:
             self._wait_offboard(t, obs, fault if geofence else None, requests)
+        elif self.state == WAIT_POSE and self.fcu_offboard:
+            # no setpoints yet, so not the node's OFFBOARD: no HOLD, no request (issue 19, 7)
+            self._say(t, "OFFBOARD refused: %s (no setpoints before a valid pose); leave OFFBOARD "
+                      "and switch back once the pose is valid" % (fault or "no valid pose"))
         else:
             self.blocker = None
         if self.state == FLY:
@@ -870,7 +970,7 @@ class FlightCore(object):
             command = frames.action_to_world_command(self._action, self.gate)
         if self.state in (STOP, HOLD):
             mode = p.stop_mode if self.state == STOP else p.hold_mode
-            if self._fcu["mode"] == OFFBOARD and self._request(t, requests, "mode", mode):
+            if self._final_mode_request(t, requests, mode):
                 if self.state == STOP:
                     self._stop_requests += 1
                     if self._stop_requests > 1:
@@ -881,7 +981,8 @@ class FlightCore(object):
         self._moving = bool(np.any(command != 0.0))
         return StepOutput(command=np.array(command, dtype=np.float64), state=self.state,
                           observation=obs, requests=requests, events=list(self._events),
-                          decided=decided, fault=fault, status=self.status)
+                          decided=decided, fault=fault, status=self.status,
+                          publish=self.state != WAIT_POSE)
 
     # -- helpers -------------------------------------------------------------------------------
     def _gate_progress(self, t, obs):
@@ -1019,6 +1120,23 @@ class FlightCore(object):
                 return "velocity stale: none for %.3f s (limit %.3g s)" % (age, p.stale_velocity_s)
         return None
 
+    def _final_mode_request(self, t, requests, mode):
+        """STOP / HOLD: request ``mode`` once when the state starts, if the last /mavros/state
+        showed OFFBOARD; again (every request_interval_s) only when a /mavros/state received
+        after the last request still shows OFFBOARD; never once one received in STOP / HOLD
+        showed another mode (the pilot's or PX4's choice: issue 19, defect 4). Returns whether
+        it requested."""
+        if self._final_done or self._fcu["mode"] != OFFBOARD:
+            self._final_done = True
+            return False
+        last = self._final_request
+        if last is not None and (self._fcu_count <= last[1]
+                                 or t - last[0] < self.params.request_interval_s):
+            return False
+        self._final_request = (t, self._fcu_count)
+        requests.append(("mode", mode))
+        return True
+
     def _request(self, t, requests, kind, value):
         last = self._last_request.get((kind, value))
         if last is None or t - last >= self.params.request_interval_s:
@@ -1034,5 +1152,6 @@ class FlightCore(object):
         self.state = state
         self.state_since = t
         self.reason = reason
+        self._final_request, self._final_done = None, False  # STOP / HOLD: a new first request
         self._edge = None
         self.transitions.append((t, state, reason))

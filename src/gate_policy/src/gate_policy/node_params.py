@@ -86,9 +86,11 @@ PARAMS = (
             "stop_mode", "max_fly_s", "hold_mode") + (
     Section("safety: any of these while in control -> HOLD (zero velocity + hold_mode), final"),
 ) + _flight("stale_pose_s", "max_pose_jump_m", "max_yaw_jump_rad", "frozen_pose_frames",
-            "stale_velocity_s", "geofence_gate", "geofence_world", "world_floor_z_m",
+            "stale_velocity_s", "stale_fcu_state_s", "stale_battery_s", "geofence_gate",
+            "geofence_world", "world_floor_z_m",
             "world_ceiling_z_m", "fence_brake_tau_s", "fence_latency_s", "min_battery_fraction",
-            "min_battery_voltage_v", "frame_yaw_tol_rad", "frame_velocity_tol_mps")
+            "min_battery_voltage_v", "frame_yaw_tol_rad", "frame_velocity_tol_mps",
+            "start_max_speed_mps", "start_max_yaw_rate_rad_s")
 #: Node-only parameter defaults (the FlightParams ones: their fields).
 DEFAULTS = param_decl.defaults(PARAMS)
 
@@ -201,6 +203,7 @@ def read_params(get):
         except ValueError as e:
             raise ParamError("~course: %s" % e)
     out["flight"] = flight
+    require_vehicle_fence(out)
     return out
 
 
@@ -221,6 +224,21 @@ def require_sim(settings):
         raise ParamError("~sim is not set: give _sim:=true (the realtime gate_sim) or _sim:=false "
                          "(the vehicle: strict checks); flight.launch sets it from its sim arg")
     return sim
+
+
+def require_vehicle_fence(settings):
+    """On the vehicle (``~sim`` false) the single gate needs ``~geofence_world`` (the room, less
+    the braking room: docs/real_vehicle.md); a course's flight volume is its world geofence.
+
+    :raises ParamError: the vehicle, no course and no ``~geofence_world``.
+    """
+    f = settings["flight"]
+    if f["sim"] is False and settings.get("course") is None and not f.get("geofence_world"):
+        raise ParamError("~geofence_world is not set: on the vehicle (~sim false) the node needs "
+                         "the room's box, [[xmin, xmax], [ymin, ymax], [zmin, zmax]] m in the "
+                         "world ENU frame (flight.launch geofence_world:=...; the gate box alone "
+                         "is the simulator's bounds); a course's flight volume counts as one")
+    return f.get("geofence_world")
 
 
 def load_node_controller(settings):

@@ -33,6 +33,10 @@ from .tflite_policy import PolicyLoadError
 
 #: Zero setpoints the node sends when it shuts down.
 SHUTDOWN_ZEROS = 3
+#: Send queue of each cmd_vel subscriber (rospy drops the oldest when a subscriber lags).
+CMD_QUEUE_SIZE = 5
+#: How long the shutdown hook lets the send threads deliver its zero setpoints, s.
+SHUTDOWN_FLUSH_S = 0.1
 #: Period of the master checks (mav_frame, other cmd_vel publishers), s.
 CHECK_PERIOD_S = 1.0
 
@@ -102,8 +106,6 @@ class PolicyNode(object):
         self.setpoints = 0
 
     def start(self):
-        import warnings
-
         import rospy
         from geometry_msgs.msg import PoseStamped, TwistStamped
         from mavros_msgs.msg import ExtendedState, State
@@ -113,10 +115,11 @@ class PolicyNode(object):
         self._String, self._Array = String, Float64MultiArray
         self._cmd_msg = TwistStamped()
         self._obs_msg, self._gcmd_msg = Float64MultiArray(), Float64MultiArray()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", SyntaxWarning)  # queue_size=None: synchronous
-            self._cmd_pub = rospy.Publisher(interface.CMD_TOPIC, TwistStamped, queue_size=None,
-                                            tcp_nodelay=True)
+        # queued (never queue_size=None): rospy gives each subscriber its own send thread, so a
+        # viewer that stops reading (RViz on Wi-Fi) cannot block publish() under self._lock and
+        # stop the setpoints to mavros (issue 19, defect 1; tests/ros/flight_stall.test)
+        self._cmd_pub = rospy.Publisher(interface.CMD_TOPIC, TwistStamped,
+                                        queue_size=CMD_QUEUE_SIZE, tcp_nodelay=True)
         self._state_pub = rospy.Publisher("~state", String, queue_size=10, latch=True)
         self._status_pub = rospy.Publisher("~status", String, queue_size=10, latch=True)
         self._obs_pub = rospy.Publisher("~observation", Float64MultiArray, queue_size=10,
@@ -295,10 +298,11 @@ class PolicyNode(object):
                                      self._cmd_msg)
             self._cmd_pub.publish(self._cmd_msg)
             return
-        command_to_twist_stamped(out.command, rospy.Time.now(), self.settings["frame_id"],
-                                 self._cmd_msg)
-        self._cmd_pub.publish(self._cmd_msg)
-        self.setpoints += 1
+        if out.publish:  # none in WAIT_POSE
+            command_to_twist_stamped(out.command, rospy.Time.now(), self.settings["frame_id"],
+                                     self._cmd_msg)
+            self._cmd_pub.publish(self._cmd_msg)
+            self.setpoints += 1
         if t_pose is not None:
             self.latency.add(time.perf_counter() - t_pose)
         for text in out.events:
@@ -359,10 +363,15 @@ class PolicyNode(object):
                     sent += 1
             except Exception as e:  # shutting down: the publisher may be gone already
                 self._rospy.logwarn("gate_policy: shutdown: zero setpoint failed: %s", e)
-            self._rospy.loginfo("gate_policy: shutting down in %s: sent %d zero setpoint(s) on "
+            self._rospy.loginfo("gate_policy: shutting down in %s: queued %d zero setpoint(s) on "
                                 "%s", self.core.state, sent, interface.CMD_TOPIC)
             self._stopping = True
+            requests = self.core.shutdown(time.monotonic())
             self._requests.stop()
+        time.sleep(SHUTDOWN_FLUSH_S)  # the per-subscriber send threads deliver the zeros
+        for kind, value in requests:  # e.g. hold_mode in FLY: not PX4's offboard-loss action
+            self._rospy.logwarn("gate_policy: shutting down: requesting %s %s", kind, value)
+            self._requests.send_now(kind, value, timeout=1.0)
         s = self.latency.summary_ms()
         if s[3]:
             self._rospy.loginfo("gate_policy: pose-in to setpoint-out latency p50 %.3f ms, p99 "

@@ -76,9 +76,12 @@ def bench_pipeline(controller=None, n=5000, warmup=200, gate=None, seed=0):
     out_buf = io.BytesIO()
     times = []
     clock = time.perf_counter
+    heartbeat = int(round(1.0 / spec.TS_S))  # /mavros/state arrives with PX4's ~1 Hz heartbeat
     for i in range(m):
         t += spec.TS_S
         core.on_velocity(t, np.zeros(3), 0.0)
+        if i % heartbeat == 0:  # (untimed: its own callback in the node)
+            core.on_fcu_state(t, True, True, "OFFBOARD")
         t0 = clock()
         pose_msg.deserialize(wires[i])
         position, yaw = rc.pose_to_numpy(pose_msg)

@@ -83,6 +83,25 @@ def load(launch, args, standins=None):
     return proc.returncode, data, proc.stderr
 
 
+def _getter(params, node):
+    return lambda name, default=None: params.get(node + name, default)
+
+
+def node_gate(params, node):
+    """The gate pose the node reads from the dumped params (gate_sim.ros.interface.gate_pose)."""
+    from gate_sim.ros import interface
+
+    g = interface.gate_pose(_getter(params, node))
+    return g.x, g.y, g.z, g.yaw
+
+
+def node_settings(params):
+    """The policy node's settings from the dumped params (gate_policy.node_params.read_params)."""
+    from gate_policy import node_params
+
+    return node_params.read_params(_getter(params, "/gate_policy/"))
+
+
 def names(data):
     return {n["name"]: n for n in data["nodes"]}
 
@@ -95,11 +114,16 @@ def test_sim_defaults_start_the_sim_and_the_policy_node_none_required():
     assert not any(n["required"] for n in nodes.values()), nodes
     p = data["params"]
     assert p["/gate_policy/sim"] is True and p["/gate_sim/mode"] == "realtime"
-    assert [p["/gate_policy/" + k] for k in ("gate_x", "gate_y", "gate_z", "gate_yaw")] == [0.0] * 4
+    # the gate args are empty (issue 18 item 5: no $(eval) picks the params): the nodes read
+    # empty as unset, the 0.0 the launch file's old sim defaults gave
+    for node in ("/gate_policy/", "/gate_sim/"):
+        assert [p[node + k] for k in ("gate_x", "gate_y", "gate_z", "gate_yaw")] == [""] * 4
+        assert tuple(node_gate(p, node)) == (0.0, 0.0, 0.0, 0.0)
     rc, data, err = load("flight.launch", GATE + ["controller:=pd", "auto_offboard:=true"])
     assert rc == 0, err
     p = data["params"]
     assert p["/gate_policy/gate_yaw"] == 0.3 and p["/gate_sim/gate_z"] == 1.5
+    assert tuple(node_gate(p, "/gate_policy/")) == (1.0, -0.5, 1.5, 0.3)
     assert p["/gate_policy/auto_arm"] is True  # default: sim and auto_offboard
 
 
@@ -175,13 +199,20 @@ def test_course_arg_reaches_the_sim_and_the_node_and_replaces_the_gate_args(stan
     assert rc == 0, err
     p = data["params"]
     assert p["/gate_policy/course"] == "slalom" and p["/gate_sim/course"] == "slalom"
-    assert not any("/gate_policy/gate_" + k in p for k in ("x", "y", "z", "yaw"))
+    # the gate args pass through empty (the old XML left them out); the node reads the course
+    # and reports no gate param as ignored
+    assert all(p["/gate_policy/gate_" + k] == "" for k in ("x", "y", "z", "yaw"))
+    assert node_settings(p)["ignored"] == [] and node_settings(p)["course"].name == "slalom"
+    # a gate arg given with a course reaches the node, which names it as ignored (it was dropped)
+    rc, data, err = load("flight.launch", ["course:=slalom", "gate_x:=2.0"])
+    assert rc == 0, err
+    assert node_settings(data["params"])["ignored"] == ["gate_x"]
     rc, data, err = load("flight.launch", ["sim:=false", "course:=/lab/course.yaml"], standins)
     assert rc == 0, err
     assert set(names(data)) == {"/gate_policy"}
     p = data["params"]
     assert p["/gate_policy/course"] == "/lab/course.yaml" and p["/gate_policy/sim"] is False
-    assert not any(k.startswith("/gate_policy/gate_") for k in p), sorted(p)
+    assert all(p["/gate_policy/gate_" + k] == "" for k in ("x", "y", "z", "yaw")), sorted(p)
     assert p["/gate_flight/gate_pose"] == "course given"  # require_args skips the gate check
     # the single gate is unchanged: course empty, the gate args reach both nodes
     rc, data, err = load("flight.launch", GATE)

@@ -41,15 +41,12 @@
   <arg name="controller" default="tflite" doc="tflite (the trained actor) | pd (PD baseline)"/>
   <arg name="course" default=""
        doc="empty: the single gate (gate_x..gate_yaw); else a race course: a shipped name (single, slalom, hairpin) or a course file (YAML, docs/course.md); it replaces the gate args, in the simulator and on the vehicle"/>
-  <!-- the gate pose: 0.0 in the simulator, no default on the vehicle (one declaration each) -->
-  <arg if="$(arg sim)" name="gate_x" default="0.0" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_x (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
-  <arg unless="$(arg sim)" name="gate_x" default="" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_x (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
-  <arg if="$(arg sim)" name="gate_y" default="0.0" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_y (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
-  <arg unless="$(arg sim)" name="gate_y" default="" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_y (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
-  <arg if="$(arg sim)" name="gate_z" default="0.0" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_z (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
-  <arg unless="$(arg sim)" name="gate_z" default="" doc="gate centre in the world ENU frame, m (sim: 0.0; sim:=false: required); the policy node's ~gate_z (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
-  <arg if="$(arg sim)" name="gate_yaw" default="0.0" doc="gate normal (direction of passage), rad from east, in [-pi, pi] (sim: 0.0; sim:=false: required); the policy node's ~gate_yaw (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
-  <arg unless="$(arg sim)" name="gate_yaw" default="" doc="gate normal (direction of passage), rad from east, in [-pi, pi] (sim: 0.0; sim:=false: required); the policy node's ~gate_yaw (gate_policy/node_params.py GATE_PARAMS) and gate_sim's (gate_sim/config/gate_sim.yaml)"/>
+  <!-- the gate pose: empty is unset (the nodes then take 0.0 in the simulator; on the vehicle
+       require_args stops the launch) -->
+  <arg name="gate_x" default="" doc="gate centre in the world ENU frame, m (empty: 0.0 in the simulator; sim:=false: required; ignored with course:=); the policy node's ~gate_x and gate_sim's (declared once: gate_sim/ros/interface.py gate_pose_params)"/>
+  <arg name="gate_y" default="" doc="gate centre in the world ENU frame, m (empty: 0.0 in the simulator; sim:=false: required; ignored with course:=); the policy node's ~gate_y and gate_sim's (declared once: gate_sim/ros/interface.py gate_pose_params)"/>
+  <arg name="gate_z" default="" doc="gate centre in the world ENU frame, m (empty: 0.0 in the simulator; sim:=false: required; ignored with course:=); the policy node's ~gate_z and gate_sim's (declared once: gate_sim/ros/interface.py gate_pose_params)"/>
+  <arg name="gate_yaw" default="" doc="gate normal (direction of passage), rad from east, in [-pi, pi] (empty: 0.0 in the simulator; sim:=false: required; ignored with course:=); the policy node's ~gate_yaw and gate_sim's (declared once: gate_sim/ros/interface.py gate_pose_params)"/>
   <arg name="body" default="drone" doc="mocap rigid body: pose on /vrpn_client_node/BODY/pose"/>
   <arg name="pose_topic" default="" doc="pose topic of the policy node (empty: /vrpn_client_node/BODY/pose)"/>
   <arg name="velocity_source" default="mavros" doc="mavros (velocity_local) | pose_diff (filtered pose difference)"/>
@@ -118,10 +115,10 @@
     <param name="pose_topic" value="$(arg pose_topic)"/>
     <param name="velocity_source" value="$(arg velocity_source)"/>
     <param name="course" value="$(arg course)"/>
-    <param if="$(eval gate_x != '' and course == '')" name="gate_x" value="$(arg gate_x)"/>
-    <param if="$(eval gate_y != '' and course == '')" name="gate_y" value="$(arg gate_y)"/>
-    <param if="$(eval gate_z != '' and course == '')" name="gate_z" value="$(arg gate_z)"/>
-    <param if="$(eval gate_yaw != '' and course == '')" name="gate_yaw" value="$(arg gate_yaw)"/>
+    <param name="gate_x" value="$(arg gate_x)"/>
+    <param name="gate_y" value="$(arg gate_y)"/>
+    <param name="gate_z" value="$(arg gate_z)"/>
+    <param name="gate_yaw" value="$(arg gate_yaw)"/>
     <param name="auto_offboard" value="$(arg auto_offboard)"/>
     <param name="auto_arm" value="$(arg auto_arm)"/>
     <param if="$(eval geofence_world != '')" name="geofence_world" type="yaml"

@@ -152,11 +152,15 @@ def gate_pose_params():
 
 
 def gate_pose(get, prefix="gate_"):
-    """``GatePose`` from the ``~gate_x/y/z/yaw`` parameters (:func:`gate_pose_params`)."""
+    """``GatePose`` from the ``~gate_x/y/z/yaw`` parameters (:func:`gate_pose_params`); an empty
+    text is unset (the declared default: a launch file passes its empty arg through)."""
     from ..core.frames import GatePose
 
     names = [(prefix + p.name[len("gate_"):], p.default) for p in gate_pose_params()]
-    values = [number(name, get(name, default)) for name, default in names]
+    values = []
+    for name, default in names:
+        v = get(name, default)
+        values.append(number(name, default if v == "" else v))
     try:
         return GatePose(*values)
     except ValueError as e:

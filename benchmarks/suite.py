@@ -2,7 +2,8 @@
 
 Rows in order: simulator (:mod:`.sim`), TD3 updates and TFLite inference (:mod:`.learning`), ROS
 bridge (:mod:`.bridge`; a private roscore + gate_sim node is started unless ``--no-ros``), node
-latency (:mod:`.latency`) and, with ``--train`` / ``--train-ros``, time to 95 % success; with
+latency (:mod:`.latency`), end-to-end flight latency (:mod:`.e2e`; its own master in a network
+namespace) and, with ``--train`` / ``--train-ros``, time to 95 % success; with
 ``--course`` (``--course-train``) the race-course goal rows (:mod:`.course`). Rows that cannot
 run here are listed as skipped, with the reason (docs/benchmarks.md).
 """
@@ -21,6 +22,7 @@ def register_all(train=False, train_ros=False, seeds=(0,), max_minutes=15.0):
     learning.register_rows()
     table.register_module_rows("benchmarks.bridge", "bridge", "bridge")
     table.register_module_rows("benchmarks.latency", "node latency", "policy")
+    table.register_module_rows("benchmarks.e2e", "e2e latency", "policy")
     learning.register_train_rows(train, train_ros, seeds, max_minutes)
 
 

@@ -13,6 +13,7 @@ catkin_package(
 # Executables are listed one by one (no globs) as they land in nodes/ or scripts/:
 catkin_install_python(PROGRAMS
   nodes/gate_policy_node
+  nodes/latency_probe
   nodes/plot_flight
   nodes/replay
   nodes/step_test

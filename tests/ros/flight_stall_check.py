@@ -14,24 +14,24 @@ once the node flies, raw TCPROS subscribers that complete the handshake and neve
 stalled viewer on Wi-Fi) connect to cmd_vel, the mocap pose and velocity_local. Over the next
 30 s a healthy subscriber of cmd_vel (standing in for mavros) must get >= 45 setpoints in every
 1 s window and never wait more than 50 ms for one; the mocap pose likewise keeps flowing. Then
-``/estop``: ``~state`` HOLD within 100 ms, the reason the e-stop (not a stale pose). The pose-in
-to setpoint-out latency at a subscriber of both, before and during the stall, is reported (p50,
-p99), not asserted.
+``/estop``: ``~state`` HOLD within 100 ms, the reason the e-stop (not a stale pose). The latency
+from the pose published to the setpoint received (:mod:`gate_policy.latency_probe`), before and
+during the stall, is reported (p50, p99), not asserted: ``make bench`` times it
+(benchmarks/e2e.py).
 """
-import io
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 import unittest
-import xmlrpc.client
+
+from gate_policy import latency_probe as lp
 
 #: The send / receive buffer caps in the namespace (min, default, max), bytes.
-TCP_MEM = "4096 16384 32768"
+TCP_MEM = lp.CAPPED_TCP_MEM
 WINDOW_S = 30.0  #: measured span after the stalled subscribers connected
 MIN_PER_S = 45  #: setpoints (and poses) required in every 1 s window
 MAX_GAP_S = 0.05  #: longest allowed gap between two setpoints
@@ -40,88 +40,20 @@ INNER_TIMEOUT_S = 150.0
 UNSTALLED_S = 5.0  #: measured before the stalled subscribers connect (latency without them)
 
 
-# -- the stalled subscriber -----------------------------------------------------------------------
-def stalled_subscriber(master, topic, msg_class, caller_id):
-    """A TCPROS connection to the publisher of ``topic`` that completes the handshake and then
-    never reads (its receive buffer is made as small as the kernel allows). Returns the socket."""
-    from rosgraph.network import encode_ros_handshake_header, read_ros_handshake_header
-
-    pubs, _, _ = master.getSystemState()
-    nodes = [n for name, ns in pubs if name == topic for n in ns]
-    if not nodes:
-        raise RuntimeError("no publisher of %s" % topic)
-    uri = master.lookupNode(nodes[0])
-    code, text, proto = xmlrpc.client.ServerProxy(uri).requestTopic(caller_id, topic,
-                                                                    [["TCPROS"]])
-    if code != 1:
-        raise RuntimeError("requestTopic %s: %s" % (topic, text))
-    _, host, port = proto
-    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1)  # before connect: a tiny window
-    s.connect((host, port))
-    s.sendall(encode_ros_handshake_header({
-        "callerid": caller_id, "topic": topic, "md5sum": msg_class._md5sum,
-        "type": msg_class._type, "tcp_nodelay": "1"}))
-    header = read_ros_handshake_header(s, io.BytesIO(), 65536)
-    if "error" in header:
-        raise RuntimeError("TCPROS handshake on %s: %s" % (topic, header["error"]))
-    return s  # never read again
-
-
-def windows(times, t0, span):
-    """Counts of ``times`` in each 1 s window of [t0, t0 + span), sliding by 0.1 s."""
-    import numpy as np
-
-    a = np.asarray(times)
-    starts = t0 + np.arange(0.0, span - 1.0 + 1e-9, 0.1)
-    return [int(np.count_nonzero((a >= s) & (a < s + 1.0))) for s in starts]
-
-
-def latency_ms(poses, cmds, t0, t1):
-    """``[p50, p99, n]`` of mocap pose in to setpoint out, as a subscriber of both sees it: each
-    setpoint received in [t0, t1) less the latest pose received before it, ms (the node computes
-    a setpoint on the first pose of each period); None without setpoints."""
-    import numpy as np
-
-    p = np.asarray(poses)
-    c = np.asarray([t for t in cmds if t0 <= t < t1])
-    i = np.searchsorted(p, c) - 1
-    d = (c[i >= 0] - p[i[i >= 0]]) * 1e3
-    if d.size == 0:
-        return None
-    return [float(np.percentile(d, 50)), float(np.percentile(d, 99)), int(d.size)]
-
-
-def max_gap(times, t0, t1):
-    import numpy as np
-
-    a = np.asarray([t for t in times if t0 <= t <= t1])
-    if a.size < 2:
-        return t1 - t0
-    return float(max(np.diff(a).max(), a[0] - t0, t1 - a[-1]))
-
-
 # -- inside the namespace -----------------------------------------------------------------------
 def inner(result_path):
     """Runs in the namespace: the flight, the stalls, the measurements; writes JSON results."""
     res = {"ok": False}
-    for cmd in (["ip", "link", "set", "lo", "up"],
-                ["sysctl", "-w", "net.ipv4.tcp_wmem=%s" % TCP_MEM],
-                ["sysctl", "-w", "net.ipv4.tcp_rmem=%s" % TCP_MEM]):
-        p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        if p.returncode != 0:
-            res["error"] = "%s failed: %s" % (" ".join(cmd), p.stdout.strip())
-            _write(result_path, res)
-            return 1
+    try:
+        lp.cap_namespace(TCP_MEM)
+    except RuntimeError as e:
+        res["error"] = str(e)
+        _write(result_path, res)
+        return 1
     with open("/proc/sys/net/ipv4/tcp_wmem") as f:
         res["tcp_wmem"] = f.read().split()
-    os.environ["ROS_MASTER_URI"] = "http://127.0.0.1:11311"
-    os.environ["ROS_IP"] = "127.0.0.1"
-    os.environ.pop("ROS_HOSTNAME", None)
-    launch = subprocess.Popen(
-        ["roslaunch", "gate_bringup", "flight.launch",
-         "controller:=pd", "auto_offboard:=true", "start:=[-4.0, 0.3, 0.3, 0.1]",
-         "output:=log"], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    launch = lp.launch_flight(["controller:=pd", "auto_offboard:=true",
+                               "start:=[-4.0, 0.3, 0.3, 0.1]"])
     try:
         res.update(_measure())
         res["ok"] = True
@@ -129,11 +61,7 @@ def inner(result_path):
         res["error"] = "%s: %s" % (type(e).__name__, e)
     finally:
         _write(result_path, res)
-        launch.send_signal(2)
-        try:
-            launch.wait(20.0)
-        except subprocess.TimeoutExpired:
-            launch.kill()
+        lp.stop_launch(launch)
     return 0
 
 
@@ -157,24 +85,15 @@ def _measure():
         time.sleep(0.2)
     rospy.init_node("flight_stall_check", disable_signals=True)
     lock = threading.Lock()
-    cmds, poses, states = [], [], []
-
-    def on_cmd(msg):
-        with lock:
-            cmds.append(time.monotonic())
-
-    def on_pose(msg):
-        with lock:
-            poses.append(time.monotonic())
+    states = []
 
     def on_state(msg):
         with lock:
-            states.append((time.monotonic(), msg.data))
+            states.append((rospy.get_rostime().to_sec(), msg.data))
 
     status = [""]
     policy = "/" + interface.POLICY_NODE_NAME
-    rospy.Subscriber(interface.CMD_TOPIC, TwistStamped, on_cmd, tcp_nodelay=True)
-    rospy.Subscriber(interface.pose_topic("drone"), PoseStamped, on_pose, tcp_nodelay=True)
+    rec = lp.Recorder()  # cmd_vel as mavros, and the mocap pose (arrival, stamp)
     rospy.Subscriber(policy + "/state", String, on_state, tcp_nodelay=True)
     rospy.Subscriber(policy + "/status", String, lambda m: status.__setitem__(0, m.data))
     estop = rospy.Publisher(interface.ESTOP_TOPIC, Empty, queue_size=1)
@@ -189,58 +108,43 @@ def _measure():
             raise RuntimeError("the node did not reach FLY (state %s, status %r)"
                                % (state(), status[0]))
         time.sleep(0.02)
-    t_fly = time.monotonic()
+    t_fly = rec.now()
     time.sleep(UNSTALLED_S)  # the latency without a stalled viewer first
-    master = rosgraph.Master("/flight_stall_viewer")
-    stalls = [stalled_subscriber(master, topic, cls, "/flight_stall_viewer_%d" % i)
-              for i, (topic, cls) in enumerate(
-                  ((interface.CMD_TOPIC, TwistStamped),
-                   (interface.pose_topic("drone"), PoseStamped),
-                   (interface.VELOCITY_TOPIC, TwistStamped)))]
-    t0 = time.monotonic()
-    while estop.get_num_connections() < 1 and time.monotonic() < t0 + 5.0:
+    stalls = lp.stall_topics(((interface.CMD_TOPIC, TwistStamped),
+                              (interface.pose_topic("drone"), PoseStamped),
+                              (interface.VELOCITY_TOPIC, TwistStamped)), "/flight_stall_viewer")
+    t0 = rec.now()
+    while estop.get_num_connections() < 1 and rec.now() < t0 + 5.0:
         time.sleep(0.01)
-    time.sleep(max(0.0, t0 + WINDOW_S - time.monotonic()))
-    send_queues = _send_queues()
-    t1 = time.monotonic()
+    time.sleep(max(0.0, t0 + WINDOW_S - rec.now()))
+    send_queues = lp.send_queues()
+    t1 = rec.now()
     with lock:
         n_states = len(states)
-    t_stop = time.monotonic()
+    t_stop = rec.now()
     estop.publish(Empty())
     deadline = t_stop + 3.0
     hold = None
-    while hold is None and time.monotonic() < deadline:
+    while hold is None and rec.now() < deadline:
         with lock:
             hold = next((t for t, s in states[n_states:] if s == "HOLD"), None)
         time.sleep(0.005)
     time.sleep(1.0)
-    with lock:
-        c, p = list(cmds), list(poses)
+    poses, cmds = rec.snapshot()
+    c, p = cmds[:, 0], poses[:, 0]
     out = {
-        "cmd_windows": windows(c, t0, WINDOW_S), "pose_windows": windows(p, t0, WINDOW_S),
-        "cmd_max_gap_s": max_gap(c, t0, t1), "pose_max_gap_s": max_gap(p, t0, t1),
+        "cmd_windows": lp.windows(c, t0, WINDOW_S), "pose_windows": lp.windows(p, t0, WINDOW_S),
+        "cmd_max_gap_s": lp.max_gap(c, t0, t1), "pose_max_gap_s": lp.max_gap(p, t0, t1),
         "estop_to_hold_s": None if hold is None else hold - t_stop,
         "status_after_estop": status[0],
-        "cmds_after_estop": len([t for t in c if t > t_stop]),
+        "cmds_after_estop": int((c > t_stop).sum()),
         "send_queues_bytes": send_queues,
-        "latency_ms_unstalled": latency_ms(p, c, t_fly, t0),
-        "latency_ms_stalled": latency_ms(p, c, t0 + 5.0, t1),
+        "latency_ms_unstalled": lp.summary_ms(lp.pair_latency_ms(poses, cmds, t_fly, t0)),
+        "latency_ms_stalled": lp.summary_ms(lp.pair_latency_ms(poses, cmds, t0 + 5.0, t1)),
     }
     for s in stalls:
         s.close()
     return out
-
-
-def _send_queues():
-    """The largest send queues in the namespace (``ss -tn`` Send-Q, bytes): the data the kernel
-    holds toward the stalled readers (their buffers are full when these reach the caps)."""
-    p = subprocess.run(["ss", "-tnH"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    q = []
-    for line in p.stdout.splitlines():
-        f = line.split()
-        if len(f) >= 3 and f[2].isdigit():
-            q.append(int(f[2]))
-    return sorted(q, reverse=True)[:4]
 
 
 # -- the rostest --------------------------------------------------------------------------------

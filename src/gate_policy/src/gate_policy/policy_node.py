@@ -18,6 +18,7 @@ import numpy as np
 from gate_sim.core import frames
 from gate_sim.ros import interface
 from gate_sim.ros.interface import ParamError
+from gate_sim.ros.publishers import publisher
 
 from .fcu_requests import FcuRequests
 from .flight import FINAL_STATES, LOCAL_NED, FlightCore, FlightParams, sample_time
@@ -115,11 +116,11 @@ class PolicyNode(object):
         self._String, self._Array = String, Float64MultiArray
         self._cmd_msg = TwistStamped()
         self._obs_msg, self._gcmd_msg = Float64MultiArray(), Float64MultiArray()
-        # queued (never queue_size=None): rospy gives each subscriber its own send thread, so a
-        # viewer that stops reading (RViz on Wi-Fi) cannot block publish() under self._lock and
-        # stop the setpoints to mavros (issue 19, defect 1; tests/ros/flight_stall.test)
-        self._cmd_pub = rospy.Publisher(interface.CMD_TOPIC, TwistStamped,
-                                        queue_size=CMD_QUEUE_SIZE, tcp_nodelay=True)
+        # never queue_size=None: a viewer that stops reading (RViz on Wi-Fi) must not block
+        # publish() under self._lock and stop the setpoints to mavros (issue 19, defect 1;
+        # tests/ros/flight_stall.test); direct to each subscriber that keeps up, else queued
+        self._cmd_pub = publisher(interface.CMD_TOPIC, TwistStamped, queue_size=CMD_QUEUE_SIZE,
+                                  tcp_nodelay=True)
         self._state_pub = rospy.Publisher("~state", String, queue_size=10, latch=True)
         self._status_pub = rospy.Publisher("~status", String, queue_size=10, latch=True)
         self._obs_pub = rospy.Publisher("~observation", Float64MultiArray, queue_size=10,

@@ -38,6 +38,7 @@ from .interface import (
     private_getter,
 )
 from .markers import course_marker_array, marker_array
+from .publishers import publisher
 from .px4_model import KNOWN_MODES, PX4Model
 from .realtime_sim import LocalFrame, RealtimeSim, SimBattery, course_start_state, start_state
 from .ros_conversions import make_pose_stamped, make_twist_stamped, twist_to_command
@@ -116,14 +117,13 @@ class RealtimeNode(object):
         self._pose_msg, self._local_msg = PoseStamped(), PoseStamped()
         self._vel_msg = TwistStamped()
         fid = self.params.frame_id
-        # queued, a send thread per subscriber: a stalled viewer cannot stop the pose stream
-        # (issue 19; tests/ros/flight_stall.test)
-        self._pose_pub = rospy.Publisher(pose_topic(self.params.body), PoseStamped,
-                                         queue_size=10, tcp_nodelay=True)
-        self._local_pub = rospy.Publisher(LOCAL_POSE_TOPIC, PoseStamped, queue_size=10,
-                                          tcp_nodelay=True)
-        self._vel_pub = rospy.Publisher(VELOCITY_TOPIC, TwistStamped, queue_size=10,
-                                        tcp_nodelay=True)
+        # direct-first, else queued per subscriber: a stalled viewer cannot stop the pose stream
+        # (issue 19; gate_sim.ros.publishers, tests/ros/flight_stall.test)
+        self._pose_pub = publisher(pose_topic(self.params.body), PoseStamped, queue_size=10,
+                                   tcp_nodelay=True)
+        self._local_pub = publisher(LOCAL_POSE_TOPIC, PoseStamped, queue_size=10,
+                                    tcp_nodelay=True)
+        self._vel_pub = publisher(VELOCITY_TOPIC, TwistStamped, queue_size=10, tcp_nodelay=True)
         self._state_pub = rospy.Publisher(STATE_TOPIC, State, queue_size=10, tcp_nodelay=True,
                                           latch=True)
         self._ext_pub = rospy.Publisher(EXTENDED_STATE_TOPIC, ExtendedState, queue_size=10,

@@ -26,8 +26,8 @@ def test_summary_and_windows():
     assert s["p50_ms"] == pytest.approx(1.5) and s["max_ms"] == 2.0 and s["n"] == 101
     times = np.arange(0.0, 3.0, 0.02)  # 50 Hz
     assert set(lp.windows(times, 0.0, 3.0)) <= {49, 50, 51}
-    gap = np.concatenate([times[times < 1.0], times[times > 1.2]])
-    assert lp.max_gap(gap, 0.0, 3.0) == pytest.approx(0.22, abs=1e-9)
+    gap = times[(times < 0.99) | (times > 1.21)]  # 0.98, then 1.22
+    assert lp.max_gap(gap, 0.0, 3.0) == pytest.approx(0.24, abs=1e-9)
 
 
 def test_bad_arguments_exit_2():

@@ -254,8 +254,25 @@ def test_sim_train_trainer_builds_the_old_command_line(args, old_argv):
                                                                        True)
     p = data["params"]
     assert launch_train_argv(**{n: p["/trainer/" + n] for n in LAUNCH_PARAMS}) == old_argv
-    assert p["/trainer/bridge_timeout"] == (15.0 if "bridge_timeout:=15.0" in args else 5.0)
+    from gate_td3.backends import bridge_timeout
+    from gate_td3.bridge_env import DEFAULT_TIMEOUT_S
+
+    assert bridge_timeout(p["/trainer/bridge_timeout"]) == (
+        15.0 if "bridge_timeout:=15.0" in args else DEFAULT_TIMEOUT_S)
     assert ("/gate_sim" in names(data)) == ("backend:=local" not in args)
+
+
+@pytest.mark.parametrize("value, expected", [("", 5.0), (None, 5.0), ("  ", 5.0), (15, 15.0),
+                                             ("2.5", 2.5), (0, None), ("-1", None),
+                                             ("soon", None), ("inf", None), ("nan", None)])
+def test_the_trainer_reads_bridge_timeout_empty_as_the_default(value, expected):
+    from gate_td3.backends import bridge_timeout
+
+    if expected is None:
+        with pytest.raises(ValueError, match="bridge_timeout"):
+            bridge_timeout(value)
+    else:
+        assert bridge_timeout(value) == expected
 
 
 @pytest.mark.parametrize("start, old, expected", [

@@ -35,7 +35,7 @@
   <arg name="run_dir" default="" doc="output folder (empty: ~/.ros/gate_td3/TIMESTAMP, with a 'latest' link); --run-dir (the trainer's ~run_dir: gate_td3/cli_args.py launch_train_argv)"/>
   <arg name="extra_args" default="" doc="more trainer flags, e.g. --set key=value, --config FILE, --minutes M, split as a shell would (the trainer's ~extra_args: gate_td3/cli_args.py launch_train_argv)"/>
   <arg name="sim_config" default="" doc="gate_sim YAML of SimConfig keys for the node (ros) and the trainer's evaluation (empty: defaults); the node's ~sim_config and --sim-config (the trainer's ~sim_config: gate_td3/cli_args.py launch_train_argv)"/>
-  <arg name="bridge_timeout" default="5.0" doc="ros backend: seconds to wait for the gate_sim node before failing (the trainer's ~bridge_timeout: gate_td3/backends.py)"/>
+  <arg name="bridge_timeout" default="" doc="ros backend: seconds to wait for the gate_sim node before failing (empty: 5 s, gate_td3/bridge_env.py DEFAULT_TIMEOUT_S; the trainer's ~bridge_timeout: gate_td3/backends.py)"/>
   <arg name="required" default="true" doc="end the launch when training ends (rostests set false to inspect the run folder)"/>
   <arg name="rviz" default="false" doc="also start RViz (rviz.launch; needs rviz installed)"/>
   <!-- gate_sim node (backend ros) -->

@@ -90,6 +90,23 @@ class BridgeVecEnv:
         self.env.close()
 
 
+def bridge_timeout(value):
+    """The trainer's ``~bridge_timeout`` (s): empty or unset is the bridge's default
+    (:data:`gate_td3.bridge_env.DEFAULT_TIMEOUT_S`, 5 s); else a number > 0 (ValueError names
+    the param)."""
+    from .bridge_env import DEFAULT_TIMEOUT_S
+
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return DEFAULT_TIMEOUT_S
+    try:
+        t = float(value)
+    except (TypeError, ValueError):
+        t = float("nan")
+    if not t > 0 or t == float("inf"):
+        raise ValueError("~bridge_timeout must be a number of seconds > 0 (or empty: %g s), got "
+                         "%r" % (DEFAULT_TIMEOUT_S, value))
+    return t
+
 def _ros_backend(cfg, node=None, timeout_s=None):
     from .bridge_env import (
         DEFAULT_NODE,
@@ -104,7 +121,7 @@ def _ros_backend(cfg, node=None, timeout_s=None):
     if timeout_s is None:  # the trainer node's ~bridge_timeout (sim_train.launch sets it)
         rospy = ensure_ros_node()
         wait_for_master(DEFAULT_TIMEOUT_S)
-        timeout_s = float(rospy.get_param("~bridge_timeout", DEFAULT_TIMEOUT_S))
+        timeout_s = bridge_timeout(rospy.get_param("~bridge_timeout", ""))
     rospy = ensure_ros_node()
     node_course = rospy.get_param("/" + node.strip("/") + "/course", "") or ""
     if not cfg.course and str(node_course).strip():

@@ -112,6 +112,14 @@ start_max_speed_mps: 0.3  # m/s: before FLY: the drone's speed (velocity_source)
                           # this: every training episode starts at rest
 start_max_yaw_rate_rad_s: 0.3  # rad/s: before FLY: the same for the yaw rate
 
+# --- gate poses in flight (~gate_poses, geometry_msgs/PoseArray, world ENU) -----------------------
+gate_max_jump_m: 0.5      # m: ~gate_poses: a gate further than this from its last pose is rejected
+                          # (nothing changes): HOLD in flight, FLY refused before, until a set
+                          # within it arrives
+# rad: ~gate_poses: a gate tilted further than this out of the horizontal (roll / pitch) is rejected
+# (5 deg)
+gate_max_tilt_rad: 0.08726646259971647
+
 # Before FLY the node also refuses: the drone outside the trained start region (actor.json
 # training_config start_region, else gate_sim.core.spec.START_REGION), another publisher of
 # /mavros/setpoint_velocity/cmd_vel, mavros setpoint_velocity/mav_frame other than LOCAL_NED

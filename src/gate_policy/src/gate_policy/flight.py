@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
@@ -321,12 +321,19 @@ class FlightParams:
         "this: every training episode starts at rest")
     start_max_yaw_rate_rad_s: float = param(
         0.3, unit="rad/s", doc="before FLY: the same for the yaw rate")
+    gate_max_jump_m: float = param(
+        0.5, unit="m", doc="~gate_poses: a gate further than this from its last pose is rejected "
+        "(nothing changes): HOLD in flight, FLY refused before, until a set within it arrives")
+    gate_max_tilt_rad: float = param(
+        math.radians(5.0), unit="rad", doc="~gate_poses: a gate tilted further than this out of "
+        "the horizontal (roll / pitch) is rejected (5 deg)")
 
     def __post_init__(self):
         for name in ("stream_zero_s", "request_interval_s", "stale_pose_s", "max_pose_jump_m",
                      "stale_velocity_s", "passed_hover_s", "max_yaw_jump_rad", "max_fly_s",
                      "frame_yaw_tol_rad", "frame_velocity_tol_mps", "start_max_speed_mps",
-                     "start_max_yaw_rate_rad_s", "stale_fcu_state_s", "stale_battery_s"):
+                     "start_max_yaw_rate_rad_s", "stale_fcu_state_s", "stale_battery_s",
+                     "gate_max_jump_m", "gate_max_tilt_rad"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0):
                 raise ValueError("%s must be finite and > 0, got %r" % (name, v))
@@ -574,6 +581,10 @@ class FlightCore(object):
         self._final_request = None  # STOP / HOLD: (t, _fcu_count) of the last mode request
         self._final_done = False  # STOP / HOLD: no more mode requests (another mode was seen)
         self._estop = False
+        self._gate_jump = None  # text of a rejected ~gate_poses jump (HOLD / FLY refused)
+        self._gate_note = None  # text of the last rejected ~gate_poses (in the status)
+        self.gate_updates = 0  # accepted ~gate_poses
+        self._pending_events = []  # events of the inputs between two steps
         # takeover
         self._edge = None  # text of an OFFBOARD edge seen in WAIT_OFFBOARD, not yet handled
         self._had_offboard = False  # the FCU was in OFFBOARD while the node streamed
@@ -640,6 +651,80 @@ class FlightCore(object):
                 self._diff_vel = (t, v[0], v[1])
                 if p.velocity_source == "pose_diff":
                     self._vel = self._diff_vel
+
+    def on_gate_poses(self, t, positions, quaternions):
+        """Gate poses measured in flight (``~gate_poses``: world ENU, one per course gate, in
+        order; a re-survey or a perception node). Accepted, they replace the gates flown to (the
+        target's frame, the observation, the pass rule; the single gate: its frame) from the next
+        step on. Rejected, nothing changes and :attr:`status` says why: a count that is not the
+        course's, a NaN, a quaternion that is not unit, a gate tilted more than
+        ``gate_max_tilt_rad``, a course the gates no longer make (outside its volume), or a gate
+        further than ``gate_max_jump_m`` from its last pose, which also holds in flight and
+        refuses FLY before, until a set within the limits arrives.
+
+        :param positions: (n, 3) m; :param quaternions: (n, 4) ``(x, y, z, w)``.
+        :return: None (accepted) or the reason of the rejection.
+        """
+        p, task = self.params, self.task
+        n = task.course.n_gates
+        try:
+            pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+            quat = np.asarray(quaternions, dtype=np.float64).reshape(-1, 4)
+        except (TypeError, ValueError) as e:
+            return self.reject_gate_poses("not (n, 3) positions and (n, 4) quaternions: %s" % e)
+        if pos.shape[0] != n or quat.shape[0] != n:
+            return self.reject_gate_poses("%d pose(s), the course has %d gate(s)"
+                                     % (pos.shape[0], n))
+        if not (_finite(pos) and _finite(quat)):
+            return self.reject_gate_poses("NaN/inf in gates %s" % np.flatnonzero(
+                ~(np.isfinite(pos).all(axis=1) & np.isfinite(quat).all(axis=1))).tolist())
+        norm = np.linalg.norm(quat, axis=1)
+        bad = np.flatnonzero(np.abs(norm - 1.0) > 1e-3)
+        if bad.size:
+            return self.reject_gate_poses("gates[%d]: quaternion norm %.4f, not a unit quaternion"
+                                     % (bad[0], norm[bad[0]]))
+        up_z = 1.0 - 2.0 * (quat[:, 0] ** 2 + quat[:, 1] ** 2)  # the gate's z axis, world z
+        tilt = np.arccos(np.clip(up_z, -1.0, 1.0))
+        bad = np.flatnonzero(tilt > p.gate_max_tilt_rad)
+        if bad.size:
+            return self.reject_gate_poses("gates[%d] tilted %.1f deg out of the horizontal (limit "
+                                     "%.1f deg: gate_max_tilt_rad)" % (
+                                         bad[0], math.degrees(tilt[bad[0]]),
+                                         math.degrees(p.gate_max_tilt_rad)))
+        yaws = [frames.quaternion_to_yaw(*q) for q in quat]
+        if task.passed_x_m is not None:  # the paper's gate: the pose of its frame
+            new_task = replace(task, origin=frames.GatePose(*pos[0], yaws[0]))
+        else:
+            try:  # the course is in the world frame (origin zero)
+                course = replace(task.course, gates=tuple(
+                    frames.GatePose(*pos[i], yaws[i]) for i in range(n)))
+            except course_file.CourseError as e:
+                return self.reject_gate_poses(str(e))
+            new_task = replace(task, course=course)
+        old = np.array([task.gate(i).position for i in range(n)])
+        jump = np.linalg.norm(pos - old, axis=1)
+        far = int(np.argmax(jump))
+        if jump[far] > p.gate_max_jump_m:
+            text = ("~gate_poses: gates[%d] jumped %.2f m from its last pose (limit %.2f m: "
+                    "gate_max_jump_m)" % (far, jump[far], p.gate_max_jump_m))
+            self._gate_jump = text
+            return self.reject_gate_poses(text)
+        self.task = new_task
+        if new_task.course is not task.course:
+            self.course = self.progress.course = new_task.course
+        self.gate = new_task.gate(self.progress.target)
+        self._gate_jump = self._gate_note = None
+        self.gate_updates += 1
+        return None
+
+    def reject_gate_poses(self, reason):
+        """Record a rejected ``~gate_poses`` (:attr:`status`, an event); returns the text."""
+        if not reason.startswith("~gate_poses"):
+            reason = "~gate_poses rejected: " + reason
+        if reason != self._gate_note:
+            self._pending_events.append(reason + " (gates unchanged)")
+        self._gate_note = reason
+        return reason
 
     def on_velocity(self, t, velocity, yaw_rate):
         """A world ENU velocity (m/s) and yaw rate (rad/s) from mavros measured at ``t``."""
@@ -755,6 +840,8 @@ class FlightCore(object):
     def status(self):
         """``STATE: why`` (the blocker before FLY, else the last transition's reason)."""
         detail = self.blocker if self.state in PRE_FLIGHT_STATES and self.blocker else self.reason
+        if self._gate_note and self._gate_note not in (detail or ""):
+            detail = "%s; %s" % (detail, self._gate_note) if detail else self._gate_note
         return "%s: %s" % (self.state, detail) if detail else self.state
 
     def observation(self, t=None):
@@ -828,6 +915,8 @@ class FlightCore(object):
         """Pre-flight checks before a takeover: ``(refusals, warnings)``, lists of texts."""
         p = self.params
         refuse, warn = [], []
+        if self._gate_jump:
+            refuse.append(self._gate_jump)
         stale = self.mavros_fault(t)
         if stale:
             refuse.append(stale)
@@ -897,7 +986,7 @@ class FlightCore(object):
         """One setpoint period at time ``t``: returns a :class:`StepOutput`."""
         t = float(t)
         p = self.params
-        self._events = []
+        self._events, self._pending_events = self._pending_events, []
         requests = []
         if self.state_since is None:
             self.state_since = t
@@ -921,6 +1010,8 @@ class FlightCore(object):
             low = self._battery_low() if self.state in (FLY, PASSED) else None
             if fault is not None:
                 self._goto(t, HOLD, fault)
+            elif self.state == FLY and self._gate_jump:
+                self._goto(t, HOLD, self._gate_jump)
             elif self.state in (FLY, PASSED) and not self.fcu_offboard:
                 f = self._fcu
                 self._goto(t, HOLD, "FCU left OFFBOARD or disarmed (armed=%s mode=%r connected=%s)"

@@ -90,7 +90,9 @@ PARAMS = (
             "geofence_world", "world_floor_z_m",
             "world_ceiling_z_m", "fence_brake_tau_s", "fence_latency_s", "min_battery_fraction",
             "min_battery_voltage_v", "frame_yaw_tol_rad", "frame_velocity_tol_mps",
-            "start_max_speed_mps", "start_max_yaw_rate_rad_s")
+            "start_max_speed_mps", "start_max_yaw_rate_rad_s") + (
+    Section("gate poses in flight (~gate_poses, geometry_msgs/PoseArray, world ENU)"),
+) + _flight("gate_max_jump_m", "gate_max_tilt_rad")
 #: Node-only parameter defaults (the FlightParams ones: their fields).
 DEFAULTS = param_decl.defaults(PARAMS)
 

@@ -108,7 +108,7 @@ class PolicyNode(object):
 
     def start(self):
         import rospy
-        from geometry_msgs.msg import PoseStamped, TwistStamped
+        from geometry_msgs.msg import PoseArray, PoseStamped, TwistStamped
         from mavros_msgs.msg import ExtendedState, State
         from std_msgs.msg import Empty, Float64MultiArray, Int32, String
 
@@ -152,6 +152,8 @@ class PolicyNode(object):
                              self._on_extended_state, queue_size=10),
             rospy.Subscriber("~estop", Empty, self._on_estop, queue_size=10, tcp_nodelay=True),
             rospy.Subscriber(ESTOP_TOPIC, Empty, self._on_estop, queue_size=10, tcp_nodelay=True),
+            # gate poses in flight: a re-survey or a perception node (issue 20, item 5)
+            rospy.Subscriber("~gate_poses", PoseArray, self._on_gate_poses, queue_size=1),
         ]
         try:
             from sensor_msgs.msg import BatteryState
@@ -211,6 +213,24 @@ class PolicyNode(object):
         t = self._stamp_time("mavros local pose", msg, time.monotonic())
         with self._lock:
             self.core.on_local_pose(t, position, yaw)
+
+    def _on_gate_poses(self, msg):
+        from gate_sim.ros.ros_conversions import pose_array_to_numpy
+
+        frame = msg.header.frame_id
+        with self._lock:
+            if frame not in ("", interface.WORLD_FRAME):
+                reason = self.core.reject_gate_poses("frame %r, not the world's (%r)"
+                                                     % (frame, interface.WORLD_FRAME))
+            else:
+                positions, quaternions = pose_array_to_numpy(msg)
+                reason = self.core.on_gate_poses(time.monotonic(), positions, quaternions)
+        if reason is None:
+            self._rospy.loginfo_throttle(5.0, "gate_policy: ~gate_poses: %d gate pose(s) taken "
+                                         "(%d updates)" % (len(msg.poses),
+                                                           self.core.gate_updates))
+        else:
+            self._rospy.logwarn_throttle(2.0, "gate_policy: %s" % reason)
 
     def _on_extended_state(self, msg):
         with self._lock:

@@ -53,6 +53,17 @@ def pose_to_numpy(msg):
             frames.quaternion_to_yaw(q.x, q.y, q.z, q.w))
 
 
+def pose_array_to_numpy(msg):
+    """PoseArray -> ``(positions (n, 3) float64 m, quaternions (n, 4) float64 (x, y, z, w))``."""
+    n = len(msg.poses)
+    pos, quat = np.empty((n, 3)), np.empty((n, 4))
+    for i, pose in enumerate(msg.poses):
+        p, q = pose.position, pose.orientation
+        pos[i] = (p.x, p.y, p.z)
+        quat[i] = (q.x, q.y, q.z, q.w)
+    return pos, quat
+
+
 def twist_to_numpy(msg):
     """TwistStamped or Twist -> ``(linear (3,) float64 m/s, yaw_rate float rad/s)``."""
     tw = getattr(msg, "twist", msg)

@@ -65,6 +65,8 @@ def main(argv=None):
     p.add_argument("--out", default="bench_compare")
     p.add_argument("--parse", metavar="DIR", help="only print the table of an earlier run")
     p.add_argument("--pair", default="old,new", help="with --parse: the two tags to compare")
+    p.add_argument("--bench-args", default=None, metavar="ARGS",
+                   help="passed as make bench ARGS=..., e.g. \"--only bf16\" (a subset of rows)")
     args = p.parse_args(argv)
     if args.parse:
         old_tag, new_tag = args.pair.split(",")
@@ -78,8 +80,10 @@ def main(argv=None):
         for tag, tree in zip(tags, args.trees):
             path = os.path.join(args.out, "%s_%d.txt" % (tag, i))
             with open(path, "w") as f:
-                rc = subprocess.call(["make", "-C", tree, "bench"], stdout=f,
-                                     stderr=subprocess.STDOUT)
+                cmd = ["make", "-C", tree, "bench"]
+                if args.bench_args:
+                    cmd.append("ARGS=%s" % args.bench_args)
+                rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT)
             print("round %d %s: rc %d (%s)" % (i, tag, rc, path), file=sys.stderr, flush=True)
     print(table(args.out, tags[0], tags[-1]))
     return 0

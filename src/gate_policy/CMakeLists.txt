@@ -25,6 +25,7 @@ catkin_install_python(PROGRAMS
 if(CATKIN_ENABLE_TESTING)
   catkin_install_python(PROGRAMS
     ../../tests/ros/course_flight_check.py
+    ../../tests/ros/course_survey_check.py
     ../../tests/ros/flight_check.py
     ../../tests/ros/flight_faults_check.py
     ../../tests/ros/flight_safety_check.py

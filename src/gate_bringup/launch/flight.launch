@@ -64,6 +64,8 @@
   <arg name="record" default="" doc="empty: off; a path: rosbag record of the flight topics to it"/>
   <arg name="rviz" default="false" doc="start RViz with the gate, bounds and drone markers"/>
   <arg name="start" default="" doc="sim: start [x, y, z, yaw] in the world (empty: seeded draw in front of the gate; on a course: the course file's start)"/>
+  <arg name="gate_offset_m" default="" doc="sim, a course: the real gates stand off the course file by up to [x, y, z] m (drawn from seed; empty: none); the realtime gate_sim then reports them on ~gate_poses within gate_reveal_m, which the policy node takes (gate_sim/ros/sim_params.py)"/>
+  <arg name="gate_offset_yaw_rad" default="" doc="sim, a course: the same for the yaw error, rad (empty: none)"/>
   <arg name="stochastic" default="false" doc="sim: the paper's stochastic model"/>
   <arg name="seed" default="0" doc="sim: seed of the start draw and noise"/>
   <arg name="output" default="screen" doc="screen | log"/>
@@ -82,6 +84,8 @@
       <arg name="stochastic" value="$(arg stochastic)"/>
       <arg name="seed" value="$(arg seed)"/>
       <arg name="start" value="$(arg start)"/>
+      <arg name="gate_offset_m" value="$(arg gate_offset_m)"/>
+      <arg name="gate_offset_yaw_rad" value="$(arg gate_offset_yaw_rad)"/>
       <!-- not required: a policy node that exits leaves the PX4 stand-in holding -->
       <arg name="required" value="false"/>
       <arg name="output" value="$(arg output)"/>
@@ -123,6 +127,8 @@
     <param name="auto_arm" value="$(arg auto_arm)"/>
     <param if="$(eval geofence_world != '')" name="geofence_world" type="yaml"
            value="$(arg geofence_world)"/>
+    <!-- sim: the realtime gate_sim's camera stand-in reports the real gates (gate_offset_m) -->
+    <remap if="$(arg sim)" from="~gate_poses" to="/gate_sim/gate_poses"/>
   </node>
 
   <!-- ================= recording and visualisation ============================================= -->

@@ -30,6 +30,8 @@
   <arg name="seed" default="0" doc="seed of the node's generator (&lt; 0: random)"/>
   <arg name="sim_config" default="" doc="optional gate_sim YAML of SimConfig keys (empty: defaults)"/>
   <arg name="start" default="" doc="realtime mode: start [x, y, z, yaw] in the world, m and rad (empty: the course's start, else a seeded draw in front of the gate); the node's ~start, its text read as YAML (gate_sim/sim_params.py read_realtime_params, config/gate_sim.yaml)"/>
+  <arg name="gate_offset_m" default="" doc="realtime mode, a course: bounds [x, y, z] m of the real gates' offsets from the course file (empty: the yaml's, none); the node's ~gate_offset_m (gate_sim/ros/sim_params.py)"/>
+  <arg name="gate_offset_yaw_rad" default="" doc="the same for the yaw error, rad (empty: the yaml's, none); the node's ~gate_offset_yaw_rad"/>
   <arg name="required" default="false" doc="end the whole launch if the node exits"/>
   <arg name="output" default="screen" doc="screen | log"/>
 
@@ -47,5 +49,7 @@
     <param name="seed" value="$(arg seed)"/>
     <param name="sim_config" value="$(arg sim_config)"/>
     <param name="start" type="str" value="$(arg start)"/>
+    <param name="gate_offset_m" type="str" value="$(arg gate_offset_m)"/>
+    <param name="gate_offset_yaw_rad" type="str" value="$(arg gate_offset_yaw_rad)"/>
   </node>
 </launch>

@@ -131,6 +131,9 @@ class PolicyNode(object):
         self._Int32 = Int32
         self._gate_index_pub = rospy.Publisher("~gate_index", Int32, queue_size=10, latch=True)
         self._course_pub = rospy.Publisher("~course", String, queue_size=1, latch=True)
+        # the gates flown to now (world; updated by ~gate_poses), latched: RViz, bags, tests
+        self._gates_pub = rospy.Publisher("~gates", PoseArray, queue_size=1, latch=True)
+        self._publish_gates()
         course = self.core.course
         if course is not None:  # the course travels with every bag (plot_flight's top view)
             from gate_sim.core.course_file import course_to_yaml
@@ -226,11 +229,22 @@ class PolicyNode(object):
                 positions, quaternions = pose_array_to_numpy(msg)
                 reason = self.core.on_gate_poses(time.monotonic(), positions, quaternions)
         if reason is None:
+            self._publish_gates()
             self._rospy.loginfo_throttle(5.0, "gate_policy: ~gate_poses: %d gate pose(s) taken "
                                          "(%d updates)" % (len(msg.poses),
                                                            self.core.gate_updates))
         else:
             self._rospy.logwarn_throttle(2.0, "gate_policy: %s" % reason)
+
+    def _publish_gates(self):
+        from gate_sim.ros.ros_conversions import make_pose_array
+
+        with self._lock:
+            task = self.core.task
+            rows = [[g.x, g.y, g.z, g.yaw] for g in (task.gate(i)
+                                                      for i in range(task.course.n_gates))]
+        self._gates_pub.publish(make_pose_array(rows, self._rospy.Time.now(),
+                                                interface.WORLD_FRAME))
 
     def _on_extended_state(self, msg):
         with self._lock:

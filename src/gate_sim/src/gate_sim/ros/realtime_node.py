@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from ..core.survey import GateCamera, GateOffsets
 from .interface import (
     ARMING_SERVICE,
     BATTERY_TOPIC,
@@ -33,6 +34,7 @@ from .interface import (
     SIM_NODE_NAME,
     STATE_TOPIC,
     VELOCITY_TOPIC,
+    WORLD_FRAME,
     ParamError,
     pose_topic,
     private_getter,
@@ -41,7 +43,12 @@ from .markers import course_marker_array, marker_array
 from .publishers import publisher
 from .px4_model import KNOWN_MODES, PX4Model
 from .realtime_sim import LocalFrame, RealtimeSim, SimBattery, course_start_state, start_state
-from .ros_conversions import make_pose_stamped, make_twist_stamped, twist_to_command
+from .ros_conversions import (
+    make_pose_array,
+    make_pose_stamped,
+    make_twist_stamped,
+    twist_to_command,
+)
 from .sim_params import read_params, read_realtime_params
 
 #: MAV_RESULT codes for the CommandBool response.
@@ -56,7 +63,10 @@ class RealtimeNode(object):
     """ROS wiring of :class:`RealtimeSim` (create after ``rospy.init_node``)."""
 
     def __init__(self, params, start=None, pose_rate=100.0, state_rate=2.0, marker_rate=10.0,
-                 floor_z=None, offboard_loss_timeout=1.0, battery=None, local_frame=None):
+                 floor_z=None, offboard_loss_timeout=1.0, battery=None, local_frame=None,
+                 survey=None):
+        """``survey``: the gates off their survey, ``(GateOffsets, gate_poses_rate_hz,
+        gate_poses_noise_m, gate_poses_delay_s)`` (a course only), or None."""
         self.params = params
         self.gate = params.gate
         self.config = params.config
@@ -86,9 +96,22 @@ class RealtimeNode(object):
             self._task, self._frame, self._name = (
                 "course %s (%s, %d gates)" % (c.name, c.source, c.n_gates), "world", c.name)
             self._markers = lambda target, drone: course_marker_array(c, target, fid, drone)
+        #: the real gates and the camera that reports them (``~gate_poses``), when the gates
+        #: stand off their survey (gate_sim.core.survey)
+        self.real_course, self.camera, self.gate_poses_every = None, None, 0
+        if survey is not None and survey[0].active:
+            offsets, rate, noise_m, delay_s = survey
+            if self.course is None:
+                raise ValueError("~gate_offset_m / ~gate_offset_yaw_rad need a ~course (the "
+                                 "single gate's pose is the survey: give it as the gate_* args)")
+            rng = np.random.default_rng([max(params.seed, 0), 20])  # not the course's stream
+            self.real_course = offsets.draw(self.course, rng)
+            self.camera = GateCamera(self.course, self.real_course, offsets.reveal_m, noise_m,
+                                     delay_s, rng)
+            self.gate_poses_every = max(1, int(round(1.0 / (rate * self.pose_period))))
         self.px4 = PX4Model(offboard_loss_timeout_s=offboard_loss_timeout)
         self.sim = RealtimeSim(self.config, self.gate, state, key, floor_z, self.px4,
-                               course=self.course)
+                               course=self.course, real_course=self.real_course)
         self._lock = threading.Lock()
         self._tick = 0
         self._last_step_t = None
@@ -131,6 +154,11 @@ class RealtimeNode(object):
         self._outcome_pub = rospy.Publisher("~outcome", EpisodeOutcome, queue_size=10,
                                             latch=True)
         self._marker_pub = rospy.Publisher("~markers", MarkerArray, queue_size=1, latch=True)
+        if self.camera is not None:
+            from geometry_msgs.msg import PoseArray
+
+            self._PoseArray = PoseArray
+            self._gate_poses_pub = rospy.Publisher("~gate_poses", PoseArray, queue_size=1)
         try:
             from sensor_msgs.msg import BatteryState
         except ImportError:
@@ -263,6 +291,12 @@ class RealtimeNode(object):
             self._publish_battery()
         if self._tick % self.marker_every == 0:
             self._marker_pub.publish(self._markers(target, (pos, yaw)))
+        if self.camera is not None and self._tick % self.gate_poses_every == 0:
+            self.camera.see(t, pos)
+            seen = self.camera.due(t)
+            if seen is not None:
+                self._gate_poses_pub.publish(make_pose_array(seen, stamp, WORLD_FRAME,
+                                                             self._PoseArray()))
 
     # -- helpers ---------------------------------------------------------------------------------
     def _drain_events(self):
@@ -335,7 +369,9 @@ def main(argv=None):
             marker_rate=rt.marker_rate, floor_z=rt.floor_z,
             offboard_loss_timeout=rt.offboard_loss_timeout,
             battery=SimBattery(rt.battery_start, rt.battery_drain_per_s),
-            local_frame=LocalFrame(rt.px4_frame_yaw, rt.px4_frame_offset))
+            local_frame=LocalFrame(rt.px4_frame_yaw, rt.px4_frame_offset),
+            survey=(GateOffsets(rt.gate_offset_m, rt.gate_offset_yaw_rad, rt.gate_reveal_m),
+                    rt.gate_poses_rate_hz, rt.gate_poses_noise_m, rt.gate_poses_delay_s))
     except (ParamError, ValueError) as e:
         rospy.logfatal("gate_sim realtime: %s", e)
         return EXIT_BAD_PARAM

@@ -74,11 +74,18 @@ class RealtimeSim(object):
         :data:`gate_sim.course.COURSE_OUTCOMES` name (``finished`` after the last gate), with no
         timeout (as the single gate here). ``episode_return`` is NaN on a course (the course
         reward is the lockstep node's / the trainer's).
+    :param real_course: on a course, its real gates (:meth:`gate_sim.core.survey.GateOffsets.draw`)
+        when they stand off the surveyed ``course``: the rules judge the drone against them.
     """
 
-    def __init__(self, config, gate, state, key, floor_z=None, px4=None, course=None):
+    def __init__(self, config, gate, state, key, floor_z=None, px4=None, course=None,
+                 real_course=None):
         self.config = config
         self.course = course
+        if real_course is not None and course is None:
+            raise ValueError("real_course needs a course (the single gate has no survey here)")
+        if real_course is not None:
+            course = real_course
         # the task: the paper course in the frame of ``gate``, or the course in the world's (its
         # reward weighs progress as the trainer says: not summed here)
         if course is None:

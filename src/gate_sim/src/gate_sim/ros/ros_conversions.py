@@ -111,6 +111,24 @@ def make_pose_stamped(position, yaw, stamp=None, frame_id=WORLD_FRAME, msg=None)
     return m
 
 
+def make_pose_array(poses, stamp=None, frame_id=WORLD_FRAME, msg=None):
+    """(n, 4) ``[x, y, z, yaw]`` rows -> PoseArray (level poses: yaw only)."""
+    from geometry_msgs.msg import Pose, PoseArray
+
+    msg = msg if msg is not None else PoseArray()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.poses = []
+    for x, y, z, yaw in np.asarray(poses, dtype=np.float64).reshape(-1, 4):
+        p = Pose()
+        p.position.x, p.position.y, p.position.z = float(x), float(y), float(z)
+        q = frames.yaw_to_quaternion(yaw)
+        p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = q
+        msg.poses.append(p)
+    return msg
+
+
 def make_twist_stamped(linear, yaw_rate, stamp=None, frame_id=WORLD_FRAME, msg=None):
     """A ``TwistStamped`` with ``linear`` (3,) m/s and ``angular.z = yaw_rate`` rad/s."""
     m = TwistStamped() if msg is None else msg

@@ -131,6 +131,22 @@ class RealtimeParams:
     px4_frame_offset: List[float] = param(
         default_factory=lambda: [0.0, 0.0, 0.0], unit="m",
         doc="[x, y, z]: PX4's local frame shifted against the mocap frame")
+    gate_offset_m: List[float] = param(
+        default_factory=lambda: [0.0, 0.0, 0.0], unit="m",
+        doc="course only: [x, y, z] bounds of each real gate's offset from the course file, "
+        "U(-b, b) drawn from ~seed (gate_sim.core.survey.GateOffsets; 0: the surveyed gates)")
+    gate_offset_yaw_rad: float = param(
+        0.0, unit="rad", doc="the same for the yaw error, in [0, pi]")
+    gate_reveal_m: float = param(
+        1.5, unit="m", doc="~gate_poses carries a gate's real pose once the drone is within this "
+        "of it (a camera's), else its last seen (at first its surveyed) pose")
+    gate_poses_rate_hz: float = param(
+        10.0, unit="Hz", doc="~gate_poses (geometry_msgs/PoseArray, world; only with the gates "
+        "off their survey, and only while a gate is revealed)")
+    gate_poses_noise_m: float = param(
+        0.02, unit="m", doc="Gaussian noise (sigma) on each revealed position")
+    gate_poses_delay_s: float = param(
+        0.1, unit="s", doc="a ~gate_poses message carries the poses seen this long before")
 
 
 def _declared(cls):
@@ -142,7 +158,9 @@ PARAMS = _declared(NodeParams)[:2] + interface.gate_pose_params() + _declared(No
     Section("realtime mode only (the OptiTrack + PX4 stand-in, gate_sim/realtime_node.py)"),
 ) + _declared(RealtimeParams)[:6] + (
     Section("realtime fault injection (defaults: none; docs/flight.md \"Fault injection\")"),
-) + _declared(RealtimeParams)[6:]
+) + _declared(RealtimeParams)[6:10] + (
+    Section("gates off their survey (a course; defaults: off; docs/course.md)"),
+) + _declared(RealtimeParams)[10:]
 YAML_HEADER = """\
 The gate_sim node's private parameters, GENERATED from gate_sim/sim_params.py PARAMS by
 scripts/gen_params.py: edit that, not this file. Loaded by gate_bringup/launch/gate_sim.launch
@@ -168,7 +186,53 @@ def read_realtime_params(get):
     rates = [interface.number(name, get(name, getattr(d, name)), positive=True)
              for name in ("pose_rate", "state_rate", "marker_rate", "offboard_loss_timeout")]
     faults = _fault_params(get, d)
-    return RealtimeParams(start or None, rates[0], rates[1], rates[2], floor_z, rates[3], *faults)
+    return RealtimeParams(start or None, rates[0], rates[1], rates[2], floor_z, rates[3], *faults,
+                          *_survey_params(get, d))
+
+
+def _is_number(text):
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _survey_params(get, d):
+    """``(gate_offset_m, gate_offset_yaw_rad, gate_reveal_m, gate_poses_rate_hz,
+    gate_poses_noise_m, gate_poses_delay_s)``, validated (GateOffsets names a bad bound)."""
+    from ..core.survey import GateOffsets
+
+    offset = get("gate_offset_m", d.gate_offset_m)
+    if isinstance(offset, str) and not offset.strip():  # flight.launch's empty arg: unset
+        offset = d.gate_offset_m
+    if isinstance(offset, str):
+        offset = offset.replace(",", " ").replace("[", " ").replace("]", " ").split()
+    try:
+        offset = [float(v) for v in (offset if isinstance(offset, (list, tuple)) else [offset])]
+    except (TypeError, ValueError):
+        offset = None
+    if offset is None or len(offset) not in (1, 3):
+        raise ParamError("~gate_offset_m must be 3 numbers [x, y, z] (m) or one, got %r"
+                         % (get("gate_offset_m", None),))
+    yaw = get("gate_offset_yaw_rad", d.gate_offset_yaw_rad)
+    if isinstance(yaw, str):  # flight.launch's arg: empty is unset
+        yaw = float(yaw) if _is_number(yaw) else (d.gate_offset_yaw_rad if not yaw.strip()
+                                                    else yaw)
+    yaw = interface.number("gate_offset_yaw_rad", yaw, minimum=0.0, maximum=math.pi)
+    reveal = interface.number("gate_reveal_m", get("gate_reveal_m", d.gate_reveal_m),
+                              minimum=0.0)
+    try:
+        GateOffsets(offset if len(offset) == 3 else offset * 3, yaw, reveal)
+    except ValueError as e:
+        raise ParamError("~gate_offset_m: %s" % e)
+    rate = interface.number("gate_poses_rate_hz", get("gate_poses_rate_hz", d.gate_poses_rate_hz),
+                            positive=True)
+    noise = interface.number("gate_poses_noise_m", get("gate_poses_noise_m", d.gate_poses_noise_m),
+                             minimum=0.0)
+    delay = interface.number("gate_poses_delay_s", get("gate_poses_delay_s", d.gate_poses_delay_s),
+                             minimum=0.0)
+    return (offset if len(offset) == 3 else offset * 3), yaw, reveal, rate, noise, delay
 
 
 def _fault_params(get, d):

@@ -56,6 +56,83 @@ def td3_update_rate(seconds, bf16=False, threads=None, batch_size=256):
         1e3 / rate, threads, "" if threads == 1 else "s")
 
 
+def update_gemms(batch=256, obs=8, act=4, hidden=(400, 300)):
+    """The matrix products (m, k, n) of one update of the paper's networks: the critic step (the
+    target actor and twin target critics forward, the twin critics forward and backward) and half
+    an actor step (the actor every 2nd update: actor and Q1 forward, back through Q1 to the action,
+    the actor's backward). 11.5 of them are 400x300-sized, the rest small."""
+    h1, h2 = hidden
+
+    def forward(i, o):
+        return [(batch, i, h1), (batch, h1, h2), (batch, h2, o)]
+
+    def backward(i, o, input_grad_l1):
+        g = [(o, batch, h2), (batch, o, h2), (h2, batch, h1), (batch, h2, h1), (h1, batch, i)]
+        return g + ([(batch, h1, i)] if input_grad_l1 else [])
+
+    critic = forward(obs, act) + 4 * forward(obs + act, 1) + 2 * backward(obs + act, 1, False)
+    actor = (forward(obs, act) + forward(obs + act, 1)
+             + [(batch, 1, h2), (batch, h2, h1), (batch, h1, obs + act)]  # back through Q1
+             + backward(obs, act, False))
+    return critic, actor
+
+
+def matmul_floor_ms(seconds, bf16=False, threads=None):
+    """The update's matrix products alone (:func:`update_gemms`, the actor's every 2nd time) on
+    preallocated float32 (or bfloat16) tensors, ms per update: the floor the update cannot beat
+    on this CPU at ``threads`` torch threads."""
+    from gate_td3.config import TrainConfig
+
+    threads = int(threads or TrainConfig().torch_threads)
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    dtype = torch.bfloat16 if bf16 else torch.float32
+    try:
+        critic, actor = update_gemms()
+        ops = []
+        for shapes in (critic, critic + actor):  # two updates: the actor once
+            ops.append([(torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype),
+                         torch.empty(m, n, dtype=dtype)) for m, k, n in shapes])
+
+        def step():
+            for a, b, out in ops[0]:
+                torch.mm(a, b, out=out)
+            for a, b, out in ops[1]:
+                torch.mm(a, b, out=out)
+            return 2
+
+        rate = table.time_loop(step, seconds, warmup=0.2)
+    finally:
+        torch.set_num_threads(before)
+    return 1e3 / rate
+
+
+def _floor_row(bf16=False):
+    def row(seconds):
+        name, rate, _, _ = td3_update_rate(seconds, bf16)
+        floor = matmul_floor_ms(seconds, bf16)
+        update_ms = 1e3 / rate
+        critic, actor = update_gemms()
+
+        def big(shapes):
+            return sum(1 for m, k, n in shapes if 400 in (m, k, n) and 300 in (m, k, n))
+
+        native = ""
+        if bf16:
+            from gate_td3.td3 import cpu_has_bf16_matmul
+
+            native = ("; native bf16 matmuls" if cpu_has_bf16_matmul()
+                      else "; no native bf16 on this CPU: emulated")
+        return ("TD3 update / matmul floor%s (same shapes, same threads)" % (" bf16" if bf16
+                                                                           else ""),
+                update_ms / floor, "x", "update %.2f ms, floor %.2f ms (%.1f matrix products per "
+                "update, %.1f of them 400x300%s)" % (
+                    update_ms, floor, len(critic) + len(actor) / 2.0,
+                    big(critic) + big(actor) / 2.0, native))
+
+    return row
+
+
 def _td3_row(bf16=False, threads=None):
     def row(seconds):
         return td3_update_rate(seconds, bf16, threads)
@@ -149,6 +226,8 @@ def register_rows():
     table.register(_td3_row(bf16=True), name="td3 updates fused bf16", group="td3")
     table.register(_td3_row(threads=1), name="td3 updates fused 1 thread",
                    group="td3")
+    table.register(_floor_row(), name="td3 update / matmul floor", group="td3")
+    table.register(_floor_row(bf16=True), name="td3 update / matmul floor bf16", group="td3")
     table.register(tflite_inference, name="tflite inference", group="policy")
 
 

@@ -10,6 +10,7 @@ from flight_helpers import in_control
 
 from gate_sim.core import frames, spec
 from gate_sim.core.frames import GatePose
+from gate_sim.core.plant import NAMED_PLANTS
 from gate_sim.core.sim_config import SimConfig
 from gate_sim.envs.env import GateFlightEnv
 from gate_sim.ros.px4_model import OFFBOARD, PX4Model
@@ -22,6 +23,8 @@ TS = spec.TS_S
 @pytest.mark.parametrize("overrides", [
     {"stochastic": False}, {"stochastic": True},
     {"stochastic": True, "latency_steps_min": 1, "latency_steps_max": 3},
+    dict(NAMED_PLANTS["second_order"], stochastic=True),  # the second plant (issue 20)
+    dict(NAMED_PLANTS["mix"], stochastic=True, plant_first_order_prob=0.0),
 ])
 def test_same_trajectory_as_the_env(overrides):
     try:

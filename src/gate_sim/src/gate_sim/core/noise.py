@@ -1,5 +1,5 @@
-"""Counter-based random numbers: every random quantity of an episode (start, tau, latency, noise
-of each step) is a pure function of a 64-bit episode key and a counter.
+"""Counter-based random numbers: every random quantity of an episode (start, tau, latency, plant,
+noise of each step) is a pure function of a 64-bit episode key and a counter.
 
 The key is drawn from the env's ``np_random`` at reset, so N vectorised drones reproduce N single
 envs bit for bit. Mixer: SplitMix64's finaliser (Steele, Lea and Flood, OOPSLA 2014); normals: a
@@ -23,6 +23,7 @@ STREAM_TAU = 2
 STREAM_VEL = 3
 STREAM_POS = 4
 STREAM_LATENCY = 5
+STREAM_PLANT = 6  #: the randomised plant's draws (:func:`gate_sim.core.plant.plant_draws`)
 _N_STREAMS = np.uint64(8)
 
 _TABLE = None

@@ -18,6 +18,25 @@ def _tuple(a):
     return tuple(float(v) for v in np.asarray(a, dtype=np.float64).ravel())
 
 
+def _floats(cfg, name):
+    """Field ``name`` as a float64 array; ValueError naming it if it is not numbers."""
+    value = getattr(cfg, name)
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError("%s must be numbers, got %r" % (name, value))
+
+
+#: The plant's kinds: the paper's first-order lag, and the second plant
+#: (:mod:`gate_sim.core.plant`).
+PLANT_KINDS = ("first_order", "second_order")
+#: Per-axis plant fields (4 values: vx, vy, vz, yaw rate) that also take one value for all axes,
+#: and per-axis [low, high] range fields (4 rows) that also take one [low, high] pair.
+_PLANT_AXIS_FIELDS = ("plant_zeta", "plant_omega_n_rad_s", "plant_accel_limit")
+_PLANT_RANGE_FIELDS = ("plant_zeta_range", "plant_omega_n_range_rad_s",
+                       "plant_accel_limit_range")
+
+
 @dataclass
 class SimConfig:
     """Parameters of the gate task (gate frame, SI units).
@@ -43,6 +62,36 @@ class SimConfig:
     :param bounds_m: bounds of the drone centre, rows x, y, z and columns min, max, m.
     :param start_region: rows x, y, z (m) and yaw (rad), columns min, max; starts are at rest.
     :param max_episode_steps: truncation limit (2000 steps = 40 s).
+
+    The plant (:mod:`gate_sim.core.plant`; the defaults are the paper's, and with them the step
+    is the paper's to the bit). Per-axis values are (vx, vy, vz, yaw rate); one number stands for
+    all four axes, one ``[low, high]`` pair for all four ranges.
+
+    :param plant: ``"first_order"`` (the paper's Tustin lag, tau as above) or
+        ``"second_order"``: the velocity response ``omega_n^2 / (s^2 + 2 zeta omega_n s +
+        omega_n^2)`` per axis, discretised exactly for a command held over the period (ZOH).
+    :param plant_zeta: damping ratio zeta of the second-order response per axis (> 0; < 1
+        overshoots).
+    :param plant_omega_n_rad_s: natural frequency omega_n per axis, rad/s (> 0). The defaults
+        rise to 63 % in the paper's nominal tau (omega_n = 1.745 / tau at zeta 0.7).
+    :param plant_accel_limit: acceleration limit per axis (m/s^2, m/s^2, m/s^2, rad/s^2; >= 0,
+        0 or ``.inf``: none on that axis): the response changes a velocity by at most limit x Ts
+        per period (either plant; the noise comes on top).
+    :param velocity_estimate_delay_steps: 0 (the state's velocity) or 1: the observation's
+        velocities are the estimate of one period before (the reward and the rules use the
+        true state).
+    :param plant_randomize: draw the plant per episode: with probability
+        ``plant_first_order_prob`` the paper's plant (tau as configured, no acceleration limit,
+        a fresh velocity estimate), else the second plant with zeta, omega_n and the
+        acceleration limits drawn per axis uniformly from the ranges below and the velocity
+        estimate ``velocity_estimate_delay_steps`` old. ``plant``, ``plant_zeta``,
+        ``plant_omega_n_rad_s`` and ``plant_accel_limit`` are then unused. Independent of
+        ``stochastic``; the command latency keeps its own range (``latency_steps_*``).
+    :param plant_first_order_prob: the share of first-order episodes in a randomised mix, [0, 1].
+    :param plant_zeta_range: per-axis [low, high] of the drawn zeta.
+    :param plant_omega_n_range_rad_s: per-axis [low, high] of the drawn omega_n, rad/s.
+    :param plant_accel_limit_range: per-axis [low, high] of the drawn acceleration limit
+        (``[0, 0]``: none on that axis).
     """
 
     stochastic: bool = False
@@ -64,16 +113,44 @@ class SimConfig:
         tuple(r) for r in spec.START_REGION.tolist()
     )
     max_episode_steps: int = spec.MAX_EPISODE_STEPS
+    plant: str = "first_order"
+    plant_zeta: Tuple[float, ...] = (0.7, 0.7, 0.7, 0.7)
+    plant_omega_n_rad_s: Tuple[float, ...] = (4.4, 4.4, 17.5, 17.5)
+    plant_accel_limit: Tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    velocity_estimate_delay_steps: int = 0
+    plant_randomize: bool = False
+    plant_first_order_prob: float = 0.5
+    plant_zeta_range: Tuple[Tuple[float, float], ...] = ((0.5, 1.0),) * 4
+    plant_omega_n_range_rad_s: Tuple[Tuple[float, float], ...] = (
+        (3.0, 6.0), (3.0, 6.0), (12.0, 24.0), (12.0, 24.0))
+    plant_accel_limit_range: Tuple[Tuple[float, float], ...] = ((0.0, 0.0),) * 4
 
     def __post_init__(self):
+        for name in _PLANT_AXIS_FIELDS:  # one number for all four axes
+            v = getattr(self, name)
+            if np.ndim(v) == 0 and isinstance(v, (int, float, np.number)) \
+                    and not isinstance(v, bool):
+                setattr(self, name, (float(v),) * 4)
+        for name in _PLANT_RANGE_FIELDS:  # one [low, high] pair for all four axes
+            v = getattr(self, name)
+            if np.shape(v) == (2,):
+                setattr(self, name, (tuple(float(x) for x in v),) * 4)
         self.validate()
+
+    @property
+    def plant_active(self):
+        """Whether the plant differs from the paper's (then the step runs
+        :class:`gate_sim.core.plant.Plant`; else the paper's step, unchanged)."""
+        return (self.plant != "first_order" or bool(self.plant_randomize)
+                or bool(self.velocity_estimate_delay_steps)
+                or any(0.0 < v < math.inf for v in self.plant_accel_limit))
 
     # -- validation ---------------------------------------------------------------------------
     def validate(self):
         """Raise ValueError naming the first bad parameter."""
 
         def vec(name, n, positive=False, nonneg=False):
-            v = np.asarray(getattr(self, name), dtype=np.float64)
+            v = _floats(self, name)
             if v.shape != (n,):
                 raise ValueError("%s must have %d values, got shape %s" % (name, n, v.shape))
             if not np.all(np.isfinite(v)):
@@ -104,6 +181,7 @@ class SimConfig:
             raise ValueError(
                 "latency_steps_min/max must be integers with 0 <= min <= max <= 50, got %r, %r"
                 % (lmin, lmax))
+        self._validate_plant(vec)
         if int(self.pos_noise_period_steps) < 1:
             raise ValueError(
                 "pos_noise_period_steps must be >= 1, got %r" % (self.pos_noise_period_steps,)
@@ -129,6 +207,43 @@ class SimConfig:
             raise ValueError(
                 "start_region %s must lie inside bounds_m %s" % (s[:3].tolist(), b.tolist())
             )
+
+    def _validate_plant(self, vec):
+        if self.plant not in PLANT_KINDS:
+            raise ValueError("plant must be one of %s, got %r" % (", ".join(PLANT_KINDS),
+                                                                  self.plant))
+        vec("plant_zeta", 4, positive=True)
+        vec("plant_omega_n_rad_s", 4, positive=True)
+        lim = _floats(self, "plant_accel_limit")
+        if lim.shape != (4,) or np.any(np.isnan(lim)) or np.any(lim < 0):
+            raise ValueError("plant_accel_limit must be 4 values >= 0 (m/s^2, rad/s^2; 0: "
+                             "none), got %r" % (self.plant_accel_limit,))
+        d = self.velocity_estimate_delay_steps
+        if isinstance(d, bool) or d not in (0, 1):
+            raise ValueError("velocity_estimate_delay_steps must be 0 or 1 (periods), got %r"
+                             % (d,))
+        if not isinstance(self.plant_randomize, (bool, np.bool_)):
+            raise ValueError("plant_randomize must be true or false, got %r"
+                             % (self.plant_randomize,))
+        p = self.plant_first_order_prob
+        if isinstance(p, bool) or not (isinstance(p, (int, float, np.number))
+                                       and 0.0 <= p <= 1.0):
+            raise ValueError("plant_first_order_prob must be a probability in [0, 1], got %r"
+                             % (p,))
+        for name, none_ok in (("plant_zeta_range", False), ("plant_omega_n_range_rad_s", False),
+                              ("plant_accel_limit_range", True)):
+            r = _floats(self, name)
+            if r.shape != (4, 2) or np.any(np.isnan(r)):
+                raise ValueError("%s must be 4 [low, high] rows (or one pair), got %r"
+                                 % (name, getattr(self, name)))
+            none = np.all((r == 0) | np.isinf(r), axis=1) & (r[:, 0] == r[:, 1]) if none_ok \
+                else np.zeros(4, dtype=bool)
+            rows = r[~none]
+            if np.any(rows[:, 0] <= 0) or np.any(rows[:, 0] > rows[:, 1]) \
+                    or not np.all(np.isfinite(rows)):
+                raise ValueError("%s rows must be finite [low, high] with 0 < low <= high%s, "
+                                 "got %s" % (name, " ([0, 0]: no limit on that axis)"
+                                             if none_ok else "", r.tolist()))
 
     # -- derived arrays -------------------------------------------------------------------
     @property

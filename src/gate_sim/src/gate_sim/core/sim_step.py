@@ -3,7 +3,10 @@
 A period: command latency (:class:`CommandDelay`) -> Tustin velocity response plus velocity noise
 and pose integration (:func:`gate_sim.core.dynamics.advance`) -> position-noise kick every
 ``pos_noise_period_steps``. :mod:`gate_sim.envs.env`, :mod:`gate_sim.envs.course_vec_env` and
-:mod:`gate_sim.ros.realtime_sim` all step through :func:`advance_period`.
+:mod:`gate_sim.ros.realtime_sim` all step through :func:`advance_period`. The second plant
+(:class:`gate_sim.core.plant.Plant`: a second-order response, acceleration limits, an old velocity
+estimate, a randomised mix; docs/plant.md) is an option of this step, ``plant=``: the response
+is then its :meth:`~gate_sim.core.plant.Plant.advance`.
 """
 from __future__ import annotations
 
@@ -66,7 +69,7 @@ class CommandDelay(object):
 
 
 def advance_period(state, prev_cmd, a, b, command, ts_s, delay=None, vel_noise=None, kick=None,
-                   kick_cols=None):
+                   kick_cols=None, plant=None):
     """One period in place. Component-first arrays: ``state`` (8,) and the others (4,) for one
     drone, (8, N) and (4, N) for N drones.
 
@@ -74,10 +77,15 @@ def advance_period(state, prev_cmd, a, b, command, ts_s, delay=None, vel_noise=N
     :param vel_noise: velocity noise of this period (already clipped), or None.
     :param kick: position noise (3,) or (3, k) added after the step, or None.
     :param kick_cols: the columns ``kick`` goes to (N drones); None: all.
+    :param plant: a :class:`gate_sim.core.plant.Plant` (its coefficients replace ``a``, ``b``),
+        or None: the paper's plant.
     """
     if delay is not None:
         command = delay.push(command)
-    advance(state[0:4], state[4:8], command, prev_cmd, a, b, ts_s, vel_noise)
+    if plant is None:
+        advance(state[0:4], state[4:8], command, prev_cmd, a, b, ts_s, vel_noise)
+    else:
+        plant.advance(state[0:4], state[4:8], command, prev_cmd, ts_s, vel_noise)
     if kick is not None:
         if kick_cols is None:
             state[0:3] += kick

@@ -19,6 +19,7 @@ from ..core.course_obs import obs_layout_names, observe_one
 from ..core.course_rules import COURSE_RULES, course_tables, period_tables
 from ..core.course_source import parse_course_arg
 from ..core.episode import check_action, check_state, episode_init
+from ..core.plant import FIRST_ORDER, SECOND_ORDER, Plant, plant_draws
 from ..core.reward import NONE, TIMEOUT
 from ..core.sim_config import SimConfig
 from ..core.sim_step import CommandDelay, EpisodeNoise, advance_period
@@ -55,7 +56,8 @@ class GateCourseEnv(gym.Env):
     a start state in the course frame (else the course's start at rest, or a draw over the start
     region). ``info``: ``target``, ``gates_passed``, ``n_gates``, ``course`` (name), ``passed``
     (a gate passed in this step); ``outcome`` (a ``rules.outcome_names`` name) and ``tau`` on the
-    last step.
+    last step; at a reset also ``tau``, ``latency_steps`` and, with the second plant configured
+    (``SimConfig.plant*``, docs/plant.md), ``plant`` (this episode's kind).
     """
 
     metadata = {"render_modes": []}
@@ -84,6 +86,8 @@ class GateCourseEnv(gym.Env):
         self._a = self._b = self._tau = np.zeros(4)
         self._delay = CommandDelay(cfg.latency_steps_max)
         self._latency = 0
+        #: the second plant's state (SimConfig.plant*), None: the paper's plant
+        self._plant = Plant(cfg.ts_s) if cfg.plant_active else None
         self._noise = None
         self._course = None
         self._steps = self._since = self._target = self._passed = 0
@@ -124,18 +128,28 @@ class GateCourseEnv(gym.Env):
         self._a, self._b, self._tau = a[0], b[0], tau[0]
         self._latency = int(latency[0])
         self._delay.start(self._latency, self._prev_cmd)
+        if self._plant is not None:
+            self._plant.start(plant_draws(cfg, key), a, b, s[:, 4:8])
         self._noise = EpisodeNoise(cfg, key[0]) if cfg.stochastic else None
         self._steps = self._since = self._target = self._passed = 0
         self._over = False
         self._on_reset()
         info = self._info()
         info.update(tau=self._tau.copy(), latency_steps=self._latency)
+        if self._plant is not None:
+            info["plant"] = SECOND_ORDER if self._plant.second else FIRST_ORDER
         return self._observe(), info
 
     def _observe(self, frame=None):
         """The observation (:func:`gate_sim.course.observe_one`), float32; ``frame``: its first
-        five values, if at hand (:func:`gate_sim.core.course_rules.period_tables`)."""
-        return observe_one(self._course, self._state, self._target, self.layout,
+        five values, if at hand (:func:`gate_sim.core.course_rules.period_tables`); with the
+        second plant's old velocity estimate, its velocities."""
+        st, p = self._state, self._plant
+        if p is not None and p.vel_delay:
+            st = st.copy()
+            st[4:8] = p.v_est
+            frame = None
+        return observe_one(self._course, st, self._target, self.layout,
                            frame).astype(np.float32)
 
     def step(self, action):
@@ -153,7 +167,7 @@ class GateCourseEnv(gym.Env):
         cx, cy = float(cmd[0]), float(cmd[1])
         cmd[0], cmd[1] = c * cx - s * cy, s * cx + c * cy
         advance_period(st, self._prev_cmd, self._a, self._b, cmd, cfg.ts_s, self._delay, vn,
-                       kick)
+                       kick, None, self._plant)
         reward, outcome, passed, frame = period_tables(self._tab, x0, y0, z0, st, self._target,
                                                        self.rules, self.progress_weight)
         self._since = 0 if passed else self._since + 1
@@ -185,6 +199,12 @@ class GateCourseEnv(gym.Env):
         return self._state.copy()
 
     state = world_state
+
+    @property
+    def plant(self):
+        """The :class:`gate_sim.core.plant.Plant` of the episode (its coefficients, ``second``,
+        ``zeta``, ``omega_n``, ``accel_limit``), None for the paper's plant."""
+        return self._plant
 
     @property
     def course(self):

@@ -27,6 +27,7 @@ from ..core.course_rules import (
 )
 from ..core.course_source import parse_course_arg
 from ..core.episode import check_action, check_state, episode_init
+from ..core.plant import Plant, plant_draws
 from ..core.reward import NONE, TIMEOUT, apply_timeout
 from ..core.sim_config import SimConfig
 from ..core.sim_step import CommandDelay, advance_period, batch_noise
@@ -84,6 +85,8 @@ class VecGateCourse:
         self._tau = np.zeros((4, n))
         self._cmd = np.zeros((4, n))
         self._delay = CommandDelay(self.config.latency_steps_max, n)
+        #: the second plant's state (SimConfig.plant*), None: the paper's plant
+        self._plant = Plant(self.config.ts_s, n) if self.config.plant_active else None
         self.keys = np.zeros(n, dtype=np.uint64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.episode_return = np.zeros(n)
@@ -120,6 +123,10 @@ class VecGateCourse:
                         doc="(N, 4) previous SI commands in the course frame.")
     latency = property(lambda self: self._delay.latency.copy(),
                        doc="(N,) command latency, periods.")
+    plant = property(lambda self: self._plant,
+                     doc="The :class:`gate_sim.core.plant.Plant` of the N drones (per-drone "
+                         "``second``, ``zeta``, ``omega_n``, ``accel_limit``), None for the "
+                         "paper's plant (docs/plant.md).")
 
     @property
     def courses(self):
@@ -196,6 +203,8 @@ class VecGateCourse:
         self._prev[:, idx] = s[:, 4:8].T  # steady state: previous command = initial velocity
         self._a[:, idx], self._b[:, idx], self._tau[:, idx] = a.T, b.T, tau.T
         self._delay.start(latency, s[:, 4:8].T, idx)
+        if self._plant is not None:
+            self._plant.start(plant_draws(self.config, keys), a, b, s[:, 4:8], idx)
         self.keys[idx] = keys
         self.steps[idx] = 0
         self.episode_return[idx] = 0.0
@@ -238,10 +247,20 @@ class VecGateCourse:
         return out
 
     def _observation(self):
-        """(N, D) float32 observations, from the target frame the last period computed."""
+        """(N, D) float32 observations, from the target frame the last period computed (with
+        the second plant's old velocity estimate: its velocities)."""
         if self._F is None:
             self._F = list(_frame(self._S, self._T))
-        return self._assemble(self._F, self._S, self._T)
+        out = self._assemble(self._F, self._S, self._T)
+        p = self._plant
+        if p is not None and p.any_vel_delay:
+            cols = p.delay_cols  # observe_columns' velocity rows, on the estimate
+            V, T = p.v_est[:, cols], self._T[:, cols]
+            out[cols, 4] = T[4] * V[0] + T[5] * V[1]
+            out[cols, 5] = T[4] * V[1] - T[5] * V[0]
+            out[cols, 6] = V[2]
+            out[cols, 7] = V[3]
+        return out
 
     def _rules_columns(self):
         """The period's rules and reward for all drones, vectorised (:func:`events_columns`,
@@ -298,6 +317,7 @@ class VecGateCourse:
             saved = (S[:, frozen], self._prev[:, frozen], self.steps[frozen],
                      self.steps_since_pass[frozen], self.target[frozen],
                      self.gates_passed[frozen])
+            saved_plant = None if self._plant is None else self._plant.save(frozen)
         if self._F is None:
             self._F = list(_frame(S, T))
         c, s = T[4], T[5]
@@ -312,7 +332,7 @@ class VecGateCourse:
         scalar = self.num_envs <= SCALAR_MAX_DRONES
         p0 = S[0:3].T.tolist() if scalar else None
         advance_period(S, self._prev, self._a, self._b, w, cfg.ts_s, self._delay, vn, kick,
-                       kick_cols)
+                       kick_cols, self._plant)
         if scalar:
             reward, outcome, passed = self._rules_scalar(p0)
         else:
@@ -328,6 +348,8 @@ class VecGateCourse:
             (S[:, frozen], self._prev[:, frozen], self.steps[frozen],
              self.steps_since_pass[frozen], self.target[frozen],
              self.gates_passed[frozen]) = saved
+            if saved_plant is not None:
+                self._plant.restore(frozen, saved_plant)
             reward[frozen] = 0.0
             outcome[frozen] = NONE
             self._passed_now[frozen] -= passed[frozen]

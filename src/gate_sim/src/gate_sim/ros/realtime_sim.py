@@ -23,6 +23,7 @@ from ..core.course_file import paper_course
 from ..core.course_rules import COURSE_RULES, PAPER_RULES, period_one
 from ..core.episode import episode_init
 from ..core.frames import GatePose
+from ..core.plant import Plant, plant_draws
 from ..core.reward import NONE
 from ..core.sim_step import CommandDelay, EpisodeNoise, advance_period
 from .px4_model import PX4Model
@@ -99,6 +100,12 @@ class RealtimeSim(object):
         self.prev_cmd = self.state[4:8].copy()  # steady state at the start (at rest: zero)
         self.delay = CommandDelay(config.latency_steps_max)
         self.delay.start(self.latency, self.prev_cmd)
+        #: the second plant (SimConfig.plant*; its response and acceleration limits), None: the
+        #: paper's plant. (Its velocity estimate is the envs' observation; the node publishes
+        #: the state.)
+        self.plant = Plant(config.ts_s) if config.plant_active else None
+        if self.plant is not None:
+            self.plant.start(plant_draws(config, self.key), a, b, s[:, 4:8])
         self._noise = EpisodeNoise(config, key) if config.stochastic else None
         self.floor_gate_z = (float(self._course.floor_z) if floor_z is None
                              else float(floor_z) - gate.z)
@@ -126,6 +133,8 @@ class RealtimeSim(object):
             self.state[4:8] = 0.0  # disarmed: motors off, nothing moves
             self.prev_cmd[:] = 0.0
             self.delay.clear()
+            if self.plant is not None:
+                self.plant.clear()
             return None
         # the world command in the course frame, clamped in the target gate's, flown in the course
         # frame (the envs' way)
@@ -136,7 +145,7 @@ class RealtimeSim(object):
         self.steps += 1
         vn, kick = (None, None) if self._noise is None else self._noise.at(self.steps)
         advance_period(self.state, self.prev_cmd, self.a, self.b, cmd, self.config.ts_s,
-                       self.delay, vn, kick)
+                       self.delay, vn, kick, None, self.plant)
         after = self.state.copy()  # before the floor clamp: the rules see the crash
         self.clamp_to_floor()
         if not (in_control or self.control_steps):

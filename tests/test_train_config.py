@@ -129,11 +129,16 @@ OLD_PRESET_DIFFS = {
 }
 
 
+#: presets added since (each its own test of what it sets): ``course_plants`` (issue 20,
+#: tests/test_plant_envs.py)
+NEW_PRESETS = ("course_plants",)
+
+
 def test_preset_files_are_the_presets():
     """Every ``src/gate_td3/presets/*.yaml`` is a preset, and the shipped ones are exactly the
-    five that were Python dicts before issue 18."""
+    five that were Python dicts before issue 18 and those added since."""
     assert os.path.isfile(os.path.join(presets_dir(), "default.yaml"))
-    assert preset_names() == sorted(OLD_PRESET_DIFFS) == sorted(PRESETS)
+    assert preset_names() == sorted(list(OLD_PRESET_DIFFS) + list(NEW_PRESETS)) == sorted(PRESETS)
 
 
 @pytest.mark.parametrize("name", sorted(OLD_PRESET_DIFFS))
@@ -147,7 +152,7 @@ def test_preset_file_gives_the_old_config(name):
     assert {k: type(v) for k, v in got.items()} == {k: type(v) for k, v in expected.items()}
 
 
-@pytest.mark.parametrize("name", sorted(OLD_PRESET_DIFFS))
+@pytest.mark.parametrize("name", sorted(list(OLD_PRESET_DIFFS) + list(NEW_PRESETS)))
 def test_preset_file_lists_only_what_it_changes(name):
     """A preset file lists only the keys it changes: from TrainConfig's defaults, or from the
     preset it inherits; and it has a comment header saying what it is for."""
@@ -169,7 +174,7 @@ def test_presets_mapping_is_read_only_and_fresh():
         PRESETS["mine"] = {}
     PRESETS["robust"]["sim"]["noise_scale"] = 99.0  # a copy: the next read is the file's
     assert PRESETS["robust"]["sim"]["noise_scale"] == 1.5
-    assert "nope" not in PRESETS and len(PRESETS) == len(OLD_PRESET_DIFFS)
+    assert "nope" not in PRESETS and len(PRESETS) == len(OLD_PRESET_DIFFS) + len(NEW_PRESETS)
     with pytest.raises(KeyError):
         PRESETS["nope"]
 
@@ -191,5 +196,5 @@ def test_preset_inherit_and_errors(tmp_path):
     with pytest.raises(ValueError, match="unknown preset 'missing' \\(known: base, child, "):
         load_preset("orphan", str(tmp_path))
     with pytest.raises(ValueError, match="unknown preset 'nonexistent_preset' \\(known: course, "
-                                         "default, paper, robust, scratch\\)"):
+                                         "course_plants, default, paper, robust, scratch\\)"):
         make_config("nonexistent_preset")

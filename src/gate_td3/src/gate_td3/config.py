@@ -257,7 +257,8 @@ class _Presets(Mapping):
 #: the presets (src/gate_td3/presets/*.yaml; docs/training.md, "Presets"): ``paper`` (the
 #: paper's recipe), ``default`` (tuned: many drones, 10 Hz decisions, PD demonstrations),
 #: ``robust`` (``default`` plus domain randomisation), ``scratch`` (``default`` without
-#: demonstrations) and ``course`` (random 5-gate race courses, 12 inputs; docs/course.md)
+#: demonstrations), ``course`` (random 5-gate race courses, 12 inputs; docs/course.md) and
+#: ``course_plants`` (``course`` on a randomised mix of both plants; docs/plant.md)
 PRESETS: Mapping = _Presets()
 
 

@@ -6,8 +6,9 @@ docs/evaluation.md): policies load through :mod:`gate_td3.controllers`, episodes
 ``evaluate --course FILE|NAME|random:N [--course ...] --policy ...`` flies race courses instead
 (the PD baseline chained gate by gate is added side by side; docs/course.md "Evaluation"): the
 same loop on other tasks (:class:`gate_td3.rollouts.Task`), reported in their format
-(:data:`FORMATS`). Exit status: 0 done, 2 bad arguments, a bad course or a policy
-that cannot be loaded, with the reason on stderr.
+(:data:`FORMATS`). ``--plant second_order|mix|FILE`` flies either on the second plant
+(:mod:`gate_sim.core.plant`, docs/plant.md). Exit status: 0 done, 2 bad arguments, a bad course,
+a bad plant or a policy that cannot be loaded, with the reason on stderr.
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ import time
 from typing import List
 
 from gate_sim.core.course_file import CourseError
+from gate_sim.core.plant import NAMED_PLANTS, describe, plant_overrides
 from gate_sim.core.sim_config import SimConfig
 
 from . import report
@@ -108,6 +110,12 @@ def parse_args(argv=None):
                    help="episodes per policy in trajectories.png (0 = no plot)")
     p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
                    help="gate_sim SimConfig override for every run, e.g. --sim latency_steps_max=3")
+    p.add_argument("--plant", default="", metavar="NAME|FILE",
+                   help="the plant every run flies (docs/plant.md): %s (first_order: the "
+                        "paper's, the default; second_order: the second plant at moderate "
+                        "settings; mix: the course_plants preset's randomised mix) or a YAML "
+                        "file of gate_sim plant keys; --sim items go on top"
+                   % ", ".join(NAMED_PLANTS))
     p.add_argument("--course", action="append", default=[], metavar="FILE|NAME|random:N",
                    help="fly race courses instead of the single gate (repeatable): a course "
                         "file, a shipped name or random:N (a new random N-gate course per "
@@ -118,9 +126,16 @@ def parse_args(argv=None):
     return p.parse_args(argv)
 
 
-def _sim_overrides(items, stochastic):
+def _sim_overrides(items, stochastic, plant=""):
+    """The runs' gate_sim overrides: ``--plant``'s keys, then the ``--sim`` items."""
+    out = {}
+    if plant:
+        try:
+            out.update(plant_overrides(plant))
+        except ValueError as e:
+            raise EvalError("bad --plant: %s" % e)
     try:
-        out = parse_key_values(items, "--sim")
+        out.update(parse_key_values(items, "--sim"))
     except ValueError as e:
         raise EvalError(str(e))
     try:
@@ -175,7 +190,7 @@ def run(args) -> int:
                                                  ("noise_scale", args.sweep_noise)) if v})
     except ValueError as e:
         raise EvalError(str(e))
-    sim = _sim_overrides(args.sim, args.stochastic)
+    sim = _sim_overrides(args.sim, args.stochastic, args.plant)
     tasks = []
     for c in args.course:
         try:
@@ -210,6 +225,8 @@ def run(args) -> int:
     _log("[evaluate] %s, %d %s episodes each (seeds %d..%d), output %s"
          % (fmt["intro"] % dict(policies=len(policies), tasks=len(tasks)), args.episodes, model,
             args.seed, args.seed + args.episodes - 1, out))
+    if cfg.plant_active:
+        _log("[evaluate] plant: %s" % describe(cfg))
     # the reference (the first pd) flies first on each task, so each line has its ratio
     ref = next(p for p in policies if p.kind == "pd") if fmt["reference"] else None
     rows_by, sources, panels, timing = {}, [], [], {}

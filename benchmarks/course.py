@@ -1,7 +1,9 @@
 """Race-course goal rows (issue 11), behind ``python -m benchmarks --course [--course-train]``.
 
 A course actor (``--course-policy PATH``, default the latest run folder trained on a course)
-flown on 1000 random 5-gate courses (stochastic model), on each shipped course and on the
+flown on 1000 random 5-gate courses (stochastic model; ``random:5:v1``, issue 11's generator
+ranges: what the ``course`` preset trains on, and what these rows measured before issue 20), on
+each shipped course but the held-out ones and on the
 paper's single gate (``gate_sim/GateFlight-v0`` and its start region), each next to the PD
 baseline chained gate by gate (the same seeds, so the same courses). ``--course-train`` first
 trains the ``course`` preset (local backend) until 95 % completion over 1000 random 5-gate
@@ -20,6 +22,8 @@ from . import table
 
 #: Seeds of the goal measurements (disjoint from the trainer's selection and report seeds).
 SEED = 3_000_003
+#: The random courses of the goal rows (the ``course`` preset's: issue 11's ranges).
+RANDOM = "random:5:v1"
 #: Completion / success goals of issue 11 (%), and the lap-time goal against the chained PD.
 COMPLETION_GOAL_PCT = 95.0
 SINGLE_GATE_GOAL_PCT = 99.0
@@ -112,8 +116,8 @@ class CourseGoals:
         actor = load_controller(policy)
         pd = load_controller("pd", label="pd (chained)")
         res["policy"] = policy
-        courses = [("random:5", self.episodes)] + [(n, self.episodes)
-                                                  for n in sorted(named_courses())]
+        courses = [(RANDOM, self.episodes)] + [
+            (n, self.episodes) for n in sorted(named_courses(held_out=False))]
         for name, n in courses:
             src = parse_course_arg(name)
             t0 = time.monotonic()
@@ -147,7 +151,7 @@ def _course_row(goals, name):
                 % (COMPLETION_GOAL_PCT, ra["lap_time_mean_s"], ra["lap_time_over_bound_mean"],
                    ra["lap_time_vs_ref"], ra["both_finished"], rb["completion_pct"],
                    rb["lap_time_mean_s"]))
-        if name == "random:5":
+        if name == RANDOM:
             note += "; actor %s" % r["policy"]
         return "course %s completion (%d episodes)" % (name, ra["episodes"]), \
             ra["completion_pct"], "%", note
@@ -157,8 +161,8 @@ def _course_row(goals, name):
 
 def _lap_row(goals):
     def row(seconds):
-        ra, _ = goals.measure()["random:5"]
-        return "course random:5 lap time / PD chained", ra["lap_time_vs_ref"], "ratio", \
+        ra, _ = goals.measure()[RANDOM]
+        return "course %s lap time / PD chained" % RANDOM, ra["lap_time_vs_ref"], "ratio", \
             "goal <= %g; on the %d of %d courses both finish; mean per-course ratio %.3f" % (
                 LAP_TIME_VS_PD_GOAL, ra["both_finished"], ra["episodes"],
                 ra["lap_time_vs_ref_mean"])
@@ -168,8 +172,8 @@ def _lap_row(goals):
 
 def _bound_row(goals):
     def row(seconds):
-        ra, _ = goals.measure()["random:5"]
-        return "course random:5 lap time / lower bound", ra["lap_time_over_bound_mean"], \
+        ra, _ = goals.measure()[RANDOM]
+        return "course %s lap time / lower bound" % RANDOM, ra["lap_time_over_bound_mean"], \
             "ratio", "mean over finished courses (bound: per segment max |delta| / v_max)"
 
     return row
@@ -207,7 +211,7 @@ def register_rows(policy=None, episodes=1000, train=False, max_minutes=20.0):
     goals = CourseGoals(policy, episodes, train, max_minutes)
     if train:
         table.register(table.guarded(_train_row(goals)), name="course train", group="course")
-    for name in ["random:5"] + sorted(named_courses()):
+    for name in [RANDOM] + sorted(named_courses(held_out=False)):
         table.register(table.guarded(_course_row(goals, name)), name="course %s" % name,
                        group="course")
     table.register(table.guarded(_lap_row(goals)), name="course lap vs pd", group="course")

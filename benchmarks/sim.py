@@ -161,7 +161,8 @@ def _vec(n, stochastic, policy):
 
 def _vec_course(n, stochastic, gates=COURSE_GATES):
     def row(seconds):
-        venv = VecGateCourse(n, course="random:%d" % gates, stochastic=stochastic)
+        # issue 11's generator ranges (v1): the workload this row timed before issue 20
+        venv = VecGateCourse(n, course="random:%d:v1" % gates, stochastic=stochastic)
         tally = Tally()
         obs, _ = venv.reset(seed=0)
         state = {"obs": obs, "passed": 0}

@@ -227,3 +227,21 @@ def test_papers_gate_few_drones_equal_many(stochastic):
         assert np.array_equal(ia["outcome"], ib["outcome"][:2])
         ends.update(ia["outcome"][ta | ua].tolist())
     assert len(ends) >= 2, ends  # more than one kind of episode end compared
+
+
+def test_the_envs_draw_the_named_ranges():
+    """Issue 20: random:N:v1 draws the legacy ranges in the envs, random:N the wide ones."""
+    from gate_sim.core import course_rules
+    from gate_sim.core.course_source import LEGACY
+
+    env = GateCourseEnv(course="random:4:v1")
+    _, info = env.reset(seed=3)
+    assert info["course"] == "random:4:v1"
+    assert env.course.to_dict() == random_course(
+        np.random.default_rng(3), 4, ranges=LEGACY).to_dict()
+    venv = VecGateCourse(2, course="random:3", observation="gate+next")
+    venv.reset(seed=5)
+    for i, c in enumerate(venv.courses):  # drone i seeded 5 + i, its course drawn first
+        assert c.name == "random:3"
+        assert c.to_dict() == random_course(np.random.default_rng(5 + i), 3).to_dict()
+        assert course_rules.segment_violations(c, 0.5) == []

@@ -62,7 +62,7 @@ def test_course_preset_trains_and_reports_course_metrics(course_run):
     rep = summary["exported_report"]
     assert rep["episodes"] == 10 and "completion_pct" in rep and "gates_passed_mean" in rep
     assert "eval_completion_pct" in summary["exported_selection_eval"]
-    assert "completion" in out and "course random:5" in out
+    assert "completion" in out and "course random:5:v1" in out
 
 
 def test_course_export_names_12_inputs_and_loads_in_gate_policy(course_run):
@@ -74,7 +74,7 @@ def test_course_export_names_12_inputs_and_loads_in_gate_policy(course_run):
     meta = json.loads((run_dir / "actor.json").read_text())
     assert meta["input"]["shape"] == [1, 12] and meta["input"]["layout"] == "gate+next"
     assert meta["input"]["names"] == list(OBS_LAYOUTS["gate+next"])
-    assert meta["training_config"]["course"] == "random:5"
+    assert meta["training_config"]["course"] == "random:5:v1"
     c = load_controller(str(run_dir / "actor.tflite"))
     assert c.obs_dim == 12 and c.action_repeat == 5
     a = c(np.array([-3.0, 0.2, 0.1, 0.1, 1.0, 0.0, 0.0, 0.0, 4.0, 1.0, 0.3, 0.4]))

@@ -123,7 +123,9 @@ OLD_PRESET_DIFFS = {
         latency_steps_min=0, latency_steps_max=3, noise_scale=1.5)),
     "scratch": dict(_DEFAULT_DIFF, demo_decisions=0, bc_weight=0.0, n_step=8, batch_size=128,
                     learning_starts=5_000, eval_every_s=10.0),
-    "course": dict(_DEFAULT_DIFF, total_steps=6_000_000, course="random:5",
+    # (course: "random:5" at f8771ef; the same courses are "random:5:v1" since issue 20 made
+    # the wide generator ranges random:N's default)
+    "course": dict(_DEFAULT_DIFF, total_steps=6_000_000, course="random:5:v1",
                    observation="gate+next", updates_per_decision=0.125, demo_decisions=40_000,
                    pd_gains=dict(v_forward_min=2.0, kp_y=1.0, kd_y=0.1), eval_every_s=60.0),
 }

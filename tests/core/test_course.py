@@ -156,12 +156,14 @@ def test_cli_prints_a_summary_and_exits_2_on_bad_input(tmp_path):
 
 
 def test_random_courses_follow_the_rules():
+    # issue 11's rules: the legacy ("v1") ranges since issue 20 (the default's:
+    # tests/core/test_course_generator.py)
     vol = course_file.DEFAULT_VOLUME_M
     margin = course_source.RANDOM_MARGIN_M
     eps = 1e-9
     for seed in range(300):
         n = 1 + seed % 6
-        c = random_course(seed, n)
+        c = random_course(seed, n, ranges=course_source.LEGACY)
         assert c.n_gates == n and c.floor_z == vol[2, 0]
         np.testing.assert_array_equal(c.flight_volume, vol)
         pts = np.array([c.start[:3]] + [g.position for g in c.gates])

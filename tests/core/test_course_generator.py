@@ -1,5 +1,7 @@
 """The random course generator's named ranges (issue 20): the legacy ("v1") ranges draw, for the
-same generator, the very courses that ``random_course`` drew before issue 20.
+same generator, the very courses that ``random_course`` drew before issue 20; the wide (default)
+ranges over many draws, the segment clearance rule, the course argument ``random:N[:RANGES]``
+and bad ranges / arguments (ValueError, exit 2 at the CLI).
 
 The digests below were recorded with ``random_course`` at commit 0666040 (before issue 20), for
 ``np.random.default_rng([20, seed])``: sha256 (first 24 hex digits) of the float64 bytes of the
@@ -7,11 +9,17 @@ gate array, the start, the flight volume, the floor and the generator's next ``r
 the draw (so the draw also consumes the generator as before).
 """
 import hashlib
+import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from gate_sim.core.course_source import random_course
+from gate_sim.core import course_rules, course_source, spec
+from gate_sim.core.course_file import CourseError, load_course
+from gate_sim.core.course_source import LEGACY, random_course
+from gate_sim.core.frames import GatePose
 
 VOLUMES = {"default": None, "big": [[-15.0, 15.0], [-10.0, 10.0], [0.0, 5.0]],
            "floor": [[-8.0, 8.0], [-6.0, 6.0], [-1.0, 3.5]]}
@@ -66,8 +74,8 @@ RECORDED_V1_SEED7_START = [1.62624106586067, 3.5749242087261788, 1.7308228282942
 
 
 def legacy_course(rng, n, **kw):
-    """Today's generator (the ranges of before issue 20)."""
-    return random_course(rng, n, **kw)
+    """The legacy ranges (before issue 20, the only ones)."""
+    return random_course(rng, n, ranges=LEGACY, **kw)
 
 
 def _digest(course, after):
@@ -95,3 +103,238 @@ def test_legacy_ranges_draw_the_recorded_course_in_full():
     c = legacy_course(np.random.default_rng(7), 3)
     assert c.gate_array().tolist() == RECORDED_V1_SEED7_GATES
     assert c.start.tolist() == RECORDED_V1_SEED7_START
+
+
+# -- the wide (default) ranges ------------------------------------------------------------------
+
+def _frame_walls():
+    """The gate frame's four walls as (centre, half size) boxes in the gate frame (from spec)."""
+    hx, hy, hz = (float(v) for v in spec.GATE_HALF_M)
+    w = float(spec.GATE_WALL_M) / 2.0
+    return [((0.0, s * (hy - w), 0.0), (hx, w, hz)) for s in (-1.0, 1.0)] + \
+        [((0.0, 0.0, s * (hz - w)), (hx, hy, w)) for s in (-1.0, 1.0)]
+
+
+def sampled_frame_distance(p0, p1, g, samples=801):
+    """The smallest Euclidean distance, m, from points along the segment p0 -> p1 (world) to the
+    gate's frame walls: an independent check of ``course_rules.segment_clears_gate``."""
+    t = np.linspace(0.0, 1.0, samples)[:, None]
+    p = np.asarray(p0, float) + t * (np.asarray(p1, float) - np.asarray(p0, float))
+    c, s = math.cos(g.yaw), math.sin(g.yaw)
+    d = p - np.array([g.x, g.y, g.z])
+    q = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1)
+    best = np.inf
+    for centre, half in _frame_walls():
+        e = np.maximum(np.abs(q - np.array(centre)) - np.array(half), 0.0)
+        best = min(best, float(np.sqrt((e * e).sum(axis=1)).min()))
+    return best
+
+
+def check_ranges(c, R, eps=1e-9):
+    """Every rule of ``R`` (GeneratorRanges) on course ``c``."""
+    vol, floor = c.flight_volume, c.floor_z
+    pts = np.array([c.start[:3]] + [g.position for g in c.gates])
+    m = R.margin_m
+    assert np.all(pts[:, 0] >= vol[0, 0] + m - eps) and np.all(pts[:, 0] <= vol[0, 1] - m + eps)
+    assert np.all(pts[:, 1] >= vol[1, 0] + m - eps) and np.all(pts[:, 1] <= vol[1, 1] - m + eps)
+    assert R.start_height_m[0] - eps <= c.start[2] - floor <= R.start_height_m[1] + eps
+    heights = pts[1:, 2] - floor
+    assert np.all(heights >= R.gate_height_m[0] - eps)
+    assert np.all(heights <= R.gate_height_m[1] + eps)
+    d = np.diff(pts, axis=0)
+    dist = np.hypot(d[:, 0], d[:, 1])
+    assert R.first_distance_m[0] - eps <= dist[0] <= R.first_distance_m[1] + eps
+    assert np.all(dist[1:] >= R.next_distance_m[0] - eps)
+    assert np.all(dist[1:] <= R.next_distance_m[1] + eps)
+    if R.height_step_max_m is not None:
+        assert np.all(np.abs(d[:, 2]) <= R.height_step_max_m + eps)
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    turns = spec.wrap_angle(np.diff(heading))
+    assert np.all(np.abs(turns) <= R.turn_max_rad + eps)
+    offs = np.array(c.approach_offsets_rad())
+    np.testing.assert_allclose(offs, spec.wrap_angle(c.gate_array()[:, 3] - heading), atol=1e-12)
+    assert np.all(np.abs(offs) <= R.gate_yaw_off_max_rad + eps)
+    assert abs(float(spec.wrap_angle(c.start[3] - heading[0]))) <= R.start_yaw_jitter_rad + eps
+    for i in range(c.n_gates):
+        for j in range(i):
+            assert not course_rules.gates_overlap(c.gates[i], c.gates[j])
+    if R.clearance_m is not None:
+        assert course_rules.segment_violations(c, R.clearance_m) == []
+        for i in range(c.n_gates):  # segment i: pts[i] -> pts[i + 1], ends gates i - 1 and i
+            for j, g in enumerate(c.gates):
+                if j not in (i - 1, i):
+                    assert sampled_frame_distance(pts[i], pts[i + 1], g) >= R.clearance_m - eps
+    return dist, turns, offs, d[:, 2]
+
+
+def test_the_default_ranges_are_the_wide_ones():
+    assert course_source.WIDE is course_source.generator_ranges(None)
+    R = course_source.WIDE
+    assert R.name == "wide" and R.next_distance_m == (2.5, 8.0)
+    assert R.turn_max_rad == pytest.approx(math.radians(135.0))
+    assert R.gate_yaw_off_max_rad == pytest.approx(math.radians(60.0))
+    assert R.height_step_max_m == 1.0 and R.clearance_m == 0.5
+    assert course_source.GENERATOR_RANGES == {"wide": R, "v1": LEGACY}
+    c = random_course(3, 4)
+    assert c.to_dict() == random_course(3, 4, ranges="wide").to_dict()
+    assert c.name == c.source == "random:4"
+    assert random_course(3, 4, ranges=LEGACY).name == "random:4:v1"
+
+
+def test_wide_courses_respect_the_ranges_over_many_draws():
+    R = course_source.WIDE
+    dist, turns, offs, dz = [], [], [], []
+    for seed in range(400):
+        n = 1 + seed % 10
+        c = random_course(np.random.default_rng([21, seed]), n)
+        assert c.n_gates == n
+        a, b, o, z = check_ranges(c, R)
+        dist.append(a[1:])
+        turns.append(b)
+        offs.append(o)
+        dz.append(z)
+    dist, turns = np.concatenate(dist), np.concatenate(turns)
+    offs, dz = np.degrees(np.abs(np.concatenate(offs))), np.abs(np.concatenate(dz))
+    # the ranges are used, well beyond the legacy ones
+    assert dist.min() < 2.7 and dist.max() > 7.5
+    assert np.degrees(np.abs(turns)).max() > 125.0
+    assert offs.max() > 58.0 and (offs >= 50.0).mean() > 0.1
+    assert dz.max() > 0.9
+
+
+def test_custom_and_legacy_ranges_are_respected():
+    narrow = course_source.GeneratorRanges(
+        name="narrow", next_distance_m=(3.0, 3.5), turn_max_rad=math.radians(60.0),
+        gate_yaw_off_max_rad=math.radians(5.0), height_step_max_m=0.2, clearance_m=1.0,
+        gate_height_m=(1.0, 1.6), start_height_m=(1.1, 1.5), margin_m=2.0)
+    for seed in range(60):
+        c = random_course(seed, 1 + seed % 4, ranges=narrow)
+        check_ranges(c, narrow)
+        assert c.name == "random:%d:narrow" % c.n_gates
+    for seed in range(60):
+        check_ranges(random_course(seed, 1 + seed % 6, ranges=LEGACY), LEGACY)
+
+
+def test_the_clearance_rule():
+    g = GatePose(0.0, 0.0, 1.5, 0.0)
+    clears = course_rules.segment_clears_gate
+    # through the opening (no other gate's opening can be threaded), or through the frame
+    assert not clears((-3.0, 0.0, 1.5), (3.0, 0.0, 1.5), g, 0.5)
+    assert not clears((-3.0, 0.84, 1.5), (3.0, 0.84, 1.5), g, 0.0)
+    # the test is on the outer box, opening included (conservative; at 0.5 m the same)
+    assert not clears((-3.0, 0.3, 1.5), (3.0, 0.3, 1.5), g, 0.0)
+    assert sampled_frame_distance((-3.0, 0.3, 1.5), (3.0, 0.3, 1.5), g) < 0.5
+    # beside the post: the box's half width is 0.9 m
+    assert clears((-3.0, 1.41, 1.5), (3.0, 1.41, 1.5), g, 0.5)
+    assert not clears((-3.0, 1.39, 1.5), (3.0, 1.39, 1.5), g, 0.5)
+    # over the top bar (half height 0.61 m), and a segment that ends short of the grown box
+    assert clears((-3.0, 0.0, 2.62), (3.0, 0.0, 2.62), g, 0.5)
+    assert not clears((-3.0, 0.0, 2.6), (3.0, 0.0, 2.6), g, 0.5)
+    assert clears((-3.0, 0.0, 1.5), (-0.6, 0.0, 1.5), g, 0.5)
+    assert not clears((-3.0, 0.0, 1.5), (-0.55, 0.0, 1.5), g, 0.5)
+    # the gate's yaw: turned 90 deg, its width lies along x
+    g90 = GatePose(0.0, 0.0, 1.5, math.pi / 2.0)
+    assert clears((-3.0, 0.6, 1.5), (3.0, 0.6, 1.5), g90, 0.5)
+    assert not clears((-3.0, 0.5, 1.5), (3.0, 0.5, 1.5), g90, 0.5)
+    # a clear segment is at least the clearance from the frame (Euclidean, sampled)
+    rng = np.random.default_rng(5)
+    n_clear = 0
+    for _ in range(3000):
+        p0, p1 = rng.uniform(-3, 3, 3), rng.uniform(-3, 3, 3)
+        p0[2] += 1.5
+        p1[2] += 1.5
+        if clears(p0, p1, g, 0.5):
+            n_clear += 1
+            assert sampled_frame_distance(p0, p1, g) >= 0.5 - 1e-9
+    assert n_clear > 300
+    # the legacy ranges break it on long courses, the wide ones never
+    broken = sum(bool(course_rules.segment_violations(random_course(s, 10, ranges=LEGACY), 0.5))
+                 for s in range(30))
+    assert broken > 20
+    assert all(not course_rules.segment_violations(random_course(s, 10), 0.5)
+               for s in range(30))
+
+
+def test_course_arguments_name_the_ranges():
+    parse = course_source.parse_course_arg
+    assert parse("random:5").ranges is course_source.WIDE and parse("random:5").label == "random:5"
+    assert parse("random:5:wide").label == "random:5"
+    src = parse("random:5:v1")
+    assert src.ranges is LEGACY and src.label == "random:5:v1" and src.n_random == 5
+    rng_a, rng_b = np.random.default_rng(9), np.random.default_rng(9)
+    assert src.draw(rng_a).to_dict() == random_course(rng_b, 5, ranges=LEGACY).to_dict()
+    assert rng_a.random() == rng_b.random()
+    assert parse("random:3").draw(np.random.default_rng(4)).to_dict() == \
+        random_course(4, 3).to_dict()
+    for bad, words in (("random:5:v2", ["unknown generator ranges 'v2'", "v1", "wide"]),
+                       ("random:5:", ["unknown generator ranges"]),
+                       ("random:5:v1:x", ["random:N:RANGES"]),
+                       ("random::v1", ["random:N"]), ("random:0:v1", ["random:N"]),
+                       ("random:x", ["random:N"]), ("random:-1", ["random:N"])):
+        with pytest.raises(CourseError) as e:
+            parse(bad)
+        for w in words:
+            assert w in str(e.value), (bad, str(e.value))
+    with pytest.raises(ValueError, match="ranges are for random courses"):
+        course_source.CourseSource(fixed=random_course(0, 1), ranges=LEGACY)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(next_distance_m=(5.0, 3.0)), "next_distance_m"),
+    (dict(first_distance_m=(-1.0, 3.0)), "first_distance_m"),
+    (dict(next_distance_m="far"), "next_distance_m"),
+    (dict(gate_height_m=(0.2, 2.0)), "gate_height_m"),
+    (dict(start_height_m=(0.0, 2.0)), "start_height_m"),
+    (dict(turn_max_rad=4.0), "turn_max_rad"),
+    (dict(gate_yaw_off_max_rad=math.pi / 2.0), "gate_yaw_off_max_rad"),
+    (dict(gate_yaw_off_max_rad=float("nan")), "gate_yaw_off_max_rad"),
+    (dict(start_yaw_jitter_rad=-0.1), "start_yaw_jitter_rad"),
+    (dict(margin_m=-1.0), "margin_m"),
+    (dict(height_step_max_m=0.0), "height_step_max_m"),
+    (dict(clearance_m=-0.5), "clearance_m"),
+    (dict(clearance_m="0.5"), "clearance_m"),
+    (dict(gate_height_m=(1.0, 1.6), height_step_max_m=0.2), "height_step_max_m"),
+    (dict(gate_tries=0), "gate_tries"),
+    (dict(course_tries=2.5), "course_tries"),
+    (dict(name="a:b"), "name"),
+    (dict(name=""), "name"),
+])
+def test_bad_generator_ranges_are_named(kw, field):
+    with pytest.raises(ValueError, match=field):
+        course_source.GeneratorRanges(**kw)
+
+
+def test_bad_generator_calls():
+    for n in (0, -1, 2.5, "3", True):
+        with pytest.raises(ValueError, match="n_gates"):
+            random_course(0, n)
+    with pytest.raises(ValueError, match="unknown generator ranges 'v9'"):
+        random_course(0, 3, ranges="v9")
+    with pytest.raises(ValueError, match="too small"):
+        random_course(0, 3, flight_volume=[[0, 2], [0, 2], [0, 3]])
+    with pytest.raises(ValueError, match="flight_volume"):
+        random_course(0, 3, flight_volume=[[0, 2], [0, 2]])
+    # no room for the course: a clear error (a CourseError, also the RuntimeError of old)
+    tight = course_source.GeneratorRanges(name="tight", course_tries=3)
+    with pytest.raises(course_source.CourseGenerationError) as e:
+        random_course(0, 30, ranges=tight)
+    assert isinstance(e.value, CourseError) and isinstance(e.value, RuntimeError)
+    assert "random:30:tight: could not place 30 gates" in str(e.value)
+
+
+def test_cli_takes_the_ranges_and_exits_2_on_bad_input(tmp_path):
+    run = [sys.executable, "-m", "gate_sim.core.course_source"]
+    ok = subprocess.run(run + ["random:4:v1", "--seed", "7", "--yaml"], capture_output=True,
+                        text=True)
+    assert ok.returncode == 0, ok.stderr
+    p = tmp_path / "r.yaml"
+    p.write_text(ok.stdout)
+    assert load_course(str(p)).to_dict() == random_course(
+        np.random.default_rng(7), 4, ranges=LEGACY).to_dict()
+    ok = subprocess.run(run + ["random:6", "--seed", "2"], capture_output=True, text=True)
+    assert ok.returncode == 0 and "off its approach" in ok.stdout
+    assert "other gates' frames by >= 0.5 m: yes" in ok.stdout
+    for bad, needle in (("random:5:v2", "unknown generator ranges"),
+                        ("random:0", "random:N"), ("random:40", "could not place 40 gates")):
+        r = subprocess.run(run + [bad], capture_output=True, text=True)
+        assert r.returncode == 2 and needle in r.stderr, (bad, r.stderr)

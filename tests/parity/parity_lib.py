@@ -48,6 +48,22 @@ VEC_CODES = {
 _SCALE = np.array([2.0, 2.0, 1.0, math.pi / 2.0])
 
 
+#: Course arguments of the recorded configurations, as they are spelt today. The fixtures were
+#: recorded (before issue 20) when ``random:N`` drew issue 11's generator ranges; since issue 20
+#: those are ``random:N:v1`` (:data:`gate_sim.core.course_source.LEGACY`, the same courses bit
+#: for bit) and ``random:N`` draws the wide ranges. The configurations (and meta.json) keep the
+#: recorded spelling; the replays fly :func:`course_arg` of it, and :func:`compare` reads a
+#: recorded course label (``info["course"]``, :data:`COURSE_LABEL_KEYS`) through this map too.
+COURSE_ARGS = {"random:5": "random:5:v1"}
+#: Fixture keys holding course labels (``info["course"]``, the node's outcome ``course``).
+COURSE_LABEL_KEYS = frozenset({"x_reset_course", "x_node_course"})
+
+
+def course_arg(course):
+    """The course argument a configuration's ``course`` is flown with (:data:`COURSE_ARGS`)."""
+    return COURSE_ARGS.get(course, course)
+
+
 def outcome_code(name):
     return OUTCOME_NAMES.index(name) if name in OUTCOME_NAMES else OUTCOME_NAMES.index("missing")
 
@@ -509,7 +525,7 @@ def make_single_env(cfg):
     if cfg["env"] == "flight":
         env = gymnasium.make(gate_sim.ENV_ID, stochastic=cfg["stochastic"])
         return env, (lambda: env.unwrapped.state)
-    env = gymnasium.make(gate_sim.COURSE_ENV_ID, course=cfg["course"],
+    env = gymnasium.make(gate_sim.COURSE_ENV_ID, course=course_arg(cfg["course"]),
                          observation=cfg["observation"], stochastic=cfg["stochastic"])
     return env, (lambda: env.unwrapped.world_state)
 
@@ -519,7 +535,7 @@ def make_ros_env(cfg):
     if cfg["env"] == "flight":
         node, bridge = wire(dict(ROS_FLIGHT_PARAMS))
         return node, bridge, (lambda: bridge.state)
-    node, bridge = wire(dict(ROS_COURSE_PARAMS), cfg["course"], cfg["observation"])
+    node, bridge = wire(dict(ROS_COURSE_PARAMS), course_arg(cfg["course"]), cfg["observation"])
     return node, bridge, (lambda: bridge.world_state)
 
 
@@ -637,7 +653,7 @@ def make_vec_env(cfg, n, autoreset):
         return VecGateFlight(n, stochastic=cfg["stochastic"], autoreset=autoreset)
     from gate_sim.envs.course_vec_env import VecGateCourse
 
-    return VecGateCourse(n, course=cfg["course"], observation=cfg["observation"],
+    return VecGateCourse(n, course=course_arg(cfg["course"]), observation=cfg["observation"],
                          stochastic=cfg["stochastic"], autoreset=autoreset)
 
 
@@ -888,6 +904,8 @@ def _keys_added_only(a, b):
 def _differs(key, a, b):
     """None if equal under the key's rule, else a short reason."""
     a, b = np.asarray(a), np.asarray(b)
+    if key in COURSE_LABEL_KEYS and a.dtype.kind == "U":  # recorded labels, spelt today
+        a = np.array([course_arg(v) for v in a.ravel().tolist()], dtype="U").reshape(a.shape)
     if key.endswith("_keys") and a.dtype.kind == "U" and b.dtype.kind == "U":
         return None if _keys_added_only(a, b) else (
             "info keys removed or changed (only %s may be added)" % sorted(ADDED_INFO_KEYS))

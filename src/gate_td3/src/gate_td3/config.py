@@ -41,8 +41,9 @@ class TrainConfig:
     action_repeat: int = 1  #: periods each decision is held (1 = 50 Hz decisions)
     sim: Dict[str, Any] = field(default_factory=dict)  #: gate_sim SimConfig overrides
     #: race course (issue 11, docs/course.md): "" = the paper's single-gate task (VecGateFlight),
-    #: else a shipped course name, a course YAML path or "random:N" (a new random N-gate course
-    #: per episode, gate_sim.envs.course_vec_env.VecGateCourse)
+    #: else a shipped course name, a course YAML path, "random:N" (a new random N-gate course
+    #: per episode, gate_sim.envs.course_vec_env.VecGateCourse; the wide generator ranges) or
+    #: "random:N:v1" (issue 11's ranges); never a held-out course (refused by task())
     course: str = ""
     #: observation layout (gate_sim.core.course_obs.OBS_LAYOUTS): "gate" = the paper's 8 inputs,
     #: "gate+next" = 12 (plus the next gate's pose in the current gate's frame)
@@ -172,11 +173,24 @@ class TrainConfig:
         """The task trained and evaluated on (:class:`gate_td3.rollouts.Task`): :attr:`course`,
         or the paper's single gate when it is empty.
 
-        :raises gate_sim.course.CourseError: a bad course (the message names the file / key).
+        :raises gate_sim.course.CourseError: a bad course (the message names the file / key), or
+            a held-out course (``held_out: true``, issue 20: for evaluation only, never trained
+            on; docs/course.md "Held-out courses").
         """
+        from gate_sim.core.course_file import CourseError
+
         from .rollouts import PAPER, course_task
 
-        return course_task(self.course) if self.course else PAPER
+        if not self.course:
+            return PAPER
+        task = course_task(self.course)
+        fixed = getattr(task.course, "fixed", None)
+        if fixed is not None and fixed.held_out:
+            raise CourseError(
+                "course %r (%s) is held out: it is for evaluation only (evaluate --course), "
+                "never for training, demonstrations or a preset (docs/course.md \"Held-out "
+                "courses\")" % (self.course, fixed.source))
+        return task
 
     def course_source(self):
         """:class:`gate_sim.course.CourseSource` of :attr:`course`, None for the single gate.

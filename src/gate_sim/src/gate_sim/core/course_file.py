@@ -1,6 +1,7 @@
 """The course file: the Course, its validation (CourseError), loading and saving (course_from_dict,
 load_course, course_to_yaml, save_course), the shipped courses (courses_dir, named_courses) and
-the paper's one-gate course (paper_course) (numpy + PyYAML).
+the held-out ones (held_out_courses), and the paper's one-gate course (paper_course) (numpy +
+PyYAML).
 
 Split out of ``gate_sim.course`` (issue 18; docs/layout.md). Format: ``docs/course.md``.
 """
@@ -22,6 +23,7 @@ from .course_rules import (
     _gate_extent_xy,
     gates_overlap,
     lap_time_lower_bound_s,
+    segment_violations,
 )
 from .frames import GatePose
 from .spec import wrap_angle
@@ -33,9 +35,13 @@ DEFAULT_VOLUME_M = np.array([[-8.0, 8.0], [-6.0, 6.0], [0.0, 3.5]])
 DEFAULT_FLOOR_Z_M = 0.0
 #: Distance of the virtual gate(s) straight beyond the last gate, m (the observation after it).
 VIRTUAL_GATE_DISTANCE_M = 4.0
+#: The flyability rule of long courses (issue 20): every straight segment (start -> gates[0],
+#: gate -> next gate) clears every other gate's frame by this much, m (the random generator's
+#: default ``clearance_m``; every shipped course keeps it).
+SEGMENT_CLEARANCE_M = 0.5
 
 _TOP_KEYS = ("name", "flight_volume", "floor_z", "start", "gates")
-_OPTIONAL_KEYS = ("description",)
+_OPTIONAL_KEYS = ("description", "held_out")
 
 
 class CourseError(ValueError):
@@ -63,6 +69,8 @@ class Course:
     :param gates: the gates in order, :class:`gate_sim.core.frames.GatePose` (yaw = direction of
         passage).
     :param source: where the course came from (a file path, ``random:N``, ...), for messages.
+    :param held_out: a held-out course (issue 20; the course file's ``held_out: true``): for
+        evaluation only, the trainer refuses it (docs/course.md "Held-out courses").
     """
 
     name: str
@@ -74,6 +82,7 @@ class Course:
     #: distance of the virtual gates beyond the last one, m (the paper's course: 0, its
     #: observation stays in the gate's frame after the pass)
     virtual_gate_m: float = VIRTUAL_GATE_DISTANCE_M
+    held_out: bool = False
     _cache: Dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -84,6 +93,9 @@ class Course:
 
         if not isinstance(self.name, str) or not self.name:
             fail("name", "must be a non-empty string, got %r" % (self.name,))
+        if not isinstance(self.held_out, (bool, np.bool_)):
+            fail("held_out", "must be true or false, got %r" % (self.held_out,))
+        object.__setattr__(self, "held_out", bool(self.held_out))
         try:
             vol = _frozen_array(self.flight_volume, (3, 2))
         except (TypeError, ValueError) as e:
@@ -174,15 +186,19 @@ class Course:
         return lap_time_lower_bound_s(self)
 
     def to_dict(self):
-        """The course as the YAML mapping of the course-file format."""
+        """The course as the YAML mapping of the course-file format (``held_out`` only when
+        set)."""
         v = self.flight_volume.tolist()
-        return {
+        d = {
             "name": self.name,
             "flight_volume": {"x": v[0], "y": v[1], "z": v[2]},
             "floor_z": self.floor_z,
             "start": [float(x) for x in self.start],
             "gates": [[float(g.x), float(g.y), float(g.z), float(g.yaw)] for g in self.gates],
         }
+        if self.held_out:
+            d["held_out"] = True
+        return d
 
     def batch(self):
         """A cached one-drone :class:`CourseBatch` of this course."""
@@ -204,6 +220,16 @@ class Course:
             prev_h = h
         return out
 
+    def approach_offsets_rad(self):
+        """Per gate, its yaw less the heading of its straight approach (previous gate, or the
+        start, -> the gate), rad in [-pi, pi): how far the gate stands off its approach."""
+        pts = [self.start[:3]] + [g.position for g in self.gates]
+        out = []
+        for a, g in zip(pts[:-1], self.gates):
+            h = math.atan2(g.y - a[1], g.x - a[0])
+            out.append(float(wrap_angle(g.yaw - h)))
+        return out
+
     def total_turn_rad(self):
         """Sum of |yaw change| from gate to gate, rad."""
         return float(sum(abs(float(wrap_angle(b.yaw - a.yaw)))
@@ -212,18 +238,26 @@ class Course:
     def summary(self):
         """A few lines describing the course (the CLI's output)."""
         v = self.flight_volume
-        lines = ["course %s (%s): %d gate(s)" % (self.name, self.source, self.n_gates),
+        lines = ["course %s (%s): %d gate(s)%s" % (self.name, self.source, self.n_gates,
+                                                   ", held out (evaluation only)"
+                                                   if self.held_out else ""),
                  "flight volume x [%g, %g] y [%g, %g] z [%g, %g] m, floor z %g m"
                  % (tuple(v.ravel()) + (self.floor_z,)),
                  "start x %.2f y %.2f z %.2f m, yaw %.1f deg (at rest)"
                  % (self.start[0], self.start[1], self.start[2], math.degrees(self.start[3]))]
-        for i, (g, (d, dz, turn)) in enumerate(zip(self.gates, self.segments())):
+        for i, (g, (d, dz, turn), off) in enumerate(zip(self.gates, self.segments(),
+                                                       self.approach_offsets_rad())):
             lines.append("  gate %d: x %.2f y %.2f z %.2f m, yaw %.1f deg; segment %.2f m, "
-                         "dz %+.2f m, turn %+.1f deg"
-                         % (i, g.x, g.y, g.z, math.degrees(g.yaw), d, dz, math.degrees(turn)))
+                         "dz %+.2f m, turn %+.1f deg, %+.1f deg off its approach"
+                         % (i, g.x, g.y, g.z, math.degrees(g.yaw), d, dz, math.degrees(turn),
+                            math.degrees(off)))
         z = [g.z for g in self.gates]
         lines.append("total gate-to-gate turn %.1f deg, gate heights %.2f..%.2f m"
                      % (math.degrees(self.total_turn_rad()), min(z), max(z)))
+        bad = segment_violations(self, SEGMENT_CLEARANCE_M)
+        lines.append("straight segments clear of the other gates' frames by >= %g m: %s"
+                     % (SEGMENT_CLEARANCE_M, "yes" if not bad else "no (%s)" % ", ".join(
+                         "segment %d near gates[%d]" % sg for sg in bad)))
         lines.append("lap-time lower bound %.2f s" % self.lower_bound_s())
         return "\n".join(lines)
 
@@ -246,12 +280,25 @@ def courses_dir():
     return installed if os.path.isdir(installed) else source
 
 
-def named_courses():
-    """``{name: path}`` of the shipped courses (``*.yaml`` in :func:`courses_dir`)."""
+def named_courses(held_out=None):
+    """``{name: path}`` of the shipped courses (``*.yaml`` in :func:`courses_dir`).
+
+    :param held_out: None: all of them; True: the held-out ones only (their file says
+        ``held_out: true``: for evaluation only); False: the others (what training may use).
+    """
     d = courses_dir()
     if not os.path.isdir(d):
         return {}
-    return {f[:-5]: os.path.join(d, f) for f in sorted(os.listdir(d)) if f.endswith(".yaml")}
+    out = {f[:-5]: os.path.join(d, f) for f in sorted(os.listdir(d)) if f.endswith(".yaml")}
+    if held_out is None:
+        return out
+    return {k: p for k, p in out.items() if load_course(p).held_out == bool(held_out)}
+
+
+def held_out_courses():
+    """``{name: path}`` of the shipped held-out courses (:func:`named_courses` ``held_out=True``;
+    docs/course.md "Held-out courses")."""
+    return named_courses(held_out=True)
 
 
 def _number(value, key, src):
@@ -309,8 +356,11 @@ def course_from_dict(d, source="<dict>"):
         raise CourseError("%s: gates: a course needs at least one gate" % src)
     gates = tuple(GatePose(*_numbers(g, 4, "gates[%d]" % i, src, "[x, y, z, yaw]"))
                   for i, g in enumerate(gates_in))
+    held_out = d.get("held_out", False)
+    if not isinstance(held_out, bool):
+        raise CourseError("%s: held_out: must be true or false, got %r" % (src, held_out))
     return Course(name=name.strip(), flight_volume=rows, floor_z=floor, start=start, gates=gates,
-                  source=src)
+                  source=src, held_out=held_out)
 
 
 def load_course(name_or_path):
@@ -354,12 +404,14 @@ def course_to_yaml(course):
 
     d = course.to_dict()
     v = d["flight_volume"]
-    lines = ["name: %s" % yaml.safe_dump(d["name"]).splitlines()[0],
-             "flight_volume: {x: [%r, %r], y: [%r, %r], z: [%r, %r]}"
-             % tuple(v["x"] + v["y"] + v["z"]),
-             "floor_z: %r" % d["floor_z"],
-             "start: [%s]" % ", ".join(repr(x) for x in d["start"]),
-             "gates:"]
+    lines = ["name: %s" % yaml.safe_dump(d["name"]).splitlines()[0]]
+    if d.get("held_out"):
+        lines.append("held_out: true")
+    lines += ["flight_volume: {x: [%r, %r], y: [%r, %r], z: [%r, %r]}"
+              % tuple(v["x"] + v["y"] + v["z"]),
+              "floor_z: %r" % d["floor_z"],
+              "start: [%s]" % ", ".join(repr(x) for x in d["start"]),
+              "gates:"]
     lines += ["  - [%s]" % ", ".join(repr(x) for x in g) for g in d["gates"]]
     return "\n".join(lines) + "\n"
 

@@ -110,6 +110,57 @@ def _drone_touches_gate(pos, g):
     return abs(c * dx + s * dy) < _OX and abs(-s * dx + c * dy) < _OY and abs(pos[2] - g.z) < _OZ
 
 
+def segment_clears_gate(p0, p1, g, clearance_m):
+    """True when the straight segment ``p0 -> p1`` (world, m) stays at least ``clearance_m``
+    from gate ``g``'s frame, checked conservatively: the segment must not enter the gate's outer
+    box (``spec.GATE_BOX_M``, the frame and its opening) grown by ``clearance_m`` on every side
+    (an open box, slab test in the gate's frame). Outside that grown box a point is more than
+    ``clearance_m`` from the frame along some axis, so the Euclidean clearance is at least
+    ``clearance_m`` (up to sqrt(3) times more near the grown box's corners). With a clearance
+    of 0.49 m or more (``spec.GATE_OPENING_M`` z / 2) no such segment flies through the
+    gate's opening either: every point of the opening is nearer than that to the frame."""
+    c, s = math.cos(g.yaw), math.sin(g.yaw)
+    ax, ay = p0[0] - g.x, p0[1] - g.y
+    bx, by = p1[0] - g.x, p1[1] - g.y
+    a = (c * ax + s * ay, -s * ax + c * ay, p0[2] - g.z)
+    b = (c * bx + s * by, -s * bx + c * by, p1[2] - g.z)
+    r = float(clearance_m)
+    t0, t1 = 0.0, 1.0
+    for ak, bk, hk in ((a[0], b[0], _GHX + r), (a[1], b[1], _GHY + r), (a[2], b[2], _GHZ + r)):
+        dk = bk - ak
+        if dk == 0.0:
+            if not -hk < ak < hk:
+                return True  # parallel to this slab and outside it
+            continue
+        u0, u1 = (-hk - ak) / dk, (hk - ak) / dk
+        if u0 > u1:
+            u0, u1 = u1, u0
+        if u0 > t0:
+            t0 = u0
+        if u1 < t1:
+            t1 = u1
+        if t0 >= t1:
+            return True
+    return False
+
+
+def segment_violations(course, clearance_m):
+    """``[(segment, gate), ...]``: the straight segments (0: start -> gates[0], i: gates[i - 1]
+    -> gates[i]) that do not clear gate ``gate``'s frame by ``clearance_m``
+    (:func:`segment_clears_gate`), over every gate but the segment's own end gates; ``[]``
+    when the course keeps every segment clear (issue 20's flyability rule for long courses)."""
+    pts = [tuple(float(v) for v in course.start[:3])] + [
+        (g.x, g.y, g.z) for g in course.gates]
+    out = []
+    for i in range(course.n_gates):
+        for j, g in enumerate(course.gates):
+            if j == i or j == i - 1:
+                continue
+            if not segment_clears_gate(pts[i], pts[i + 1], g, clearance_m):
+                out.append((i, j))
+    return out
+
+
 # -- lap-time lower bound -----------------------------------------------------------------------
 def lap_time_lower_bound_s(course):
     """Lap-time lower bound, s: per segment (start -> gate 0, gate i -> gate i+1) the largest

@@ -92,6 +92,15 @@ class SimConfig:
     :param plant_omega_n_range_rad_s: per-axis [low, high] of the drawn omega_n, rad/s.
     :param plant_accel_limit_range: per-axis [low, high] of the drawn acceleration limit
         (``[0, 0]``: none on that axis).
+
+    Gates off their survey (a course; :mod:`gate_sim.core.survey`, docs/course.md). Default: off.
+
+    :param gate_offset_m: bounds (x, y, z; one number for all) of each real gate's offset from
+        its course-file pose, m, drawn per episode U(-b, b) after the episode key; the rules
+        judge the real gates.
+    :param gate_offset_yaw_rad: the same for the yaw error, rad, in [0, pi].
+    :param gate_reveal_m: the observation has the surveyed pose of the target gate until the
+        drone comes within this of the real one (m; then the real pose until the target changes).
     """
 
     stochastic: bool = False
@@ -124,8 +133,13 @@ class SimConfig:
     plant_omega_n_range_rad_s: Tuple[Tuple[float, float], ...] = (
         (3.0, 6.0), (3.0, 6.0), (12.0, 24.0), (12.0, 24.0))
     plant_accel_limit_range: Tuple[Tuple[float, float], ...] = ((0.0, 0.0),) * 4
+    gate_offset_m: Tuple[float, ...] = (0.0, 0.0, 0.0)
+    gate_offset_yaw_rad: float = 0.0
+    gate_reveal_m: float = 1.5
 
     def __post_init__(self):
+        if np.ndim(self.gate_offset_m) == 0 and not isinstance(self.gate_offset_m, (bool, str)):
+            self.gate_offset_m = (float(self.gate_offset_m),) * 3  # one bound for all axes
         for name in _PLANT_AXIS_FIELDS:  # one number for all four axes
             v = getattr(self, name)
             if np.ndim(v) == 0 and isinstance(v, (int, float, np.number)) \
@@ -136,6 +150,16 @@ class SimConfig:
             if np.shape(v) == (2,):
                 setattr(self, name, (tuple(float(x) for x in v),) * 4)
         self.validate()
+
+    @property
+    def gate_offsets(self):
+        """The :class:`gate_sim.core.survey.GateOffsets` of ``gate_offset_m``,
+        ``gate_offset_yaw_rad`` and ``gate_reveal_m``, or None when the real gates are the
+        surveyed ones (both bounds zero: the envs unchanged)."""
+        from .survey import GateOffsets
+
+        g = GateOffsets(self.gate_offset_m, self.gate_offset_yaw_rad, self.gate_reveal_m)
+        return g if g.active else None
 
     @property
     def plant_active(self):
@@ -182,6 +206,14 @@ class SimConfig:
                 "latency_steps_min/max must be integers with 0 <= min <= max <= 50, got %r, %r"
                 % (lmin, lmax))
         self._validate_plant(vec)
+        try:
+            self.gate_offsets  # noqa: B018 (validates the three gate_* keys)
+        except ValueError as e:
+            text = str(e)
+            for a, b in (("offset_m", "gate_offset_m"), ("yaw_rad", "gate_offset_yaw_rad"),
+                         ("reveal_m", "gate_reveal_m")):
+                text = text.replace("gate offsets: %s" % a, b)
+            raise ValueError(text)
         if int(self.pos_noise_period_steps) < 1:
             raise ValueError(
                 "pos_noise_period_steps must be >= 1, got %r" % (self.pos_noise_period_steps,)

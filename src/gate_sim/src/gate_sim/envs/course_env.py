@@ -90,6 +90,11 @@ class GateCourseEnv(gym.Env):
         self._plant = Plant(cfg.ts_s) if cfg.plant_active else None
         self._noise = None
         self._course = None
+        #: gates off their survey (SimConfig.gate_offset*): the offsets, the surveyed course (the
+        #: rules fly ``_course``, the real one) and whether the target was revealed
+        self._offsets = cfg.gate_offsets
+        self._survey = None
+        self._revealed = False
         self._steps = self._since = self._target = self._passed = 0
         self._over = True  # until the first reset
 
@@ -117,9 +122,12 @@ class GateCourseEnv(gym.Env):
                     % (src.max_extent_m, self._extent))
             self._source = src
         self._course = course = self._source.draw(self.np_random)  # course first, then the key
+        key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
+        if self._offsets is not None:  # then the real gates (the course file is the survey)
+            self._survey, self._revealed = course, False
+            self._course = course = self._offsets.draw(course, self.np_random)
         self._tab = course_tables(course)
         self._n_gates = int(course.n_gates)
-        key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
         if states is None and not self.rules.random_start:
             states = course.start_state()[None, :]
         s, a, b, tau, latency = episode_init(cfg, key, states)
@@ -145,12 +153,20 @@ class GateCourseEnv(gym.Env):
         five values, if at hand (:func:`gate_sim.core.course_rules.period_tables`); with the
         second plant's old velocity estimate, its velocities."""
         st, p = self._state, self._plant
+        course = self._course
+        if self._offsets is not None:  # the surveyed target until it is revealed
+            if not self._revealed and self._target < self._n_gates:
+                g = course.gate(self._target)
+                self._revealed = (
+                    (st[0] - g.x) ** 2 + (st[1] - g.y) ** 2 + (st[2] - g.z) ** 2
+                    <= self._offsets.reveal_m ** 2)
+            if not self._revealed:
+                course, frame = self._survey, None
         if p is not None and p.vel_delay:
             st = st.copy()
             st[4:8] = p.v_est
             frame = None
-        return observe_one(self._course, st, self._target, self.layout,
-                           frame).astype(np.float32)
+        return observe_one(course, st, self._target, self.layout, frame).astype(np.float32)
 
     def step(self, action):
         if self._over:
@@ -172,6 +188,8 @@ class GateCourseEnv(gym.Env):
                                                        self.rules, self.progress_weight)
         self._since = 0 if passed else self._since + 1
         self._target += passed
+        if passed:
+            self._revealed = False  # the new target: surveyed until seen
         self._passed += passed
         if outcome == NONE and self._since >= cfg.max_episode_steps:
             outcome = TIMEOUT
@@ -208,8 +226,14 @@ class GateCourseEnv(gym.Env):
 
     @property
     def course(self):
-        """The current episode's :class:`gate_sim.core.course_file.Course`."""
+        """The current episode's :class:`gate_sim.core.course_file.Course` (with the gates off
+        their survey: the real gates, the ones the rules judge)."""
         return self._course
+
+    @property
+    def survey_course(self):
+        """The course as surveyed (the course file's; without gate offsets :attr:`course`)."""
+        return self._course if self._offsets is None else self._survey
 
     @property
     def target(self):

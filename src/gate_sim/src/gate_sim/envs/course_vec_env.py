@@ -110,6 +110,11 @@ class VecGateCourse:
         # the target-frame [x, y, z, yaw, vx] after the last period (None: to compute)
         self._F = None
         self._w_ok = False  # _wcmd holds the command rotated with the current targets
+        #: gates off their survey (SimConfig.gate_offset*): the rules fly ``_batch`` (the real
+        #: gates), the observation ``_survey``'s target until it is revealed
+        self._offsets = self.config.gate_offsets
+        self._survey = None
+        self._revealed = np.zeros(n, dtype=bool)
 
     # (N, .) views of the component-first arrays
     world_state = property(lambda self: self._S.T,
@@ -190,6 +195,16 @@ class VecGateCourse:
             courses.append(self._sources[i].draw(self._rngs[i]))
             keys.append(noise.key_from_generator(self._rngs[i]))
         keys = np.array(keys, dtype=np.uint64)
+        if self._offsets is not None:  # then the real gates (the course file is the survey)
+            survey = courses
+            courses = [self._offsets.draw(c, self._rngs[i]) for i, c in zip(idx, survey)]
+            self._revealed[idx] = False
+            if first:
+                self._survey = CourseBatch(survey)
+            else:
+                for i, c in zip(idx, survey):
+                    if self._survey.courses[i] is not c:
+                        self._survey.set(i, c)
         if first:
             self._batch = CourseBatch(courses)
         else:
@@ -222,10 +237,13 @@ class VecGateCourse:
         if self._F is not None:
             for full, rows in zip(self._F, F):
                 full[idx] = rows
+        if self._offsets is not None:
+            return self._observation(idx)
         return self._assemble(F, S, T, idx)
 
     def _retarget(self, rows):
         """Refresh the target table and target frame of drones ``rows`` (new targets)."""
+        self._revealed[rows] = False  # a new target: surveyed until seen
         T = self._T[:, rows] = self._batch.target_table(self.target[rows], rows)
         for full, part in zip(self._F, _frame(self._S[:, rows], T)):
             full[rows] = part
@@ -246,21 +264,43 @@ class VecGateCourse:
                                  self.target if rows is None else self.target[rows]]
         return out
 
-    def _observation(self):
+    def _observation(self, rows=None):
         """(N, D) float32 observations, from the target frame the last period computed (with
-        the second plant's old velocity estimate: its velocities)."""
+        the second plant's old velocity estimate: its velocities; with the gates off their
+        survey: the surveyed target until revealed). ``rows``: only those drones' (k, D)."""
         if self._F is None:
             self._F = list(_frame(self._S, self._T))
-        out = self._assemble(self._F, self._S, self._T)
+        if self._offsets is None:
+            out = self._assemble(self._F, self._S, self._T)
+            T_obs = self._T
+        else:
+            out, T_obs = self._survey_observation()
         p = self._plant
         if p is not None and p.any_vel_delay:
             cols = p.delay_cols  # observe_columns' velocity rows, on the estimate
-            V, T = p.v_est[:, cols], self._T[:, cols]
+            V, T = p.v_est[:, cols], T_obs[:, cols]
             out[cols, 4] = T[4] * V[0] + T[5] * V[1]
             out[cols, 5] = T[4] * V[1] - T[5] * V[0]
             out[cols, 6] = V[2]
             out[cols, 7] = V[3]
-        return out
+        return out if rows is None else out[rows]
+
+    def _survey_observation(self):
+        """``(observations (N, D), their target table)`` with the gates off their survey: a
+        drone's target is the surveyed gate until the drone has come within ``gate_reveal_m`` of
+        the real one (then the real one until the target changes)."""
+        S, T = self._S, self._T
+        d2 = (S[0] - T[0]) ** 2 + (S[1] - T[1]) ** 2 + (S[2] - T[2]) ** 2
+        self._revealed |= d2 <= self._offsets.reveal_m ** 2
+        hidden = np.flatnonzero(~self._revealed)
+        if hidden.size == 0:
+            return self._assemble(self._F, S, T), T
+        T_obs = T.copy()
+        T_obs[:, hidden] = self._survey.target_table(self.target[hidden], hidden)
+        out = self._assemble(list(_frame(S, T_obs)), S, T_obs)
+        if self.obs_dim > 8:  # the next gate as the survey has it, in the surveyed target's frame
+            out[hidden, 8:12] = self._survey.nxt[hidden, self.target[hidden]]
+        return out, T_obs
 
     def _rules_columns(self):
         """The period's rules and reward for all drones, vectorised (:func:`events_columns`,
@@ -343,6 +383,10 @@ class VecGateCourse:
             self.steps_since_pass[passed] = 0
             self._passed_now += passed
             self._retarget(np.flatnonzero(passed))
+        if self._offsets is not None:  # revealed after any period, as the single env sees it
+            T = self._T
+            self._revealed |= ((S[0] - T[0]) ** 2 + (S[1] - T[1]) ** 2 + (S[2] - T[2]) ** 2
+                               <= self._offsets.reveal_m ** 2)
         apply_timeout(outcome, self.steps_since_pass, cfg.max_episode_steps)
         if frozen is not None:
             (S[:, frozen], self._prev[:, frozen], self.steps[frozen],

@@ -59,6 +59,16 @@ MAV_STATE_STANDBY = 3
 MAV_STATE_ACTIVE = 4
 
 
+def realtime_offsets(rt, config):
+    """The gates off their survey of the realtime node: its ``~gate_offset_m`` /
+    ``~gate_offset_yaw_rad`` / ``~gate_reveal_m`` when they set offsets, else the ``~sim_config``'s
+    (``SimConfig.gate_offset*``, as the envs and the lockstep node take them)."""
+    offsets = GateOffsets(rt.gate_offset_m, rt.gate_offset_yaw_rad, rt.gate_reveal_m)
+    if offsets.active or config.gate_offsets is None:
+        return offsets
+    return config.gate_offsets
+
+
 class RealtimeNode(object):
     """ROS wiring of :class:`RealtimeSim` (create after ``rospy.init_node``)."""
 
@@ -370,8 +380,8 @@ def main(argv=None):
             offboard_loss_timeout=rt.offboard_loss_timeout,
             battery=SimBattery(rt.battery_start, rt.battery_drain_per_s),
             local_frame=LocalFrame(rt.px4_frame_yaw, rt.px4_frame_offset),
-            survey=(GateOffsets(rt.gate_offset_m, rt.gate_offset_yaw_rad, rt.gate_reveal_m),
-                    rt.gate_poses_rate_hz, rt.gate_poses_noise_m, rt.gate_poses_delay_s))
+            survey=(realtime_offsets(rt, params.config), rt.gate_poses_rate_hz,
+                    rt.gate_poses_noise_m, rt.gate_poses_delay_s))
     except (ParamError, ValueError) as e:
         rospy.logfatal("gate_sim realtime: %s", e)
         return EXIT_BAD_PARAM

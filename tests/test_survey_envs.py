@@ -1,0 +1,119 @@
+"""Gates off their survey through the envs (issue 20 item 3): the rules judge the real gates,
+the observation has the surveyed target until the drone comes within ``gate_reveal_m`` of the
+real one; the vectorised env equals N single envs with it (the scalar rules path and the
+columns path, repeat 1 and 5); without it nothing changes (tests/parity holds the bits)."""
+import numpy as np
+import pytest
+
+from gate_sim.core.course_file import load_course
+from gate_sim.core.course_obs import observe_one
+from gate_sim.core.sim_config import SimConfig
+from gate_sim.envs.course_env import GateCourseEnv
+from gate_sim.envs.course_vec_env import SCALAR_MAX_DRONES, VecGateCourse
+
+CFG = SimConfig(stochastic=True, gate_offset_m=(0.15, 0.15, 0.1), gate_offset_yaw_rad=0.2)
+
+
+def steer(obs):
+    """A plain steering law on the observation (the target gate's frame): on to the gate."""
+    obs = np.atleast_2d(obs)
+    a = np.zeros((obs.shape[0], 4))
+    a[:, 0] = np.clip(0.5 - 0.3 * obs[:, 0], -1, 1)
+    a[:, 1] = np.clip(-0.8 * obs[:, 1], -1, 1)
+    a[:, 2] = np.clip(-0.8 * obs[:, 2], -1, 1)
+    a[:, 3] = np.clip(-0.8 * obs[:, 3], -1, 1)
+    return a
+
+
+@pytest.mark.parametrize("n, repeat", [(3, 1), (3, 5), (9, 1), (9, 5)])
+def test_vec_env_equals_single_envs_with_gates_off_their_survey(n, repeat):
+    assert (n <= SCALAR_MAX_DRONES) == (n == 3)
+    course, layout, seed = "hairpin", "gate+next", 11
+    singles = [GateCourseEnv(course=course, observation=layout, config=CFG) for _ in range(n)]
+    vec = VecGateCourse(n, course=course, observation=layout, config=CFG)
+    obs, _ = vec.reset(seed=seed)
+    for i, e in enumerate(singles):
+        o, _ = e.reset(seed=seed + i)
+        np.testing.assert_array_equal(o, obs[i])
+        assert vec.courses[i].gates == e.course.gates != e.survey_course.gates
+    revealed = passed = 0
+    for _ in range(300 // repeat):
+        a = steer(obs)
+        obs, r, term, trunc, info = vec.step(a, repeat=repeat)
+        revealed += int(vec._revealed.sum())
+        passed += int(info["passed"].sum())
+        for i, e in enumerate(singles):
+            total = 0.0
+            for _ in range(repeat):
+                o, ri, t1, t2, inf = e.step(a[i])
+                total += ri
+                if t1 or t2:
+                    break
+            assert (t1, t2) == (bool(term[i]), bool(trunc[i]))
+            assert total == r[i]
+            if t1 or t2:
+                np.testing.assert_array_equal(o, info["final_observation"][i])
+                o, _ = e.reset()
+                assert e.course.gates == vec.courses[i].gates
+            np.testing.assert_array_equal(o, obs[i])
+            np.testing.assert_array_equal(e.world_state, vec.world_state[i])
+    assert revealed > 0 and passed > 0  # the steering reached and passed gates
+
+
+def test_the_observation_is_the_surveyed_gate_until_revealed():
+    env = GateCourseEnv(course="hairpin", config=CFG)
+    obs, _ = env.reset(seed=3)
+    real, survey = env.course, env.survey_course
+    st = env.world_state
+    np.testing.assert_allclose(obs, observe_one(survey, st, 0).astype(np.float32))
+    assert not np.allclose(obs, observe_one(real, st, 0).astype(np.float32))
+    seen = False
+    for _ in range(400):
+        obs, _, term, trunc, info = env.step(steer(obs)[0])
+        if term or trunc or info["passed"]:
+            break
+        st = env.world_state
+        g = real.gate(0)
+        near = np.linalg.norm(st[0:3] - g.position) <= CFG.gate_reveal_m
+        seen = seen or near
+        want = observe_one(real if seen else survey, st, 0).astype(np.float32)
+        np.testing.assert_array_equal(obs, want)
+    assert seen
+
+
+def test_the_rules_judge_the_real_gates():
+    """A drone on the surveyed centre line just before a gate whose real frame stands more than
+    0.4 m higher or lower crashes into it, where the survey says it would pass."""
+    cfg = SimConfig(gate_offset_m=(0.0, 0.0, 0.45), gate_offset_yaw_rad=0.0, gate_reveal_m=0.0)
+    env = GateCourseEnv(course="single", config=cfg)
+    for seed in range(20):
+        env.reset(seed=seed)
+        dz = env.course.gate(0).z - env.survey_course.gate(0).z
+        if abs(dz) > 0.4:
+            break
+    else:
+        raise AssertionError("no draw 0.4 m off in 20 seeds")
+    g = env.survey_course.gate(0)
+    start = np.array([g.x - 0.6 * np.cos(g.yaw), g.y - 0.6 * np.sin(g.yaw), g.z, g.yaw,
+                      0, 0, 0, 0])
+    obs, _ = env.reset(seed=seed, options={"state": start[None]})
+    for _ in range(50):
+        obs, _, term, trunc, info = env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+        if term or trunc:
+            break
+    assert info.get("outcome") == "gate_crash", info
+
+
+@pytest.mark.parametrize("kwargs, words", [({"gate_offset_m": -0.1}, "gate_offset_m"),
+                                           ({"gate_offset_yaw_rad": 4.0}, "gate_offset_yaw_rad"),
+                                           ({"gate_reveal_m": -1.0}, "gate_reveal_m")])
+def test_bad_survey_settings_name_the_key(kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        SimConfig(**kwargs)
+
+
+def test_off_by_default():
+    assert SimConfig().gate_offsets is None
+    env = GateCourseEnv(course=load_course("hairpin"))
+    env.reset(seed=0)
+    assert env.course is env.survey_course

@@ -1,14 +1,14 @@
-"""Race-course goal rows (issue 11), behind ``python -m benchmarks --course [--course-train]``.
+"""The course evaluation table, ``python -m benchmarks --course [--course-policy PATH ...]
+[--course-train]`` (issue 20 item 6; docs/course.md "Evaluation").
 
-A course actor (``--course-policy PATH``, default the latest run folder trained on a course)
-flown on 1000 random 5-gate courses (stochastic model; ``random:5:v1``, issue 11's generator
-ranges: what the ``course`` preset trains on, and what these rows measured before issue 20), on
-each shipped course but the held-out ones and on the
-paper's single gate (``gate_sim/GateFlight-v0`` and its start region), each next to the PD
-baseline chained gate by gate (the same seeds, so the same courses). ``--course-train`` first
-trains the ``course`` preset (local backend) until 95 % completion over 1000 random 5-gate
-courses and reports the wall time; its exported actor is then the one measured
-(docs/benchmarks.md, docs/course.md "Evaluation").
+Rows (:func:`conditions`): random 5- and 10-gate courses of the wide generator and of issue 11's
+(``random:N:v1``), each shipped course, each held-out course, and random 5-gate courses with the
+gates off their survey (surveyed poses only, and revealed within 1.5 m) and on the second plant.
+Columns: each actor given (default: the latest run folder trained on a course) and the PD
+chained gate by gate. Each cell: completion, the failure outcomes' shares, mean lap time over
+the lower bound, mean gates passed, over the same stochastic episodes (seeds from
+:data:`SEED`). ``--course-train`` first trains the ``course`` preset (local backend) to 95 %
+completion and adds its actor.
 """
 from __future__ import annotations
 
@@ -18,16 +18,11 @@ import sys
 import tempfile
 import time
 
-from . import table
-
-#: Seeds of the goal measurements (disjoint from the trainer's selection and report seeds).
+#: Seeds of the table's episodes (disjoint from the trainer's evaluation, selection and report
+#: seeds).
 SEED = 3_000_003
-#: The random courses of the goal rows (the ``course`` preset's: issue 11's ranges).
-RANDOM = "random:5:v1"
-#: Completion / success goals of issue 11 (%), and the lap-time goal against the chained PD.
+#: ``--course-train``'s goal: completion (%) over 1000 evaluation courses.
 COMPLETION_GOAL_PCT = 95.0
-SINGLE_GATE_GOAL_PCT = 99.0
-LAP_TIME_VS_PD_GOAL = 0.8
 
 
 def latest_course_run(root=None):
@@ -80,141 +75,134 @@ def train_course(run_dir, max_minutes=20.0, seed=0, verbose=True):
     return tr.first_solved_s, tr.steps, (tr.history[-1] if tr.history else {})
 
 
-class CourseGoals:
-    """Measures the goal rows once (the rows share the runs) and hands them out."""
+#: Gates off their survey in the table's rows (issue 20: lsy_drone_racing's harder levels).
+OFF_SURVEY = {"gate_offset_m": 0.15, "gate_offset_yaw_rad": 0.2}
 
-    def __init__(self, policy=None, episodes=1000, train=False, max_minutes=20.0,
-                 verbose=True):
-        self.policy, self.episodes, self.train = policy, int(episodes), train
+
+def conditions():
+    """The table's rows: ``(label, course argument, gate_sim overrides)``: random 5- and 10-gate
+    courses of the wide generator and of issue 11's (``v1``), each shipped course, each
+    held-out course, and random 5-gate courses (wide) with the gates off their survey (surveyed
+    poses only / revealed within 1.5 m) and on the second plant."""
+    from gate_sim.core.course_file import held_out_courses, named_courses
+    from gate_sim.core.plant import NAMED_PLANTS
+
+    rows = [("random 5-gate (wide)", "random:5", {}), ("random 10-gate (wide)", "random:10", {}),
+            ("random 5-gate (v1)", "random:5:v1", {}),
+            ("random 10-gate (v1)", "random:10:v1", {})]
+    rows += [("shipped %s" % n, n, {}) for n in sorted(named_courses(held_out=False))]
+    rows += [("held-out %s" % n, n, {}) for n in sorted(held_out_courses())]
+    rows += [("random 5-gate, gates off survey, surveyed only", "random:5",
+              dict(OFF_SURVEY, gate_reveal_m=0.0)),
+             ("random 5-gate, gates off survey, revealed within 1.5 m", "random:5",
+              dict(OFF_SURVEY, gate_reveal_m=1.5)),
+             ("random 5-gate, second plant", "random:5", dict(NAMED_PLANTS["second_order"]))]
+    return rows
+
+
+def cell(res):
+    """The four figures of one controller on one row, from :func:`gate_td3.rollouts.run_episodes`:
+    completion %, outcome shares (%), mean lap time over the lower bound, mean gates passed."""
+    import numpy as np
+
+    from gate_td3.rollouts import summarize
+
+    s = summarize(res)
+    names = res["task"].rules.outcome_names
+    shares = {names[c]: 100.0 * float(np.mean(res["outcome"] == c))
+              for c in range(1, len(names)) if names[c] != "finished"}
+    return {"completion_pct": s["completion_pct"], "outcomes_pct": shares,
+            "lap_over_bound": s["lap_time_over_bound_mean"],
+            "gates_passed": s["gates_passed_mean"], "episodes": s["episodes"]}
+
+
+class CourseTable:
+    """The course evaluation table (issue 20 item 6): every :func:`conditions` row flown by each
+    given actor and by the PD chained gate by gate, ``episodes`` stochastic episodes each on the
+    seeds from :data:`SEED` (disjoint from training's), the same seeds for every controller (so
+    the same courses)."""
+
+    def __init__(self, policies=(), episodes=1000, train=False, max_minutes=20.0, verbose=True):
+        self.policies, self.episodes, self.train = list(policies or []), int(episodes), train
         self.max_minutes, self.verbose = max_minutes, verbose
-        self.results = None
+        self.trained = None
 
     def _log(self, msg):
         if self.verbose:
             print("  " + msg, file=sys.stderr, flush=True)
 
-    def measure(self):
-        if self.results is not None:
-            return self.results
-        from gate_sim.core.course_file import named_courses
-        from gate_sim.core.course_source import parse_course_arg
-        from gate_td3.rollouts import evaluate_controller, lap_time_vs, run_controller, summarize
+    def controllers(self):
+        """``[(label, Controller)]``: the actors (``--course-policy``; with ``--course-train``
+        the one it trains; none given: the latest course run's), then the chained PD."""
         from gate_td3.torch_policy import load_controller
 
-        res = {"train": None}
-        policy = self.policy
+        paths = list(self.policies)
         if self.train:
             run_dir = os.path.join(tempfile.gettempdir(), "course_bench_%d" % os.getpid())
-            t, steps, last = train_course(run_dir, self.max_minutes, verbose=self.verbose)
-            res["train"] = (t, steps, last, run_dir)
-            policy = os.path.join(run_dir, "actor.tflite")
-        if policy is None:
-            policy = latest_course_run()
-        if policy is None or not os.path.isfile(policy):
-            raise table.SkipRow("no course actor (train one: rosrun gate_td3 train --preset "
-                                "course, or pass --course-policy PATH)")
-        actor = load_controller(policy)
-        pd = load_controller("pd", label="pd (chained)")
-        res["policy"] = policy
-        courses = [(RANDOM, self.episodes)] + [
-            (n, self.episodes) for n in sorted(named_courses(held_out=False))]
-        for name, n in courses:
-            src = parse_course_arg(name)
+            self.trained = train_course(run_dir, self.max_minutes, verbose=self.verbose)
+            paths.append(os.path.join(run_dir, "actor.tflite"))
+        if not paths:
+            latest = latest_course_run()
+            if latest is not None:
+                paths.append(latest)
+        for path in paths:
+            if not os.path.isfile(path):
+                raise FileNotFoundError("course actor %s: no such file" % path)
+        out = [(path, load_controller(path)) for path in paths]
+        return out + [("pd (chained)", load_controller("pd", label="pd (chained)"))]
+
+    def measure(self):
+        """``(controller labels, [(row label, [cell per controller])])``."""
+        from gate_sim.core.course_source import parse_course_arg
+        from gate_td3.rollouts import run_controller
+
+        ctrls = self.controllers()
+        rows = []
+        for label, arg, sim in conditions():
+            src = parse_course_arg(arg)
             t0 = time.monotonic()
-            a = run_controller(actor, n, src, SEED, stochastic=True)
-            b = run_controller(pd, n, src, SEED, stochastic=True)
-            ra, rb = summarize(a), summarize(b)
-            ra.update(lap_time_vs(a, b))
-            res[name] = (ra, rb)
-            self._log("course %-9s actor completion %5.1f%%  lap %.2f s (x%.2f bound, x%.3f PD "
-                      "on %d both finish)  | PD %5.1f%%  lap %.2f s  (%.0f s)"
-                      % (name, ra["completion_pct"], ra["lap_time_mean_s"],
-                         ra["lap_time_over_bound_mean"], ra["lap_time_vs_ref"],
-                         ra["both_finished"], rb["completion_pct"], rb["lap_time_mean_s"],
-                         time.monotonic() - t0))
-        sa = evaluate_controller(actor, self.episodes, SEED, True)
-        sb = evaluate_controller(pd, self.episodes, SEED, True)
-        res["single gate"] = (sa, sb)
-        self._log("single gate (GateFlight-v0) actor success %.1f%% time %.2f s | PD %.1f%% "
-                  "%.2f s" % (sa["success_pct"], sa["time_to_gate_mean_s"], sb["success_pct"],
-                              sb["time_to_gate_mean_s"]))
-        self.results = res
-        return res
+            cells = [cell(run_controller(c, self.episodes, src, SEED, stochastic=True,
+                                         sim=sim or None)) for _, c in ctrls]
+            rows.append((label, cells))
+            self._log("%-55s %s (%.0f s)" % (label, "  ".join(
+                "%5.1f%%" % c["completion_pct"] for c in cells), time.monotonic() - t0))
+        return [name for name, _ in ctrls], rows
 
 
-def _course_row(goals, name):
-    def row(seconds):
-        r = goals.measure()
-        ra, rb = r[name]
-        note = ("goal >= %g %%; lap %.2f s (x%.2f lower bound), x%.3f PD's lap on %d courses "
-                "both finish; PD chained %.1f %%, lap %.2f s"
-                % (COMPLETION_GOAL_PCT, ra["lap_time_mean_s"], ra["lap_time_over_bound_mean"],
-                   ra["lap_time_vs_ref"], ra["both_finished"], rb["completion_pct"],
-                   rb["lap_time_mean_s"]))
-        if name == RANDOM:
-            note += "; actor %s" % r["policy"]
-        return "course %s completion (%d episodes)" % (name, ra["episodes"]), \
-            ra["completion_pct"], "%", note
-
-    return row
+def _fmt_cell(c):
+    nan = c["lap_over_bound"] != c["lap_over_bound"]
+    outs = ", ".join("%s %.1f" % (k.replace("_", " "), v) for k, v in c["outcomes_pct"].items()
+                     if v > 0)
+    return "**%.1f %%**; %s; %s; %.2f gates" % (
+        c["completion_pct"], outs or "no failures", "lap -" if nan else
+        "lap x%.2f bound" % c["lap_over_bound"], c["gates_passed"])
 
 
-def _lap_row(goals):
-    def row(seconds):
-        ra, _ = goals.measure()[RANDOM]
-        return "course %s lap time / PD chained" % RANDOM, ra["lap_time_vs_ref"], "ratio", \
-            "goal <= %g; on the %d of %d courses both finish; mean per-course ratio %.3f" % (
-                LAP_TIME_VS_PD_GOAL, ra["both_finished"], ra["episodes"],
-                ra["lap_time_vs_ref_mean"])
-
-    return row
-
-
-def _bound_row(goals):
-    def row(seconds):
-        ra, _ = goals.measure()[RANDOM]
-        return "course %s lap time / lower bound" % RANDOM, ra["lap_time_over_bound_mean"], \
-            "ratio", "mean over finished courses (bound: per segment max |delta| / v_max)"
-
-    return row
+def format_table(names, rows, episodes):
+    """Markdown: a row per condition, a column per controller; each cell completion %, the
+    failure outcomes (% of episodes), mean lap time over the lower bound, mean gates passed."""
+    lines = ["| course (%d stochastic episodes each, seeds from %d) | %s |"
+             % (episodes, SEED, " | ".join(names)),
+             "|---|%s" % ("---|" * len(names))]
+    for label, cells in rows:
+        lines.append("| %s | %s |" % (label, " | ".join(_fmt_cell(c) for c in cells)))
+    return "\n".join(lines)
 
 
-def _single_row(goals):
-    def row(seconds):
-        sa, sb = goals.measure()["single gate"]
-        return "course actor on the single gate (GateFlight-v0)", sa["success_pct"], "%", \
-            "goal >= %g %%; time to gate %.2f s; PD %.1f %%, %.2f s; %d episodes" % (
-                SINGLE_GATE_GOAL_PCT, sa["time_to_gate_mean_s"], sb["success_pct"],
-                sb["time_to_gate_mean_s"], sa["episodes"])
+def main(policies=(), episodes=1000, train=False, max_minutes=20.0):
+    """``python -m benchmarks --course``: measure and print the table (and the training row)."""
+    from gate_policy.controllers import ControllerError, PolicyLoadError
 
-    return row
-
-
-def _train_row(goals):
-    def row(seconds):
-        r = goals.measure()
-        t, steps, last, run_dir = r["train"]
-        note = "preset course, %d steps, completion %.1f %%, run %s" % (
-            steps, last.get("eval_completion_pct", float("nan")), run_dir)
-        if t is None:
-            return "time to 95% course completion (local)", float("nan"), "s", \
-                "not reached in %.0f min; %s" % (goals.max_minutes, note)
-        return "time to 95% course completion (local)", t, "s", note
-
-    return row
-
-
-def register_rows(policy=None, episodes=1000, train=False, max_minutes=20.0):
-    """The goal rows (group ``course``); they share one :class:`CourseGoals` measurement."""
-    from gate_sim.core.course_file import named_courses
-
-    goals = CourseGoals(policy, episodes, train, max_minutes)
-    if train:
-        table.register(table.guarded(_train_row(goals)), name="course train", group="course")
-    for name in [RANDOM] + sorted(named_courses(held_out=False)):
-        table.register(table.guarded(_course_row(goals, name)), name="course %s" % name,
-                       group="course")
-    table.register(table.guarded(_lap_row(goals)), name="course lap vs pd", group="course")
-    table.register(table.guarded(_bound_row(goals)), name="course lap vs bound", group="course")
-    table.register(table.guarded(_single_row(goals)), name="course single gate", group="course")
-    return goals
+    t = CourseTable(policies, episodes, train, max_minutes)
+    try:
+        names, rows = t.measure()
+    except (OSError, ValueError, ControllerError, PolicyLoadError) as e:  # a bad actor: exit 2
+        print("python -m benchmarks --course: error: %s" % e, file=sys.stderr)
+        return 2
+    print(format_table(names, rows, episodes))
+    if t.trained is not None:
+        secs, steps, last = t.trained
+        print("\ntrained preset course to %s in %s (%d steps, last evaluation %.1f %% completion)"
+              % (COMPLETION_GOAL_PCT, "not reached" if secs is None else "%.0f s" % secs, steps,
+                 last.get("eval_completion_pct", float("nan"))))
+    return 0

@@ -62,26 +62,29 @@ def main(argv=None):
     p.add_argument("--no-ros", action="store_true",
                    help="do not start a private roscore + gate_sim node for the bridge rows")
     p.add_argument("--course", action="store_true",
-                   help="only the race-course goal rows: a course actor on 1000 random 5-gate "
-                        "courses, each shipped course and the single gate, PD chained beside it")
+                   help="only the course evaluation table: random 5- and 10-gate courses (the "
+                        "wide generator and v1), shipped and held-out courses, gates off their "
+                        "survey, the second plant; a column per actor and the chained PD")
     p.add_argument("--course-train", action="store_true",
                    help="with --course: first train the course preset to 95%% completion")
-    p.add_argument("--course-policy", default=None, metavar="PATH",
-                   help="the course actor (default: the latest course run's actor.tflite)")
+    p.add_argument("--course-policy", action="append", default=None, metavar="PATH",
+                   help="a course actor (repeatable; default: the latest course run's "
+                        "actor.tflite)")
     p.add_argument("--course-episodes", type=int, default=1000)
     p.add_argument("--course-minutes", type=float, default=20.0,
                    help="--course-train's wall-time limit")
     args = p.parse_args(argv)
     if args.course_train and not args.course:
         p.error("--course-train needs --course")
-    if args.course:
+    if args.course_episodes < 1:
+        p.error("--course-episodes must be >= 1")
+    if args.course:  # the course evaluation table (its own format: a column per controller)
         from . import course
 
-        course.register_rows(args.course_policy, args.course_episodes, args.course_train,
-                             args.course_minutes)
-        args.no_ros = True  # the course rows need no ROS graph
-    else:
-        register_all(args.train, args.train_ros, args.seeds, args.max_minutes)
+        table.seconds_and_header(p, args)
+        return course.main(args.course_policy or (), args.course_episodes, args.course_train,
+                           args.course_minutes)
+    register_all(args.train, args.train_ros, args.seeds, args.max_minutes)
     if args.list:
         print("\n".join(table.list_rows()))
         return 0

@@ -68,6 +68,8 @@ def test_registered_row_set(rows):
     assert "td3 updates plain" not in names  # the plain reference is a test oracle (issue 18)
     assert any(n.startswith("bridge") for n in names)
     assert any(n.startswith("node latency") for n in names)
+    assert {"e2e latency p50 no stall", "e2e latency p99 stalled viewer",
+            "td3 update / matmul floor", "td3 update / matmul floor bf16"} <= set(names)
     assert not any(n.startswith("time to policy") for n in names)
     table.ROWS[:] = []
     suite.register_all(train=True, train_ros=True, seeds=(0, 1))
@@ -81,3 +83,35 @@ def test_bench_pipeline_runs():
 
     r = bench_pipeline(n=300, warmup=20)
     assert r["n"] == 300 and 0 < r["p50_ms"] <= r["p99_ms"] <= r["max_ms"]
+
+
+def test_course_table_rows_columns_and_cells():
+    """python -m benchmarks --course: a row per condition (both generators, shipped, held-out,
+    gates off their survey, the second plant), a column per controller, the same seeds."""
+    from benchmarks import course
+
+    labels = [c[0] for c in course.conditions()]
+    for want in ("random 5-gate (wide)", "random 10-gate (v1)", "shipped hairpin",
+                 "held-out heldout_loop10", "random 5-gate, gates off survey, surveyed only",
+                 "random 5-gate, gates off survey, revealed within 1.5 m",
+                 "random 5-gate, second plant"):
+        assert want in labels
+    t = course.CourseTable(episodes=4, verbose=False)
+    t.controllers = lambda: [(n, c) for n, c in course.CourseTable.controllers(t) if "pd" in n]
+    names, rows = t.measure()
+    assert names == ["pd (chained)"] and [r[0] for r in rows] == labels
+    by = dict(rows)
+    assert by["shipped hairpin"][0]["completion_pct"] == 100.0  # the PD flies the shipped course
+    assert by["random 10-gate (wide)"][0]["completion_pct"] < 100.0
+    text = course.format_table(names, rows, 4)
+    assert text.splitlines()[0].endswith("| pd (chained) |")
+    assert "| shipped hairpin | **100.0 %**; no failures; lap x" in text
+
+
+def test_course_table_bad_arguments_exit_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        suite.main(["--course", "--course-episodes", "0"])
+    assert e.value.code == 2
+    assert suite.main(["--course", "--course-policy", "/nonexistent/actor.tflite",
+                       "--course-episodes", "2"]) == 2
+    assert "/nonexistent/actor.tflite: no such file" in capsys.readouterr().err

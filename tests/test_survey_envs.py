@@ -117,3 +117,23 @@ def test_off_by_default():
     env = GateCourseEnv(course=load_course("hairpin"))
     env.reset(seed=0)
     assert env.course is env.survey_course
+
+
+def test_the_lockstep_node_and_evaluate_take_it_from_the_sim_config(tmp_path):
+    """The lockstep node's env is built on its ``~sim_config``; ``evaluate --sim`` and the
+    rollouts fly the same SimConfig: the gate keys carry through both."""
+    from gate_sim.ros.sim_params import read_params
+    from gate_td3.rollouts import run_episodes
+
+    path = tmp_path / "survey.yaml"
+    path.write_text("gate_sim:\n  gate_offset_m: 0.15\n  gate_offset_yaw_rad: 0.2\n")
+    params = read_params(lambda name, default: str(path) if name == "sim_config" else default)
+    assert params.config.gate_offsets is not None
+    env = GateCourseEnv(course="hairpin", config=params.config)
+    env.reset(seed=0)
+    assert env.course.gates != env.survey_course.gates
+    off = {"gate_offset_m": 0.15, "gate_offset_yaw_rad": 0.2}
+    a = run_episodes(steer, 8, seed=5, task="hairpin", sim=off)
+    b = run_episodes(steer, 8, seed=5, task="hairpin")
+    assert [c.gates for c in a["courses"]] != [c.gates for c in b["courses"]]
+    assert all(c.name == "hairpin" for c in a["courses"])

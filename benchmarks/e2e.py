@@ -49,7 +49,6 @@ def _inner(path, workspace, span_s):
 
 
 def _measure(span_s):
-    import rosgraph
     import rospy
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from std_msgs.msg import String
@@ -57,11 +56,7 @@ def _measure(span_s):
     from gate_policy import latency_probe as lp
     from gate_sim.ros import interface
 
-    deadline = time.monotonic() + 30.0
-    while not rosgraph.is_master_online():
-        if time.monotonic() > deadline:
-            raise RuntimeError("no master in the namespace")
-        time.sleep(0.2)
+    lp.wait_for_master()
     rospy.init_node("bench_e2e", disable_signals=True)
     state = [None]
     rospy.Subscriber("/%s/state" % interface.POLICY_NODE_NAME, String,

@@ -71,18 +71,13 @@ def _write(path, res):
 
 
 def _measure():
-    import rosgraph
     import rospy
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from std_msgs.msg import Empty, String
 
     from gate_sim.ros import interface
 
-    deadline = time.monotonic() + 30.0
-    while not rosgraph.is_master_online():
-        if time.monotonic() > deadline:
-            raise RuntimeError("no master in the namespace")
-        time.sleep(0.2)
+    lp.wait_for_master()
     rospy.init_node("flight_stall_check", disable_signals=True)
     lock = threading.Lock()
     states = []

@@ -173,6 +173,18 @@ def cap_namespace(tcp_mem=CAPPED_TCP_MEM):
     os.environ.pop("ROS_HOSTNAME", None)
 
 
+def wait_for_master(timeout=30.0):
+    """Wait for the ROS master (``rosgraph.is_master_online``), RuntimeError after ``timeout``."""
+    import rosgraph
+
+    deadline = time.monotonic() + timeout
+    while not rosgraph.is_master_online():
+        if time.monotonic() > deadline:
+            raise RuntimeError("no ROS master at %s after %.0f s"
+                               % (os.environ.get("ROS_MASTER_URI"), timeout))
+        time.sleep(0.2)
+
+
 def launch_flight(args, workspace=None):
     """``roslaunch gate_bringup flight.launch ARGS`` (output to the log), in this workspace or,
     with ``workspace``, in that checkout's (``WORKSPACE/scripts/env.sh`` sourced first: another

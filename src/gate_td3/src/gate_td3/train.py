@@ -15,8 +15,6 @@ import signal
 import sys
 import time
 
-import yaml
-
 from . import run_folder
 from .backends import BACKENDS, make_backend
 from .checkpoints import load_checkpoint, save_checkpoint
@@ -80,17 +78,12 @@ def resolve_config(args) -> TrainConfig:
 
 def load_sim_overrides(path):
     """gate_sim config keys from a YAML file (optionally under ``gate_sim:``), validated."""
-    from gate_sim.core.sim_config import SimConfig
+    from gate_sim.core.sim_config import SimConfig, read_overrides
 
     try:
-        with open(path) as f:
-            data = yaml.safe_load(f) or {}
-    except (OSError, yaml.YAMLError) as e:
-        raise RunError("cannot read --sim-config %s: %s" % (path, e))
-    if isinstance(data, dict) and isinstance(data.get("gate_sim"), dict):
-        data = data["gate_sim"]
-    if not isinstance(data, dict):
-        raise RunError("--sim-config %s: expected a mapping of gate_sim config keys" % path)
+        data = read_overrides(path, "--sim-config")
+    except ValueError as e:
+        raise RunError(str(e))
     SimConfig.from_dict(data)  # unknown keys / bad values raise ValueError naming them
     return data
 

@@ -268,18 +268,9 @@ def plant_overrides(arg):
     if text in NAMED_PLANTS:
         out = dict(NAMED_PLANTS[text])
     elif text.endswith((".yaml", ".yml")) or os.sep in text or os.path.isfile(text):
-        import yaml  # local: only needed for files
+        from .sim_config import read_overrides
 
-        try:
-            with open(text) as f:
-                data = yaml.safe_load(f) or {}
-        except (OSError, yaml.YAMLError) as e:
-            raise ValueError("plant file %s cannot be read: %s" % (text, e))
-        if isinstance(data, dict) and isinstance(data.get("gate_sim"), dict):
-            data = data["gate_sim"]
-        if not isinstance(data, dict):
-            raise ValueError("plant file %s: expected a mapping of gate_sim config keys" % text)
-        out = dict(data)
+        out = read_overrides(text, "plant file")
     else:
         raise ValueError("plant %r is neither a named plant (%s) nor a YAML file"
                          % (text, ", ".join(sorted(NAMED_PLANTS))))

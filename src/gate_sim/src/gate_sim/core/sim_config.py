@@ -327,13 +327,23 @@ class SimConfig:
     @classmethod
     def from_yaml(cls, path: str, base: "Optional[SimConfig]" = None):
         """Load overrides from a YAML file (a mapping, optionally under a ``gate_sim`` key)."""
-        import yaml  # local: only needed for files
+        return cls.from_dict(read_overrides(path), base=base)
 
+
+def read_overrides(path, what="gate_sim config file"):
+    """The gate_sim config keys of a YAML file: a mapping, optionally under ``gate_sim:``
+    (not yet validated: :meth:`SimConfig.from_dict` does that). ValueError naming ``what`` and
+    the file when it cannot be read or holds no mapping."""
+    import yaml  # local: only needed for files
+
+    try:
         with open(path) as f:
             data = yaml.safe_load(f) or {}
-        if not isinstance(data, dict):
-            raise ValueError("%s: expected a mapping of gate_sim config keys" % path)
-        if "gate_sim" in data and isinstance(data["gate_sim"], dict):
-            data = data["gate_sim"]
-        return cls.from_dict(data, base=base)
+    except (OSError, yaml.YAMLError) as e:
+        raise ValueError("%s %s cannot be read: %s" % (what, path, e))
+    if isinstance(data, dict) and isinstance(data.get("gate_sim"), dict):
+        data = data["gate_sim"]
+    if not isinstance(data, dict):
+        raise ValueError("%s %s: expected a mapping of gate_sim config keys" % (what, path))
+    return dict(data)
 

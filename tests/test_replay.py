@@ -41,12 +41,52 @@ def test_replay_writes_a_gif(tmp_path, renderer, capsys):
     assert "wrote" in capsys.readouterr().out
 
 
-def test_replay_episode_to_the_end_and_action_repeat():
+def _alternating():
+    """A policy whose decisions alternate, so that holding each one 5 periods flies another
+    trajectory than deciding every period; it keeps the observations it was given."""
     seen = []
-    res = replay.run_episode(lambda obs: np.array([1.0, 0.0, 0.0, 0.0]), action_repeat=5, seed=2,
-                             renderer="light", frame_every=25, on_frame=seen.append)
-    assert res["outcome"] in ("success", "gate_crash", "ground_crash", "out_of_bounds", "timeout")
-    assert res["frames"] == len(seen) >= 2 and res["steps"] > 0
+
+    def policy(obs):
+        seen.append(np.array(obs, copy=True))
+        return np.array([1.0, 0.0, 0.0, 0.0]) if len(seen) % 2 else np.array([0.2, 0.5, -0.3, 0.4])
+
+    return policy, seen
+
+
+def _reference_episode(repeat, seed):
+    """The same episode flown on a bare GateFlightEnv, each decision held ``repeat`` periods:
+    (outcome, steps, return, observations the decisions were made on)."""
+    from gate_sim.envs.env import GateFlightEnv
+
+    policy, seen = _alternating()
+    env = GateFlightEnv(stochastic=True)
+    obs, _ = env.reset(seed=seed)
+    steps, ret = 0, 0.0
+    while True:
+        action = np.asarray(policy(obs), dtype=np.float32)  # as the replay hands it on
+        for _ in range(repeat):
+            obs, reward, term, trunc, info = env.step(action)
+            steps, ret = steps + 1, ret + reward
+            if term or trunc:
+                return info["outcome"], steps, ret, seen
+
+
+def test_replay_episode_to_the_end_and_action_repeat():
+    """The replayed episode is the env's own episode at that action repeat: same outcome, length
+    and return, one decision every 5 periods, frames every 25 periods plus the first and last."""
+    frames = []
+    policy, decided_on = _alternating()
+    res = replay.run_episode(policy, action_repeat=5, seed=2, renderer="light", frame_every=25,
+                             on_frame=frames.append)
+    outcome, steps, ret, ref_obs = _reference_episode(5, seed=2)
+    assert (res["outcome"], res["steps"]) == (outcome, steps)
+    assert res["return"] == pytest.approx(ret, rel=1e-6)
+    assert len(decided_on) == -(-steps // 5)  # one decision per 5 periods, the last one cut short
+    np.testing.assert_array_equal(np.array(decided_on), np.array(ref_obs))
+    assert res["frames"] == len(frames) == 2 + (steps - 1) // 25
+    assert res["time_s"] == pytest.approx(steps * 0.02)
+    # holding the decisions matters: deciding every period flies another episode
+    assert _reference_episode(1, seed=2)[1:3] != (steps, ret)
 
 
 def test_replay_max_steps_cuts_a_held_action():

@@ -57,7 +57,16 @@ def test_course_preset_trains_and_reports_course_metrics(course_run):
     last = rows[-1]
     # selection reads success = completion and time = lap time
     assert float(last["eval_success_pct"]) == float(last["eval_completion_pct"])
-    assert float(last["eval_gates_passed_mean"]) >= 0.0
+    # the evaluation's own figures agree: 10 episodes on 5-gate courses, each one ends one way,
+    # a finished course passed its 5 gates, gates passed / gates % is the mean over 5
+    ev = {k[len("eval_"):]: float(v) for k, v in last.items() if k.startswith("eval_")}
+    assert ev["episodes"] == 10
+    assert sum(ev[o + "_pct"] for o in ("finished", "gate_crash", "ground_crash",
+                                        "out_of_bounds", "timeout")) == pytest.approx(100.0)
+    assert ev["completion_pct"] == ev["finished_pct"]
+    assert 5 * ev["completion_pct"] / 100 <= ev["gates_passed_mean"] <= 5
+    assert ev["gates_passed_mean"] == pytest.approx(5 * ev["gate_completion_pct"] / 100)
+    assert ev["gates_passed_mean"] * 10 == pytest.approx(round(ev["gates_passed_mean"] * 10))
     summary = json.loads((run_dir / "summary.json").read_text())
     rep = summary["exported_report"]
     assert rep["episodes"] == 10 and "completion_pct" in rep and "gates_passed_mean" in rep

@@ -102,7 +102,14 @@ def test_tiny_sweep_reports_failed_and_killed_trials_and_resumes(tmp_path):
     assert set(rows) == {("default", 0), ("default", 1), ("paper", 0), ("paper", 1)}
     ok = rows[("default", 0)]
     assert ok["status"] == "ok" and ok["error"] == "", ok
-    assert float(ok["best_success_pct"]) >= 0.0 and int(ok["steps"]) > 0
+    # the row is the run folder's own record: best / final of its evaluations, its steps
+    with open(out / "runs" / "default-seed0" / "progress.csv", newline="") as f:
+        progress = list(csv.DictReader(f))
+    succ = [float(r["eval_success_pct"]) for r in progress]
+    assert float(ok["best_success_pct"]) == max(succ), (ok, succ)
+    assert float(ok["final_success_pct"]) == succ[-1], (ok, succ)
+    run_summary = json.loads((out / "runs" / "default-seed0" / "summary.json").read_text())
+    assert int(ok["steps"]) == run_summary["steps"] > 0
     assert 0.0 < float(ok["wall_s"]) < 60.0
     assert Path(ok["run_dir"]) == out / "runs" / "default-seed0"
     for name in ("config.yaml", "progress.csv", "summary.json", "actor.pt", "checkpoint.pt"):
@@ -180,7 +187,7 @@ def test_parse_seeds():
 
 def test_collect_run_time_to_95_uses_full_evaluations_only(tmp_path):
     (tmp_path / "config.yaml").write_text("train: {eval_episodes: 1000, target_success: 0.95}\n")
-    rows = [(10, 96.0, 200), (20, 95.5, 1000), (30, 94.0, 1000), (40, 99.0, 1000)]
+    rows = [(10, 96.0, 200), (20, 95.5, 1000), (30, 99.0, 1000), (40, 94.0, 1000)]
     with open(tmp_path / "progress.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["wall_s", "steps", "eval_success_pct", "eval_episodes",
@@ -189,7 +196,7 @@ def test_collect_run_time_to_95_uses_full_evaluations_only(tmp_path):
             w.writerow([t, t * 100, s, n, 3.5])
     r = sweep.collect_run(str(tmp_path))
     assert r["time_to_95_s"] == 20  # the 200-episode screen at 10 s does not count
-    assert r["best_success_pct"] == 99.0 and r["final_success_pct"] == 99.0
+    assert r["best_success_pct"] == 99.0 and r["final_success_pct"] == 94.0
     assert r["min_full_success_after_95_pct"] == 94.0
     assert r["steps"] == 4000 and r["final_time_to_gate_s"] == 3.5
 

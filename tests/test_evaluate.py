@@ -136,7 +136,28 @@ def test_sweeps_tiny(tmp_path, capsys):
         | {("latency_ms", ms) for ms in (0, 20, 40, 60, 80, 100)} \
         | {("noise_scale", k) for k in (0.0, 1.0, 2.0, 3.0)}
     assert got == want
-    assert all(r["episodes"] == "4" and 0 <= float(r["success_pct"]) <= 100 for r in rows)
+    # each point is the controller flown at that setting: the same figures as evaluating PD
+    # (with the gains file) on those 4 seeds with the setting's overrides
+    from gate_td3.rollouts import evaluate_controller
+
+    pd_ctl = load_controller("pd", pd_gains=str(gains))
+    settings = {(sweep, float(x)): o for sweep, (_, ss) in SWEEPS.items() for _, x, o in ss}
+    want_rows = {}
+    for (sweep, x), overrides in settings.items():
+        ref = evaluate_controller(pd_ctl, 4, 10_000, True, dict(overrides))
+        want_rows[(sweep, x)] = [ref[k] for k in ("success_pct", "gate_crash_pct",
+                                                  "ground_crash_pct", "out_of_bounds_pct",
+                                                  "timeout_pct", "time_to_gate_mean_s")]
+    for r in rows:
+        assert r["episodes"] == "4"
+        got_row = [float(r[k]) for k in ("success_pct", "gate_crash_pct", "ground_crash_pct",
+                                         "out_of_bounds_pct", "timeout_pct",
+                                         "time_to_gate_mean_s")]
+        np.testing.assert_allclose(got_row, want_rows[(r["sweep"], float(r["value"]))],
+                                   rtol=1e-6, err_msg=str(r))
+    # and the settings matter: a 100 ms command latency or 2x time constants fly other episodes
+    assert want_rows[("latency_ms", 100.0)] != want_rows[("latency_ms", 0.0)]
+    assert want_rows[("tau_scale", 2.0)] != want_rows[("tau_scale", 1.0)]
     md = (out_dir / "sweeps.md").read_text()
     for sweep in SWEEPS:
         assert "### %s" % sweep in md

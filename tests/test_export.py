@@ -299,9 +299,31 @@ def test_loader_is_python38_numpy_only():
             assert name.split(".")[0] in allowed, name
 
 
-def test_bench_inference(exported):
-    us = bench_inference(exported["path"], n=500)
-    assert 0.0 < us < 10_000.0
+def test_bench_inference(exported, monkeypatch):
+    """bench_inference times ``n`` real policy calls after ``warmup`` untimed ones and returns
+    the mean in microseconds (a fake clock: no timing thresholds)."""
+    import types
+
+    from gate_policy import tflite_policy as tp
+
+    calls, clock = [], iter([2.0, 2.5])  # the timed loop starts at 2.0 s and ends at 2.5 s
+    real_call = tp.TFLitePolicy.__call__
+
+    def counting_call(self, obs):
+        calls.append(np.array(obs, copy=True))
+        return real_call(self, obs)
+
+    monkeypatch.setattr(tp.TFLitePolicy, "__call__", counting_call)
+    monkeypatch.setattr(tp, "time", types.SimpleNamespace(perf_counter=lambda: next(clock)))
+    us = bench_inference(exported["path"], n=300, warmup=20)
+    assert us == pytest.approx(0.5 / 300 * 1e6)
+    assert len(calls) == 320  # warm-up included, each call through the validating policy
+    obs = np.array(calls)
+    assert obs.shape == (320, 8) and np.all(np.abs(obs) <= 1.0)
+    timed = obs[20:]
+    np.testing.assert_array_equal(timed[:20], obs[:20])  # the same observations, from the first
+    np.testing.assert_array_equal(timed[256:], timed[:44])  # 256 of them, cycled
+    assert len(np.unique(timed[:256], axis=0)) == 256
 
 
 # ------------------------------------------------------------------------------ tflite-runtime 2.14

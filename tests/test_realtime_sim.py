@@ -24,10 +24,7 @@ TS = spec.TS_S
     {"stochastic": True, "latency_steps_min": 1, "latency_steps_max": 3},
 ])
 def test_same_trajectory_as_the_env(overrides):
-    try:
-        cfg = SimConfig.from_dict(overrides)
-    except ValueError as e:  # a core without command latency
-        pytest.skip(str(e))
+    cfg = SimConfig.from_dict(overrides)
     env = GateFlightEnv(config=cfg)
     obs, _ = env.reset(seed=7)
     state, key = start_state(cfg, GATE, seed=7)

@@ -69,7 +69,10 @@ class TestSimTrain(unittest.TestCase):
         self.assertGreaterEqual(summary["steps"], self.steps)
         with open(os.path.join(self.run_dir, "actor.json")) as f:
             meta = json.load(f)
-        self.assertIn("backend", json.dumps(meta))
+        # the exported actor records the run it came from: trained through the ROS bridge
+        self.assertEqual(meta["training_config"]["backend"], "ros")
+        self.assertEqual(meta["training_config"]["seed"], 3)
+        self.assertGreaterEqual(meta["training_config"]["steps"], 1)
 
 
 if __name__ == "__main__":

@@ -11,9 +11,34 @@ for _src in sorted((Path(__file__).resolve().parents[1] / "src").glob("*/src")):
         sys.path.append(str(_src))
 
 
+#: test modules that could not import the workspace: [(nodeid, missing module)]
+_WORKSPACE_MISSING = []
+
+
+def pytest_collectreport(report):
+    """A test module whose import fails on a workspace module (not built, not sourced) is a
+    collection error, which fails the run; note it, so the summary says what to do."""
+    import re
+
+    from workspace import WORKSPACE_MODULES
+
+    if not report.failed:
+        return
+    m = re.search(r"No module named '([\w.]+)'", str(report.longrepr))
+    if m and m.group(1).split(".")[0] in WORKSPACE_MODULES:
+        _WORKSPACE_MISSING.append((report.nodeid, m.group(1)))
+
+
 def pytest_terminal_summary(terminalreporter):
-    """Say which Python 3.8 check of the vehicle-side code ran (tests/test_python38.py)."""
+    """Say which Python 3.8 check of the vehicle-side code ran (tests/test_python38.py), and
+    which test modules failed for want of the workspace."""
     import importlib.util
+
+    from workspace import HOW
+
+    for nodeid, name in _WORKSPACE_MISSING:
+        terminalreporter.write_line("FAILED (workspace): %s cannot import %s: %s"
+                                    % (nodeid, name, HOW), red=True)
 
     spec = importlib.util.spec_from_file_location(
         "_py38", str(Path(__file__).parent / "test_python38.py"))

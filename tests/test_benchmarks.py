@@ -1,6 +1,7 @@
 """The benchmark package (``python -m benchmarks``, ``make bench``) at tiny scale: rows run and
 register, optional rows skip cleanly, the full row set, and the node-latency pipeline."""
 import pytest
+from workspace import require
 
 from benchmarks import sim, suite, table
 
@@ -76,7 +77,7 @@ def test_registered_row_set(rows):
 
 
 def test_bench_pipeline_runs():
-    pytest.importorskip("geometry_msgs")
+    require("geometry_msgs")
     from benchmarks.latency import bench_pipeline
 
     r = bench_pipeline(n=300, warmup=20)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from workspace import require
 
 from gate_policy.controllers import (
     SINGLE_GATE_NEXT,
@@ -26,8 +27,8 @@ OBS = np.array([[-3.0, 0.4, -0.2, 0.3, 0.0, 0.0, 0.0, 0.0],
 @pytest.fixture(scope="session")
 def actor_tflite(tmp_path_factory):
     """``(path, metadata)`` of a random actor exported with training_config.action_repeat 4."""
-    pytest.importorskip("torch")
-    export = pytest.importorskip("gate_td3.export")
+    require("torch")
+    export = require("gate_td3.export")
     import torch
 
     from gate_td3.networks import Actor
@@ -139,8 +140,8 @@ def test_action_repeat_from_metadata():
 @pytest.fixture(scope="session")
 def actor12_tflite(tmp_path_factory):
     """``(path, metadata)`` of a random 12-input (course) actor, action_repeat 5."""
-    pytest.importorskip("torch")
-    export = pytest.importorskip("gate_td3.export")
+    require("torch")
+    export = require("gate_td3.export")
     import torch
 
     from gate_td3.networks import Actor

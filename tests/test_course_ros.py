@@ -15,6 +15,7 @@ import sys
 import numpy as np
 import pytest
 from flight_helpers import in_control
+from workspace import require, require_executable
 
 from gate_sim.core import frames, spec
 from gate_sim.core.course_file import load_course
@@ -136,12 +137,10 @@ def test_course_param_read_and_validated(tmp_path):
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
 def test_bad_course_exits_2_before_anything_runs(tmp_path, mode):
     """Needs a ROS master for rospy.init_node: started here on a free port."""
-    pytest.importorskip("rospy")
-    import shutil
+    require("rospy")
     import socket
 
-    if shutil.which("rosmaster") is None:
-        pytest.skip("rosmaster not installed")
+    require_executable("rosmaster")
     s = socket.socket()
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -167,7 +166,7 @@ def test_bad_course_exits_2_before_anything_runs(tmp_path, mode):
 
 # -- markers -------------------------------------------------------------------------------------
 def test_course_markers_all_gates_target_highlighted():
-    pytest.importorskip("visualization_msgs")
+    require("visualization_msgs")
     from gate_sim.ros import markers
 
     course = load_course("hairpin")
@@ -204,7 +203,7 @@ def test_course_markers_all_gates_target_highlighted():
 
 
 def test_single_gate_markers_unchanged():
-    pytest.importorskip("visualization_msgs")
+    require("visualization_msgs")
     from gate_sim.core.frames import GatePose
     from gate_sim.ros import markers
 

@@ -22,8 +22,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from workspace import require
 
-pytest.importorskip("roslaunch")
+require("roslaunch")
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / "src" / "gate_bringup" / "launch"

@@ -4,8 +4,9 @@ import os
 
 import numpy as np
 import pytest
+from workspace import require
 
-rosbag = pytest.importorskip("rosbag")
+rosbag = require("rosbag")
 import rospy  # noqa: E402
 from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Int32, String  # noqa: E402

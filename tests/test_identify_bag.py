@@ -16,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from workspace import require
 
-rosbag = pytest.importorskip("rosbag")
+rosbag = require("rosbag")
 import rospy  # noqa: E402
 from geometry_msgs.msg import TwistStamped  # noqa: E402
 
@@ -150,7 +151,7 @@ def run_identify(*args):
 @pytest.mark.parametrize("tau,delay", [((0.35, 0.35, 0.12, 0.09), 2),
                                        ((0.40, 0.40, 0.10, 0.10), 0)])
 def test_identify_recovers_gate_sim_tau_and_delay(tmp_path, tau, delay):
-    yaml = pytest.importorskip("yaml")
+    yaml = require("yaml")
     # (gate vx and vy taus are equal: the yawed gate then does not couple world vx and vy)
     rec = fly(tau, delay, st.StepTestParams(auto_offboard=True, auto_arm=True, **FAST))
     assert rec.core.state == st.DONE and rec.states[-1][2] == "AUTO.LOITER", rec.core.events

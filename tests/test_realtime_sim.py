@@ -7,6 +7,7 @@ once), and never sinks below the floor.
 import numpy as np
 import pytest
 from flight_helpers import in_control
+from workspace import require
 
 from gate_sim.core import frames, spec
 from gate_sim.core.frames import GatePose
@@ -144,7 +145,7 @@ def test_start_pose_and_seeded_draw():
 
 
 def test_markers_and_px4_defaults():
-    pytest.importorskip("visualization_msgs")
+    require("visualization_msgs")
     from gate_sim.ros.markers import marker_array
 
     arr = marker_array(GATE, spec.BOUNDS_M, "world", (np.array([0.0, 0.0, 1.0]), 0.3))

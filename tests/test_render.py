@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from workspace import require
 
 from gate_sim.core import spec
 from gate_sim.envs import render, render_ursina
@@ -220,7 +221,7 @@ def test_rviz_config_parses_and_shows_the_topics():
 
 
 def test_rviz_launch_static_checks():
-    pytest.importorskip("roslaunch")
+    require("roslaunch")
     import roslaunch.config
     import roslaunch.rlutil
     import roslaunch.xmlloader
@@ -248,7 +249,7 @@ def test_rviz_launch_static_checks():
 
 
 def test_cmd_vel_marker_arrow():
-    pytest.importorskip("visualization_msgs.msg")
+    require("visualization_msgs.msg")
     from geometry_msgs.msg import PoseStamped, TwistStamped
     from visualization_msgs.msg import Marker
 

@@ -7,8 +7,9 @@ import threading
 import time
 
 import pytest
+from workspace import require
 
-pytest.importorskip("rospy")
+require("rospy")
 
 from gate_sim.ros.publishers import DirectFirstConnection, install  # noqa: E402
 

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from workspace import require
 
 from gate_sim.core import spec
 from gate_sim.core.sim_config import SimConfig
@@ -250,7 +251,7 @@ def test_sim_overrides_build_a_valid_config():
 
 
 def test_yaml_text_round_trip():
-    yaml = pytest.importorskip("yaml")
+    yaml = require("yaml")
     ov = {"tau_nominal_s": [0.41, 0.39, 0.11, 0.09], "tau_low_s": [0.35, 0.35, 0.1, 0.08],
           "tau_high_s": [0.45, 0.45, 0.12, 0.1], "latency_steps_min": 1, "latency_steps_max": 2}
     data = yaml.safe_load(sysid.yaml_text(ov, ["a comment"]))

@@ -22,6 +22,28 @@ run_logged() {
     fi
 }
 
+# /usr/bin/python3 >= 3.11: the venv is made from it (Debian's rospy must stay visible) and the
+# training pins (numpy 2.4.6, torch 2.13) need 3.11. Checked before apt runs (where it exists)
+# and again after (Debian 12's apt packages bring it).
+check_python() {
+    if [[ ! -x /usr/bin/python3 ]]; then
+        [[ ${1:-} == maybe ]] && return 0
+        die "/usr/bin/python3 is missing: install Debian 12's python3 (3.11; sudo apt-get install python3 python3-venv)"
+    fi
+    local v
+    v="$(/usr/bin/python3 -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
+    if ! /usr/bin/python3 -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
+        die "/usr/bin/python3 is Python $v; bootstrap needs >= 3.11 (the venv is made from the" \
+            "system Python, whose rospy it uses, and numpy 2.4.6 / torch 2.13 need 3.11). Use" \
+            "Debian 12 or newer, or on an older system (Ubuntu 20.04 with ROS Noetic: Python 3.8)" \
+            "the workstation image: docker build -f docker/workstation.Dockerfile ."
+    fi
+    say "python: /usr/bin/python3 is Python $v"
+    python_checked=1
+}
+python_checked=0
+check_python maybe
+
 # ROS 1 Noetic-era Debian 12 packages (used only where /opt/ros/noetic is absent).
 APT_PACKAGES=(
     ros-core-dev python3-rospy python3-roslaunch python3-rostest python3-rosbag
@@ -68,6 +90,7 @@ if ! command -v xvfb-run >/dev/null 2>&1; then
 fi
 
 # --- 2. venv ------------------------------------------------------------------------------
+[[ $python_checked == 1 ]] || check_python
 if [[ ! -x "$VENV/bin/python" ]] || ! grep -qs '^include-system-site-packages *= *true' "$VENV/pyvenv.cfg"; then
     say "venv: creating .venv (/usr/bin/python3, --system-site-packages)"
     /usr/bin/python3 -m venv --clear --system-site-packages "$VENV"
@@ -78,10 +101,10 @@ PY="$VENV/bin/python"
 req_stamp="$VENV/.requirements.sha256"
 req_hash="$( { sha256sum requirements.txt requirements-render.txt; "$PY" -c 'import sys; print(sys.version)'; } | sha256sum | cut -d' ' -f1)"
 if [[ $FORCE == 1 || ! -f $req_stamp || $(<"$req_stamp") != "$req_hash" ]]; then
-    torch_pin="$(grep -E '^torch==' requirements.txt | head -n1 | tr -d '[:space:]')"
-    [[ -n $torch_pin ]] || die "requirements.txt has no torch==... pin"
-    say "pip: installing $torch_pin (CPU wheel from /opt/wheels), then requirements.txt (minutes on a fresh venv)"
-    run_logged pip-torch "$PY" -m pip install --disable-pip-version-check "$torch_pin"
+    # torch first, the CPU build (a local wheel, TORCH_INDEX_URL or PyTorch's CPU index: it
+    # says which before downloading); requirements.txt's pin is then satisfied
+    "$ROOT/scripts/install_torch.sh" "$PY"
+    say "pip: requirements.txt and requirements-render.txt (minutes on a fresh venv)"
     run_logged pip-requirements "$PY" -m pip install --disable-pip-version-check -r requirements.txt
     # The workstation also gets the render extras (Ursina scene, MP4 replay); the packages
     # themselves import them only when present, so the vehicle can do without.

@@ -16,7 +16,9 @@ import os
 import sys
 from typing import Dict, List, Optional
 
-#: The paper's milestones (/work/shared/paper/td3_fpv_gate.tex, "Training Results"), quoted:
+#: The paper's milestones (Thomas, Schroeder and Black, "Implementing TD3 to train a Neural Network
+#: to fly a Quadcopter through an FPV Gate", AIAA conference paper; README, "The paper"),
+#: section "Training Results", quoted:
 #: "training typically took a minimum of ~500e3 steps to reach a point of learning a policy that
 #: would successfully fly through the gate"
 PAPER_FIRST_SUCCESS_STEPS = 500_000

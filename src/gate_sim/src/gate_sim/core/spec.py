@@ -1,7 +1,8 @@
 """The task's fixed numbers, in one place: timing, limits, geometry and action scaling (SI units).
 
-Every package imports these; nothing else may restate them. Values: the paper
-(``shared/paper/td3_fpv_gate.tex``, "Gymnasium Environment"). State / observation (gate frame):
+Every package imports these; nothing else may restate them. Values: the paper (Thomas, Schroeder
+and Black, "Implementing TD3 to train a Neural Network to fly a Quadcopter through an FPV Gate";
+README, "The paper"), section "Gymnasium Environment". State / observation (gate frame):
 ``[x, y, z, yaw, vx, vy, vz, yaw_rate]`` (m, rad, m/s, rad/s); action: ``[vx, vy, vz, yaw_rate]``
 normalised to [-1, 1].
 """

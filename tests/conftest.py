@@ -34,8 +34,10 @@ def pytest_terminal_summary(terminalreporter):
     which test modules failed for want of the workspace."""
     import importlib.util
 
-    from workspace import HOW
+    from workspace import HOW, SUMMARY_LINES
 
+    for line in SUMMARY_LINES:
+        terminalreporter.write_line(line)
     for nodeid, name in _WORKSPACE_MISSING:
         terminalreporter.write_line("FAILED (workspace): %s cannot import %s: %s"
                                     % (nodeid, name, HOW), red=True)

@@ -3,7 +3,9 @@
 
 The conversion takes a few seconds, so one export is shared by the module. The last tests build
 (once, cached at ``<repo>/.venv-tflite``) a venv with the Raspberry Pi's runtime,
-tflite-runtime 2.14 with numpy 1.26, and run the loader there.
+tflite-runtime 2.14, and run the loader there: on the Pi image's Python 3.8 with numpy 1.24.4
+where a Python 3.8 interpreter is found, else on /usr/bin/python3 with numpy 1.26.4 (the test
+summary says which). Offline, the venv cannot be built: the test fails and says how to build it.
 """
 import ast
 import datetime
@@ -330,7 +332,25 @@ def test_bench_inference(exported, monkeypatch):
 
 SYSTEM_PYTHON = "/usr/bin/python3"
 TFLITE_VENV = REPO / ".venv-tflite"
-TFLITE_REQUIREMENTS = ("tflite-runtime==2.14.0", "numpy==1.26.4")
+TFLITE_RUNTIME = "tflite-runtime==2.14.0"
+#: the Pi image's (docker/pi.Dockerfile): Python 3.8 and numpy 1.24.4, the last for 3.8
+PI_NUMPY = "1.24.4"
+#: where no Python 3.8 is found: this machine's /usr/bin/python3 and the numpy of its wheels
+FALLBACK_NUMPY = "1.26.4"
+
+
+def pi_runtime():
+    """``(python, numpy version, words)`` of the Pi-runtime venv: the Pi image's Python 3.8 and
+    numpy 1.24.4 where a Python 3.8 interpreter is found (tests/test_python38.py's search),
+    else /usr/bin/python3 with numpy 1.26.4."""
+    from test_python38 import find_python38
+
+    py38 = find_python38()
+    if py38:
+        return py38, PI_NUMPY, "the Pi image's Python 3.8 (%s) + numpy %s" % (py38, PI_NUMPY)
+    return SYSTEM_PYTHON, FALLBACK_NUMPY, (
+        "no Python 3.8 found, so %s + numpy %s, not the Pi image's 3.8 + %s"
+        % (SYSTEM_PYTHON, FALLBACK_NUMPY, PI_NUMPY))
 
 
 def _clean_env(**extra):
@@ -347,33 +367,43 @@ def _run(cmd, timeout=900, **kw):
 
 @pytest.fixture(scope="module")
 def tflite_venv_python():
-    """Python of ``<repo>/.venv-tflite`` (made once from /usr/bin/python3; stamp-checked)."""
-    if not os.access(SYSTEM_PYTHON, os.X_OK):
-        pytest.fail("%s is needed to build the tflite-runtime venv and is missing" % SYSTEM_PYTHON)
-    version = _run([SYSTEM_PYTHON, "-c", "import sys; print(sys.version)"]).stdout.strip()
-    stamp_text = json.dumps({"python": SYSTEM_PYTHON, "version": version,
-                             "requirements": list(TFLITE_REQUIREMENTS)}, sort_keys=True)
+    """``(python, words)``: ``<repo>/.venv-tflite`` with tflite-runtime 2.14 (made once, from
+    :func:`pi_runtime`'s Python; stamp-checked, and a hand-built one with the right versions is
+    used as it is)."""
+    from workspace import SUMMARY_LINES, venv_build_failed
+
+    base, numpy_version, words = pi_runtime()
+    if not os.access(base, os.X_OK):
+        pytest.fail("%s is needed to build the tflite-runtime venv and is missing" % base)
+    requirements = (TFLITE_RUNTIME, "numpy==" + numpy_version)
+    version = _run([base, "-c", "import sys; print(sys.version)"]).stdout.strip()
+    stamp_text = json.dumps({"python": str(base), "version": version,
+                             "requirements": list(requirements)}, sort_keys=True)
     stamp = TFLITE_VENV / ".gate-stamp.json"
     python = TFLITE_VENV / "bin" / "python"
+    check = [python, "-c",
+             "import sys, tflite_runtime.interpreter, numpy, tflite_runtime as t; "
+             "assert sys.version == %r, sys.version; "
+             "assert t.__version__ == '2.14.0', t.__version__; "
+             "assert numpy.__version__ == %r, numpy.__version__" % (version, numpy_version)]
+    SUMMARY_LINES.append("Pi-runtime check (tflite-runtime 2.14, .venv-tflite): " + words)
     if stamp.is_file() and stamp.read_text() == stamp_text and python.exists():
-        return python
+        return python, words
+    if python.exists() and _run(check).returncode == 0:  # built by hand, as the message says
+        stamp.write_text(stamp_text)
+        return python, words
     if TFLITE_VENV.exists():
         shutil.rmtree(str(TFLITE_VENV))
-    steps = [
-        [SYSTEM_PYTHON, "-m", "venv", TFLITE_VENV],
-        [python, "-m", "pip", "install", "--no-input"] + list(TFLITE_REQUIREMENTS),
-        [python, "-c", "import tflite_runtime.interpreter, numpy; "
-                       "assert tflite_runtime.__version__ == '2.14.0', tflite_runtime.__version__;"
-                       "assert numpy.__version__ == '1.26.4', numpy.__version__"],
-    ]
+    how = ["%s -m venv %s" % (base, TFLITE_VENV),
+           "%s -m pip install %s" % (python, " ".join(requirements))]
+    steps = [[base, "-m", "venv", TFLITE_VENV],
+             [python, "-m", "pip", "install", "--no-input"] + list(requirements), check]
     for cmd in steps:
         res = _run(cmd)
         if res.returncode != 0:
-            pytest.fail("building %s failed at `%s` (rc %d):\n%s"
-                        % (TFLITE_VENV, " ".join(str(c) for c in cmd), res.returncode,
-                           res.stdout[-8000:]), pytrace=False)
+            venv_build_failed(TFLITE_VENV, cmd, res.stdout, how)
     stamp.write_text(stamp_text)
-    return python
+    return python, words
 
 
 PI_SCRIPT = r"""
@@ -424,7 +454,7 @@ def test_tflite_runtime_214_loads_export(exported, tflite_venv_python, tmp_path)
     request = {"model": str(exported["path"]), "obs": obs.astype(np.float64).tolist(),
                "corrupt": corrupt}
     res = subprocess.run(
-        [str(tflite_venv_python), "-s", "-c", PI_SCRIPT], input=json.dumps(request),
+        [str(tflite_venv_python[0]), "-s", "-c", PI_SCRIPT], input=json.dumps(request),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, universal_newlines=True, timeout=300,
         cwd=str(REPO), env=_clean_env(PYTHONPATH=str(REPO / "src" / "gate_policy" / "src")))
     assert res.returncode == 0, "Pi-side loader failed (rc %d):\n%s\n%s" % (
@@ -432,7 +462,11 @@ def test_tflite_runtime_214_loads_export(exported, tflite_venv_python, tmp_path)
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["interpreter_module"] == "tflite_runtime.interpreter"
     assert out["interpreter_class_module"].startswith("tflite_runtime")
-    assert out["tflite_runtime"] == "2.14.0" and out["numpy"] == "1.26.4"
+    python, numpy_version, words = pi_runtime()
+    print("Pi runtime: " + words)
+    assert out["tflite_runtime"] == "2.14.0" and out["numpy"] == numpy_version, out
+    want_python = _run([python, "-c", "import sys; print(sys.version.split()[0])"]).stdout.strip()
+    assert out["python"] == want_python, (out["python"], words)
     assert not out["torch_loaded"] and not out["has_ai_edge_litert"]
     got = np.array(out["outputs"])
     ref = torch_actions(exported["actor"], obs)

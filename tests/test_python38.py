@@ -105,15 +105,28 @@ def _run(cmd, timeout, **env):
 
 
 def _venv38(python38):
+    """``.venv38`` (Python 3.8 with PINS), built with pip once; stamp-checked, and a hand-built
+    one with the pinned versions is used as it is. Offline, the failure says so and how to
+    build it (workspace.venv_build_failed)."""
+    from workspace import venv_build_failed
+
     python = VENV38 / "bin" / "python"
     want = "\n".join((str(python38),) + PINS) + "\n"
     if python.is_file() and STAMP.is_file() and STAMP.read_text() == want:
         return python
+    check = [python, "-c", "import sys, numpy, pytest, yaml; assert sys.version_info[:2] == "
+             "(3, 8); assert [numpy.__version__, pytest.__version__, yaml.__version__] == %r"
+             % [p.split("==")[1] for p in PINS]]
+    if python.is_file() and _run(check, timeout=120).returncode == 0:  # built by hand
+        STAMP.write_text(want)
+        return python
+    how = ["%s -m venv --clear %s" % (python38, VENV38),
+           "%s -m pip install %s" % (python, " ".join(PINS))]
     for cmd in ([python38, "-m", "venv", "--clear", VENV38],
                 [python, "-m", "pip", "install", "--disable-pip-version-check", "-q", *PINS]):
         proc = _run(cmd, timeout=600)
         if proc.returncode != 0:
-            pytest.fail(f"building .venv38 failed: {' '.join(map(str, cmd))}\n{proc.stdout}")
+            venv_build_failed(VENV38, cmd, proc.stdout, how)
     STAMP.write_text(want)
     return python
 
@@ -164,8 +177,10 @@ def test_vehicle_code_under_python38():
             if Path(f).stem != "__init__"]
     proc = _run([python, "-c", IMPORT_ALL, *pure], timeout=300, PYTHONPATH=path)
     assert proc.returncode == 0, f"importing pure modules under Python 3.8 failed:\n{proc.stdout}"
-    proc = _run([python, "-m", "pytest", "-q", "-p", "no:cacheprovider", *TESTS_38],
-                timeout=600, PYTHONPATH=path)
+    # the bare 3.8 venv has numpy, pytest and PyYAML only, no ROS: a test that requires ROS
+    # skips there (workspace.BARE_VEHICLE_ENV), where in the workspace it would fail
+    proc = _run([python, "-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider", *TESTS_38],
+                timeout=600, PYTHONPATH=path, GATE_TESTS_BARE_VEHICLE_PY38="1")
     assert proc.returncode == 0, f"{' '.join(TESTS_38)} failed under Python 3.8:\n{proc.stdout}"
     passed = sum(int(n) for n in re.findall(r"(\d+) passed", proc.stdout))
     assert passed >= 1, f"no test ran under Python 3.8:\n{proc.stdout}"

@@ -7,6 +7,7 @@ once), and never sinks below the floor.
 import numpy as np
 import pytest
 from flight_helpers import in_control
+from workspace import require
 
 from gate_sim.core import frames, spec
 from gate_sim.core.frames import GatePose
@@ -27,10 +28,7 @@ TS = spec.TS_S
     dict(NAMED_PLANTS["mix"], stochastic=True, plant_first_order_prob=0.0),
 ])
 def test_same_trajectory_as_the_env(overrides):
-    try:
-        cfg = SimConfig.from_dict(overrides)
-    except ValueError as e:  # a core without command latency
-        pytest.skip(str(e))
+    cfg = SimConfig.from_dict(overrides)
     env = GateFlightEnv(config=cfg)
     obs, _ = env.reset(seed=7)
     state, key = start_state(cfg, GATE, seed=7)
@@ -150,7 +148,7 @@ def test_start_pose_and_seeded_draw():
 
 
 def test_markers_and_px4_defaults():
-    pytest.importorskip("visualization_msgs")
+    require("visualization_msgs")
     from gate_sim.ros.markers import marker_array
 
     arr = marker_array(GATE, spec.BOUNDS_M, "world", (np.array([0.0, 0.0, 1.0]), 0.3))

@@ -11,12 +11,11 @@ lsy_drone_racing's harder levels use the same defaults (0.15 m, 0.2 rad, 1.5 m).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Tuple
 
 import numpy as np
 
-from .course_file import Course, CourseError
 from .frames import GatePose
 
 #: Draws of one episode's real gates before :meth:`GateOffsets.draw` gives up.
@@ -77,12 +76,9 @@ class GateOffsets:
             d = rng.uniform(-1.0, 1.0, (course.n_gates, 4)) * b
             gates = tuple(GatePose(g.x + o[0], g.y + o[1], g.z + o[2], g.yaw + o[3])
                           for g, o in zip(course.gates, d))
-            try:
-                return Course(name=course.name, flight_volume=course.flight_volume,
-                              floor_z=course.floor_z, start=course.start, gates=gates,
-                              source="%s (off its survey)" % course.source,
-                              virtual_gate_m=course.virtual_gate_m)
-            except CourseError as e:
+            try:  # a new Course, validated (CourseError is a ValueError)
+                return replace(course, gates=gates, source="%s (off its survey)" % course.source)
+            except ValueError as e:
                 last = e
         raise ValueError("gate offsets %s m / %g rad: no valid real course of %s in %d draws "
                          "(last: %s)" % (list(self.offset_m), self.yaw_rad, course.name,

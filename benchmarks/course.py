@@ -82,8 +82,9 @@ OFF_SURVEY = {"gate_offset_m": 0.15, "gate_offset_yaw_rad": 0.2}
 def conditions():
     """The table's rows: ``(label, course argument, gate_sim overrides)``: random 5- and 10-gate
     courses of the wide generator and of issue 11's (``v1``), each shipped course, each
-    held-out course, and random 5-gate courses (wide) with the gates off their survey (surveyed
-    poses only / revealed within 1.5 m) and on the second plant."""
+    held-out course, and random 5-gate courses (wide, and v1: what today's ``course`` preset
+    trains on) with the gates off their survey (surveyed poses only / revealed within 1.5 m) and
+    on the second plant."""
     from gate_sim.core.course_file import held_out_courses, named_courses
     from gate_sim.core.plant import NAMED_PLANTS
 
@@ -92,11 +93,13 @@ def conditions():
             ("random 10-gate (v1)", "random:10:v1", {})]
     rows += [("shipped %s" % n, n, {}) for n in sorted(named_courses(held_out=False))]
     rows += [("held-out %s" % n, n, {}) for n in sorted(held_out_courses())]
-    rows += [("random 5-gate, gates off survey, surveyed only", "random:5",
-              dict(OFF_SURVEY, gate_reveal_m=0.0)),
-             ("random 5-gate, gates off survey, revealed within 1.5 m", "random:5",
-              dict(OFF_SURVEY, gate_reveal_m=1.5)),
-             ("random 5-gate, second plant", "random:5", dict(NAMED_PLANTS["second_order"]))]
+    for gen, arg in (("wide", "random:5"), ("v1", "random:5:v1")):
+        rows += [("random 5-gate (%s), gates off survey, surveyed only" % gen, arg,
+                  dict(OFF_SURVEY, gate_reveal_m=0.0)),
+                 ("random 5-gate (%s), gates off survey, revealed within 1.5 m" % gen, arg,
+                  dict(OFF_SURVEY, gate_reveal_m=1.5)),
+                 ("random 5-gate (%s), second plant" % gen, arg,
+                  dict(NAMED_PLANTS["second_order"]))]
     return rows
 
 

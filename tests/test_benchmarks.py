@@ -93,9 +93,9 @@ def test_course_table_rows_columns_and_cells():
 
     labels = [c[0] for c in course.conditions()]
     for want in ("random 5-gate (wide)", "random 10-gate (v1)", "shipped hairpin",
-                 "held-out heldout_loop10", "random 5-gate, gates off survey, surveyed only",
-                 "random 5-gate, gates off survey, revealed within 1.5 m",
-                 "random 5-gate, second plant"):
+                 "held-out heldout_loop10", "random 5-gate (wide), gates off survey, surveyed only",
+                 "random 5-gate (v1), gates off survey, revealed within 1.5 m",
+                 "random 5-gate (wide), second plant", "random 5-gate (v1), second plant"):
         assert want in labels
     t = course.CourseTable(episodes=4, verbose=False)
     t.controllers = lambda: [(n, c) for n, c in course.CourseTable.controllers(t) if "pd" in n]

@@ -17,6 +17,14 @@ publish_clock: true       # lockstep: publish /clock (sim time) for /use_sim_tim
 frame_id: world           # header.frame_id of pose and velocity
 course: ""                # race course (docs/course.md "ROS"): a shipped name, a course YAML file
                           # or random:N (drawn from seed); empty: the single gate (gate_x/y/z/yaw)
+drones: 1                 # lockstep: drones flown in lockstep, 1-64; 1: one drone on the topics
+                          # above; N > 1: drone i's topics below /drone_<i> (e.g.
+                          # /drone_3/mavros/setpoint_velocity/cmd_vel), its ~drone_<i>/reset and
+                          # ~drone_<i>/outcome, ~reset resets all; the clock advances once all N
+                          # commands of a period arrived
+drone_timeout: 5.0        # s: lockstep, drones > 1: wall time after a period's first command before
+                          # the node reports the drones whose command is missing (rosout error and
+                          # ~fault)
 
 # --- realtime mode only (the OptiTrack + PX4 stand-in, gate_sim/realtime_node.py) -----------------
 # start: [-5.0, 0.0, 0.5, 0.0]  # m, rad: world [x, y, z, yaw] (also a string "x, y, z, yaw");

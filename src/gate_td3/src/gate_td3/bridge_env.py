@@ -29,7 +29,14 @@ from gate_sim.core.frames import GatePose
 from gate_sim.core.reward import NONE, apply_timeout, episode_end
 from gate_sim.core.sim_config import SimConfig
 from gate_sim.envs.env import observation_space
-from gate_sim.ros.interface import CMD_TOPIC, SIM_NODE_NAME, VELOCITY_TOPIC, WORLD_FRAME, pose_topic
+from gate_sim.ros.interface import (
+    CMD_TOPIC,
+    SIM_NODE_NAME,
+    VELOCITY_TOPIC,
+    WORLD_FRAME,
+    in_ns,
+    pose_topic,
+)
 
 #: Default name of the gate_sim node (its service is ``<node>/reset``).
 DEFAULT_NODE = "/" + SIM_NODE_NAME
@@ -149,7 +156,9 @@ class GateBridgeEnv(gym.Env):
     def __init__(self, gate_x=0.0, gate_y=0.0, gate_z=0.0, gate_yaw=0.0, body="drone",
                  node=DEFAULT_NODE, config=None, timeout_s=DEFAULT_TIMEOUT_S, strict=False,
                  connect=True, frame_id=WORLD_FRAME, course=None, observation="gate",
-                 progress_weight=course_rules.PROGRESS_WEIGHT_PER_M):
+                 progress_weight=course_rules.PROGRESS_WEIGHT_PER_M, ns=""):
+        #: the drone's namespace on a many-drone node (``drone_<i>``; "": the one drone's names)
+        self.ns = str(ns)
         self.gate = GatePose(float(gate_x), float(gate_y), float(gate_z), float(gate_yaw))
         self.body = str(body)
         self.node = "/" + str(node).strip("/")
@@ -196,11 +205,12 @@ class GateBridgeEnv(gym.Env):
         self.last_world = np.zeros(spec.STATE_DIM)  #: the last world state
         self._frame_state = np.zeros(spec.STATE_DIM)  # ... in the course frame
         self.action_space = gym.spaces.Box(-1.0, 1.0, (spec.ACTION_DIM,), np.float32)
-        self.cmd_topic = CMD_TOPIC
-        self.pose_topic = pose_topic(self.body)
-        self.velocity_topic = VELOCITY_TOPIC
-        self.reset_service = self.node + "/reset"
-        self.outcome_topic = self.node + "/outcome"
+        self.cmd_topic = in_ns(self.ns, CMD_TOPIC)
+        self.pose_topic = in_ns(self.ns, pose_topic(self.body))
+        self.velocity_topic = in_ns(self.ns, VELOCITY_TOPIC)
+        private = self.node + ("/" + self.ns if self.ns else "")
+        self.reset_service = private + "/reset"
+        self.outcome_topic = private + "/outcome"
         self._max_steps = int(self.config.max_episode_steps)
         self._cond = threading.Condition()
         self._pose = self._vel = None
@@ -453,8 +463,14 @@ class GateBridgeEnv(gym.Env):
             state = check_state(state, 1)[0]
         self.connect()
         self._check_pending()
+        return self._reset_node(int(self.np_random.integers(0, 2 ** 63 - 1)), state)
+
+    def _reset_node(self, node_seed, state=None):
+        """A new episode from the node's reset with seed ``node_seed`` (< 0: the node's generator
+        goes on) and start ``state`` (checked; None: the task's); ``(obs, info)`` as
+        :meth:`reset`."""
         req = self._req_cls()
-        req.seed = int(self.np_random.integers(0, 2 ** 63 - 1))
+        req.seed = int(node_seed)
         req.use_state = state is not None
         req.state = (state if state is not None else np.zeros(spec.STATE_DIM)).tolist()
         req.course = self._course_request
@@ -521,6 +537,12 @@ class GateBridgeEnv(gym.Env):
         if self._over:  # as GateFlightEnv (the node holds the final state until ~reset)
             raise RuntimeError("the episode has ended (terminated or truncated): "
                                "call reset() first")
+        self._send(action)
+        return self._finish_step()
+
+    def _send(self, action):
+        """The first half of :meth:`step`: publish the action's command (the answer is awaited by
+        :meth:`_finish_step`)."""
         act = check_action(action)
         from gate_sim.ros.ros_conversions import command_to_twist_stamped
 
@@ -528,9 +550,25 @@ class GateBridgeEnv(gym.Env):
         cmd = frames.gate_command_to_world(
             frames.action_to_world_command(act, self.course.gate(self.target)), self.origin)
         command_to_twist_stamped(cmd, max(self._last_ns, 0), self.frame_id, self._cmd_msg)
-        mark = self._mark()
+        self._step_mark = self._mark()
         self._cmd_pub.publish(self._cmd_msg)
-        world, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
+
+    def _send_hold(self):
+        """A zero command of a drone whose episode has ended (a many-drone node holds it, and
+        needs every drone's command to advance the clock); :meth:`_wait_hold` takes the answer."""
+        from gate_sim.ros.ros_conversions import command_to_twist_stamped
+
+        command_to_twist_stamped(np.zeros(4), max(self._last_ns, 0), self.frame_id,
+                                 self._cmd_msg)
+        self._step_mark = self._mark()
+        self._cmd_pub.publish(self._cmd_msg)
+
+    def _wait_hold(self):
+        self._wait_pair(self._step_mark, "a command on %s" % self.cmd_topic)
+
+    def _finish_step(self):
+        """The second half of :meth:`step`: the node's answer, the period's reward and outcome."""
+        world, ns = self._wait_pair(self._step_mark, "a command on %s" % self.cmd_topic)
         prev = self._frame_state
         self.last_world, self._frame_state = world, course_frame_state(world, self.origin)
         reward, outcome, passed, self._since_pass, frame = _period(
@@ -585,3 +623,179 @@ def node_params_kwargs(node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S):
     p = read_params(lambda name, default: rospy.get_param(prefix + name, default))
     return {"gate_x": p.gate.x, "gate_y": p.gate.y, "gate_z": p.gate.z, "gate_yaw": p.gate.yaw,
             "body": p.body, "config": p.config, "frame_id": p.frame_id}
+
+
+class GateBridgeVecEnv:
+    """The N drones of a many-drone lockstep node (``~drones`` N,
+    :class:`gate_sim.ros.lockstep_node.VecLockstepNode`) as one vectorised env with the local
+    backend's interface (:class:`gate_sim.envs.course_vec_env.VecGateCourse`): ``reset(seed)``,
+    ``step(actions (N, 4), repeat)`` with same-step autoreset, ``info["outcome"]``, ``target``,
+    ``gates_passed``, ``passed``, and for finished drones ``final_observation``,
+    ``episode_return``, ``episode_length``, ``done_index``.
+
+    Drone ``i`` is a :class:`GateBridgeEnv` in namespace ``drone_<i>`` (its own topics, reset
+    and outcome; N = 1: the one drone's names): each period publishes all N commands, then
+    takes all N answers. A drone whose episode ends part-way through a held action sends zero
+    commands for the rest of the call (the node holds it; every drone's command advances the
+    clock), so each returned transition belongs to one episode.
+
+    Seeds as the local backend's: ``reset(seed=s)`` starts drone ``i``'s generator in the node
+    from ``s + i``; a same-step autoreset lets it go on. So for the same seed and actions drone
+    ``i`` follows drone ``i`` of ``VecGateCourse(N, ...).reset(seed=s)`` (states to rounding of
+    the frame transforms; the messages carry float64).
+
+    :param drones: N, the node's ``~drones``.
+    :param kwargs: :class:`GateBridgeEnv`'s (node, timeout_s, config, course, observation, ...).
+    """
+
+    def __init__(self, drones, node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S, connect=True,
+                 **kwargs):
+        from gate_sim.ros.interface import drone_ns
+
+        n = int(drones)
+        if n < 1:
+            raise ValueError("drones must be >= 1, got %r" % (drones,))
+        self.num_envs = n
+        self.envs = [GateBridgeEnv(node=node, timeout_s=timeout_s, connect=False,
+                                   ns=drone_ns(i) if n > 1 else "", **kwargs) for i in range(n)]
+        e0 = self.envs[0]
+        self.node, self.timeout_s = e0.node, e0.timeout_s
+        self.config, self.rules = e0.config, e0.rules
+        self.course_source = e0.course_source
+        self.obs_names = e0.obs_names
+        self.obs_dim = len(self.obs_names)
+        self.observation_space = e0.observation_space
+        self.action_space = e0.action_space
+        #: the node's reset of all drones (N > 1)
+        self.reset_all_service = self.node + "/reset"
+        self._names = self.rules.outcome_names
+        self._return = np.zeros(n)
+        self._length = np.zeros(n, dtype=np.int64)
+        self._needs_reset = True
+        self._all_proxy = None
+        if connect:
+            self.connect()
+
+    def connect(self):
+        for e in self.envs:
+            e.connect()
+
+    def _reset_all(self, seed):
+        """The node's reset of all drones (seed < 0: the generators go on): it switches the
+        drones between the single gate and a course, which one drone's reset cannot."""
+        e0 = self.envs[0]
+        req = e0._req_cls()
+        req.seed, req.use_state = int(seed), False
+        req.state = np.zeros(spec.STATE_DIM).tolist()
+        req.course = e0._course_request
+        marks = [e._mark() for e in self.envs]
+        self._call_all(req)
+        for e, mark in zip(self.envs, marks):  # every drone's new pose and velocity
+            e._wait_pair(mark, "calling %s" % self.reset_all_service)
+
+    def _call_all(self, req):
+        import rospy
+
+        e0 = self.envs[0]
+        if self._all_proxy is None:
+            self._all_proxy = rospy.ServiceProxy(self.reset_all_service, e0._srv_cls,
+                                                 persistent=True)
+        fut = e0._executor.submit(self._all_proxy.call, req)
+        try:
+            return fut.result(timeout=self.timeout_s)
+        except concurrent.futures.TimeoutError:
+            self._all_proxy = None
+            raise BridgeTimeout("service %s did not answer within %.1f s"
+                                % (self.reset_all_service, self.timeout_s))
+
+    def reset(self, seed=None, options=None):
+        """All drones' new episodes: drone ``i`` seeded ``seed + i`` (None: the node's generators
+        go on); ``options["state"]``: (N, 8) course-frame start states."""
+        states = (options or {}).get("state")
+        n = self.num_envs
+        states = None if states is None else check_state(states, n)
+        if seed is not None and int(seed) < 0:
+            raise ValueError("seed must be >= 0 (or None), got %r" % (seed,))
+        seeds = [-1] * n if seed is None else [int(seed) + i for i in range(n)]
+        self.connect()
+        for e in self.envs:
+            e._check_pending()
+        if n > 1:
+            self._reset_all(-1 if seed is None else int(seed))
+        obs = np.empty((n, self.obs_dim), dtype=np.float32)
+        for i, e in enumerate(self.envs):
+            obs[i] = e._reset_node(seeds[i], None if states is None else states[i])[0]
+        self._return[:] = 0.0
+        self._length[:] = 0
+        self._needs_reset = False
+        return obs, {}
+
+    def step(self, actions, repeat=1):
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        n, envs = self.num_envs, self.envs
+        act = check_action(actions, n)
+        if int(repeat) < 1:
+            raise ValueError("repeat must be >= 1, got %r" % (repeat,))
+        target0 = [e.target for e in envs]
+        obs = np.empty((n, self.obs_dim), dtype=np.float32)
+        total = np.zeros(n)
+        outcome = np.zeros(n, dtype=np.int8)
+        live = [True] * n
+        names = self._names
+        for k in range(int(repeat)):
+            if k and not any(live):
+                break
+            for i, e in enumerate(envs):
+                if live[i]:
+                    e._send(act[i])
+                else:
+                    e._send_hold()
+            for i, e in enumerate(envs):
+                if not live[i]:
+                    e._wait_hold()
+                    continue
+                o, r, term, trunc, info = e._finish_step()
+                obs[i] = o
+                total[i] += r
+                self._length[i] += 1
+                if term or trunc:
+                    e._over = True
+                    outcome[i] = names.index(info["outcome"])
+                    live[i] = False
+        terminated, truncated = episode_end(outcome)
+        self._return += total
+        target = np.array([e.target for e in envs], dtype=np.int64)
+        info = {"outcome": outcome, "target": target,
+                "gates_passed": np.array([e.gates_passed for e in envs], dtype=np.int64),
+                "passed": target - np.array(target0, dtype=np.int64)}
+        if not all(live):
+            idx = np.flatnonzero(outcome != NONE)
+            info["final_observation"] = obs.copy()
+            info["episode_return"] = self._return.copy()
+            info["episode_length"] = self._length.copy()
+            info["done_index"] = idx
+            for i in idx.tolist():  # same-step autoreset: the drone's generator goes on
+                obs[i] = envs[i]._reset_node(-1)[0]
+            self._return[idx] = 0.0
+            self._length[idx] = 0
+        return obs, total, terminated, truncated, info
+
+    @property
+    def world_state(self):
+        """(N, 8) the drones' last course-frame states, as :attr:`VecGateCourse.world_state`
+        (world ENU on a course, the gate frame on the single gate)."""
+        return np.stack([e._frame_state for e in self.envs])
+
+    state = world_state
+
+    def gate_state(self):
+        """(N, 8) the drones' last states in their target gate's frame."""
+        return np.stack([e.last_state for e in self.envs])
+
+    def close(self):
+        for e in self.envs:
+            e.close()
+        if self._all_proxy is not None:
+            self._all_proxy.close()
+            self._all_proxy = None

@@ -174,6 +174,38 @@ class VecGateCourse:
         self._needs_reset = False
         return self._observation(), {}
 
+    def reset_drones(self, idx, seeds=None, states=None, course=None):
+        """New episodes for drones ``idx`` only (the others go on), as the same-step autoreset
+        starts them: each drone's generator goes on, or starts again from ``seeds[k]`` (an int;
+        None: goes on), so that seed ``s + i`` for drone ``i`` gives what ``reset(seed=s)``
+        gives. ``states``: (k, 8) course-frame start states (else each course's start);
+        ``course``: a course source for these drones from now on. A frozen drone
+        (``autoreset=False``) is live again.
+
+        :return: (k, D) float32 observations of the new episodes.
+        """
+        if self._needs_reset:
+            raise RuntimeError("call reset() before reset_drones()")
+        idx = np.asarray(idx, dtype=np.int64).reshape(-1)
+        if idx.size == 0 or idx.min() < 0 or idx.max() >= self.num_envs:
+            raise ValueError("drone indices must be in [0, %d), got %s"
+                             % (self.num_envs, idx.tolist()))
+        states = None if states is None else check_state(states, idx.size)
+        if seeds is not None and len(seeds) != idx.size:
+            raise ValueError("seeds must have %d entries, got %d" % (idx.size, len(seeds)))
+        if course is not None:
+            src = parse_course_arg(course, config=self.config)
+            sources = list(self._sources)
+            for i in idx:
+                sources[i] = src
+            self._sources = sources
+        for k, i in enumerate(idx):
+            if seeds is not None and seeds[k] is not None:
+                self._rngs[i] = np.random.default_rng(int(seeds[k]))
+        obs = self._begin(idx, states)
+        self.active[idx] = True
+        return obs
+
     def _begin(self, idx, states=None, first=False):
         """Episode start of drones ``idx``: course first, then the episode key, from each drone's
         generator; state, lag, delay, counters. Returns the rows' observations (not on

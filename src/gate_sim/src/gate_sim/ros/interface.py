@@ -55,6 +55,28 @@ def pose_topic(body):
     return POSE_TOPIC_FMT % body
 
 
+#: The most drones one lockstep gate_sim node flies (``~drones``).
+MAX_DRONES = 64
+
+
+def drone_ns(i):
+    """The namespace of drone ``i`` of a many-drone lockstep node: ``drone_<i>`` (its topics are
+    the single vehicle's below ``/drone_<i>``, its reset and outcome below ``<node>/drone_<i>``;
+    :func:`in_ns`)."""
+    return "drone_%d" % int(i)
+
+
+def in_ns(ns, name):
+    """``name`` (a global name such as :data:`CMD_TOPIC`, or a node's private ``~x``) in namespace
+    ``ns`` (:func:`drone_ns`): ``/<ns><name>`` or ``~<ns>/x``; ``ns`` empty: ``name`` unchanged
+    (one drone: today's names)."""
+    if not ns:
+        return name
+    if name.startswith("~"):
+        return "~%s/%s" % (ns, name[1:])
+    return "/%s/%s" % (ns, name.lstrip("/"))
+
+
 class ParamError(ValueError):
     """An invalid node parameter; the message names it (``~name``)."""
 
@@ -96,8 +118,8 @@ def boolean(name, value):
     raise ParamError("~%s must be true or false, got %r" % (name, value))
 
 
-def integer(name, value, minimum=None):
-    """An int (an integral float is accepted); optionally >= minimum."""
+def integer(name, value, minimum=None, maximum=None):
+    """An int (an integral float is accepted); optionally >= minimum and <= maximum."""
     if isinstance(value, bool) or not isinstance(value, int):
         if isinstance(value, float) and value.is_integer():
             value = int(value)
@@ -105,6 +127,8 @@ def integer(name, value, minimum=None):
             raise ParamError("~%s must be an integer, got %r" % (name, value))
     if minimum is not None and value < minimum:
         raise ParamError("~%s must be an integer >= %d, got %r" % (name, minimum, value))
+    if maximum is not None and value > maximum:
+        raise ParamError("~%s must be an integer <= %d, got %r" % (name, maximum, value))
     return int(value)
 
 

@@ -12,6 +12,10 @@ as origin; a race course (``~course``, or a reset whose ``course`` field names o
 "ROS") is in the world frame. The published pose is the origin's transform of the env's state,
 a world command is turned through the origin into the target gate's normalised action; states in
 the reset service and the outcome are the course frame's (the gate frame, or the world).
+
+``~drones`` N > 1 (:class:`VecLockstepNode`): N drones in lockstep over one vectorised env, each
+with these topics in its namespace ``drone_<i>``; one drone (the default) is :class:`LockstepNode`
+on the names above.
 """
 from __future__ import annotations
 
@@ -33,6 +37,8 @@ from .interface import (
     SIM_NODE_NAME,
     VELOCITY_TOPIC,
     ParamError,
+    drone_ns,
+    in_ns,
     private_getter,
 )
 from .sim_params import NodeParams, read_params
@@ -311,6 +317,328 @@ class LockstepNode:
                                   gates=gates.ravel().tolist())
 
 
+class VecLockstepNode(LockstepNode):
+    """``~drones`` = N > 1 drones in lockstep over one vectorised env
+    (:class:`gate_sim.envs.course_vec_env.VecGateCourse`, the local backend's; ``autoreset``
+    off: a finished drone holds its final state until its reset).
+
+    Drone ``i`` has the single vehicle's topics in namespace ``drone_<i>``
+    (:func:`gate_sim.ros.interface.drone_ns`, :func:`~gate_sim.ros.interface.in_ns`): its command
+    on ``/drone_<i>/mavros/setpoint_velocity/cmd_vel``, its pose and velocity on
+    ``/drone_<i>/vrpn_client_node/<body>/pose`` and ``/drone_<i>/mavros/local_position/
+    velocity_local``, its episode ends on ``~drone_<i>/outcome`` and its reset
+    ``~drone_<i>/reset``; ``~reset`` resets all drones (its answer is drone 0's). One publisher
+    and one subscriber per drone and topic, messages made once, ``tcp_nodelay``.
+
+    The clock advances once every drone's command of the period has arrived (a second command of
+    a drone in the same period replaces its first); then all N step at once and all N poses and
+    velocities go out with the new stamp. A period whose commands are still missing
+    ``~drone_timeout`` s after its first one is reported, naming the drones (rosout error and
+    ``~fault``, ``std_msgs/String``); the period waits on. A reset advances the clock and
+    publishes the drones it reset.
+
+    Seeds as the local backend's: a reset of all with seed ``s`` >= 0 (and the start-up, with
+    ``~seed``) starts drone ``i``'s generator from ``s + i``; a drone's reset with seed ``s`` >= 0
+    from ``s``; seed < 0 lets each generator go on (the same-step autoreset's episodes).
+    """
+
+    def __init__(self, params: NodeParams):
+        super().__init__(params)
+        self.n = n = int(params.drones)
+        self.namespaces = [drone_ns(i) for i in range(n)]
+        self._vecs = {}  # rules -> the vectorised env of those rules
+        self.vec = None  #: the current VecGateCourse (the single gate: VecGateFlight)
+        self._cmds = np.zeros((n, 4))
+        self._have = np.zeros(n, dtype=bool)
+        self._count = 0  # commands of the current period received
+        self._first_t = None  # wall time of the period's first command
+        self._reported = False
+        self._actions = np.zeros((n, 4))
+        self._stop = threading.Event()
+        self.periods = 0  #: periods stepped
+        self.repeated = 0  #: commands that replaced one of the same drone and period
+        self.faults = []  #: texts of the missing-command reports
+
+    # -- ROS wiring --------------------------------------------------------------------------------
+    def start(self):
+        import functools
+        import warnings
+
+        import rospy
+        from geometry_msgs.msg import PoseStamped, TwistStamped
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import String
+
+        from ..msg import EpisodeOutcome
+        from ..srv import Reset, ResetResponse
+
+        self._rospy = rospy
+        n = self.n
+        self._clock_msg = Clock()
+        self._pose_msgs = [PoseStamped() for _ in range(n)]
+        self._twist_msgs = [TwistStamped() for _ in range(n)]
+        self.cmd_topics = [in_ns(ns, CMD_TOPIC) for ns in self.namespaces]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SyntaxWarning)  # queue_size=None, as one drone's
+            self._pose_pubs = [rospy.Publisher(in_ns(ns, self.params.pose_topic), PoseStamped,
+                                               queue_size=None, tcp_nodelay=True)
+                               for ns in self.namespaces]
+            self._vel_pubs = [rospy.Publisher(in_ns(ns, VELOCITY_TOPIC), TwistStamped,
+                                              queue_size=None, tcp_nodelay=True)
+                              for ns in self.namespaces]
+            self._clock_pub = (rospy.Publisher(CLOCK_TOPIC, Clock, queue_size=None)
+                               if self.params.publish_clock else None)
+        self._outcome_pubs = [rospy.Publisher(in_ns(ns, "~outcome"), EpisodeOutcome,
+                                              queue_size=10, tcp_nodelay=True)
+                              for ns in self.namespaces]
+        self._fault_pub = rospy.Publisher("~fault", String, queue_size=10, latch=True)
+        self._fault_cls = String
+        self._outcome_cls = EpisodeOutcome
+        self._response_cls = ResetResponse
+        with self._lock:
+            self._begin_all(self.params.seed if self.params.seed >= 0 else None, None,
+                            self.params.course_source)
+        self._services = [rospy.Service("~reset", Reset, self._on_reset)] + [
+            rospy.Service(in_ns(ns, "~reset"), Reset, functools.partial(self._on_reset_drone, i))
+            for i, ns in enumerate(self.namespaces)]
+        self._subs = [rospy.Subscriber(topic, TwistStamped, self._on_drone_cmd, callback_args=i,
+                                       queue_size=10, tcp_nodelay=True)
+                      for i, topic in enumerate(self.cmd_topics)]
+        self._watchdog = threading.Thread(target=self._watch, name="gate_sim_drones",
+                                          daemon=True)
+        self._watchdog.start()
+        self._started = True
+        task = ("course %s" % self.params.course if self.params.course else
+                "gate at (%.3f, %.3f, %.3f) m yaw %.3f rad"
+                % (self.gate.x, self.gate.y, self.gate.z, self.gate.yaw))
+        rospy.loginfo(
+            "gate_sim lockstep: %d drones (/drone_0 .. /drone_%d, pose %s), %s, %s, seed %d "
+            "(drone i: seed + i)%s, Ts %.3f s", n, n - 1, self.params.pose_topic, task,
+            "stochastic" if self.config.stochastic else "deterministic", self.params.seed,
+            ", sim_config %s" % self.params.sim_config if self.params.sim_config else "",
+            self.config.ts_s)
+        return self
+
+    def shutdown(self):
+        if not self._started:
+            return
+        self._stop.set()
+        for sub in self._subs:
+            sub.unregister()
+        for srv in self._services:
+            srv.shutdown("gate_sim node shutting down")
+        for pub in self._pose_pubs + self._vel_pubs + self._outcome_pubs + [
+                self._clock_pub, self._fault_pub]:
+            if pub is not None:
+                pub.unregister()
+        self._started = False
+
+    # -- episodes (call with the lock held) ------------------------------------------------------
+    def _vec_for(self, source):
+        """The vectorised env of the single gate (``source`` None) or of a course."""
+        from ..envs.course_vec_env import VecGateCourse, VecGateFlight
+
+        rules = PAPER_RULES if source is None else COURSE_RULES
+        env = self._vecs.get(rules)
+        if env is None:
+            env = (VecGateFlight(self.n, config=self.config, autoreset=False) if source is None
+                   else VecGateCourse(self.n, course=source, observation="gate",
+                                      config=self.config, autoreset=False))
+            self._vecs[rules] = env
+        return env
+
+    def _task(self, source):
+        """``(course source, origin, named)`` of a reset's course (None: the single gate)."""
+        return ((self._paper, self.gate, False) if source is None else
+                (source, frames.GatePose(), True))
+
+    def _begin_all(self, seed, state, source=None):
+        """New episodes for all drones (drone i seeded ``seed + i``; None: generators go on) of
+        course ``source`` (None: the single gate), from ``state`` (course frame; None: the
+        task's start)."""
+        src, self._origin, self._named = self._task(source)
+        self.vec = env = self._vec_for(source)
+        opts = {"course": src}
+        if state is not None:
+            opts["state"] = np.tile(state, (self.n, 1))
+        env.reset(seed=seed, options=opts)
+        self._have[:] = False
+        self._count, self._first_t, self._reported = 0, None, False
+        stamp = self._advance_clock()
+        for i in range(self.n):
+            self._publish_drone(i, stamp)
+
+    def _begin_drone(self, i, seed, state, source):
+        """A new episode for drone ``i`` (seed None: its generator goes on). :raises CourseError:
+        the course needs the other rules (single gate / course) than the drones fly now."""
+        if (source is None) != (self.vec.rules is PAPER_RULES):
+            raise CourseError("the drones fly %s: a reset of one drone cannot switch to %s; "
+                              "reset all drones (%s/reset) with that course first"
+                              % ("the single gate" if source is not None else "a course",
+                                 "a course" if source is not None else "the single gate",
+                                 self._rospy.get_name()))
+        src = self._task(source)[0]
+        self.vec.reset_drones([i], seeds=[seed], course=src,
+                              states=None if state is None else state[None, :])
+        if self._have[i]:  # a command of the old episode: not this one's
+            self._have[i] = False
+            self._count -= 1
+        self._publish_drone(i, self._advance_clock())
+
+    def _publish_drone(self, i, stamp):
+        from .ros_conversions import gate_state_to_msgs
+
+        pose, twist = self._pose_msgs[i], self._twist_msgs[i]
+        gate_state_to_msgs(self.vec.world_state[i], self._origin, stamp, self.params.frame_id,
+                           pose, twist)
+        self._pose_pubs[i].publish(pose)
+        self._vel_pubs[i].publish(twist)
+
+    def _step_all(self):
+        """One period of every drone with the commands received (a finished drone holds)."""
+        self._have[:] = False
+        self._count, self._first_t, self._reported = 0, None, False
+        self.periods += 1
+        stamp = self._advance_clock()
+        env = self.vec
+        live = env.active.tolist()
+        if any(live):
+            courses, targets, origin, act = env.courses, env.target.tolist(), self._origin, \
+                self._actions
+            for i in range(self.n):
+                if live[i]:
+                    # the world command in the course frame, then in the target gate's
+                    command = frames.world_command_to_gate(self._cmds[i], origin)
+                    act[i] = spec.unscale_command(frames.world_command_to_gate(
+                        command, courses[i].gate(targets[i])))
+                else:
+                    act[i] = 0.0
+            _, _, _, _, info = env.step(act)
+            if "done_index" in info:
+                for i in info["done_index"].tolist():
+                    self._publish_drone(i, stamp)
+                    self._publish_drone_outcome(i, stamp, info, courses[i])
+                    self.episodes += 1
+                done = set(info["done_index"].tolist())
+                for i in range(self.n):
+                    if i not in done:
+                        self._publish_drone(i, stamp)
+                return
+        for i in range(self.n):
+            self._publish_drone(i, stamp)
+
+    def _publish_drone_outcome(self, i, stamp, info, course):
+        env = self.vec
+        m = self._outcome_cls()
+        m.header.stamp = stamp
+        m.header.frame_id = self.params.frame_id
+        m.outcome = env.rules.outcome_names[int(info["outcome"][i])]
+        m.steps = int(env.steps[i])
+        m.episode_return = float(env.episode_return[i])
+        m.final_state = env.world_state[i].tolist()
+        named = self._named  # the single gate: course "" and target 0
+        m.course = course.name if named else ""
+        m.target_gate = int(info["target"][i]) if named else 0
+        m.gates_passed = int(info["gates_passed"][i])
+        self._outcome_pubs[i].publish(m)
+
+    # -- callbacks ---------------------------------------------------------------------------------
+    def _on_drone_cmd(self, msg, i):
+        from .ros_conversions import twist_to_command
+
+        cmd = twist_to_command(msg)
+        if not np.isfinite(cmd).all():
+            if self._nan_warn.ready():
+                self._rospy.logwarn(
+                    "gate_sim: non-finite command %s on %s treated as zero velocity "
+                    "(%d more suppressed)", cmd.tolist(), self.cmd_topics[i],
+                    self._nan_warn.suppressed)
+                self._nan_warn.suppressed = 0
+            cmd = np.zeros(4)
+        with self._lock:
+            self.commands += 1
+            self._cmds[i] = cmd
+            if self._have[i]:
+                self.repeated += 1
+                return
+            self._have[i] = True
+            self._count += 1
+            if self._count == 1:
+                self._first_t = time.monotonic()
+            if self._count == self.n:
+                self._step_all()
+
+    def missing_drones(self):
+        """Indices of the drones whose command of the current period has not arrived (none
+        while no period has begun)."""
+        with self._lock:
+            return [] if not self._count else np.flatnonzero(~self._have).tolist()
+
+    def _watch(self):
+        """Report a period still missing commands ``~drone_timeout`` s after its first."""
+        limit = float(self.params.drone_timeout)
+        while not self._stop.wait(min(0.1, limit / 4.0)):
+            text = None
+            with self._lock:
+                if (self._count and not self._reported
+                        and time.monotonic() - self._first_t > limit):
+                    self._reported = True
+                    missing = np.flatnonzero(~self._have).tolist()
+                    text = ("gate_sim: no command from %s within %.1f s of the period's first "
+                            "(%d of %d drones sent theirs; sim time %.3f s): the clock waits "
+                            "(on %s)" % (
+                                ", ".join(self.namespaces[i] for i in missing), limit,
+                                self._count, self.n, self.sim_time_ns * 1e-9,
+                                ", ".join(self.cmd_topics[i] for i in missing[:4])
+                                + (" ..." if len(missing) > 4 else "")))
+                    self.faults.append(text)
+            if text is not None:
+                self._rospy.logerr(text)
+                self._fault_pub.publish(self._fault_cls(data=text))
+
+    def _reset_request(self, req):
+        """``(seed or None, state or None, course source)`` of a reset request (ServiceException
+        for a bad one)."""
+        state = None
+        if req.use_state:
+            state = np.asarray(req.state, dtype=np.float64)
+            if state.shape != (spec.STATE_DIM,) or not np.isfinite(state).all():
+                raise self._rospy.ServiceException(
+                    "reset: state must be 8 finite values [x, y, z, yaw, vx, vy, vz, yaw_rate], "
+                    "got %s" % state.tolist())
+        try:
+            source = self.course_source(req.course)
+        except CourseError as e:
+            raise self._rospy.ServiceException("reset: course %r: %s" % (req.course, e))
+        return (int(req.seed) if req.seed >= 0 else None), state, source
+
+    def _response(self, i):
+        env = self.vec
+        course, origin, named = env.courses[i], self._origin, self._named
+        gates = course.gate_array()  # in the world
+        gates[:, 0:3] = frames.gate_to_world_position(gates[:, 0:3], origin)
+        gates[:, 3] += origin.yaw
+        return self._response_cls(state=env.world_state[i].tolist(), tau=env.tau[i].tolist(),
+                                  course=course.name if named else "",
+                                  course_yaml=self._yaml_of(course) if named else "",
+                                  gates=gates.ravel().tolist())
+
+    def _on_reset(self, req):
+        seed, state, source = self._reset_request(req)
+        with self._lock:
+            self._begin_all(seed, state, source)
+            return self._response(0)
+
+    def _on_reset_drone(self, i, req):
+        seed, state, source = self._reset_request(req)
+        with self._lock:
+            try:
+                self._begin_drone(i, seed, state, source)
+            except CourseError as e:
+                raise self._rospy.ServiceException("reset %s: %s" % (self.namespaces[i], e))
+            return self._response(i)
+
+
 def main(argv=None):
     """Run the lockstep node until shutdown (``nodes/gate_sim_node``, ``~mode: lockstep``);
     returns the exit status."""
@@ -325,7 +653,7 @@ def main(argv=None):
     if params.mode != "lockstep":
         rospy.logfatal("gate_sim: ~mode is %r; this entry point runs lockstep only", params.mode)
         return EXIT_BAD_PARAM
-    node = LockstepNode(params).start()
+    node = (LockstepNode(params) if params.drones == 1 else VecLockstepNode(params)).start()
     rospy.spin()
     node.shutdown()
     return 0

@@ -48,6 +48,14 @@ class NodeParams:
     course: str = param("", doc="race course (docs/course.md \"ROS\"): a shipped name, a course "
                         "YAML file or random:N (drawn from seed); empty: the single gate "
                         "(gate_x/y/z/yaw)")
+    drones: int = param(1, doc="lockstep: drones flown in lockstep, 1-%d; 1: one drone on the "
+                        "topics above; N > 1: drone i's topics below /drone_<i> (e.g. "
+                        "/drone_3/mavros/setpoint_velocity/cmd_vel), its ~drone_<i>/reset and "
+                        "~drone_<i>/outcome, ~reset resets all; the clock advances once all N "
+                        "commands of a period arrived" % interface.MAX_DRONES)
+    drone_timeout: float = param(5.0, unit="s", doc="lockstep, drones > 1: wall time after a "
+                                 "period's first command before the node reports the drones "
+                                 "whose command is missing (rosout error and ~fault)")
     course_source: Any = None
 
     @property
@@ -76,8 +84,17 @@ def read_params(get):
     if not isinstance(frame_id, str) or not frame_id:
         raise ParamError("~frame_id must be a non-empty string, got %r" % (frame_id,))
     course, source = read_course(get)
+    drones = get("drones", d.drones)  # an empty text is unset (a launch file's empty arg)
+    drones = interface.integer("drones", d.drones if drones == "" else drones, minimum=1,
+                               maximum=interface.MAX_DRONES)
+    if drones > 1 and mode != "lockstep":
+        raise ParamError("~drones is %d: more than one drone needs ~mode lockstep (the realtime "
+                         "mode flies one)" % drones)
+    drone_timeout = interface.number("drone_timeout", get("drone_timeout", d.drone_timeout),
+                                     positive=True)
     return NodeParams(mode, body, gate, stochastic, seed, sim_config, publish_clock, frame_id,
-                      config, course, source)
+                      config, course, drones=drones, drone_timeout=drone_timeout,
+                      course_source=source)
 
 
 def read_course(get):

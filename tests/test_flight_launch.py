@@ -291,3 +291,36 @@ def test_gate_sim_reads_start_as_the_launch_file_set_it(start, old, expected):
     assert read_realtime_params(p.get).start == read_realtime_params(
         ({} if old is None else {"start": old}).get).start
     assert read_realtime_params(p.get).start == expected
+
+
+@pytest.mark.parametrize("args, node_drones, trainer_set", [
+    ([], 1, None), (["drones:=4"], 4, "num_envs=4"), (["drones:=32", "preset:=course"], 32,
+                                                      "num_envs=32"),
+    (["drones:=4", "backend:=local"], None, "num_envs=4")])
+def test_sim_train_drones_reaches_the_node_and_the_trainer(args, node_drones, trainer_set):
+    """Issue 22: drones:=N is the gate_sim node's ~drones and the trainer's --set num_envs=N;
+    empty (the default) is one drone on today's topics and the preset's num_envs."""
+    from gate_sim.ros.sim_params import read_params
+    from gate_td3.cli_args import LAUNCH_PARAMS, OPTIONAL_LAUNCH_PARAMS, launch_train_argv
+
+    rc, data, err = load("sim_train.launch", args)
+    assert rc == 0, err
+    p = data["params"]
+    argv = launch_train_argv(**{n: p["/trainer/" + n]
+                                for n in LAUNCH_PARAMS + OPTIONAL_LAUNCH_PARAMS})
+    if trainer_set is None:
+        assert "num_envs" not in " ".join(argv)
+    else:
+        assert argv[argv.index(trainer_set) - 1] == "--set"
+    if node_drones is None:
+        assert "/gate_sim" not in names(data)
+    else:
+        assert read_params(_getter(p, "/gate_sim/")).drones == node_drones
+
+
+def test_flight_launch_sim_flies_one_drone_on_the_plain_topics():
+    from gate_sim.ros.sim_params import read_params
+
+    rc, data, err = load("flight.launch", GATE)
+    assert rc == 0, err
+    assert read_params(_getter(data["params"], "/gate_sim/")).drones == 1

@@ -120,20 +120,21 @@ def policy(obs, rng, k):
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
-def run_parity(drones, course, observation, stochastic, steps, repeat, seed=11,
-               gate=(1.0, -0.5, 1.5, 0.4)):
+def local_twin(drones, course, observation, stochastic, seed):
+    """The local backend's vectorised env of the same task (gate_td3.backends.local_backend)
+    and its TrainConfig."""
     cfg = TrainConfig(num_envs=drones, stochastic=stochastic, course=course or "",
                       observation=observation if course else "gate", seed=seed)
-    local = local_backend(cfg)
-    params = {"stochastic": stochastic, "seed": 7}
-    if course is None:
-        params.update(gate_x=gate[0], gate_y=gate[1], gate_z=gate[2], gate_yaw=gate[3])
-        node, ros = wire_drones(params, drones)
-    else:
-        node, ros = wire_drones(params, drones, course, observation)
-    assert ros.num_envs == local.num_envs == drones and ros.obs_dim == local.obs_dim
-    o_l, _ = local.reset(seed=cfg.seed)
-    o_r, _ = ros.reset(seed=cfg.seed)
+    return local_backend(cfg), cfg
+
+
+def compare_with_local(ros, local, seed, steps, repeat, after_step=None):
+    """Step ``ros`` and ``local`` with the same actions (from the local observations) from
+    ``reset(seed)``; assert drone i of one is drone i of the other. Returns ``(episode ends,
+    outcome codes seen)``."""
+    assert ros.num_envs == local.num_envs and ros.obs_dim == local.obs_dim
+    o_l, _ = local.reset(seed=seed)
+    o_r, _ = ros.reset(seed=seed)
     assert o_r.dtype == np.float32 and o_r.shape == o_l.shape
     np.testing.assert_allclose(o_r, o_l, rtol=0, atol=1e-6)
     np.testing.assert_allclose(ros.world_state, local.world_state, rtol=0, atol=1e-9)
@@ -165,7 +166,25 @@ def run_parity(drones, course, observation, stochastic, steps, repeat, seed=11,
                                           i_l["episode_length"][idx])
             ends += len(idx)
             outcomes.update(i_l["outcome"][idx].tolist())
-        _clear(node)
+        if after_step is not None:
+            after_step()
+    return ends, outcomes
+
+
+#: the single gate of the parity runs (a yawed gate off the origin)
+GATE = {"gate_x": 1.0, "gate_y": -0.5, "gate_z": 1.5, "gate_yaw": 0.4}
+
+
+def run_parity(drones, course, observation, stochastic, steps, repeat, seed=11):
+    local, cfg = local_twin(drones, course, observation, stochastic, seed)
+    params = {"stochastic": stochastic, "seed": 7}
+    if course is None:
+        params.update(GATE)
+        node, ros = wire_drones(params, drones)
+    else:
+        node, ros = wire_drones(params, drones, course, observation)
+    ends, outcomes = compare_with_local(ros, local, cfg.seed, steps, repeat,
+                                        lambda: _clear(node))
     return node, ros, ends, outcomes
 
 

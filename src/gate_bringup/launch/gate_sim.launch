@@ -30,6 +30,7 @@
   <arg name="seed" default="0" doc="seed of the node's generator (&lt; 0: random)"/>
   <arg name="sim_config" default="" doc="optional gate_sim YAML of SimConfig keys (empty: defaults)"/>
   <arg name="start" default="" doc="realtime mode: start [x, y, z, yaw] in the world, m and rad (empty: the course's start, else a seeded draw in front of the gate); the node's ~start, its text read as YAML (gate_sim/sim_params.py read_realtime_params, config/gate_sim.yaml)"/>
+  <arg name="drones" default="" doc="lockstep: drones flown in lockstep, 1-64 (N &gt; 1: drone i's topics below /drone_i, its reset and outcome below /NODE/drone_i; empty: one drone on the topics above; gate_sim/sim_params.py)"/>
   <arg name="required" default="false" doc="end the whole launch if the node exits"/>
   <arg name="output" default="screen" doc="screen | log"/>
 
@@ -47,5 +48,6 @@
     <param name="seed" value="$(arg seed)"/>
     <param name="sim_config" value="$(arg sim_config)"/>
     <param name="start" type="str" value="$(arg start)"/>
+    <param name="drones" value="$(arg drones)"/>
   </node>
 </launch>

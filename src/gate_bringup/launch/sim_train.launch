@@ -14,6 +14,10 @@
   key course is set to it (its set flag), and the gate_sim node the same ~course; preset:=course trains on random 5-gate
   courses (its own course, random:5: the bridge asks the node for a new course per reset, drawn
   from a seed of the trainer's generator, so runs are reproducible).
+  drones:=N (1-64) flies N drones in the one lockstep gate_sim node, drone i's topics below
+  /drone_i (/drone_3/mavros/setpoint_velocity/cmd_vel ...), and trains on all of them (the
+  bridge is a vectorised env as the local backend's: drone i seeded seed + i); empty: one drone
+  on the un-namespaced topics, as the flight.
   rviz:=true adds the RViz view (rviz.launch: mocap pose and commanded velocity; the lockstep
   node publishes no markers), at the speed of training.
 
@@ -35,6 +39,7 @@
   <arg name="run_dir" default="" doc="output folder (empty: ~/.ros/gate_td3/TIMESTAMP, with a 'latest' link); --run-dir (the trainer's ~run_dir: gate_td3/cli_args.py launch_train_argv)"/>
   <arg name="extra_args" default="" doc="more trainer flags, e.g. --set key=value, --config FILE, --minutes M, split as a shell would (the trainer's ~extra_args: gate_td3/cli_args.py launch_train_argv)"/>
   <arg name="sim_config" default="" doc="gate_sim YAML of SimConfig keys for the node (ros) and the trainer's evaluation (empty: defaults); the node's ~sim_config and --sim-config (the trainer's ~sim_config: gate_td3/cli_args.py launch_train_argv)"/>
+  <arg name="drones" default="" doc="ros: drones the gate_sim node flies in lockstep, 1-64, each below /drone_&lt;i&gt; (N &gt; 1; empty: one, on the un-namespaced topics), the node's ~drones; both backends: the trainer's --set num_envs=N (the trainer's ~drones: gate_td3/cli_args.py launch_train_argv; empty: the preset's num_envs locally, the node's drones through ros)"/>
   <arg name="bridge_timeout" default="" doc="ros backend: seconds to wait for the gate_sim node before failing (empty: 5 s, gate_td3/bridge_env.py DEFAULT_TIMEOUT_S; the trainer's ~bridge_timeout: gate_td3/backends.py)"/>
   <arg name="required" default="true" doc="end the launch when training ends (rostests set false to inspect the run folder)"/>
   <arg name="rviz" default="false" doc="also start RViz (rviz.launch; needs rviz installed)"/>
@@ -59,6 +64,7 @@
       <arg name="stochastic" value="$(arg stochastic)"/>
       <arg name="seed" value="$(arg sim_seed)"/>
       <arg name="sim_config" value="$(arg sim_config)"/>
+      <arg name="drones" value="$(arg drones)"/>
       <arg name="required" value="true"/>
     </include>
   </group>
@@ -80,6 +86,7 @@
     <param name="run_dir" value="$(arg run_dir)"/>
     <param name="sim_config" value="$(arg sim_config)"/>
     <param name="extra_args" value="$(arg extra_args)"/>
+    <param name="drones" value="$(arg drones)"/>
     <param name="bridge_timeout" value="$(arg bridge_timeout)"/>
   </node>
 </launch>

@@ -22,7 +22,7 @@ drones: 1                 # lockstep: drones flown in lockstep, 1-64; 1: one dro
                           # /drone_3/mavros/setpoint_velocity/cmd_vel), its ~drone_<i>/reset and
                           # ~drone_<i>/outcome, ~reset resets all; the clock advances once all N
                           # commands of a period arrived
-drone_timeout: 5.0        # s: lockstep, drones > 1: wall time after a period's first command before
+drone_timeout: 1.0        # s: lockstep, drones > 1: wall time after a period's first command before
                           # the node reports the drones whose command is missing (rosout error and
                           # ~fault)
 

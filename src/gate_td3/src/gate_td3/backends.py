@@ -4,9 +4,10 @@
 :class:`gate_sim.envs.course_vec_env.VecGateFlight`
 interface the trainer uses: ``local`` is a ``VecGateFlight`` of ``cfg.num_envs`` drones in this
 process, or with ``cfg.course`` set a :class:`gate_sim.course_vec_env.VecGateCourse` (each drone
-on its own course; observation layout ``cfg.observation``); ``ros`` is a :class:`BridgeVecEnv`
-over one :class:`gate_td3.bridge_env.GateBridgeEnv` (one drone flown through the gate_sim
-node's topics, configured from the node's parameters).
+on its own course; observation layout ``cfg.observation``); ``ros`` flies the gate_sim node's
+``~drones`` through its topics, configured from the node's parameters: one drone is a
+:class:`BridgeVecEnv` over one :class:`gate_td3.bridge_env.GateBridgeEnv`, N > 1 drones a
+:class:`gate_td3.bridge_env.GateBridgeVecEnv` (drone i seeded seed + i, as the local backend's).
 """
 from __future__ import annotations
 
@@ -129,11 +130,15 @@ def _ros_backend(cfg, node=None, timeout_s=None):
             "ros backend: the gate_sim node %s flies course %r (~course) but the trainer config "
             "has no course: give the same course to both (sim_train.launch course:=...) or to "
             "neither" % (node, node_course))
-    if cfg.course:
-        env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s, course=cfg.course,
-                                             observation=cfg.observation)
+    drones = node_drones(node)
+    task = {"course": cfg.course, "observation": cfg.observation} if cfg.course else {}
+    if drones > 1:  # a many-drone node: the vectorised bridge over its namespaced drones
+        from .bridge_env import GateBridgeVecEnv, node_params_kwargs
+
+        env = GateBridgeVecEnv(drones, node=node, timeout_s=timeout_s,
+                               **node_params_kwargs(node, timeout_s), **task)
     else:
-        env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s)
+        env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s, **task)
     mine = sim_config(cfg)
     if env.config.to_dict() != mine.to_dict():
         diff = sorted(k for k, v in mine.to_dict().items() if env.config.to_dict()[k] != v)
@@ -145,9 +150,20 @@ def _ros_backend(cfg, node=None, timeout_s=None):
                           "(set the node's ~stochastic/~sim_config to match)", ", ".join(diff))
         except Exception:
             pass
+    venv = env if drones > 1 else BridgeVecEnv(env)
     if not cfg.course and cfg.observation != "gate":
-        return NextGateObs(BridgeVecEnv(env))
-    return BridgeVecEnv(env)
+        return NextGateObs(venv)
+    return venv
+
+
+def node_drones(node):
+    """The gate_sim node's ``~drones`` (validated as the node does; unset or empty: 1)."""
+    import rospy
+
+    from gate_sim.ros.interface import MAX_DRONES, integer
+
+    value = rospy.get_param("/" + node.strip("/") + "/drones", 1)
+    return integer("drones", 1 if value == "" else value, minimum=1, maximum=MAX_DRONES)
 
 
 class NextGateObs:

@@ -673,12 +673,33 @@ class GateBridgeVecEnv:
         self._length = np.zeros(n, dtype=np.int64)
         self._needs_reset = True
         self._all_proxy = None
+        self._fault_sub = None
+        #: the node's ``~fault`` reports (a period's missing commands, naming the drones)
+        self.node_faults = []
         if connect:
             self.connect()
 
     def connect(self):
         for e in self.envs:
             e.connect()
+        if self.num_envs > 1 and self._fault_sub is None:
+            import rospy
+            from std_msgs.msg import String
+
+            self._fault_sub = rospy.Subscriber(self.node + "/fault", String, self._on_fault,
+                                               queue_size=10)
+
+    def _on_fault(self, msg):
+        self.node_faults.append(msg.data)
+
+    def _named(self, i, error):
+        """``error`` (a BridgeTimeout of drone ``i``) naming the drone and what the node
+        reported (its ``~fault``: the drones whose command it misses)."""
+        what = "drone %d of %d (%s): %s" % (i, self.num_envs, self.envs[i].ns or "no namespace",
+                                           error)
+        if self.node_faults:
+            what += "; the node reports: %s" % self.node_faults[-1]
+        return BridgeTimeout(what)
 
     def _reset_all(self, seed):
         """The node's reset of all drones (seed < 0: the generators go on): it switches the
@@ -752,10 +773,13 @@ class GateBridgeVecEnv:
                 else:
                     e._send_hold()
             for i, e in enumerate(envs):
-                if not live[i]:
-                    e._wait_hold()
-                    continue
-                o, r, term, trunc, info = e._finish_step()
+                try:
+                    if not live[i]:
+                        e._wait_hold()
+                        continue
+                    o, r, term, trunc, info = e._finish_step()
+                except BridgeTimeout as err:
+                    raise self._named(i, err) from None
                 obs[i] = o
                 total[i] += r
                 self._length[i] += 1
@@ -796,6 +820,9 @@ class GateBridgeVecEnv:
     def close(self):
         for e in self.envs:
             e.close()
+        if self._fault_sub is not None:
+            self._fault_sub.unregister()
+            self._fault_sub = None
         if self._all_proxy is not None:
             self._all_proxy.close()
             self._all_proxy = None

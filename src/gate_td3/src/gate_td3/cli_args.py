@@ -9,6 +9,8 @@ import sys
 #: from its arg of the same name; :func:`launch_train_argv` turns them into the command line).
 LAUNCH_PARAMS = ("preset", "backend", "steps", "seed", "stochastic", "course", "run_dir",
                  "sim_config", "extra_args")
+#: ... and those it may leave unset (read as empty): ``drones`` (issue 22).
+OPTIONAL_LAUNCH_PARAMS = ("drones",)
 
 
 def command_line_args():
@@ -31,12 +33,13 @@ def parse_key_values(items, flag):
 
 
 def launch_train_argv(preset, backend, steps, seed, stochastic, course, run_dir, sim_config,
-                      extra_args):
+                      extra_args, drones=""):
     """The trainer's command line from sim_train.launch's args, as the launch loader's ``auto``
     conversion gives them (``"400"`` an int, ``"true"`` a bool, ``""`` a str): ``--preset``,
-    ``--backend``, then ``--steps`` / ``--seed`` / ``--set course=...`` / ``--run-dir`` /
-    ``--sim-config`` only where the value is not empty, ``--stochastic`` or ``--deterministic``
-    (by truth value) and ``extra_args`` split as a shell would (its flags verbatim)."""
+    ``--backend``, then ``--steps`` / ``--seed`` / ``--set course=...`` / ``--set
+    num_envs=<drones>`` / ``--run-dir`` / ``--sim-config`` only where the value is not empty,
+    ``--stochastic`` or ``--deterministic`` (by truth value) and ``extra_args`` split as a shell
+    would (its flags verbatim)."""
     argv = ["--preset", str(preset), "--backend", str(backend)]
     for flag, value in (("--steps", steps), ("--seed", seed)):
         if str(value) != "":
@@ -44,6 +47,8 @@ def launch_train_argv(preset, backend, steps, seed, stochastic, course, run_dir,
     argv.append("--stochastic" if stochastic else "--deterministic")
     if str(course) != "":
         argv += ["--set", "course=%s" % course]
+    if str(drones) != "":
+        argv += ["--set", "num_envs=%s" % drones]
     for flag, value in (("--run-dir", run_dir), ("--sim-config", sim_config)):
         if str(value) != "":
             argv += [flag, str(value)]

@@ -20,7 +20,13 @@ import yaml
 from . import run_folder
 from .backends import BACKENDS, make_backend
 from .checkpoints import load_checkpoint, save_checkpoint
-from .cli_args import LAUNCH_PARAMS, command_line_args, launch_train_argv, parse_key_values
+from .cli_args import (
+    LAUNCH_PARAMS,
+    OPTIONAL_LAUNCH_PARAMS,
+    command_line_args,
+    launch_train_argv,
+    parse_key_values,
+)
 from .config import PRESETS, TrainConfig, apply_overrides, make_config
 from .logs import RunLogger
 from .run_folder import RunError, prepare_run_dir, write_config, write_summary
@@ -116,11 +122,12 @@ def run(args) -> int:
         cfg.course_source()  # a bad course (CourseError, named) stops here: exit 2
         run_dir = prepare_run_dir(args.run_dir)
         ck = None
-    if backend == "ros" and cfg.num_envs != 1:
-        print("[train] ros backend flies one drone through the bridge: num_envs %d -> 1"
-              % cfg.num_envs)
-        cfg = cfg.replace(num_envs=1)
     env = make_backend(backend, cfg)
+    if env.num_envs != cfg.num_envs:  # ros: the drones of the gate_sim node (~drones)
+        print("[train] ros backend flies the gate_sim node's %d drone%s (its ~drones; "
+              "sim_train.launch drones:=N): num_envs %d -> %d"
+              % (env.num_envs, "" if env.num_envs == 1 else "s", cfg.num_envs, env.num_envs))
+        cfg = cfg.replace(num_envs=env.num_envs)
     trainer = Trainer(cfg, env)
     if ck is not None:
         try:
@@ -229,7 +236,10 @@ def argv_from_params():
     if missing:
         raise RunError("--from-params: private parameter(s) %s not set (sim_train.launch sets "
                        "them from its args)" % ", ".join("~" + n for n in missing))
-    return launch_train_argv(**{n: rospy.get_param("~" + n) for n in LAUNCH_PARAMS})
+    kwargs = {n: rospy.get_param("~" + n) for n in LAUNCH_PARAMS}
+    kwargs.update((n, rospy.get_param("~" + n)) for n in OPTIONAL_LAUNCH_PARAMS
+                  if rospy.has_param("~" + n))
+    return launch_train_argv(**kwargs)
 
 
 def main(argv=None):

@@ -53,7 +53,7 @@ class NodeParams:
                         "/drone_3/mavros/setpoint_velocity/cmd_vel), its ~drone_<i>/reset and "
                         "~drone_<i>/outcome, ~reset resets all; the clock advances once all N "
                         "commands of a period arrived" % interface.MAX_DRONES)
-    drone_timeout: float = param(5.0, unit="s", doc="lockstep, drones > 1: wall time after a "
+    drone_timeout: float = param(1.0, unit="s", doc="lockstep, drones > 1: wall time after a "
                                  "period's first command before the node reports the drones "
                                  "whose command is missing (rosout error and ~fault)")
     course_source: Any = None

@@ -1,0 +1,191 @@
+"""Issue 22 through ROS: a ``rosmaster`` on a free port, the gate_sim node (``nodes/gate_sim_node``,
+lockstep, ``_drones:=N``) and the bridge (:class:`gate_td3.bridge_env.GateBridgeVecEnv`) in a
+child process (rospy is initialised once per process; this module's own process stays free of it):
+
+* drone i through the node's namespaced topics equals drone i of the local backend's vectorised
+  env for the same master seed (tests/test_lockstep_drones.py's comparison: outcomes and info
+  identical, states within 1e-9, observations within 1e-6), on the single gate and on a course;
+* the topics are the single vehicle's below ``/drone_<i>``; one drone keeps today's names;
+* a drone whose command never arrives: the node reports it by name (rosout and ``~fault``) and
+  the bridge's BridgeTimeout names the drone and carries the node's report;
+* bad ``~drones`` (0, negative, not an integer, more than 64): the node exits 2 naming it.
+
+``python tests/test_lockstep_drones_ros.py check|fault ...`` is the child's entry point.
+"""
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+NODE = str(ROOT / "src" / "gate_sim" / "nodes" / "gate_sim_node")
+EXIT_BAD_PARAM = 2
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def master(tmp_path):
+    pytest.importorskip("rospy")
+    if shutil.which("rosmaster") is None:
+        pytest.fail("rosmaster not installed: source scripts/env.sh", pytrace=False)
+    port = _free_port()
+    env = dict(os.environ, ROS_MASTER_URI="http://127.0.0.1:%d" % port,
+               ROS_HOME=str(tmp_path), ROS_LOG_DIR=str(tmp_path))
+    proc = subprocess.Popen(["rosmaster", "--core", "-p", str(port)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    import rosgraph
+
+    deadline = time.monotonic() + 20.0
+    while not rosgraph.is_master_online(env["ROS_MASTER_URI"]):
+        assert time.monotonic() < deadline and proc.poll() is None, "rosmaster did not start"
+        time.sleep(0.05)
+    rosgraph.Master("/test", master_uri=env["ROS_MASTER_URI"]).setParam("/use_sim_time", True)
+    started = []
+
+    def node(*args):
+        p = subprocess.Popen([sys.executable, NODE, "__name:=gate_sim"] + list(args), env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        started.append(p)
+        return p
+
+    yield env, node
+    for p in started:
+        if p.poll() is None:
+            p.terminate()
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    proc.terminate()
+    proc.wait(10)
+
+
+def _child(env, *args, timeout=240):
+    out = subprocess.run([sys.executable, __file__] + [str(a) for a in args], env=env,
+                         capture_output=True, text=True, timeout=timeout, cwd=str(ROOT))
+    text = out.stdout + out.stderr
+    assert out.returncode == 0, text
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("drones, course, observation, steps, repeat", [
+    (4, "", "gate", 400, 1), (4, "hairpin", "gate+next", 300, 1), (32, "", "gate", 150, 3),
+    (1, "", "gate", 400, 1)])
+def test_drone_i_through_ros_is_drone_i_of_the_local_backend(master, drones, course,
+                                                            observation, steps, repeat):
+    env, node = master
+    args = ["_drones:=%d" % drones, "_stochastic:=true", "_seed:=7"]
+    if course:
+        args.append("_course:=%s" % course)
+    else:
+        args += ["_gate_x:=1.0", "_gate_y:=-0.5", "_gate_z:=1.5", "_gate_yaw:=0.4"]
+    node(*args)
+    res = _child(env, "check", drones, course or "-", observation, steps, repeat)
+    assert res["ends"] >= 1, res
+    assert res["disagreements"] == 0, res
+    topics = set(res["topics"])
+    if drones == 1:
+        assert "/mavros/setpoint_velocity/cmd_vel" in topics
+        assert not any(t.startswith("/drone_") for t in topics)
+    else:
+        for i in (0, drones - 1):
+            for t in ("/drone_%d/mavros/setpoint_velocity/cmd_vel" % i,
+                      "/drone_%d/vrpn_client_node/drone/pose" % i,
+                      "/drone_%d/mavros/local_position/velocity_local" % i,
+                      "/gate_sim/drone_%d/outcome" % i):
+                assert t in topics, (t, sorted(topics)[:20])
+        assert "/mavros/setpoint_velocity/cmd_vel" not in topics
+
+
+def test_a_missing_command_is_named_by_the_node_and_the_bridge(master):
+    env, node = master
+    node("_drones:=3", "_drone_timeout:=0.3")
+    res = _child(env, "fault", 3)
+    assert "drone 0 of 3 (drone_0)" in res["error"], res
+    assert "the node reports: gate_sim: no command from drone_1 within 0.3 s" in res["error"], res
+    assert res["faults"] and "drone_1" in res["faults"][0] and "drone_2" not in res["faults"][0]
+
+
+@pytest.mark.parametrize("value, why", [("0", ">= 1"), ("-2", ">= 1"), ("abc", "integer"),
+                                        ("65", "<= 64"), ("2.5", "integer")])
+def test_bad_drones_exit_2_with_the_reason(master, value, why):
+    _, node = master
+    p = node("_drones:=%s" % value)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == EXIT_BAD_PARAM, out
+    assert "~drones" in out and why in out, out
+    assert "Traceback" not in out
+
+
+# -- the child process ------------------------------------------------------------------------
+def _connect(drones, **kw):
+    import rospy
+
+    from gate_td3.bridge_env import GateBridgeVecEnv, ensure_ros_node, node_params_kwargs
+
+    ensure_ros_node("drones_check")
+    deadline = time.monotonic() + 30.0
+    while True:  # the node's service is up once it has read its params
+        try:
+            rospy.wait_for_service("/gate_sim/reset", 1.0)
+            break
+        except rospy.ROSException:
+            assert time.monotonic() < deadline, "no /gate_sim/reset"
+    return GateBridgeVecEnv(drones, timeout_s=kw.pop("timeout_s", 10.0),
+                            **node_params_kwargs("/gate_sim"), **kw)
+
+
+def _check(drones, course, observation, steps, repeat):
+    import rosgraph
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_lockstep_drones import compare_with_local, local_twin
+
+    course = None if course == "-" else course
+    kw = {} if course is None else {"course": course, "observation": observation}
+    ros = _connect(drones, **kw)
+    local, cfg = local_twin(drones, course, observation, True, 11)
+    ends, outcomes = compare_with_local(ros, local, cfg.seed, steps, repeat)
+    pubs, subs, _ = rosgraph.Master("/drones_check").getSystemState()
+    topics = sorted({t for t, _ in pubs} | {t for t, _ in subs})
+    disagreements = sum(e.disagreements for e in ros.envs)
+    ros.close()
+    return {"ends": ends, "outcomes": sorted(outcomes), "topics": topics,
+            "disagreements": disagreements}
+
+
+def _fault(drones):
+    import numpy as np
+
+    from gate_td3.bridge_env import BridgeTimeout
+
+    ros = _connect(drones, timeout_s=2.0)
+    ros.reset(seed=0)
+    ros.envs[1]._send = lambda action: None  # drone 1's command never goes out
+    try:
+        ros.step(np.zeros((drones, 4), np.float32))
+    except BridgeTimeout as e:
+        return {"error": str(e), "faults": ros.node_faults}
+    return {"error": "", "faults": ros.node_faults}
+
+
+if __name__ == "__main__":
+    what, rest = sys.argv[1], sys.argv[2:]
+    if what == "check":
+        result = _check(int(rest[0]), rest[1], rest[2], int(rest[3]), int(rest[4]))
+    else:
+        result = _fault(int(rest[0]))
+    print(json.dumps(result))
+    sys.stdout.flush()
+    os._exit(0)  # rospy's threads

@@ -1,6 +1,8 @@
 """ROS training-bridge rows: steps/s through :class:`gate_td3.bridge_env.GateBridgeEnv` and
 :class:`gate_td3.backends.BridgeVecEnv` in lockstep mode with ``/use_sim_time`` and ``/clock``,
-as in ``sim_train.launch``, without learning (``steer`` policy, resets in the timed loop).
+as in ``sim_train.launch``, without learning (``steer`` policy, resets in the timed loop); and
+drone-steps/s through :class:`gate_td3.bridge_env.GateBridgeVecEnv` over a 32-drone node on the
+per-drone topics (issue 22; the row starts that node, :class:`DronesNode`).
 
 The rows need a lockstep gate_sim node; ``python -m benchmarks.bridge [--quick]`` (and
 ``python -m benchmarks``) start a private ``roscore`` + node (:class:`PrivateGraph`) when none is
@@ -89,10 +91,81 @@ def bridge_vec_rate(seconds, repeat=5):
             "simulator periods (one command message each)")
 
 
+#: the many-drone row's node (beside the one-drone /gate_sim on the same master: its drones'
+#: topics are below /drone_<i>, its reset and outcomes below its own name)
+DRONES_NODE = "/gate_sim_drones"
+
+
+class DronesNode:
+    """A lockstep gate_sim node of ``drones`` drones as :data:`DRONES_NODE` on the current
+    master (``rosrun gate_sim gate_sim_node _drones:=N``), for the time of one row."""
+
+    def __init__(self, drones, stochastic=True, timeout_s=30.0):
+        self.drones, self.stochastic, self.timeout_s = int(drones), stochastic, timeout_s
+        self.proc = None
+
+    def __enter__(self):
+        import rospy
+
+        self.proc = subprocess.Popen(
+            ["rosrun", "gate_sim", "gate_sim_node", "__name:=" + DRONES_NODE.strip("/"),
+             "_drones:=%d" % self.drones, "_stochastic:=%s" % str(self.stochastic).lower()],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        deadline = time.monotonic() + self.timeout_s
+        while True:
+            try:
+                rospy.wait_for_service(DRONES_NODE + "/drone_%d/reset" % (self.drones - 1), 0.5)
+                return self
+            except rospy.ROSException:
+                if time.monotonic() > deadline or self.proc.poll() is not None:
+                    self.__exit__()
+                    raise RuntimeError("the %d-drone gate_sim node did not come up"
+                                       % self.drones)
+
+    def __exit__(self, *exc):
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        self.proc = None
+
+
+def bridge_drones_rate(seconds, drones=32, repeat=5):
+    """GateBridgeVecEnv.step(actions, repeat) over a ``drones``-drone lockstep node on the
+    per-drone topics, as the trainer calls it (sim_train.launch drones:=32): drone-steps (one
+    command message each) per second."""
+    _need_node()  # the master of the bridge rows (and its /use_sim_time)
+    from gate_td3.bridge_env import GateBridgeVecEnv, node_params_kwargs
+
+    with DronesNode(drones):
+        env = GateBridgeVecEnv(drones, node=DRONES_NODE,
+                               **node_params_kwargs(DRONES_NODE, 5.0))
+        obs, _ = env.reset(seed=0)
+        st = {"obs": obs, "periods": 0}
+        n = env.num_envs
+
+        def step():
+            before = int(env._length.sum())
+            st["obs"], _, _, _, info = env.step(sim.steer_actions(st["obs"]), repeat)
+            done = info.get("done_index")
+            # periods of the drones that ended are counted in info (their length starts again)
+            extra = 0 if done is None else int(info["episode_length"][done].sum())
+            return int(env._length.sum()) - before + extra
+
+        rate = table.time_loop(step, seconds, warmup=0.2)
+        env.close()
+    return ("ROS bridge GateBridgeVecEnv.step (%d drones, per-drone topics, repeat %d)"
+            % (n, repeat), rate, "drone-steps/s",
+            "simulator periods over all drones (one command message each); one node, /clock")
+
+
 def register_rows():
     """The bridge rows (group ``bridge``)."""
     table.register(bridge_env_rate, name="bridge env", group="bridge")
     table.register(bridge_vec_rate, name="bridge vec repeat 5", group="bridge")
+    table.register(bridge_drones_rate, name="bridge 32 drones repeat 5", group="bridge")
 
 
 # -- a private master and node -----------------------------------------------------------------
@@ -168,7 +241,8 @@ def main(argv=None):
         print(table.header(seconds))
         print()
         rows = [table.Row(bridge_env_rate, "bridge env", "bridge"),
-                table.Row(bridge_vec_rate, "bridge vec repeat 5", "bridge")]
+                table.Row(bridge_vec_rate, "bridge vec repeat 5", "bridge"),
+                table.Row(bridge_drones_rate, "bridge 32 drones repeat 5", "bridge")]
         print(table.format_table(table.run(seconds, rows=rows)))
     finally:
         if graph is not None:

@@ -172,7 +172,7 @@ def _fault(drones):
 
     ros = _connect(drones, timeout_s=2.0)
     ros.reset(seed=0)
-    ros.envs[1]._send = lambda action: None  # drone 1's command never goes out
+    ros.envs[1]._publish_command = lambda *command: None  # drone 1's command never goes out
     try:
         ros.step(np.zeros((drones, 4), np.float32))
     except BridgeTimeout as e:

@@ -17,6 +17,7 @@ course frame; on a course ``info`` carries ``target``, ``gates_passed``, ``passe
 from __future__ import annotations
 
 import concurrent.futures
+import math
 import threading
 import time
 
@@ -405,6 +406,11 @@ class GateBridgeEnv(gym.Env):
 
     def _wait_pair(self, mark, what):
         """The first pose/velocity pair completed after ``mark``: ``(world state, ns)``."""
+        pose, vel, ns = self._wait_msgs(mark, what)
+        return world_state_of(pose, vel), ns
+
+    def _wait_msgs(self, mark, what):
+        """:meth:`_wait_pair`'s messages: ``(pose, velocity, ns)``."""
         deadline = time.monotonic() + self.timeout_s
         with self._cond:
             while True:
@@ -425,7 +431,7 @@ class GateBridgeEnv(gym.Env):
                         % (" and ".join(late) or "pose/velocity (stamps do not pair)",
                            self.timeout_s, what, self.node))
                 self._cond.wait(remaining)
-        return world_state_of(pose, vel), ns
+        return pose, vel, ns
 
     def _record_outcome(self, ns, outcome):
         """Cross-check the bridge's outcome at stamp ``ns`` with the node's ``~outcome``."""
@@ -563,14 +569,35 @@ class GateBridgeEnv(gym.Env):
         self._step_mark = self._mark()
         self._cmd_pub.publish(self._cmd_msg)
 
+    def _publish_command(self, vx, vy, vz, yaw_rate):
+        """:meth:`_send` of a world command already computed (Python floats; the many-drone
+        bridge turns all drones' actions at once)."""
+        from gate_sim.ros.ros_conversions import to_time
+
+        m = self._cmd_msg
+        m.header.stamp = to_time(max(self._last_ns, 0))
+        m.header.frame_id = self.frame_id
+        lin, ang = m.twist.linear, m.twist.angular
+        lin.x, lin.y, lin.z = vx, vy, vz
+        ang.x, ang.y, ang.z = 0.0, 0.0, yaw_rate
+        self._step_mark = self._mark()
+        self._cmd_pub.publish(m)
+
     def _wait_hold(self):
-        self._wait_pair(self._step_mark, "a command on %s" % self.cmd_topic)
+        self._wait_msgs(self._step_mark, "a command on %s" % self.cmd_topic)
 
     def _finish_step(self):
         """The second half of :meth:`step`: the node's answer, the period's reward and outcome."""
         world, ns = self._wait_pair(self._step_mark, "a command on %s" % self.cmd_topic)
+        return self._after_pair(world, ns)
+
+    def _after_pair(self, world, ns, frame_state=None):
+        """:meth:`_finish_step` from the answer's world state (8,) at stamp ``ns`` (and its
+        course-frame state, if at hand)."""
         prev = self._frame_state
-        self.last_world, self._frame_state = world, course_frame_state(world, self.origin)
+        self.last_world = world
+        self._frame_state = (course_frame_state(world, self.origin) if frame_state is None
+                             else frame_state)
         reward, outcome, passed, self._since_pass, frame = _period(
             self.course, prev, self._frame_state, self.target, self._since_pass,
             self._max_steps, self._weight, self.rules)
@@ -764,27 +791,40 @@ class GateBridgeVecEnv:
         outcome = np.zeros(n, dtype=np.int8)
         live = [True] * n
         names = self._names
+        scaled = spec.scale_action(act)  # (N, 4) SI, the target gate's frame (clipped)
+        o = envs[0].origin
+        oc, os_ = math.cos(o.yaw), math.sin(o.yaw)  # course frame -> world
         for k in range(int(repeat)):
             if k and not any(live):
                 break
-            for i, e in enumerate(envs):
+            # every drone's command: the target gate's frame -> the course frame -> the world
+            # (frames.gate_command_to_world twice, for all drones at once)
+            cs = np.array([course_rules.course_tables(e.course)[0][e.target][4:6] for e in envs])
+            c, s = cs[:, 0], cs[:, 1]
+            x, y = c * scaled[:, 0] - s * scaled[:, 1], s * scaled[:, 0] + c * scaled[:, 1]
+            cmd = np.empty((n, 4))
+            cmd[:, 0], cmd[:, 1] = oc * x - os_ * y, os_ * x + oc * y
+            cmd[:, 2:4] = scaled[:, 2:4]
+            for i, (e, row) in enumerate(zip(envs, cmd.tolist())):
                 if live[i]:
-                    e._send(act[i])
+                    e._publish_command(*row)
                 else:
                     e._send_hold()
+            # each answer as it comes (the node publishes drone 0 first): the bridge works on
+            # drone i while the node still sends the others
             for i, e in enumerate(envs):
                 try:
-                    if not live[i]:
-                        e._wait_hold()
-                        continue
-                    o, r, term, trunc, info = e._finish_step()
+                    msg = e._wait_msgs(e._step_mark, "a command on %s" % e.cmd_topic)
                 except BridgeTimeout as err:
                     raise self._named(i, err) from None
-                obs[i] = o
+                if not live[i]:
+                    continue
+                world, frame = self._state_of(msg, o, oc, os_)
+                o_i, r, term, trunc, info = e._after_pair(world, msg[2], frame)
+                obs[i] = o_i
                 total[i] += r
                 self._length[i] += 1
                 if term or trunc:
-                    e._over = True
                     outcome[i] = names.index(info["outcome"])
                     live[i] = False
         terminated, truncated = episode_end(outcome)
@@ -804,6 +844,41 @@ class GateBridgeVecEnv:
             self._return[idx] = 0.0
             self._length[idx] = 0
         return obs, total, terminated, truncated, info
+
+    @staticmethod
+    def _state_of(msg, origin, oc, os_):
+        """:meth:`_states` of one answer, in Python floats (the same operations)."""
+        pose, vel, _ = msg
+        p, q = pose.pose.position, pose.pose.orientation
+        v, w = vel.twist.linear, vel.twist.angular
+        x, y, z, vx, vy = p.x, p.y, p.z, v.x, v.y
+        yaw = frames.quaternion_to_yaw(q.x, q.y, q.z, q.w)
+        dx, dy = x - origin.x, y - origin.y
+        world = np.array((x, y, z, yaw, vx, vy, v.z, w.z))
+        frame = np.array((oc * dx + os_ * dy, -os_ * dx + oc * dy, z - origin.z,
+                          yaw - origin.yaw, oc * vx + os_ * vy, -os_ * vx + oc * vy, v.z, w.z))
+        return world, frame
+
+    @staticmethod
+    def _states(msgs, origin, oc, os_):
+        """(N, 8) world states and (N, 8) course-frame states of the drones' answers (``(pose,
+        velocity, ns)`` each; :func:`world_state_of` and :func:`course_frame_state` for all)."""
+        rows = []
+        for pose, vel, _ in msgs:
+            p, q = pose.pose.position, pose.pose.orientation
+            v, w = vel.twist.linear, vel.twist.angular
+            rows.append((p.x, p.y, p.z, frames.quaternion_to_yaw(q.x, q.y, q.z, q.w),
+                         v.x, v.y, v.z, w.z))
+        world = np.array(rows, dtype=np.float64)
+        frame = np.empty_like(world)
+        dx, dy = world[:, 0] - origin.x, world[:, 1] - origin.y
+        frame[:, 0], frame[:, 1] = oc * dx + os_ * dy, -os_ * dx + oc * dy
+        frame[:, 2] = world[:, 2] - origin.z
+        frame[:, 3] = world[:, 3] - origin.yaw
+        vx, vy = world[:, 4], world[:, 5]
+        frame[:, 4], frame[:, 5] = oc * vx + os_ * vy, -os_ * vx + oc * vy
+        frame[:, 6:8] = world[:, 6:8]
+        return world, frame
 
     @property
     def world_state(self):

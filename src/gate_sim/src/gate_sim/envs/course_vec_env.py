@@ -122,6 +122,14 @@ class VecGateCourse:
                        doc="(N,) command latency, periods.")
 
     @property
+    def target_table(self):
+        """(6, N) the targets' ``x, y, z, yaw, cos, sin`` in the course frame (a read-only view;
+        the rotation :meth:`step` turns each drone's action with)."""
+        v = self._T.view()
+        v.flags.writeable = False
+        return v
+
+    @property
     def courses(self):
         """The N drones' current courses (list of :class:`gate_sim.core.course_file.Course`)."""
         if self._batch is None:

@@ -19,6 +19,7 @@ on the names above.
 """
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -348,7 +349,7 @@ class VecLockstepNode(LockstepNode):
         self.namespaces = [drone_ns(i) for i in range(n)]
         self._vecs = {}  # rules -> the vectorised env of those rules
         self.vec = None  #: the current VecGateCourse (the single gate: VecGateFlight)
-        self._cmds = np.zeros((n, 4))
+        self._cmds = [(0.0, 0.0, 0.0, 0.0)] * n  # the period's world commands (floats)
         self._have = np.zeros(n, dtype=bool)
         self._count = 0  # commands of the current period received
         self._first_t = None  # wall time of the period's first command
@@ -464,9 +465,7 @@ class VecLockstepNode(LockstepNode):
         env.reset(seed=seed, options=opts)
         self._have[:] = False
         self._count, self._first_t, self._reported = 0, None, False
-        stamp = self._advance_clock()
-        for i in range(self.n):
-            self._publish_drone(i, stamp)
+        self._publish_all(self._advance_clock())
 
     def _begin_drone(self, i, seed, state, source):
         """A new episode for drone ``i`` (seed None: its generator goes on). :raises CourseError:
@@ -485,14 +484,51 @@ class VecLockstepNode(LockstepNode):
             self._count -= 1
         self._publish_drone(i, self._advance_clock())
 
-    def _publish_drone(self, i, stamp):
-        from .ros_conversions import gate_state_to_msgs
+    def _world_rows(self, idx=None):
+        """World ``[x, y, z, qz, qw, vx, vy, vz, yaw_rate]`` (lists) of drones ``idx`` (None:
+        all): :func:`gate_sim.ros.ros_conversions.gate_state_to_msgs`' transform for all at
+        once."""
+        S = self.vec.world_state if idx is None else self.vec.world_state[idx]
+        o = self._origin
+        c, s = math.cos(o.yaw), math.sin(o.yaw)
+        out = np.empty((S.shape[0], 9))
+        out[:, 0] = c * S[:, 0] - s * S[:, 1] + o.x
+        out[:, 1] = s * S[:, 0] + c * S[:, 1] + o.y
+        out[:, 2] = S[:, 2] + o.z
+        half = 0.5 * spec.wrap_angle(S[:, 3] + o.yaw)
+        out[:, 3], out[:, 4] = np.sin(half), np.cos(half)
+        out[:, 5] = c * S[:, 4] - s * S[:, 5]
+        out[:, 6] = s * S[:, 4] + c * S[:, 5]
+        out[:, 7], out[:, 8] = S[:, 6], S[:, 7]
+        return out.tolist()
 
+    def _publish_drone(self, i, stamp, row=None):
+        """Drone ``i``'s pose and velocity at ``stamp`` (``row``: its :meth:`_world_rows`)."""
+        x, y, z, qz, qw, vx, vy, vz, wz = self._world_rows([i])[0] if row is None else row
+        frame_id = self.params.frame_id
         pose, twist = self._pose_msgs[i], self._twist_msgs[i]
-        gate_state_to_msgs(self.vec.world_state[i], self._origin, stamp, self.params.frame_id,
-                           pose, twist)
+        pose.header.stamp = stamp
+        pose.header.frame_id = frame_id
+        p, q = pose.pose.position, pose.pose.orientation
+        p.x, p.y, p.z = x, y, z
+        q.x, q.y, q.z, q.w = 0.0, 0.0, qz, qw
+        twist.header.stamp = stamp
+        twist.header.frame_id = frame_id
+        lin, ang = twist.twist.linear, twist.twist.angular
+        lin.x, lin.y, lin.z = vx, vy, vz
+        ang.x, ang.y, ang.z = 0.0, 0.0, wz
         self._pose_pubs[i].publish(pose)
         self._vel_pubs[i].publish(twist)
+
+    def _publish_all(self, stamp, first=()):
+        """Every drone's pose and velocity at ``stamp`` (the drones ``first`` first)."""
+        rows = self._world_rows()
+        for i in first:
+            self._publish_drone(i, stamp, rows[i])
+        skip = set(first)
+        for i, row in enumerate(rows):
+            if i not in skip:
+                self._publish_drone(i, stamp, row)
 
     def _step_all(self):
         """One period of every drone with the commands received (a finished drone holds)."""
@@ -501,31 +537,33 @@ class VecLockstepNode(LockstepNode):
         self.periods += 1
         stamp = self._advance_clock()
         env = self.vec
-        live = env.active.tolist()
-        if any(live):
-            courses, targets, origin, act = env.courses, env.target.tolist(), self._origin, \
-                self._actions
-            for i in range(self.n):
-                if live[i]:
-                    # the world command in the course frame, then in the target gate's
-                    command = frames.world_command_to_gate(self._cmds[i], origin)
-                    act[i] = spec.unscale_command(frames.world_command_to_gate(
-                        command, courses[i].gate(targets[i])))
-                else:
-                    act[i] = 0.0
-            _, _, _, _, info = env.step(act)
-            if "done_index" in info:
-                for i in info["done_index"].tolist():
-                    self._publish_drone(i, stamp)
-                    self._publish_drone_outcome(i, stamp, info, courses[i])
-                    self.episodes += 1
-                done = set(info["done_index"].tolist())
-                for i in range(self.n):
-                    if i not in done:
-                        self._publish_drone(i, stamp)
-                return
-        for i in range(self.n):
-            self._publish_drone(i, stamp)
+        if not env.active.any():
+            self._publish_all(stamp)
+            return
+        # the world commands in the course frame, then in each target gate's frame
+        # (frames.world_command_to_gate twice, for all drones at once), normalised
+        C = np.array(self._cmds, dtype=np.float64)
+        o = self._origin
+        c, s = math.cos(o.yaw), math.sin(o.yaw)
+        x, y = c * C[:, 0] + s * C[:, 1], -s * C[:, 0] + c * C[:, 1]
+        T = env.target_table
+        tc, ts = T[4], T[5]
+        act = self._actions
+        act[:, 0], act[:, 1] = tc * x + ts * y, -ts * x + tc * y
+        act[:, 2:4] = C[:, 2:4]
+        act /= spec.ACTION_SCALE
+        np.clip(act, -1.0, 1.0, out=act)
+        act[~env.active] = 0.0
+        courses = env.courses
+        _, _, _, _, info = env.step(act)
+        if "done_index" not in info:
+            self._publish_all(stamp)
+            return
+        done = info["done_index"].tolist()
+        self._publish_all(stamp, first=done)
+        for i in done:
+            self._publish_drone_outcome(i, stamp, info, courses[i])
+            self.episodes += 1
 
     def _publish_drone_outcome(self, i, stamp, info, course):
         env = self.vec
@@ -544,17 +582,18 @@ class VecLockstepNode(LockstepNode):
 
     # -- callbacks ---------------------------------------------------------------------------------
     def _on_drone_cmd(self, msg, i):
-        from .ros_conversions import twist_to_command
-
-        cmd = twist_to_command(msg)
-        if not np.isfinite(cmd).all():
+        tw = msg.twist
+        v = tw.linear
+        cmd = (v.x, v.y, v.z, tw.angular.z)
+        fin = math.isfinite
+        if not (fin(cmd[0]) and fin(cmd[1]) and fin(cmd[2]) and fin(cmd[3])):
             if self._nan_warn.ready():
                 self._rospy.logwarn(
                     "gate_sim: non-finite command %s on %s treated as zero velocity "
-                    "(%d more suppressed)", cmd.tolist(), self.cmd_topics[i],
+                    "(%d more suppressed)", list(cmd), self.cmd_topics[i],
                     self._nan_warn.suppressed)
                 self._nan_warn.suppressed = 0
-            cmd = np.zeros(4)
+            cmd = (0.0, 0.0, 0.0, 0.0)
         with self._lock:
             self.commands += 1
             self._cmds[i] = cmd

@@ -27,6 +27,7 @@ class TestSimTrain(unittest.TestCase):
         rospy.init_node("test_sim_train", disable_signals=True)
         cls.run_dir = rospy.get_param("~run_dir")
         cls.steps = int(rospy.get_param("~steps"))
+        cls.num_envs = int(rospy.get_param("~num_envs", 1))  # sim_train.launch drones:=N
         timeout = float(rospy.get_param("~timeout", 100.0))
         summary = os.path.join(cls.run_dir, "summary.json")
         deadline = time.monotonic() + timeout
@@ -54,7 +55,7 @@ class TestSimTrain(unittest.TestCase):
         with open(os.path.join(self.run_dir, "config.yaml")) as f:
             doc = yaml.safe_load(f)
         self.assertEqual(doc["backend"], "ros")
-        self.assertEqual(doc["train"]["num_envs"], 1)
+        self.assertEqual(doc["train"]["num_envs"], self.num_envs)
         self.assertTrue(doc["train"]["stochastic"])
         self.assertEqual(doc["train"]["seed"], 3)
 

@@ -8,6 +8,8 @@ child process (rospy is initialised once per process; this module's own process 
 * the topics are the single vehicle's below ``/drone_<i>``; one drone keeps today's names;
 * a drone whose command never arrives: the node reports it by name (rosout and ``~fault``) and
   the bridge's BridgeTimeout names the drone and carries the node's report;
+* a killed node: the trainer names the drone it waited for, keeps a checkpoint, exits 4, and
+  ``--resume`` goes on with a new node;
 * bad ``~drones`` (0, negative, not an integer, more than 64): the node exits 2 naming it.
 
 ``python tests/test_lockstep_drones_ros.py check|fault ...`` is the child's entry point.
@@ -115,6 +117,59 @@ def test_a_missing_command_is_named_by_the_node_and_the_bridge(master):
     assert "drone 0 of 3 (drone_0)" in res["error"], res
     assert "the node reports: gate_sim: no command from drone_1 within 0.3 s" in res["error"], res
     assert res["faults"] and "drone_1" in res["faults"][0] and "drone_2" not in res["faults"][0]
+
+
+def test_a_killed_node_stops_the_trainer_with_a_resumable_checkpoint(master, tmp_path):
+    """``train --backend ros`` on a 2-drone node: the node is killed mid-run; the trainer names
+    the drone it waited for, saves its checkpoint, exits 4; ``--resume`` on a new node goes on."""
+    env, node = master
+    run = str(tmp_path / "run")
+    tiny = ["--set", "eval_episodes=4", "--set", "learning_starts=40", "--set",
+            "demo_decisions=20", "--set", "batch_size=16", "--set", "eval_every_s=1000",
+            "--set", "report_episodes=0"]
+    sim = node("_drones:=2", "_stochastic:=true")
+    train = [sys.executable, "-m", "gate_td3.train", "--preset", "default", "--backend", "ros"]
+    trainer = subprocess.Popen(train + ["--steps", "100000000", "--run-dir", run] + tiny,
+                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True, cwd=str(ROOT))
+    try:
+        deadline = time.monotonic() + 60.0
+        while "drones 2" not in _log(trainer, deadline):
+            assert trainer.poll() is None and time.monotonic() < deadline, "trainer did not start"
+        time.sleep(3.0)  # some training
+        sim.kill()
+        out, _ = trainer.communicate(timeout=60)
+    finally:
+        if trainer.poll() is None:
+            trainer.kill()
+    out = trainer._seen + out
+    assert trainer.returncode == 4, out
+    import re
+
+    named = re.search(r"train: error: drone (\d) of 2 \(drone_(\d)\): no new message on "
+                      r"/drone_(\d)/", out)
+    assert named and len(set(named.groups())) == 1, out
+    assert "checkpoint saved in %s" % run in out and "Traceback" not in out, out
+    assert os.path.isfile(os.path.join(run, "checkpoint.pt"))
+    node("_drones:=2", "_stochastic:=true")
+    done = subprocess.run([sys.executable, "-m", "gate_td3.train", "--resume", run, "--steps",
+                           "1"], env=env, capture_output=True, text=True, timeout=120,
+                          cwd=str(ROOT))
+    text = done.stdout + done.stderr
+    assert done.returncode == 0, text
+    assert "resumed %s" % run in text and "drones 2" in text, text
+
+
+def _log(proc, deadline):
+    """The process's output so far (one line more per call; kept in ``proc._seen``)."""
+    if not hasattr(proc, "_seen"):
+        proc._seen = ""
+    import select
+
+    r, _, _ = select.select([proc.stdout], [], [], max(deadline - time.monotonic(), 0.0))
+    if r:
+        proc._seen += proc.stdout.readline()
+    return proc._seen
 
 
 @pytest.mark.parametrize("value, why", [("0", ">= 1"), ("-2", ">= 1"), ("abc", "integer"),

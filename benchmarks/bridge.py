@@ -132,15 +132,16 @@ class DronesNode:
         self.proc = None
 
 
-def bridge_drones_rate(seconds, drones=32, repeat=5):
+def bridge_drones_rate(seconds, drones=32, repeat=5, batched=False):
     """GateBridgeVecEnv.step(actions, repeat) over a ``drones``-drone lockstep node on the
     per-drone topics, as the trainer calls it (sim_train.launch drones:=32): drone-steps (one
-    command message each) per second."""
+    command message each) per second. ``batched``: the bridge's batched option (one command and
+    one state message per period; the node's per-drone topics keep publishing)."""
     _need_node()  # the master of the bridge rows (and its /use_sim_time)
     from gate_td3.bridge_env import GateBridgeVecEnv, node_params_kwargs
 
     with DronesNode(drones):
-        env = GateBridgeVecEnv(drones, node=DRONES_NODE,
+        env = GateBridgeVecEnv(drones, node=DRONES_NODE, batched=batched,
                                **node_params_kwargs(DRONES_NODE, 5.0))
         obs, _ = env.reset(seed=0)
         st = {"obs": obs, "periods": 0}
@@ -156,9 +157,19 @@ def bridge_drones_rate(seconds, drones=32, repeat=5):
 
         rate = table.time_loop(step, seconds, warmup=0.2)
         env.close()
+    if batched:
+        return ("ROS bridge GateBridgeVecEnv.step (%d drones, batched option, repeat %d)"
+                % (n, repeat), rate, "drone-steps/s",
+                "one ~commands and one ~states message per period; the per-drone topics "
+                "keep publishing")
     return ("ROS bridge GateBridgeVecEnv.step (%d drones, per-drone topics, repeat %d)"
             % (n, repeat), rate, "drone-steps/s",
             "simulator periods over all drones (one command message each); one node, /clock")
+
+
+def bridge_drones_batched_rate(seconds):
+    """:func:`bridge_drones_rate` with the batched option."""
+    return bridge_drones_rate(seconds, batched=True)
 
 
 def register_rows():
@@ -166,6 +177,8 @@ def register_rows():
     table.register(bridge_env_rate, name="bridge env", group="bridge")
     table.register(bridge_vec_rate, name="bridge vec repeat 5", group="bridge")
     table.register(bridge_drones_rate, name="bridge 32 drones repeat 5", group="bridge")
+    table.register(bridge_drones_batched_rate, name="bridge 32 drones batched repeat 5",
+                   group="bridge")
 
 
 # -- a private master and node -----------------------------------------------------------------
@@ -242,7 +255,9 @@ def main(argv=None):
         print()
         rows = [table.Row(bridge_env_rate, "bridge env", "bridge"),
                 table.Row(bridge_vec_rate, "bridge vec repeat 5", "bridge"),
-                table.Row(bridge_drones_rate, "bridge 32 drones repeat 5", "bridge")]
+                table.Row(bridge_drones_rate, "bridge 32 drones repeat 5", "bridge"),
+                table.Row(bridge_drones_batched_rate, "bridge 32 drones batched repeat 5",
+                          "bridge")]
         print(table.format_table(table.run(seconds, rows=rows)))
     finally:
         if graph is not None:

@@ -68,6 +68,7 @@ def test_registered_row_set(rows):
     assert "td3 updates plain" not in names  # the plain reference is a test oracle (issue 18)
     assert any(n.startswith("bridge") for n in names)
     assert "bridge 32 drones repeat 5" in names  # issue 22: 32 drones on the per-drone topics
+    assert "bridge 32 drones batched repeat 5" in names  # ... and with the batched option
     assert any(n.startswith("node latency") for n in names)
     assert not any(n.startswith("time to policy") for n in names)
     table.ROWS[:] = []

@@ -324,3 +324,15 @@ def test_flight_launch_sim_flies_one_drone_on_the_plain_topics():
     rc, data, err = load("flight.launch", GATE)
     assert rc == 0, err
     assert read_params(_getter(data["params"], "/gate_sim/")).drones == 1
+
+
+@pytest.mark.parametrize("args, expected", [([], False), (["bridge_batch:=true"], True)])
+def test_sim_train_bridge_batch_reaches_the_trainer(args, expected):
+    from gate_td3.backends import bridge_batch
+
+    rc, data, err = load("sim_train.launch", ["drones:=4"] + args)
+    assert rc == 0, err
+    assert bridge_batch(data["params"]["/trainer/bridge_batch"]) is expected
+    for bad in ("yes", 2):
+        with pytest.raises(ValueError, match="bridge_batch"):
+            bridge_batch(bad)

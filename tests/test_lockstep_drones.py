@@ -57,9 +57,15 @@ class _Log:
         self.warnings.append(fmt % args if args else fmt)
 
 
-def wire_drones(params, drones, course=None, observation="gate", config=None):
+class _NoSubscriber(Pub):
+    def get_num_connections(self):
+        return 0
+
+
+def wire_drones(params, drones, course=None, observation="gate", config=None, batched=False):
     """A lockstep node of ``drones`` drones and a GateBridgeVecEnv over them, talking through
-    in-memory publishers (one per drone and topic, as the node's start() makes them)."""
+    in-memory publishers (one per drone and topic, as the node's start() makes them; with
+    ``batched`` the bridge's batched option: ``~commands`` and ``~states``)."""
     if drones == 1:  # the one-drone node, as today (parity_lib.wire)
         node, bridge = wire(params, course, observation, config)
         vec = GateBridgeVecEnv(1, connect=False, config=bridge.config,
@@ -69,7 +75,7 @@ def wire_drones(params, drones, course=None, observation="gate", config=None):
         return node, vec
     rospy, PoseStamped, TwistStamped, EpisodeOutcome, ResetRequest_, ResetResponse = \
         ros_modules()
-    from std_msgs.msg import String
+    from std_msgs.msg import Float64MultiArray, String
 
     from gate_sim.ros.lockstep_node import VecLockstepNode
 
@@ -86,7 +92,12 @@ def wire_drones(params, drones, course=None, observation="gate", config=None):
     kw = {} if course is None else {"course": course, "observation": observation}
     g = node.gate
     vec = GateBridgeVecEnv(drones, connect=False, gate_x=g.x, gate_y=g.y, gate_z=g.z,
-                           gate_yaw=g.yaw, config=config or node.config, timeout_s=5.0, **kw)
+                           gate_yaw=g.yaw, config=config or node.config, timeout_s=5.0,
+                           batched=batched, **kw)
+    node._states_msg = Float64MultiArray()
+    node._states_pub = Pub(vec._on_states) if batched else _NoSubscriber()
+    if batched:
+        vec._batch_pub, vec._batch_msg = Pub(node._on_batch_cmd), Float64MultiArray()
     node._pose_pubs = [Pub(e._on_pose) for e in vec.envs]
     node._vel_pubs = [Pub(e._on_vel) for e in vec.envs]
     node._outcome_pubs = [Pub(e._on_outcome) for e in vec.envs]
@@ -175,14 +186,14 @@ def compare_with_local(ros, local, seed, steps, repeat, after_step=None):
 GATE = {"gate_x": 1.0, "gate_y": -0.5, "gate_z": 1.5, "gate_yaw": 0.4}
 
 
-def run_parity(drones, course, observation, stochastic, steps, repeat, seed=11):
+def run_parity(drones, course, observation, stochastic, steps, repeat, seed=11, batched=False):
     local, cfg = local_twin(drones, course, observation, stochastic, seed)
     params = {"stochastic": stochastic, "seed": 7}
     if course is None:
         params.update(GATE)
-        node, ros = wire_drones(params, drones)
+        node, ros = wire_drones(params, drones, batched=batched)
     else:
-        node, ros = wire_drones(params, drones, course, observation)
+        node, ros = wire_drones(params, drones, course, observation, batched=batched)
     ends, outcomes = compare_with_local(ros, local, cfg.seed, steps, repeat,
                                         lambda: _clear(node))
     return node, ros, ends, outcomes
@@ -206,6 +217,22 @@ def test_course_drone_i_through_ros_is_drone_i_of_the_local_backend(drones, cour
     steps = {1: 900, 4: 500, 32: 250}[drones] // repeat
     _, _, ends, outcomes = run_parity(drones, course, observation, True, steps, repeat)
     assert ends >= 1, (ends, outcomes)
+
+
+@pytest.mark.parametrize("drones, course, observation, repeat", [
+    (4, None, "gate", 1), (32, None, "gate", 3), (4, "random:3", "gate+next", 1),
+    (32, "slalom", "gate", 1)])
+def test_the_batched_option_is_drone_i_of_the_local_backend_too(drones, course, observation,
+                                                                 repeat):
+    """GateBridgeVecEnv(batched=True): one ~commands and one ~states message per period (the
+    course-frame states as float64: the states are the local env's bits)."""
+    steps = {4: 400, 32: 200 if course is None else 500}[drones] // repeat
+    node, ros, ends, _ = run_parity(drones, course, observation, True, steps, repeat,
+                                    batched=True)
+    assert ends >= 1 and node.periods >= steps
+    # the per-drone topics keep publishing in the batched option
+    ros.step(np.zeros((drones, 4), np.float32))
+    assert all(len(p.sent) >= 1 for p in node._pose_pubs + node._vel_pubs)
 
 
 def test_deterministic_single_gate_parity_four_drones():

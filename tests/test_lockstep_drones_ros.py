@@ -5,7 +5,8 @@ child process (rospy is initialised once per process; this module's own process 
 * drone i through the node's namespaced topics equals drone i of the local backend's vectorised
   env for the same master seed (tests/test_lockstep_drones.py's comparison: outcomes and info
   identical, states within 1e-9, observations within 1e-6), on the single gate and on a course;
-* the topics are the single vehicle's below ``/drone_<i>``; one drone keeps today's names;
+* the topics are the single vehicle's below ``/drone_<i>``; one drone keeps today's names; the
+  bridge's batched option (``~commands`` / ``~states``) gives the same drones;
 * a drone whose command never arrives: the node reports it by name (rosout and ``~fault``) and
   the bridge's BridgeTimeout names the drone and carries the node's report;
 * a killed node: the trainer names the drone it waited for, keeps a checkpoint, exits 4, and
@@ -81,11 +82,11 @@ def _child(env, *args, timeout=240):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("drones, course, observation, steps, repeat", [
-    (4, "", "gate", 400, 1), (4, "hairpin", "gate+next", 300, 1), (32, "", "gate", 150, 3),
-    (1, "", "gate", 400, 1)])
+@pytest.mark.parametrize("drones, course, observation, steps, repeat, batched", [
+    (4, "", "gate", 400, 1, 0), (4, "hairpin", "gate+next", 300, 1, 0), (32, "", "gate", 150, 3, 0),
+    (1, "", "gate", 400, 1, 0), (32, "random:3", "gate+next", 300, 1, 1)])
 def test_drone_i_through_ros_is_drone_i_of_the_local_backend(master, drones, course,
-                                                            observation, steps, repeat):
+                                                            observation, steps, repeat, batched):
     env, node = master
     args = ["_drones:=%d" % drones, "_stochastic:=true", "_seed:=7"]
     if course:
@@ -93,7 +94,7 @@ def test_drone_i_through_ros_is_drone_i_of_the_local_backend(master, drones, cou
     else:
         args += ["_gate_x:=1.0", "_gate_y:=-0.5", "_gate_z:=1.5", "_gate_yaw:=0.4"]
     node(*args)
-    res = _child(env, "check", drones, course or "-", observation, steps, repeat)
+    res = _child(env, "check", drones, course or "-", observation, steps, repeat, batched)
     assert res["ends"] >= 1, res
     assert res["disagreements"] == 0, res
     topics = set(res["topics"])
@@ -201,7 +202,7 @@ def _connect(drones, **kw):
                             **node_params_kwargs("/gate_sim"), **kw)
 
 
-def _check(drones, course, observation, steps, repeat):
+def _check(drones, course, observation, steps, repeat, batched=0):
     import rosgraph
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -209,6 +210,8 @@ def _check(drones, course, observation, steps, repeat):
 
     course = None if course == "-" else course
     kw = {} if course is None else {"course": course, "observation": observation}
+    if batched:  # the batched option (one ~commands and one ~states message per period)
+        kw["batched"] = True
     ros = _connect(drones, **kw)
     local, cfg = local_twin(drones, course, observation, True, 11)
     ends, outcomes = compare_with_local(ros, local, cfg.seed, steps, repeat)
@@ -238,7 +241,8 @@ def _fault(drones):
 if __name__ == "__main__":
     what, rest = sys.argv[1], sys.argv[2:]
     if what == "check":
-        result = _check(int(rest[0]), rest[1], rest[2], int(rest[3]), int(rest[4]))
+        result = _check(int(rest[0]), rest[1], rest[2], int(rest[3]), int(rest[4]),
+                        int(rest[5]))
     else:
         result = _fault(int(rest[0]))
     print(json.dumps(result))

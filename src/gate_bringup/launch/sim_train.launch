@@ -40,6 +40,7 @@
   <arg name="extra_args" default="" doc="more trainer flags, e.g. --set key=value, --config FILE, --minutes M, split as a shell would (the trainer's ~extra_args: gate_td3/cli_args.py launch_train_argv)"/>
   <arg name="sim_config" default="" doc="gate_sim YAML of SimConfig keys for the node (ros) and the trainer's evaluation (empty: defaults); the node's ~sim_config and --sim-config (the trainer's ~sim_config: gate_td3/cli_args.py launch_train_argv)"/>
   <arg name="drones" default="" doc="ros: drones the gate_sim node flies in lockstep, 1-64, each below /drone_&lt;i&gt; (N &gt; 1; empty: one, on the un-namespaced topics), the node's ~drones; both backends: the trainer's --set num_envs=N (the trainer's ~drones: gate_td3/cli_args.py launch_train_argv; empty: the preset's num_envs locally, the node's drones through ros)"/>
+  <arg name="bridge_batch" default="false" doc="ros, drones &gt; 1: the bridge's batched option, all drones' commands in one /gate_sim/commands and their states in one /gate_sim/states message per period (the per-drone topics keep publishing; the trainer's ~bridge_batch: gate_td3/backends.py)"/>
   <arg name="bridge_timeout" default="" doc="ros backend: seconds to wait for the gate_sim node before failing (empty: 5 s, gate_td3/bridge_env.py DEFAULT_TIMEOUT_S; the trainer's ~bridge_timeout: gate_td3/backends.py)"/>
   <arg name="required" default="true" doc="end the launch when training ends (rostests set false to inspect the run folder)"/>
   <arg name="rviz" default="false" doc="also start RViz (rviz.launch; needs rviz installed)"/>
@@ -88,5 +89,6 @@
     <param name="extra_args" value="$(arg extra_args)"/>
     <param name="drones" value="$(arg drones)"/>
     <param name="bridge_timeout" value="$(arg bridge_timeout)"/>
+    <param name="bridge_batch" value="$(arg bridge_batch)"/>
   </node>
 </launch>

@@ -108,7 +108,19 @@ def bridge_timeout(value):
                          "%r" % (DEFAULT_TIMEOUT_S, value))
     return t
 
-def _ros_backend(cfg, node=None, timeout_s=None):
+def bridge_batch(value):
+    """The trainer's ``~bridge_batch``: the many-drone bridge's batched option (one command and
+    one state message per period; gate_td3.bridge_env.GateBridgeVecEnv); unset or empty: off."""
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return False
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.strip().lower() in ("true", "false"):
+        return value.strip().lower() == "true"
+    raise ValueError("~bridge_batch must be true or false, got %r" % (value,))
+
+
+def _ros_backend(cfg, node=None, timeout_s=None, batched=None):
     from .bridge_env import (
         DEFAULT_NODE,
         DEFAULT_TIMEOUT_S,
@@ -131,11 +143,13 @@ def _ros_backend(cfg, node=None, timeout_s=None):
             "has no course: give the same course to both (sim_train.launch course:=...) or to "
             "neither" % (node, node_course))
     drones = node_drones(node)
+    if batched is None:  # the trainer node's ~bridge_batch (sim_train.launch sets it)
+        batched = bridge_batch(rospy.get_param("~bridge_batch", ""))
     task = {"course": cfg.course, "observation": cfg.observation} if cfg.course else {}
     if drones > 1:  # a many-drone node: the vectorised bridge over its namespaced drones
         from .bridge_env import GateBridgeVecEnv, node_params_kwargs
 
-        env = GateBridgeVecEnv(drones, node=node, timeout_s=timeout_s,
+        env = GateBridgeVecEnv(drones, node=node, timeout_s=timeout_s, batched=batched,
                                **node_params_kwargs(node, timeout_s), **task)
     else:
         env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s, **task)
@@ -214,7 +228,8 @@ def local_backend(cfg):
 def make_backend(name, cfg, **kwargs):
     """Backend ``name`` (``local`` or ``ros``) for the trainer config ``cfg``.
 
-    :param kwargs: ``ros`` only: ``node`` (default ``/gate_sim``) and ``timeout_s`` (default: the
+    :param kwargs: ``ros`` only: ``node`` (default ``/gate_sim``), ``batched`` (default: the
+        private ROS parameter ``~bridge_batch``, else off) and ``timeout_s`` (default: the
         private ROS parameter ``~bridge_timeout``, else 5 s).
     :raises ValueError: for an unknown name.
     """

@@ -82,6 +82,16 @@ def course_frame_state(world, origin):
     return s
 
 
+def world_state_from_frame(state, origin):
+    """Inverse of :func:`course_frame_state`: a course-frame state (8,) in the world."""
+    s = np.empty(spec.STATE_DIM)
+    s[0:3] = frames.gate_to_world_position(state[0:3], origin)
+    s[3] = state[3] + origin.yaw
+    s[4:7] = frames.gate_to_world_vector(state[4:7], origin)
+    s[7] = state[7]
+    return s
+
+
 def _executor():
     return concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="gate_bridge")
 
@@ -157,9 +167,13 @@ class GateBridgeEnv(gym.Env):
     def __init__(self, gate_x=0.0, gate_y=0.0, gate_z=0.0, gate_yaw=0.0, body="drone",
                  node=DEFAULT_NODE, config=None, timeout_s=DEFAULT_TIMEOUT_S, strict=False,
                  connect=True, frame_id=WORLD_FRAME, course=None, observation="gate",
-                 progress_weight=course_rules.PROGRESS_WEIGHT_PER_M, ns=""):
+                 progress_weight=course_rules.PROGRESS_WEIGHT_PER_M, ns="",
+                 per_drone_topics=True):
         #: the drone's namespace on a many-drone node (``drone_<i>``; "": the one drone's names)
         self.ns = str(ns)
+        #: False: the many-drone bridge's batched option (no command, pose or velocity topic of
+        #: this drone's own; :class:`GateBridgeVecEnv` sends and reads them for all drones)
+        self.per_drone_topics = bool(per_drone_topics)
         self.gate = GatePose(float(gate_x), float(gate_y), float(gate_z), float(gate_yaw))
         self.body = str(body)
         self.node = "/" + str(node).strip("/")
@@ -261,6 +275,11 @@ class GateBridgeEnv(gym.Env):
 
         deadline = time.monotonic() + self.timeout_s
         wait_for_master(self.timeout_s)
+        if not self._pubs_subs and not self.per_drone_topics:
+            self._req_cls, self._srv_cls = ResetRequest, Reset
+            self._pubs_subs = [rospy.Subscriber(self.outcome_topic, EpisodeOutcome,
+                                                self._on_outcome, queue_size=10,
+                                                tcp_nodelay=True)]
         if not self._pubs_subs:
             self._cmd_msg = TwistStamped()
             self._req_cls = ResetRequest
@@ -281,9 +300,10 @@ class GateBridgeEnv(gym.Env):
             raise BridgeTimeout(
                 "service %s not available within %.1f s (is the gate_sim node running as %s, in "
                 "lockstep mode?)" % (self.reset_service, self.timeout_s, self.node))
-        waits = [(self._pubs_subs[1], "topic %s (no publisher connected)" % self.pose_topic),
-                 (self._pubs_subs[2], "topic %s (no publisher connected)" % self.velocity_topic),
-                 (self._cmd_pub, "topic %s (the node did not subscribe)" % self.cmd_topic)]
+        waits = [] if not self.per_drone_topics else [
+            (self._pubs_subs[1], "topic %s (no publisher connected)" % self.pose_topic),
+            (self._pubs_subs[2], "topic %s (no publisher connected)" % self.velocity_topic),
+            (self._cmd_pub, "topic %s (the node did not subscribe)" % self.cmd_topic)]
         while True:
             missing = [what for h, what in waits if h.get_num_connections() < 1]
             if not missing:
@@ -492,15 +512,20 @@ class GateBridgeEnv(gym.Env):
                 raise
             self._proxy = rospy.ServiceProxy(self.reset_service, self._srv_cls, persistent=True)
             resp = self._call_reset(req)
-        world, ns = self._wait_pair(mark, "calling %s" % self.reset_service)
-        self._record_outcome(ns, NONE)
+        if self.per_drone_topics:
+            world, ns = self._wait_pair(mark, "calling %s" % self.reset_service)
+            self._record_outcome(ns, NONE)
+            frame_state = course_frame_state(world, self.origin)
+        else:  # the batched option: the start state from the answer (the course frame)
+            frame_state = np.asarray(resp.state, dtype=np.float64)
+            world = world_state_from_frame(frame_state, self.origin)
         self._tau = np.asarray(resp.tau, dtype=np.float64)
         self._steps = 0
         self._needs_reset = False
         self._over = False
         self.course = self._course_of(resp)
         self.target = self.gates_passed = self._since_pass = 0
-        self.last_world, self._frame_state = world, course_frame_state(world, self.origin)
+        self.last_world, self._frame_state = world, frame_state
         info = self._info()
         info.update(tau=self._tau.copy(), node_seed=req.seed)
         return self._observe().astype(np.float32), info
@@ -676,15 +701,22 @@ class GateBridgeVecEnv:
     """
 
     def __init__(self, drones, node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S, connect=True,
-                 **kwargs):
+                 batched=False, **kwargs):
         from gate_sim.ros.interface import drone_ns
 
         n = int(drones)
         if n < 1:
             raise ValueError("drones must be >= 1, got %r" % (drones,))
+        if batched and n < 2:
+            raise ValueError("batched needs a many-drone node (drones > 1)")
         self.num_envs = n
+        #: the batched option: all commands in one ``<node>/commands`` message, all states from
+        #: one ``<node>/states`` per period (the node's per-drone topics keep publishing)
+        self.batched = bool(batched)
         self.envs = [GateBridgeEnv(node=node, timeout_s=timeout_s, connect=False,
-                                   ns=drone_ns(i) if n > 1 else "", **kwargs) for i in range(n)]
+                                   ns=drone_ns(i) if n > 1 else "",
+                                   per_drone_topics=not self.batched, **kwargs)
+                     for i in range(n)]
         e0 = self.envs[0]
         self.node, self.timeout_s = e0.node, e0.timeout_s
         self.config, self.rules = e0.config, e0.rules
@@ -701,6 +733,10 @@ class GateBridgeVecEnv:
         self._needs_reset = True
         self._all_proxy = None
         self._fault_sub = None
+        self._batch_pub = self._states_sub = None
+        self._bcond = threading.Condition()
+        self._states, self._states_cnt = None, 0
+        self._ts_ns = int(round(self.config.ts_s * 1e9))
         #: the node's ``~fault`` reports (a period's missing commands, naming the drones)
         self.node_faults = []
         if connect:
@@ -715,6 +751,70 @@ class GateBridgeVecEnv:
 
             self._fault_sub = rospy.Subscriber(self.node + "/fault", String, self._on_fault,
                                                queue_size=10)
+        if self.batched and self._batch_pub is None:
+            self._connect_batched()
+
+    def _connect_batched(self):
+        import warnings
+
+        import rospy
+        from std_msgs.msg import Float64MultiArray
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SyntaxWarning)  # queue_size=None: synchronous
+            self._batch_pub = rospy.Publisher(self.node + "/commands", Float64MultiArray,
+                                              queue_size=None, tcp_nodelay=True)
+        self._batch_msg = Float64MultiArray()
+        self._states_sub = rospy.Subscriber(self.node + "/states", Float64MultiArray,
+                                            self._on_states, queue_size=10, tcp_nodelay=True)
+        deadline = time.monotonic() + self.timeout_s
+        while (self._batch_pub.get_num_connections() < 1
+               or self._states_sub.get_num_connections() < 1):
+            if time.monotonic() >= deadline:
+                raise BridgeTimeout("no connection within %.1f s: %s/commands, %s/states (is the "
+                                    "gate_sim node %s a many-drone lockstep node?)"
+                                    % (self.timeout_s, self.node, self.node, self.node))
+            time.sleep(0.005)
+
+    def _on_states(self, msg):
+        with self._bcond:
+            self._states = msg.data
+            self._states_cnt += 1
+            self._bcond.notify()
+
+    def _batched_period(self, cmd, live):
+        """One period through ``<node>/commands`` and ``<node>/states``: ``(sim time ns, (N, 8)
+        world states, (N, 8) course-frame states)``."""
+        with self._bcond:
+            mark = self._states_cnt
+        cmd[~np.asarray(live)] = 0.0  # a finished drone holds
+        self._batch_msg.data = cmd.ravel().tolist()
+        self._batch_pub.publish(self._batch_msg)
+        deadline = time.monotonic() + self.timeout_s
+        with self._bcond:
+            while self._states_cnt <= mark:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    what = ("no message on %s/states within %.1f s after %s/commands (is the "
+                            "gate_sim node %s alive?)" % (self.node, self.timeout_s, self.node,
+                                                         self.node))
+                    if self.node_faults:
+                        what += "; the node reports: %s" % self.node_faults[-1]
+                    raise BridgeTimeout(what)
+                self._bcond.wait(remaining)
+            data = self._states
+        frame = np.array(data[1:], dtype=np.float64).reshape(self.num_envs, spec.STATE_DIM)
+        o = self.envs[0].origin
+        c, s = math.cos(o.yaw), math.sin(o.yaw)
+        world = np.empty_like(frame)
+        world[:, 0] = c * frame[:, 0] - s * frame[:, 1] + o.x
+        world[:, 1] = s * frame[:, 0] + c * frame[:, 1] + o.y
+        world[:, 2] = frame[:, 2] + o.z
+        world[:, 3] = frame[:, 3] + o.yaw
+        world[:, 4] = c * frame[:, 4] - s * frame[:, 5]
+        world[:, 5] = s * frame[:, 4] + c * frame[:, 5]
+        world[:, 6:8] = frame[:, 6:8]
+        return int(data[0]) * self._ts_ns, world, frame
 
     def _on_fault(self, msg):
         self.node_faults.append(msg.data)
@@ -738,6 +838,8 @@ class GateBridgeVecEnv:
         req.course = e0._course_request
         marks = [e._mark() for e in self.envs]
         self._call_all(req)
+        if self.batched:  # the drones' resets that follow give their states
+            return
         for e, mark in zip(self.envs, marks):  # every drone's new pose and velocity
             e._wait_pair(mark, "calling %s" % self.reset_all_service)
 
@@ -805,6 +907,20 @@ class GateBridgeVecEnv:
             cmd = np.empty((n, 4))
             cmd[:, 0], cmd[:, 1] = oc * x - os_ * y, os_ * x + oc * y
             cmd[:, 2:4] = scaled[:, 2:4]
+            if self.batched:
+                ns, world, frame = self._batched_period(cmd, live)
+                for i, e in enumerate(envs):
+                    e._last_ns = ns
+                    if not live[i]:
+                        continue
+                    o_i, r, term, trunc, info = e._after_pair(world[i], ns, frame[i])
+                    obs[i] = o_i
+                    total[i] += r
+                    self._length[i] += 1
+                    if term or trunc:
+                        outcome[i] = names.index(info["outcome"])
+                        live[i] = False
+                continue
             for i, (e, row) in enumerate(zip(envs, cmd.tolist())):
                 if live[i]:
                     e._publish_command(*row)
@@ -895,9 +1011,10 @@ class GateBridgeVecEnv:
     def close(self):
         for e in self.envs:
             e.close()
-        if self._fault_sub is not None:
-            self._fault_sub.unregister()
-            self._fault_sub = None
+        for h in (self._fault_sub, self._batch_pub, self._states_sub):
+            if h is not None:
+                h.unregister()
+        self._fault_sub = self._batch_pub = self._states_sub = None
         if self._all_proxy is not None:
             self._all_proxy.close()
             self._all_proxy = None

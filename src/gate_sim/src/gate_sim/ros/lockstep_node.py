@@ -394,6 +394,13 @@ class VecLockstepNode(LockstepNode):
                               for ns in self.namespaces]
         self._fault_pub = rospy.Publisher("~fault", String, queue_size=10, latch=True)
         self._fault_cls = String
+        from std_msgs.msg import Float64MultiArray
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SyntaxWarning)
+            self._states_pub = rospy.Publisher("~states", Float64MultiArray, queue_size=None,
+                                               tcp_nodelay=True)
+        self._states_msg = Float64MultiArray()
         self._outcome_cls = EpisodeOutcome
         self._response_cls = ResetResponse
         with self._lock:
@@ -405,6 +412,8 @@ class VecLockstepNode(LockstepNode):
         self._subs = [rospy.Subscriber(topic, TwistStamped, self._on_drone_cmd, callback_args=i,
                                        queue_size=10, tcp_nodelay=True)
                       for i, topic in enumerate(self.cmd_topics)]
+        self._subs.append(rospy.Subscriber("~commands", Float64MultiArray, self._on_batch_cmd,
+                                           queue_size=10, tcp_nodelay=True))
         self._watchdog = threading.Thread(target=self._watch, name="gate_sim_drones",
                                           daemon=True)
         self._watchdog.start()
@@ -429,7 +438,7 @@ class VecLockstepNode(LockstepNode):
         for srv in self._services:
             srv.shutdown("gate_sim node shutting down")
         for pub in self._pose_pubs + self._vel_pubs + self._outcome_pubs + [
-                self._clock_pub, self._fault_pub]:
+                self._clock_pub, self._fault_pub, self._states_pub]:
             if pub is not None:
                 pub.unregister()
         self._started = False
@@ -531,35 +540,37 @@ class VecLockstepNode(LockstepNode):
                 self._publish_drone(i, stamp, row)
 
     def _step_all(self):
-        """One period of every drone with the commands received (a finished drone holds)."""
+        """One period of every drone with the commands received (a finished drone holds); then
+        ``~states`` (all drones at once) and every drone's pose and velocity."""
         self._have[:] = False
         self._count, self._first_t, self._reported = 0, None, False
         self.periods += 1
         stamp = self._advance_clock()
         env = self.vec
-        if not env.active.any():
-            self._publish_all(stamp)
-            return
-        # the world commands in the course frame, then in each target gate's frame
-        # (frames.world_command_to_gate twice, for all drones at once), normalised
-        C = np.array(self._cmds, dtype=np.float64)
-        o = self._origin
-        c, s = math.cos(o.yaw), math.sin(o.yaw)
-        x, y = c * C[:, 0] + s * C[:, 1], -s * C[:, 0] + c * C[:, 1]
-        T = env.target_table
-        tc, ts = T[4], T[5]
-        act = self._actions
-        act[:, 0], act[:, 1] = tc * x + ts * y, -ts * x + tc * y
-        act[:, 2:4] = C[:, 2:4]
-        act /= spec.ACTION_SCALE
-        np.clip(act, -1.0, 1.0, out=act)
-        act[~env.active] = 0.0
-        courses = env.courses
-        _, _, _, _, info = env.step(act)
-        if "done_index" not in info:
-            self._publish_all(stamp)
-            return
-        done = info["done_index"].tolist()
+        done, info, courses = [], None, None
+        if env.active.any():
+            # the world commands in the course frame, then in each target gate's frame
+            # (frames.world_command_to_gate twice, for all drones at once), normalised
+            C = np.array(self._cmds, dtype=np.float64)
+            o = self._origin
+            c, s = math.cos(o.yaw), math.sin(o.yaw)
+            x, y = c * C[:, 0] + s * C[:, 1], -s * C[:, 0] + c * C[:, 1]
+            T = env.target_table
+            tc, ts = T[4], T[5]
+            act = self._actions
+            act[:, 0], act[:, 1] = tc * x + ts * y, -ts * x + tc * y
+            act[:, 2:4] = C[:, 2:4]
+            act /= spec.ACTION_SCALE
+            np.clip(act, -1.0, 1.0, out=act)
+            act[~env.active] = 0.0
+            courses = env.courses
+            _, _, _, _, info = env.step(act)
+            if "done_index" in info:
+                done = info["done_index"].tolist()
+        if self._states_pub.get_num_connections():
+            m = self._states_msg
+            m.data = [float(self._tick)] + env.world_state.ravel().tolist()
+            self._states_pub.publish(m)
         self._publish_all(stamp, first=done)
         for i in done:
             self._publish_drone_outcome(i, stamp, info, courses[i])
@@ -606,6 +617,31 @@ class VecLockstepNode(LockstepNode):
                 self._first_t = time.monotonic()
             if self._count == self.n:
                 self._step_all()
+
+    def _on_batch_cmd(self, msg):
+        """``~commands``: every drone's world command of the period in one message (N x 4,
+        row by row, as on the per-drone topics); the period then steps at once."""
+        data = msg.data
+        if len(data) != 4 * self.n:
+            if self._nan_warn.ready():
+                self._rospy.logwarn("gate_sim: ~commands needs %d values (%d drones x [vx, vy, "
+                                    "vz, yaw_rate]), got %d: ignored", 4 * self.n, self.n,
+                                    len(data))
+            return
+        rows = [tuple(data[k:k + 4]) for k in range(0, 4 * self.n, 4)]
+        fin = math.isfinite
+        for i, r in enumerate(rows):
+            if not (fin(r[0]) and fin(r[1]) and fin(r[2]) and fin(r[3])):
+                rows[i] = (0.0, 0.0, 0.0, 0.0)
+                if self._nan_warn.ready():
+                    self._rospy.logwarn("gate_sim: non-finite command %s of %s on ~commands "
+                                        "treated as zero velocity", list(r), self.namespaces[i])
+        with self._lock:
+            self.commands += self.n
+            self._cmds = rows
+            self._have[:] = True
+            self._count = self.n
+            self._step_all()
 
     def missing_drones(self):
         """Indices of the drones whose command of the current period has not arrived (none

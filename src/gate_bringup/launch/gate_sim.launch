@@ -32,6 +32,7 @@
   <arg name="start" default="" doc="realtime mode: start [x, y, z, yaw] in the world, m and rad (empty: the course's start, else a seeded draw in front of the gate); the node's ~start, its text read as YAML (gate_sim/sim_params.py read_realtime_params, config/gate_sim.yaml)"/>
   <arg name="gate_offset_m" default="" doc="realtime mode, a course: bounds [x, y, z] m of the real gates' offsets from the course file (empty: the yaml's, none); the node's ~gate_offset_m (gate_sim/ros/sim_params.py)"/>
   <arg name="gate_offset_yaw_rad" default="" doc="the same for the yaw error, rad (empty: the yaml's, none); the node's ~gate_offset_yaw_rad"/>
+  <arg name="drones" default="" doc="lockstep: drones flown in lockstep, 1-64 (N &gt; 1: drone i's topics below /drone_i, its reset and outcome below /NODE/drone_i; empty: one drone on the topics above; gate_sim/sim_params.py)"/>
   <arg name="required" default="false" doc="end the whole launch if the node exits"/>
   <arg name="output" default="screen" doc="screen | log"/>
 
@@ -51,5 +52,6 @@
     <param name="start" type="str" value="$(arg start)"/>
     <param name="gate_offset_m" type="str" value="$(arg gate_offset_m)"/>
     <param name="gate_offset_yaw_rad" type="str" value="$(arg gate_offset_yaw_rad)"/>
+    <param name="drones" value="$(arg drones)"/>
   </node>
 </launch>

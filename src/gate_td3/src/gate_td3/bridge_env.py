@@ -17,6 +17,7 @@ course frame; on a course ``info`` carries ``target``, ``gates_passed``, ``passe
 from __future__ import annotations
 
 import concurrent.futures
+import math
 import threading
 import time
 
@@ -29,7 +30,14 @@ from gate_sim.core.frames import GatePose
 from gate_sim.core.reward import NONE, apply_timeout, episode_end
 from gate_sim.core.sim_config import SimConfig
 from gate_sim.envs.env import observation_space
-from gate_sim.ros.interface import CMD_TOPIC, SIM_NODE_NAME, VELOCITY_TOPIC, WORLD_FRAME, pose_topic
+from gate_sim.ros.interface import (
+    CMD_TOPIC,
+    SIM_NODE_NAME,
+    VELOCITY_TOPIC,
+    WORLD_FRAME,
+    in_ns,
+    pose_topic,
+)
 
 #: Default name of the gate_sim node (its service is ``<node>/reset``).
 DEFAULT_NODE = "/" + SIM_NODE_NAME
@@ -71,6 +79,16 @@ def course_frame_state(world, origin):
     s[3] = world[3] - origin.yaw
     s[4:7] = frames.world_to_gate_vector(world[4:7], origin)
     s[7] = world[7]
+    return s
+
+
+def world_state_from_frame(state, origin):
+    """Inverse of :func:`course_frame_state`: a course-frame state (8,) in the world."""
+    s = np.empty(spec.STATE_DIM)
+    s[0:3] = frames.gate_to_world_position(state[0:3], origin)
+    s[3] = state[3] + origin.yaw
+    s[4:7] = frames.gate_to_world_vector(state[4:7], origin)
+    s[7] = state[7]
     return s
 
 
@@ -149,7 +167,13 @@ class GateBridgeEnv(gym.Env):
     def __init__(self, gate_x=0.0, gate_y=0.0, gate_z=0.0, gate_yaw=0.0, body="drone",
                  node=DEFAULT_NODE, config=None, timeout_s=DEFAULT_TIMEOUT_S, strict=False,
                  connect=True, frame_id=WORLD_FRAME, course=None, observation="gate",
-                 progress_weight=course_rules.PROGRESS_WEIGHT_PER_M):
+                 progress_weight=course_rules.PROGRESS_WEIGHT_PER_M, ns="",
+                 per_drone_topics=True):
+        #: the drone's namespace on a many-drone node (``drone_<i>``; "": the one drone's names)
+        self.ns = str(ns)
+        #: False: the many-drone bridge's batched option (no command, pose or velocity topic of
+        #: this drone's own; :class:`GateBridgeVecEnv` sends and reads them for all drones)
+        self.per_drone_topics = bool(per_drone_topics)
         self.gate = GatePose(float(gate_x), float(gate_y), float(gate_z), float(gate_yaw))
         self.body = str(body)
         self.node = "/" + str(node).strip("/")
@@ -196,11 +220,12 @@ class GateBridgeEnv(gym.Env):
         self.last_world = np.zeros(spec.STATE_DIM)  #: the last world state
         self._frame_state = np.zeros(spec.STATE_DIM)  # ... in the course frame
         self.action_space = gym.spaces.Box(-1.0, 1.0, (spec.ACTION_DIM,), np.float32)
-        self.cmd_topic = CMD_TOPIC
-        self.pose_topic = pose_topic(self.body)
-        self.velocity_topic = VELOCITY_TOPIC
-        self.reset_service = self.node + "/reset"
-        self.outcome_topic = self.node + "/outcome"
+        self.cmd_topic = in_ns(self.ns, CMD_TOPIC)
+        self.pose_topic = in_ns(self.ns, pose_topic(self.body))
+        self.velocity_topic = in_ns(self.ns, VELOCITY_TOPIC)
+        private = self.node + ("/" + self.ns if self.ns else "")
+        self.reset_service = private + "/reset"
+        self.outcome_topic = private + "/outcome"
         self._max_steps = int(self.config.max_episode_steps)
         self._cond = threading.Condition()
         self._pose = self._vel = None
@@ -250,6 +275,11 @@ class GateBridgeEnv(gym.Env):
 
         deadline = time.monotonic() + self.timeout_s
         wait_for_master(self.timeout_s)
+        if not self._pubs_subs and not self.per_drone_topics:
+            self._req_cls, self._srv_cls = ResetRequest, Reset
+            self._pubs_subs = [rospy.Subscriber(self.outcome_topic, EpisodeOutcome,
+                                                self._on_outcome, queue_size=10,
+                                                tcp_nodelay=True)]
         if not self._pubs_subs:
             self._cmd_msg = TwistStamped()
             self._req_cls = ResetRequest
@@ -270,9 +300,10 @@ class GateBridgeEnv(gym.Env):
             raise BridgeTimeout(
                 "service %s not available within %.1f s (is the gate_sim node running as %s, in "
                 "lockstep mode?)" % (self.reset_service, self.timeout_s, self.node))
-        waits = [(self._pubs_subs[1], "topic %s (no publisher connected)" % self.pose_topic),
-                 (self._pubs_subs[2], "topic %s (no publisher connected)" % self.velocity_topic),
-                 (self._cmd_pub, "topic %s (the node did not subscribe)" % self.cmd_topic)]
+        waits = [] if not self.per_drone_topics else [
+            (self._pubs_subs[1], "topic %s (no publisher connected)" % self.pose_topic),
+            (self._pubs_subs[2], "topic %s (no publisher connected)" % self.velocity_topic),
+            (self._cmd_pub, "topic %s (the node did not subscribe)" % self.cmd_topic)]
         while True:
             missing = [what for h, what in waits if h.get_num_connections() < 1]
             if not missing:
@@ -395,6 +426,11 @@ class GateBridgeEnv(gym.Env):
 
     def _wait_pair(self, mark, what):
         """The first pose/velocity pair completed after ``mark``: ``(world state, ns)``."""
+        pose, vel, ns = self._wait_msgs(mark, what)
+        return world_state_of(pose, vel), ns
+
+    def _wait_msgs(self, mark, what):
+        """:meth:`_wait_pair`'s messages: ``(pose, velocity, ns)``."""
         deadline = time.monotonic() + self.timeout_s
         with self._cond:
             while True:
@@ -415,7 +451,7 @@ class GateBridgeEnv(gym.Env):
                         % (" and ".join(late) or "pose/velocity (stamps do not pair)",
                            self.timeout_s, what, self.node))
                 self._cond.wait(remaining)
-        return world_state_of(pose, vel), ns
+        return pose, vel, ns
 
     def _record_outcome(self, ns, outcome):
         """Cross-check the bridge's outcome at stamp ``ns`` with the node's ``~outcome``."""
@@ -453,8 +489,14 @@ class GateBridgeEnv(gym.Env):
             state = check_state(state, 1)[0]
         self.connect()
         self._check_pending()
+        return self._reset_node(int(self.np_random.integers(0, 2 ** 63 - 1)), state)
+
+    def _reset_node(self, node_seed, state=None):
+        """A new episode from the node's reset with seed ``node_seed`` (< 0: the node's generator
+        goes on) and start ``state`` (checked; None: the task's); ``(obs, info)`` as
+        :meth:`reset`."""
         req = self._req_cls()
-        req.seed = int(self.np_random.integers(0, 2 ** 63 - 1))
+        req.seed = int(node_seed)
         req.use_state = state is not None
         req.state = (state if state is not None else np.zeros(spec.STATE_DIM)).tolist()
         req.course = self._course_request
@@ -470,15 +512,20 @@ class GateBridgeEnv(gym.Env):
                 raise
             self._proxy = rospy.ServiceProxy(self.reset_service, self._srv_cls, persistent=True)
             resp = self._call_reset(req)
-        world, ns = self._wait_pair(mark, "calling %s" % self.reset_service)
-        self._record_outcome(ns, NONE)
+        if self.per_drone_topics:
+            world, ns = self._wait_pair(mark, "calling %s" % self.reset_service)
+            self._record_outcome(ns, NONE)
+            frame_state = course_frame_state(world, self.origin)
+        else:  # the batched option: the start state from the answer (the course frame)
+            frame_state = np.asarray(resp.state, dtype=np.float64)
+            world = world_state_from_frame(frame_state, self.origin)
         self._tau = np.asarray(resp.tau, dtype=np.float64)
         self._steps = 0
         self._needs_reset = False
         self._over = False
         self.course = self._course_of(resp)
         self.target = self.gates_passed = self._since_pass = 0
-        self.last_world, self._frame_state = world, course_frame_state(world, self.origin)
+        self.last_world, self._frame_state = world, frame_state
         info = self._info()
         info.update(tau=self._tau.copy(), node_seed=req.seed)
         return self._observe().astype(np.float32), info
@@ -521,6 +568,12 @@ class GateBridgeEnv(gym.Env):
         if self._over:  # as GateFlightEnv (the node holds the final state until ~reset)
             raise RuntimeError("the episode has ended (terminated or truncated): "
                                "call reset() first")
+        self._send(action)
+        return self._finish_step()
+
+    def _send(self, action):
+        """The first half of :meth:`step`: publish the action's command (the answer is awaited by
+        :meth:`_finish_step`)."""
         act = check_action(action)
         from gate_sim.ros.ros_conversions import command_to_twist_stamped
 
@@ -528,11 +581,48 @@ class GateBridgeEnv(gym.Env):
         cmd = frames.gate_command_to_world(
             frames.action_to_world_command(act, self.course.gate(self.target)), self.origin)
         command_to_twist_stamped(cmd, max(self._last_ns, 0), self.frame_id, self._cmd_msg)
-        mark = self._mark()
+        self._step_mark = self._mark()
         self._cmd_pub.publish(self._cmd_msg)
-        world, ns = self._wait_pair(mark, "a command on %s" % self.cmd_topic)
+
+    def _send_hold(self):
+        """A zero command of a drone whose episode has ended (a many-drone node holds it, and
+        needs every drone's command to advance the clock); :meth:`_wait_hold` takes the answer."""
+        from gate_sim.ros.ros_conversions import command_to_twist_stamped
+
+        command_to_twist_stamped(np.zeros(4), max(self._last_ns, 0), self.frame_id,
+                                 self._cmd_msg)
+        self._step_mark = self._mark()
+        self._cmd_pub.publish(self._cmd_msg)
+
+    def _publish_command(self, vx, vy, vz, yaw_rate):
+        """:meth:`_send` of a world command already computed (Python floats; the many-drone
+        bridge turns all drones' actions at once)."""
+        from gate_sim.ros.ros_conversions import to_time
+
+        m = self._cmd_msg
+        m.header.stamp = to_time(max(self._last_ns, 0))
+        m.header.frame_id = self.frame_id
+        lin, ang = m.twist.linear, m.twist.angular
+        lin.x, lin.y, lin.z = vx, vy, vz
+        ang.x, ang.y, ang.z = 0.0, 0.0, yaw_rate
+        self._step_mark = self._mark()
+        self._cmd_pub.publish(m)
+
+    def _wait_hold(self):
+        self._wait_msgs(self._step_mark, "a command on %s" % self.cmd_topic)
+
+    def _finish_step(self):
+        """The second half of :meth:`step`: the node's answer, the period's reward and outcome."""
+        world, ns = self._wait_pair(self._step_mark, "a command on %s" % self.cmd_topic)
+        return self._after_pair(world, ns)
+
+    def _after_pair(self, world, ns, frame_state=None):
+        """:meth:`_finish_step` from the answer's world state (8,) at stamp ``ns`` (and its
+        course-frame state, if at hand)."""
         prev = self._frame_state
-        self.last_world, self._frame_state = world, course_frame_state(world, self.origin)
+        self.last_world = world
+        self._frame_state = (course_frame_state(world, self.origin) if frame_state is None
+                             else frame_state)
         reward, outcome, passed, self._since_pass, frame = _period(
             self.course, prev, self._frame_state, self.target, self._since_pass,
             self._max_steps, self._weight, self.rules)
@@ -585,3 +675,346 @@ def node_params_kwargs(node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S):
     p = read_params(lambda name, default: rospy.get_param(prefix + name, default))
     return {"gate_x": p.gate.x, "gate_y": p.gate.y, "gate_z": p.gate.z, "gate_yaw": p.gate.yaw,
             "body": p.body, "config": p.config, "frame_id": p.frame_id}
+
+
+class GateBridgeVecEnv:
+    """The N drones of a many-drone lockstep node (``~drones`` N,
+    :class:`gate_sim.ros.lockstep_node.VecLockstepNode`) as one vectorised env with the local
+    backend's interface (:class:`gate_sim.envs.course_vec_env.VecGateCourse`): ``reset(seed)``,
+    ``step(actions (N, 4), repeat)`` with same-step autoreset, ``info["outcome"]``, ``target``,
+    ``gates_passed``, ``passed``, and for finished drones ``final_observation``,
+    ``episode_return``, ``episode_length``, ``done_index``.
+
+    Drone ``i`` is a :class:`GateBridgeEnv` in namespace ``drone_<i>`` (its own topics, reset
+    and outcome; N = 1: the one drone's names): each period publishes all N commands, then
+    takes all N answers. A drone whose episode ends part-way through a held action sends zero
+    commands for the rest of the call (the node holds it; every drone's command advances the
+    clock), so each returned transition belongs to one episode.
+
+    Seeds as the local backend's: ``reset(seed=s)`` starts drone ``i``'s generator in the node
+    from ``s + i``; a same-step autoreset lets it go on. So for the same seed and actions drone
+    ``i`` follows drone ``i`` of ``VecGateCourse(N, ...).reset(seed=s)`` (states to rounding of
+    the frame transforms; the messages carry float64).
+
+    :param drones: N, the node's ``~drones``.
+    :param kwargs: :class:`GateBridgeEnv`'s (node, timeout_s, config, course, observation, ...).
+    """
+
+    def __init__(self, drones, node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S, connect=True,
+                 batched=False, **kwargs):
+        from gate_sim.ros.interface import drone_ns
+
+        n = int(drones)
+        if n < 1:
+            raise ValueError("drones must be >= 1, got %r" % (drones,))
+        if batched and n < 2:
+            raise ValueError("batched needs a many-drone node (drones > 1)")
+        self.num_envs = n
+        #: the batched option: all commands in one ``<node>/commands`` message, all states from
+        #: one ``<node>/states`` per period (the node's per-drone topics keep publishing)
+        self.batched = bool(batched)
+        self.envs = [GateBridgeEnv(node=node, timeout_s=timeout_s, connect=False,
+                                   ns=drone_ns(i) if n > 1 else "",
+                                   per_drone_topics=not self.batched, **kwargs)
+                     for i in range(n)]
+        e0 = self.envs[0]
+        self.node, self.timeout_s = e0.node, e0.timeout_s
+        self.config, self.rules = e0.config, e0.rules
+        self.course_source = e0.course_source
+        self.obs_names = e0.obs_names
+        self.obs_dim = len(self.obs_names)
+        self.observation_space = e0.observation_space
+        self.action_space = e0.action_space
+        #: the node's reset of all drones (N > 1)
+        self.reset_all_service = self.node + "/reset"
+        self._names = self.rules.outcome_names
+        self._return = np.zeros(n)
+        self._length = np.zeros(n, dtype=np.int64)
+        self._needs_reset = True
+        self._all_proxy = None
+        self._fault_sub = None
+        self._batch_pub = self._states_sub = None
+        self._bcond = threading.Condition()
+        self._states, self._states_cnt = None, 0
+        self._ts_ns = int(round(self.config.ts_s * 1e9))
+        #: the node's ``~fault`` reports (a period's missing commands, naming the drones)
+        self.node_faults = []
+        if connect:
+            self.connect()
+
+    def connect(self):
+        for e in self.envs:
+            e.connect()
+        if self.num_envs > 1 and self._fault_sub is None:
+            import rospy
+            from std_msgs.msg import String
+
+            self._fault_sub = rospy.Subscriber(self.node + "/fault", String, self._on_fault,
+                                               queue_size=10)
+        if self.batched and self._batch_pub is None:
+            self._connect_batched()
+
+    def _connect_batched(self):
+        import warnings
+
+        import rospy
+        from std_msgs.msg import Float64MultiArray
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SyntaxWarning)  # queue_size=None: synchronous
+            self._batch_pub = rospy.Publisher(self.node + "/commands", Float64MultiArray,
+                                              queue_size=None, tcp_nodelay=True)
+        self._batch_msg = Float64MultiArray()
+        self._states_sub = rospy.Subscriber(self.node + "/states", Float64MultiArray,
+                                            self._on_states, queue_size=10, tcp_nodelay=True)
+        deadline = time.monotonic() + self.timeout_s
+        while (self._batch_pub.get_num_connections() < 1
+               or self._states_sub.get_num_connections() < 1):
+            if time.monotonic() >= deadline:
+                raise BridgeTimeout("no connection within %.1f s: %s/commands, %s/states (is the "
+                                    "gate_sim node %s a many-drone lockstep node?)"
+                                    % (self.timeout_s, self.node, self.node, self.node))
+            time.sleep(0.005)
+
+    def _on_states(self, msg):
+        with self._bcond:
+            self._states = msg.data
+            self._states_cnt += 1
+            self._bcond.notify()
+
+    def _batched_period(self, cmd, live):
+        """One period through ``<node>/commands`` and ``<node>/states``: ``(sim time ns, (N, 8)
+        world states, (N, 8) course-frame states)``."""
+        with self._bcond:
+            mark = self._states_cnt
+        cmd[~np.asarray(live)] = 0.0  # a finished drone holds
+        self._batch_msg.data = cmd.ravel().tolist()
+        self._batch_pub.publish(self._batch_msg)
+        deadline = time.monotonic() + self.timeout_s
+        with self._bcond:
+            while self._states_cnt <= mark:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    what = ("no message on %s/states within %.1f s after %s/commands (is the "
+                            "gate_sim node %s alive?)" % (self.node, self.timeout_s, self.node,
+                                                         self.node))
+                    if self.node_faults:
+                        what += "; the node reports: %s" % self.node_faults[-1]
+                    raise BridgeTimeout(what)
+                self._bcond.wait(remaining)
+            data = self._states
+        frame = np.array(data[1:], dtype=np.float64).reshape(self.num_envs, spec.STATE_DIM)
+        o = self.envs[0].origin
+        c, s = math.cos(o.yaw), math.sin(o.yaw)
+        world = np.empty_like(frame)
+        world[:, 0] = c * frame[:, 0] - s * frame[:, 1] + o.x
+        world[:, 1] = s * frame[:, 0] + c * frame[:, 1] + o.y
+        world[:, 2] = frame[:, 2] + o.z
+        world[:, 3] = frame[:, 3] + o.yaw
+        world[:, 4] = c * frame[:, 4] - s * frame[:, 5]
+        world[:, 5] = s * frame[:, 4] + c * frame[:, 5]
+        world[:, 6:8] = frame[:, 6:8]
+        return int(data[0]) * self._ts_ns, world, frame
+
+    def _on_fault(self, msg):
+        self.node_faults.append(msg.data)
+
+    def _named(self, i, error):
+        """``error`` (a BridgeTimeout of drone ``i``) naming the drone and what the node
+        reported (its ``~fault``: the drones whose command it misses)."""
+        what = "drone %d of %d (%s): %s" % (i, self.num_envs, self.envs[i].ns or "no namespace",
+                                           error)
+        if self.node_faults:
+            what += "; the node reports: %s" % self.node_faults[-1]
+        return BridgeTimeout(what)
+
+    def _reset_all(self, seed):
+        """The node's reset of all drones (seed < 0: the generators go on): it switches the
+        drones between the single gate and a course, which one drone's reset cannot."""
+        e0 = self.envs[0]
+        req = e0._req_cls()
+        req.seed, req.use_state = int(seed), False
+        req.state = np.zeros(spec.STATE_DIM).tolist()
+        req.course = e0._course_request
+        marks = [e._mark() for e in self.envs]
+        self._call_all(req)
+        if self.batched:  # the drones' resets that follow give their states
+            return
+        for e, mark in zip(self.envs, marks):  # every drone's new pose and velocity
+            e._wait_pair(mark, "calling %s" % self.reset_all_service)
+
+    def _call_all(self, req):
+        import rospy
+
+        e0 = self.envs[0]
+        if self._all_proxy is None:
+            self._all_proxy = rospy.ServiceProxy(self.reset_all_service, e0._srv_cls,
+                                                 persistent=True)
+        fut = e0._executor.submit(self._all_proxy.call, req)
+        try:
+            return fut.result(timeout=self.timeout_s)
+        except concurrent.futures.TimeoutError:
+            self._all_proxy = None
+            raise BridgeTimeout("service %s did not answer within %.1f s"
+                                % (self.reset_all_service, self.timeout_s))
+
+    def reset(self, seed=None, options=None):
+        """All drones' new episodes: drone ``i`` seeded ``seed + i`` (None: the node's generators
+        go on); ``options["state"]``: (N, 8) course-frame start states."""
+        states = (options or {}).get("state")
+        n = self.num_envs
+        states = None if states is None else check_state(states, n)
+        if seed is not None and int(seed) < 0:
+            raise ValueError("seed must be >= 0 (or None), got %r" % (seed,))
+        seeds = [-1] * n if seed is None else [int(seed) + i for i in range(n)]
+        self.connect()
+        for e in self.envs:
+            e._check_pending()
+        if n > 1:
+            self._reset_all(-1 if seed is None else int(seed))
+        obs = np.empty((n, self.obs_dim), dtype=np.float32)
+        for i, e in enumerate(self.envs):
+            obs[i] = e._reset_node(seeds[i], None if states is None else states[i])[0]
+        self._return[:] = 0.0
+        self._length[:] = 0
+        self._needs_reset = False
+        return obs, {}
+
+    def step(self, actions, repeat=1):
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        n, envs = self.num_envs, self.envs
+        act = check_action(actions, n)
+        if int(repeat) < 1:
+            raise ValueError("repeat must be >= 1, got %r" % (repeat,))
+        target0 = [e.target for e in envs]
+        obs = np.empty((n, self.obs_dim), dtype=np.float32)
+        total = np.zeros(n)
+        outcome = np.zeros(n, dtype=np.int8)
+        live = [True] * n
+        names = self._names
+        scaled = spec.scale_action(act)  # (N, 4) SI, the target gate's frame (clipped)
+        o = envs[0].origin
+        oc, os_ = math.cos(o.yaw), math.sin(o.yaw)  # course frame -> world
+        for k in range(int(repeat)):
+            if k and not any(live):
+                break
+            # every drone's command: the target gate's frame -> the course frame -> the world
+            # (frames.gate_command_to_world twice, for all drones at once)
+            cs = np.array([course_rules.course_tables(e.course)[0][e.target][4:6] for e in envs])
+            c, s = cs[:, 0], cs[:, 1]
+            x, y = c * scaled[:, 0] - s * scaled[:, 1], s * scaled[:, 0] + c * scaled[:, 1]
+            cmd = np.empty((n, 4))
+            cmd[:, 0], cmd[:, 1] = oc * x - os_ * y, os_ * x + oc * y
+            cmd[:, 2:4] = scaled[:, 2:4]
+            if self.batched:
+                ns, world, frame = self._batched_period(cmd, live)
+                for i, e in enumerate(envs):
+                    e._last_ns = ns
+                    if not live[i]:
+                        continue
+                    o_i, r, term, trunc, info = e._after_pair(world[i], ns, frame[i])
+                    obs[i] = o_i
+                    total[i] += r
+                    self._length[i] += 1
+                    if term or trunc:
+                        outcome[i] = names.index(info["outcome"])
+                        live[i] = False
+                continue
+            for i, (e, row) in enumerate(zip(envs, cmd.tolist())):
+                if live[i]:
+                    e._publish_command(*row)
+                else:
+                    e._send_hold()
+            # each answer as it comes (the node publishes drone 0 first): the bridge works on
+            # drone i while the node still sends the others
+            for i, e in enumerate(envs):
+                try:
+                    msg = e._wait_msgs(e._step_mark, "a command on %s" % e.cmd_topic)
+                except BridgeTimeout as err:
+                    raise self._named(i, err) from None
+                if not live[i]:
+                    continue
+                world, frame = self._state_of(msg, o, oc, os_)
+                o_i, r, term, trunc, info = e._after_pair(world, msg[2], frame)
+                obs[i] = o_i
+                total[i] += r
+                self._length[i] += 1
+                if term or trunc:
+                    outcome[i] = names.index(info["outcome"])
+                    live[i] = False
+        terminated, truncated = episode_end(outcome)
+        self._return += total
+        target = np.array([e.target for e in envs], dtype=np.int64)
+        info = {"outcome": outcome, "target": target,
+                "gates_passed": np.array([e.gates_passed for e in envs], dtype=np.int64),
+                "passed": target - np.array(target0, dtype=np.int64)}
+        if not all(live):
+            idx = np.flatnonzero(outcome != NONE)
+            info["final_observation"] = obs.copy()
+            info["episode_return"] = self._return.copy()
+            info["episode_length"] = self._length.copy()
+            info["done_index"] = idx
+            for i in idx.tolist():  # same-step autoreset: the drone's generator goes on
+                obs[i] = envs[i]._reset_node(-1)[0]
+            self._return[idx] = 0.0
+            self._length[idx] = 0
+        return obs, total, terminated, truncated, info
+
+    @staticmethod
+    def _state_of(msg, origin, oc, os_):
+        """:meth:`_states` of one answer, in Python floats (the same operations)."""
+        pose, vel, _ = msg
+        p, q = pose.pose.position, pose.pose.orientation
+        v, w = vel.twist.linear, vel.twist.angular
+        x, y, z, vx, vy = p.x, p.y, p.z, v.x, v.y
+        yaw = frames.quaternion_to_yaw(q.x, q.y, q.z, q.w)
+        dx, dy = x - origin.x, y - origin.y
+        world = np.array((x, y, z, yaw, vx, vy, v.z, w.z))
+        frame = np.array((oc * dx + os_ * dy, -os_ * dx + oc * dy, z - origin.z,
+                          yaw - origin.yaw, oc * vx + os_ * vy, -os_ * vx + oc * vy, v.z, w.z))
+        return world, frame
+
+    @staticmethod
+    def _states(msgs, origin, oc, os_):
+        """(N, 8) world states and (N, 8) course-frame states of the drones' answers (``(pose,
+        velocity, ns)`` each; :func:`world_state_of` and :func:`course_frame_state` for all)."""
+        rows = []
+        for pose, vel, _ in msgs:
+            p, q = pose.pose.position, pose.pose.orientation
+            v, w = vel.twist.linear, vel.twist.angular
+            rows.append((p.x, p.y, p.z, frames.quaternion_to_yaw(q.x, q.y, q.z, q.w),
+                         v.x, v.y, v.z, w.z))
+        world = np.array(rows, dtype=np.float64)
+        frame = np.empty_like(world)
+        dx, dy = world[:, 0] - origin.x, world[:, 1] - origin.y
+        frame[:, 0], frame[:, 1] = oc * dx + os_ * dy, -os_ * dx + oc * dy
+        frame[:, 2] = world[:, 2] - origin.z
+        frame[:, 3] = world[:, 3] - origin.yaw
+        vx, vy = world[:, 4], world[:, 5]
+        frame[:, 4], frame[:, 5] = oc * vx + os_ * vy, -os_ * vx + oc * vy
+        frame[:, 6:8] = world[:, 6:8]
+        return world, frame
+
+    @property
+    def world_state(self):
+        """(N, 8) the drones' last course-frame states, as :attr:`VecGateCourse.world_state`
+        (world ENU on a course, the gate frame on the single gate)."""
+        return np.stack([e._frame_state for e in self.envs])
+
+    state = world_state
+
+    def gate_state(self):
+        """(N, 8) the drones' last states in their target gate's frame."""
+        return np.stack([e.last_state for e in self.envs])
+
+    def close(self):
+        for e in self.envs:
+            e.close()
+        for h in (self._fault_sub, self._batch_pub, self._states_sub):
+            if h is not None:
+                h.unregister()
+        self._fault_sub = self._batch_pub = self._states_sub = None
+        if self._all_proxy is not None:
+            self._all_proxy.close()
+            self._all_proxy = None

@@ -76,7 +76,7 @@ def train_course(run_dir, max_minutes=20.0, seed=0, verbose=True):
 
 
 #: Gates off their survey in the table's rows (issue 20: lsy_drone_racing's harder levels).
-OFF_SURVEY = {"gate_offset_m": 0.15, "gate_offset_yaw_rad": 0.2}
+OFF_SURVEY = {"gate_offsets": True, "gate_offset_m": 0.15, "gate_offset_yaw_rad": 0.2}
 
 
 def conditions():

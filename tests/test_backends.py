@@ -181,3 +181,17 @@ def test_world_command_path_matches_scale_action():
 
 def test_outcome_names_are_codes():
     assert OUTCOMES.index("success") == 1 and OUTCOMES.index("timeout") == 5
+
+
+@pytest.mark.parametrize("overrides, words", [({"gate_offsets": True}, "gate_offsets"),
+                                              ({"velocity_estimate_delay_steps": 1},
+                                               "velocity_estimate_delay_steps")])
+def test_the_ros_backend_refuses_what_the_bridge_cannot_train_on(overrides, words):
+    """Gates off their survey and the old velocity estimate do not reach the bridge's
+    observation: the ros backend stops before training, naming the setting (issue 20/22)."""
+    from gate_sim.core.sim_config import SimConfig
+    from gate_td3.backends import refuse_through_bridge
+
+    refuse_through_bridge(SimConfig(), "the trainer's")  # the default passes
+    with pytest.raises(ValueError, match=words):
+        refuse_through_bridge(SimConfig(**overrides), "the trainer's")

@@ -11,7 +11,8 @@ from gate_sim.core.sim_config import SimConfig
 from gate_sim.envs.course_env import GateCourseEnv
 from gate_sim.envs.course_vec_env import SCALAR_MAX_DRONES, VecGateCourse
 
-CFG = SimConfig(stochastic=True, gate_offset_m=(0.15, 0.15, 0.1), gate_offset_yaw_rad=0.2)
+CFG = SimConfig(stochastic=True, gate_offsets=True, gate_offset_m=(0.15, 0.15, 0.1),
+                gate_offset_yaw_rad=0.2)
 
 
 def steer(obs):
@@ -84,7 +85,8 @@ def test_the_observation_is_the_surveyed_gate_until_revealed():
 def test_the_rules_judge_the_real_gates():
     """A drone on the surveyed centre line just before a gate whose real frame stands more than
     0.4 m higher or lower crashes into it, where the survey says it would pass."""
-    cfg = SimConfig(gate_offset_m=(0.0, 0.0, 0.45), gate_offset_yaw_rad=0.0, gate_reveal_m=0.0)
+    cfg = SimConfig(gate_offsets=True, gate_offset_m=(0.0, 0.0, 0.45), gate_offset_yaw_rad=0.0,
+                    gate_reveal_m=0.0)
     env = GateCourseEnv(course="single", config=cfg)
     for seed in range(20):
         env.reset(seed=seed)
@@ -106,14 +108,18 @@ def test_the_rules_judge_the_real_gates():
 
 @pytest.mark.parametrize("kwargs, words", [({"gate_offset_m": -0.1}, "gate_offset_m"),
                                            ({"gate_offset_yaw_rad": 4.0}, "gate_offset_yaw_rad"),
-                                           ({"gate_reveal_m": -1.0}, "gate_reveal_m")])
+                                           ({"gate_reveal_m": -1.0}, "gate_reveal_m"),
+                                           ({"gate_offsets": "yes"}, "gate_offsets")])
 def test_bad_survey_settings_name_the_key(kwargs, words):
     with pytest.raises(ValueError, match=words):
         SimConfig(**kwargs)
 
 
 def test_off_by_default():
-    assert SimConfig().gate_offsets is None
+    c = SimConfig()
+    assert c.gate_survey is None and not c.gate_offsets
+    assert SimConfig(gate_offsets=True).gate_survey.offset_m == (0.15, 0.15, 0.15)  # lsy's
+    assert SimConfig(gate_offsets=True).gate_survey.yaw_rad == 0.2
     env = GateCourseEnv(course=load_course("hairpin"))
     env.reset(seed=0)
     assert env.course is env.survey_course
@@ -126,13 +132,13 @@ def test_the_lockstep_node_and_evaluate_take_it_from_the_sim_config(tmp_path):
     from gate_td3.rollouts import run_episodes
 
     path = tmp_path / "survey.yaml"
-    path.write_text("gate_sim:\n  gate_offset_m: 0.15\n  gate_offset_yaw_rad: 0.2\n")
+    path.write_text("gate_sim:\n  gate_offsets: true\n")
     params = read_params(lambda name, default: str(path) if name == "sim_config" else default)
-    assert params.config.gate_offsets is not None
+    assert params.config.gate_survey is not None
     env = GateCourseEnv(course="hairpin", config=params.config)
     env.reset(seed=0)
     assert env.course.gates != env.survey_course.gates
-    off = {"gate_offset_m": 0.15, "gate_offset_yaw_rad": 0.2}
+    off = {"gate_offsets": True}
     a = run_episodes(steer, 8, seed=5, task="hairpin", sim=off)
     b = run_episodes(steer, 8, seed=5, task="hairpin")
     assert [c.gates for c in a["courses"]] != [c.gates for c in b["courses"]]

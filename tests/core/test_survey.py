@@ -85,7 +85,7 @@ def test_camera_noise_is_on_the_position_only():
     ({"gate_offset_m": "far"}, "~gate_offset_m"), ({"gate_offset_m": [0.1, 0.1]}, "~gate_offset_m"),
     ({"gate_offset_m": [-0.1, 0, 0]}, "offset_m"), ({"gate_offset_yaw_rad": 5.0}, "yaw_rad"),
     ({"gate_reveal_m": -1}, "gate_reveal_m"), ({"gate_poses_rate_hz": 0}, "gate_poses_rate_hz"),
-    ({"gate_poses_delay_s": -0.1}, "gate_poses_delay_s")])
+    ({"gate_poses_delay_s": -0.1}, "gate_poses_delay_s"), ({"gate_offsets": "on"}, "gate_offsets")])
 def test_the_realtime_node_names_a_bad_survey_param(params, words):
     from gate_sim.ros.interface import ParamError
     from gate_sim.ros.sim_params import read_realtime_params
@@ -97,9 +97,25 @@ def test_the_realtime_node_names_a_bad_survey_param(params, words):
 def test_the_realtime_params_read_the_launch_text():
     from gate_sim.ros.sim_params import read_realtime_params
 
-    p = {"gate_offset_m": "[0.15, 0.1, 0.05]", "gate_offset_yaw_rad": "0.2"}
+    p = {"gate_offsets": "true", "gate_offset_m": "[0.15, 0.1, 0.05]",
+         "gate_offset_yaw_rad": "0.1"}
     rt = read_realtime_params(lambda name, default: p.get(name, default))
-    assert rt.gate_offset_m == [0.15, 0.1, 0.05] and rt.gate_offset_yaw_rad == 0.2
-    p = {"gate_offset_m": "", "gate_offset_yaw_rad": ""}  # flight.launch's empty args: unset
+    assert rt.gate_offsets and rt.gate_offset_m == [0.15, 0.1, 0.05]
+    assert rt.gate_offset_yaw_rad == 0.1
+    p = {"gate_offsets": "", "gate_offset_m": "", "gate_offset_yaw_rad": ""}  # empty: unset
     rt = read_realtime_params(lambda name, default: p.get(name, default))
-    assert rt.gate_offset_m == [0.0, 0.0, 0.0] and rt.gate_offset_yaw_rad == 0.0
+    assert not rt.gate_offsets and rt.gate_offset_m == [0.15, 0.15, 0.15]
+    assert rt.gate_offset_yaw_rad == 0.2
+
+
+def test_the_realtime_node_takes_its_own_switch_else_the_sim_config():
+    from gate_sim.core.sim_config import SimConfig
+    from gate_sim.ros.realtime_node import realtime_offsets
+    from gate_sim.ros.sim_params import RealtimeParams
+
+    rt = RealtimeParams()
+    assert realtime_offsets(rt, SimConfig()) is None
+    assert realtime_offsets(rt, SimConfig(gate_offsets=True, gate_offset_m=0.1)).offset_m == \
+        (0.1, 0.1, 0.1)
+    rt.gate_offsets = True
+    assert realtime_offsets(rt, SimConfig()).offset_m == (0.15, 0.15, 0.15)

@@ -64,8 +64,9 @@
   <arg name="record" default="" doc="empty: off; a path: rosbag record of the flight topics to it"/>
   <arg name="rviz" default="false" doc="start RViz with the gate, bounds and drone markers"/>
   <arg name="start" default="" doc="sim: start [x, y, z, yaw] in the world (empty: seeded draw in front of the gate; on a course: the course file's start)"/>
-  <arg name="gate_offset_m" default="" doc="sim, a course: the real gates stand off the course file by up to [x, y, z] m (drawn from seed; empty: none); the realtime gate_sim then reports them on ~gate_poses within gate_reveal_m, which the policy node takes (gate_sim/ros/sim_params.py)"/>
-  <arg name="gate_offset_yaw_rad" default="" doc="sim, a course: the same for the yaw error, rad (empty: none)"/>
+  <arg name="gate_offsets" default="" doc="sim, a course: the real gates stand off the course file (drawn from seed; empty: off); the realtime gate_sim then reports them on ~gate_poses within gate_reveal_m, which the policy node takes (gate_sim/ros/sim_params.py)"/>
+  <arg name="gate_offset_m" default="" doc="sim: the bounds [x, y, z] m of those offsets (empty: 0.15 m)"/>
+  <arg name="gate_offset_yaw_rad" default="" doc="sim: the bound of the yaw error, rad (empty: 0.2)"/>
   <arg name="stochastic" default="false" doc="sim: the paper's stochastic model"/>
   <arg name="seed" default="0" doc="sim: seed of the start draw and noise"/>
   <arg name="output" default="screen" doc="screen | log"/>
@@ -84,6 +85,7 @@
       <arg name="stochastic" value="$(arg stochastic)"/>
       <arg name="seed" value="$(arg seed)"/>
       <arg name="start" value="$(arg start)"/>
+      <arg name="gate_offsets" value="$(arg gate_offsets)"/>
       <arg name="gate_offset_m" value="$(arg gate_offset_m)"/>
       <arg name="gate_offset_yaw_rad" value="$(arg gate_offset_yaw_rad)"/>
       <!-- not required: a policy node that exits leaves the PX4 stand-in holding -->

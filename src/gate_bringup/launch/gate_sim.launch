@@ -30,8 +30,9 @@
   <arg name="seed" default="0" doc="seed of the node's generator (&lt; 0: random)"/>
   <arg name="sim_config" default="" doc="optional gate_sim YAML of SimConfig keys (empty: defaults)"/>
   <arg name="start" default="" doc="realtime mode: start [x, y, z, yaw] in the world, m and rad (empty: the course's start, else a seeded draw in front of the gate); the node's ~start, its text read as YAML (gate_sim/sim_params.py read_realtime_params, config/gate_sim.yaml)"/>
-  <arg name="gate_offset_m" default="" doc="realtime mode, a course: bounds [x, y, z] m of the real gates' offsets from the course file (empty: the yaml's, none); the node's ~gate_offset_m (gate_sim/ros/sim_params.py)"/>
-  <arg name="gate_offset_yaw_rad" default="" doc="the same for the yaw error, rad (empty: the yaml's, none); the node's ~gate_offset_yaw_rad"/>
+  <arg name="gate_offsets" default="" doc="realtime mode, a course: move the real gates off the course file (empty: the yaml's, false); the node's ~gate_offsets (gate_sim/ros/sim_params.py)"/>
+  <arg name="gate_offset_m" default="" doc="their bounds [x, y, z] m (empty: the yaml's, 0.15 m); the node's ~gate_offset_m"/>
+  <arg name="gate_offset_yaw_rad" default="" doc="the bound of the yaw error, rad (empty: the yaml's, 0.2); the node's ~gate_offset_yaw_rad"/>
   <arg name="drones" default="" doc="lockstep: drones flown in lockstep, 1-64 (N &gt; 1: drone i's topics below /drone_i, its reset and outcome below /NODE/drone_i; empty: one drone on the topics above; gate_sim/sim_params.py)"/>
   <arg name="required" default="false" doc="end the whole launch if the node exits"/>
   <arg name="output" default="screen" doc="screen | log"/>
@@ -50,6 +51,7 @@
     <param name="seed" value="$(arg seed)"/>
     <param name="sim_config" value="$(arg sim_config)"/>
     <param name="start" type="str" value="$(arg start)"/>
+    <param name="gate_offsets" type="str" value="$(arg gate_offsets)"/>
     <param name="gate_offset_m" type="str" value="$(arg gate_offset_m)"/>
     <param name="gate_offset_yaw_rad" type="str" value="$(arg gate_offset_yaw_rad)"/>
     <param name="drones" value="$(arg drones)"/>

@@ -45,10 +45,11 @@ px4_frame_yaw: 0.0        # rad: in [-pi, pi]: PX4's local frame (/mavros/local_
 px4_frame_offset: [0.0, 0.0, 0.0]  # m: [x, y, z]: PX4's local frame shifted against the mocap frame
 
 # --- gates off their survey (a course; defaults: off; docs/course.md) -----------------------------
-gate_offset_m: [0.0, 0.0, 0.0]  # m: course only: [x, y, z] bounds of each real gate's offset from
-                                # the course file, U(-b, b) drawn from ~seed
-                                # (gate_sim.core.survey.GateOffsets; 0: the surveyed gates)
-gate_offset_yaw_rad: 0.0  # rad: the same for the yaw error, in [0, pi]
+gate_offsets: false       # course only: move each real gate off the course file, drawn from ~seed
+                          # (gate_sim.core.survey.GateOffsets); false: the ~sim_config's
+                          # gate_offsets
+gate_offset_m: [0.15, 0.15, 0.15]  # m: [x, y, z] bounds of each real gate's offset, U(-b, b)
+gate_offset_yaw_rad: 0.2  # rad: the same for the yaw error, in [0, pi]
 gate_reveal_m: 1.5        # m: ~gate_poses carries a gate's real pose once the drone is within this
                           # of it (a camera's), else its last seen (at first its surveyed) pose
 gate_poses_rate_hz: 10.0  # Hz: ~gate_poses (geometry_msgs/PoseArray, world; only with the gates off

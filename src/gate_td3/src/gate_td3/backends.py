@@ -91,6 +91,22 @@ class BridgeVecEnv:
         self.env.close()
 
 
+def refuse_through_bridge(config, whose):
+    """ValueError naming the setting when ``config`` (a SimConfig) asks for what the ROS bridge
+    cannot train on: gates off their survey (the bridge observes the course the node reports,
+    the real one) or an old velocity estimate (the node publishes the true state)."""
+    if config.gate_survey is not None:
+        raise ValueError(
+            "ros backend: %s sim config sets gate_offsets (gates off their survey); the bridge "
+            "observes the node's real course, so it cannot train on the surveyed one yet: train "
+            "with --backend local, or without gate_offsets" % whose)
+    if config.velocity_estimate_delay_steps:
+        raise ValueError(
+            "ros backend: %s sim config sets velocity_estimate_delay_steps; the node publishes "
+            "the true velocity, so the bridge cannot give the old estimate yet: train with "
+            "--backend local" % whose)
+
+
 def bridge_timeout(value):
     """The trainer's ``~bridge_timeout`` (s): empty or unset is the bridge's default
     (:data:`gate_td3.bridge_env.DEFAULT_TIMEOUT_S`, 5 s); else a number > 0 (ValueError names
@@ -154,6 +170,8 @@ def _ros_backend(cfg, node=None, timeout_s=None, batched=None):
     else:
         env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s, **task)
     mine = sim_config(cfg)
+    refuse_through_bridge(mine, "the trainer's")
+    refuse_through_bridge(env.config, "the gate_sim node's (~sim_config)")
     if env.config.to_dict() != mine.to_dict():
         diff = sorted(k for k, v in mine.to_dict().items() if env.config.to_dict()[k] != v)
         try:

@@ -95,10 +95,11 @@ class SimConfig:
 
     Gates off their survey (a course; :mod:`gate_sim.core.survey`, docs/course.md). Default: off.
 
-    :param gate_offset_m: bounds (x, y, z; one number for all) of each real gate's offset from
-        its course-file pose, m, drawn per episode U(-b, b) after the episode key; the rules
-        judge the real gates.
-    :param gate_offset_yaw_rad: the same for the yaw error, rad, in [0, pi].
+    :param gate_offsets: move each real gate off its course-file (surveyed) pose, drawn per
+        episode after the episode key; the rules judge the real gates.
+    :param gate_offset_m: bounds (x, y, z; one number for all) of each gate's offset, m:
+        U(-b, b) (default 0.15 m, lsy_drone_racing's harder levels).
+    :param gate_offset_yaw_rad: the same for the yaw error, rad, in [0, pi] (default 0.2).
     :param gate_reveal_m: the observation has the surveyed pose of the target gate until the
         drone comes within this of the real one (m; then the real pose until the target changes).
     """
@@ -133,8 +134,9 @@ class SimConfig:
     plant_omega_n_range_rad_s: Tuple[Tuple[float, float], ...] = (
         (3.0, 6.0), (3.0, 6.0), (12.0, 24.0), (12.0, 24.0))
     plant_accel_limit_range: Tuple[Tuple[float, float], ...] = ((0.0, 0.0),) * 4
-    gate_offset_m: Tuple[float, ...] = (0.0, 0.0, 0.0)
-    gate_offset_yaw_rad: float = 0.0
+    gate_offsets: bool = False
+    gate_offset_m: Tuple[float, ...] = (0.15, 0.15, 0.15)
+    gate_offset_yaw_rad: float = 0.2
     gate_reveal_m: float = 1.5
 
     def __post_init__(self):
@@ -152,14 +154,14 @@ class SimConfig:
         self.validate()
 
     @property
-    def gate_offsets(self):
+    def gate_survey(self):
         """The :class:`gate_sim.core.survey.GateOffsets` of ``gate_offset_m``,
-        ``gate_offset_yaw_rad`` and ``gate_reveal_m``, or None when the real gates are the
-        surveyed ones (both bounds zero: the envs unchanged)."""
+        ``gate_offset_yaw_rad`` and ``gate_reveal_m`` when ``gate_offsets`` is on (and a bound is
+        not zero), else None: the real gates are the surveyed ones, the envs unchanged."""
         from .survey import GateOffsets
 
         g = GateOffsets(self.gate_offset_m, self.gate_offset_yaw_rad, self.gate_reveal_m)
-        return g if g.active else None
+        return g if self.gate_offsets and g.active else None
 
     @property
     def plant_active(self):
@@ -206,8 +208,10 @@ class SimConfig:
                 "latency_steps_min/max must be integers with 0 <= min <= max <= 50, got %r, %r"
                 % (lmin, lmax))
         self._validate_plant(vec)
+        if not isinstance(self.gate_offsets, (bool, np.bool_)):
+            raise ValueError("gate_offsets must be true or false, got %r" % (self.gate_offsets,))
         try:
-            self.gate_offsets  # noqa: B018 (validates the three gate_* keys)
+            self.gate_survey  # noqa: B018 (validates the three bounds, also when off)
         except ValueError as e:
             text = str(e)
             for a, b in (("offset_m", "gate_offset_m"), ("yaw_rad", "gate_offset_yaw_rad"),

@@ -90,9 +90,9 @@ class GateCourseEnv(gym.Env):
         self._plant = Plant(cfg.ts_s) if cfg.plant_active else None
         self._noise = None
         self._course = None
-        #: gates off their survey (SimConfig.gate_offset*): the offsets, the surveyed course (the
+        #: gates off their survey (SimConfig.gate_offsets): the offsets, the surveyed course (the
         #: rules fly ``_course``, the real one) and whether the target was revealed
-        self._offsets = cfg.gate_offsets
+        self._offsets = cfg.gate_survey
         self._survey = None
         self._revealed = False
         self._steps = self._since = self._target = self._passed = 0

@@ -110,9 +110,9 @@ class VecGateCourse:
         # the target-frame [x, y, z, yaw, vx] after the last period (None: to compute)
         self._F = None
         self._w_ok = False  # _wcmd holds the command rotated with the current targets
-        #: gates off their survey (SimConfig.gate_offset*): the rules fly ``_batch`` (the real
+        #: gates off their survey (SimConfig.gate_offsets): the rules fly ``_batch`` (the real
         #: gates), the observation ``_survey``'s target until it is revealed
-        self._offsets = self.config.gate_offsets
+        self._offsets = self.config.gate_survey
         self._survey = None
         self._revealed = np.zeros(n, dtype=bool)
 

@@ -60,13 +60,14 @@ MAV_STATE_ACTIVE = 4
 
 
 def realtime_offsets(rt, config):
-    """The gates off their survey of the realtime node: its ``~gate_offset_m`` /
-    ``~gate_offset_yaw_rad`` / ``~gate_reveal_m`` when they set offsets, else the ``~sim_config``'s
-    (``SimConfig.gate_offset*``, as the envs and the lockstep node take them)."""
-    offsets = GateOffsets(rt.gate_offset_m, rt.gate_offset_yaw_rad, rt.gate_reveal_m)
-    if offsets.active or config.gate_offsets is None:
-        return offsets
-    return config.gate_offsets
+    """The gates off their survey of the realtime node (a :class:`GateOffsets` or None): its own
+    ``~gate_offsets`` with ``~gate_offset_m`` / ``~gate_offset_yaw_rad`` / ``~gate_reveal_m``
+    when on, else the ``~sim_config``'s (``SimConfig.gate_offsets``, as the envs and the lockstep
+    node take them)."""
+    if rt.gate_offsets:
+        offsets = GateOffsets(rt.gate_offset_m, rt.gate_offset_yaw_rad, rt.gate_reveal_m)
+        return offsets if offsets.active else None
+    return config.gate_survey
 
 
 class RealtimeNode(object):
@@ -109,11 +110,11 @@ class RealtimeNode(object):
         #: the real gates and the camera that reports them (``~gate_poses``), when the gates
         #: stand off their survey (gate_sim.core.survey)
         self.real_course, self.camera, self.gate_poses_every = None, None, 0
-        if survey is not None and survey[0].active:
+        if survey is not None and survey[0] is not None:
             offsets, rate, noise_m, delay_s = survey
             if self.course is None:
-                raise ValueError("~gate_offset_m / ~gate_offset_yaw_rad need a ~course (the "
-                                 "single gate's pose is the survey: give it as the gate_* args)")
+                raise ValueError("~gate_offsets needs a ~course (the single gate's pose is the "
+                                 "survey: give it as the gate_* args)")
             rng = np.random.default_rng([max(params.seed, 0), 20])  # not the course's stream
             self.real_course = offsets.draw(self.course, rng)
             self.camera = GateCamera(self.course, self.real_course, offsets.reveal_m, noise_m,

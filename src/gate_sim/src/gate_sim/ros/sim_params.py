@@ -148,12 +148,14 @@ class RealtimeParams:
     px4_frame_offset: List[float] = param(
         default_factory=lambda: [0.0, 0.0, 0.0], unit="m",
         doc="[x, y, z]: PX4's local frame shifted against the mocap frame")
+    gate_offsets: bool = param(
+        False, doc="course only: move each real gate off the course file, drawn from ~seed "
+        "(gate_sim.core.survey.GateOffsets); false: the ~sim_config's gate_offsets")
     gate_offset_m: List[float] = param(
-        default_factory=lambda: [0.0, 0.0, 0.0], unit="m",
-        doc="course only: [x, y, z] bounds of each real gate's offset from the course file, "
-        "U(-b, b) drawn from ~seed (gate_sim.core.survey.GateOffsets; 0: the surveyed gates)")
+        default_factory=lambda: [0.15, 0.15, 0.15], unit="m",
+        doc="[x, y, z] bounds of each real gate's offset, U(-b, b)")
     gate_offset_yaw_rad: float = param(
-        0.0, unit="rad", doc="the same for the yaw error, in [0, pi]")
+        0.2, unit="rad", doc="the same for the yaw error, in [0, pi]")
     gate_reveal_m: float = param(
         1.5, unit="m", doc="~gate_poses carries a gate's real pose once the drone is within this "
         "of it (a camera's), else its last seen (at first its surveyed) pose")
@@ -216,10 +218,13 @@ def _is_number(text):
 
 
 def _survey_params(get, d):
-    """``(gate_offset_m, gate_offset_yaw_rad, gate_reveal_m, gate_poses_rate_hz,
+    """``(gate_offsets, gate_offset_m, gate_offset_yaw_rad, gate_reveal_m, gate_poses_rate_hz,
     gate_poses_noise_m, gate_poses_delay_s)``, validated (GateOffsets names a bad bound)."""
     from ..core.survey import GateOffsets
 
+    on = get("gate_offsets", d.gate_offsets)
+    on = d.gate_offsets if isinstance(on, str) and not on.strip() else interface.boolean(
+        "gate_offsets", on)  # flight.launch's empty arg: unset
     offset = get("gate_offset_m", d.gate_offset_m)
     if isinstance(offset, str) and not offset.strip():  # flight.launch's empty arg: unset
         offset = d.gate_offset_m
@@ -249,7 +254,7 @@ def _survey_params(get, d):
                              minimum=0.0)
     delay = interface.number("gate_poses_delay_s", get("gate_poses_delay_s", d.gate_poses_delay_s),
                              minimum=0.0)
-    return (offset if len(offset) == 3 else offset * 3), yaw, reveal, rate, noise, delay
+    return on, (offset if len(offset) == 3 else offset * 3), yaw, reveal, rate, noise, delay
 
 
 def _fault_params(get, d):

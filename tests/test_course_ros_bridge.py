@@ -14,19 +14,11 @@ through ROS):
 """
 import numpy as np
 import pytest
+from workspace import require
 
-try:  # not importorskip: a missing workspace must fail, not skip this module silently
-    import rospy
-
-    from gate_sim.srv import ResetRequest  # the generated messages of the built devel space
-except ImportError as _e:
-    _missing = _e
-else:
-    _missing = None
-if _missing is not None:
-    pytest.fail("tests/test_course_ros_bridge.py needs rospy and the workspace's generated "
-                "gate_sim.msg / gate_sim.srv (%s): build it (make bootstrap) and run the tests "
-                "inside `source scripts/env.sh`" % _missing, pytrace=False)
+# a missing workspace fails, not skips, this module (tests/workspace.py)
+rospy = require("rospy")
+ResetRequest = require("gate_sim.srv").ResetRequest  # the built devel space's messages
 
 from parity.parity_lib import wire  # noqa: E402 (tests/parity: the in-memory node + bridge)
 

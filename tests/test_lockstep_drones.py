@@ -20,19 +20,11 @@ import functools
 
 import numpy as np
 import pytest
+from workspace import require
 
-try:  # not importorskip: a missing workspace must fail, not skip this module silently
-    import rospy  # noqa: F401
-
-    from gate_sim.srv import ResetRequest  # noqa: F401 (the built devel space's messages)
-except ImportError as _e:
-    _missing = _e
-else:
-    _missing = None
-if _missing is not None:
-    pytest.fail("tests/test_lockstep_drones.py needs rospy and the workspace's generated "
-                "gate_sim.msg / gate_sim.srv (%s): build it (make bootstrap) and run the tests "
-                "inside `source scripts/env.sh`" % _missing, pytrace=False)
+# a missing workspace fails, not skips, this module (tests/workspace.py)
+rospy = require("rospy")
+require("gate_sim.srv")  # the generated messages of the built devel space
 
 from parity.parity_lib import Pub, ros_modules, wire  # noqa: E402
 

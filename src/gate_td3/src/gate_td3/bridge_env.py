@@ -896,6 +896,16 @@ class GateBridgeVecEnv:
         scaled = spec.scale_action(act)  # (N, 4) SI, the target gate's frame (clipped)
         o = envs[0].origin
         oc, os_ = math.cos(o.yaw), math.sin(o.yaw)  # course frame -> world
+
+        def take(i, result):  # drone i's period: its observation, reward and end
+            o_i, r, term, trunc, info = result
+            obs[i] = o_i
+            total[i] += r
+            self._length[i] += 1
+            if term or trunc:
+                outcome[i] = names.index(info["outcome"])
+                live[i] = False
+
         for k in range(int(repeat)):
             if k and not any(live):
                 break
@@ -911,15 +921,8 @@ class GateBridgeVecEnv:
                 ns, world, frame = self._batched_period(cmd, live)
                 for i, e in enumerate(envs):
                     e._last_ns = ns
-                    if not live[i]:
-                        continue
-                    o_i, r, term, trunc, info = e._after_pair(world[i], ns, frame[i])
-                    obs[i] = o_i
-                    total[i] += r
-                    self._length[i] += 1
-                    if term or trunc:
-                        outcome[i] = names.index(info["outcome"])
-                        live[i] = False
+                    if live[i]:
+                        take(i, e._after_pair(world[i], ns, frame[i]))
                 continue
             for i, (e, row) in enumerate(zip(envs, cmd.tolist())):
                 if live[i]:
@@ -933,16 +936,9 @@ class GateBridgeVecEnv:
                     msg = e._wait_msgs(e._step_mark, "a command on %s" % e.cmd_topic)
                 except BridgeTimeout as err:
                     raise self._named(i, err) from None
-                if not live[i]:
-                    continue
-                world, frame = self._state_of(msg, o, oc, os_)
-                o_i, r, term, trunc, info = e._after_pair(world, msg[2], frame)
-                obs[i] = o_i
-                total[i] += r
-                self._length[i] += 1
-                if term or trunc:
-                    outcome[i] = names.index(info["outcome"])
-                    live[i] = False
+                if live[i]:
+                    world, frame = self._state_of(msg, o, oc, os_)
+                    take(i, e._after_pair(world, msg[2], frame))
         terminated, truncated = episode_end(outcome)
         self._return += total
         target = np.array([e.target for e in envs], dtype=np.int64)

@@ -143,3 +143,16 @@ def test_the_lockstep_node_and_evaluate_take_it_from_the_sim_config(tmp_path):
     b = run_episodes(steer, 8, seed=5, task="hairpin")
     assert [c.gates for c in a["courses"]] != [c.gates for c in b["courses"]]
     assert all(c.name == "hairpin" for c in a["courses"])
+
+
+def test_the_realtime_node_takes_its_own_switch_else_the_sim_config():
+    from gate_sim.core.sim_config import SimConfig
+    from gate_sim.ros.realtime_node import realtime_offsets
+    from gate_sim.ros.sim_params import RealtimeParams
+
+    rt = RealtimeParams()
+    assert realtime_offsets(rt, SimConfig()) is None
+    assert realtime_offsets(rt, SimConfig(gate_offsets=True, gate_offset_m=0.1)).offset_m == \
+        (0.1, 0.1, 0.1)
+    rt.gate_offsets = True
+    assert realtime_offsets(rt, SimConfig()).offset_m == (0.15, 0.15, 0.15)

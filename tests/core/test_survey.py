@@ -106,16 +106,3 @@ def test_the_realtime_params_read_the_launch_text():
     rt = read_realtime_params(lambda name, default: p.get(name, default))
     assert not rt.gate_offsets and rt.gate_offset_m == [0.15, 0.15, 0.15]
     assert rt.gate_offset_yaw_rad == 0.2
-
-
-def test_the_realtime_node_takes_its_own_switch_else_the_sim_config():
-    from gate_sim.core.sim_config import SimConfig
-    from gate_sim.ros.realtime_node import realtime_offsets
-    from gate_sim.ros.sim_params import RealtimeParams
-
-    rt = RealtimeParams()
-    assert realtime_offsets(rt, SimConfig()) is None
-    assert realtime_offsets(rt, SimConfig(gate_offsets=True, gate_offset_m=0.1)).offset_m == \
-        (0.1, 0.1, 0.1)
-    rt.gate_offsets = True
-    assert realtime_offsets(rt, SimConfig()).offset_m == (0.15, 0.15, 0.15)

@@ -125,3 +125,24 @@ def test_the_single_gate_moves_its_frame():
     assert core.on_gate_poses(0.0, p, q) is None
     assert core.gate == new and core.task.origin == new
     assert core.on_gate_poses(0.0, p[:, :2], q) is not None  # not (n, 3)
+
+
+def test_a_gate_moved_past_the_drone_at_its_plane_still_counts_the_pass():
+    """A correction that moves the target's plane just behind the drone, one period before it
+    crosses the old one, must not hide the pass (the last position is kept relative to the gate:
+    camera noise at the plane, as in tests/ros/course_survey.test)."""
+    d = Drone(passed_hover_s=0.5)
+    d.run_until(FLY)
+    g0 = TWO.gates[0]
+    while True:  # until the drone is within one period of gate 0's plane
+        x = frames.world_to_gate_position(d.pos, g0)[0]
+        if x > -0.06:
+            break
+        d.step()
+    assert d.core.gate_index == 0
+    moved = list(TWO.gates)
+    moved[0] = GatePose(g0.x - 0.08, g0.y, g0.z, g0.yaw)  # the plane 8 cm back: behind the drone
+    assert d.core.on_gate_poses(d.t, *poses(moved)) is None
+    for _ in range(10):
+        d.step()
+    assert d.core.gate_index == 1, d.core.transitions

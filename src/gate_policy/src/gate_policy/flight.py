@@ -709,10 +709,18 @@ class FlightCore(object):
                     "gate_max_jump_m)" % (far, jump[far], p.gate_max_jump_m))
             self._gate_jump = text
             return self.reject_gate_poses(text)
+        target = self.progress.target
+        if self._course_prev is not None and new_task.course is not task.course \
+                and target < n:
+            # the last position, kept relative to the target gate that moved: a pass is judged
+            # on the drone's motion against the gate, not on the gate's step (a noisy pose that
+            # moves the plane past the drone must not hide the crossing)
+            rel = frames.world_to_gate_position(self._course_prev, task.course.gate(target))
+            self._course_prev = frames.gate_to_world_position(rel, new_task.course.gate(target))
         self.task = new_task
         if new_task.course is not task.course:
             self.course = self.progress.course = new_task.course
-        self.gate = new_task.gate(self.progress.target)
+        self.gate = new_task.gate(target)
         self._gate_jump = self._gate_note = None
         self.gate_updates += 1
         return None

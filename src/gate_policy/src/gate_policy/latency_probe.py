@@ -95,10 +95,6 @@ class Recorder:
             return (np.asarray(self.poses, dtype=np.float64).reshape(-1, 2),
                     np.asarray(self.cmds, dtype=np.float64).reshape(-1, 2))
 
-    def close(self):
-        for s in self._subs:
-            s.unregister()
-
 
 def pair_latency_ms(poses, cmds, t0=-np.inf, t1=np.inf):
     """Latencies (ms) of the setpoints that arrived in [t0, t1): each one's arrival less the stamp

@@ -16,15 +16,28 @@ from .reward import GATE_CRASH, GROUND_CRASH, OUT_OF_BOUNDS
 from .spec import wrap_angle, wrap_float
 
 #: Observation layouts by name: the paper's 8 values in the target gate's frame, optionally
-#: followed by the next gate's pose in the target gate's frame.
+#: followed by the next gate's pose in the target gate's frame, and then by the drone's position
+#: in the frame of the gate it passed last (before the first gate: :func:`course_rules.
+#: start_gate`, 4 m behind the start) and that gate's yaw in the target gate's frame.
 OBS_LAYOUTS = {
     "gate": tuple(spec.STATE_NAMES),
     "gate+next": tuple(spec.STATE_NAMES) + ("next_x", "next_y", "next_z", "next_yaw"),
+    "gate+next+passed": tuple(spec.STATE_NAMES) + ("next_x", "next_y", "next_z", "next_yaw",
+                                                   "passed_x", "passed_y", "passed_z",
+                                                   "passed_yaw"),
 }
 OBS_UNITS = {
     "gate": tuple(spec.STATE_UNITS),
     "gate+next": tuple(spec.STATE_UNITS) + ("m", "m", "m", "rad"),
+    "gate+next+passed": tuple(spec.STATE_UNITS) + ("m", "m", "m", "rad", "m", "m", "m", "rad"),
 }
+
+
+def passed_columns(S, P, target_yaw):
+    """The ``passed_*`` values (4, k): the positions of ``S`` (8, k) in the frames of the passed
+    gates ``P`` (6, k: ``x, y, z, yaw, cos, sin``) and their yaw less ``target_yaw`` (k,)."""
+    px, py, pz = _to_frame(S[0], S[1], S[2], P[0], P[1], P[2], P[4], P[5])
+    return px, py, pz, wrap_angle(P[3] - target_yaw)
 
 
 def obs_layout_names(layout):
@@ -49,7 +62,11 @@ def observe_columns(batch, S, target, layout, tg=None, rows=None):
     out[:, 6] = S[6]
     out[:, 7] = S[7]
     if len(names) > 8:
-        out[:, 8:12] = batch.nxt[batch.rows if rows is None else rows, target]
+        r = batch.rows if rows is None else rows
+        out[:, 8:12] = batch.nxt[r, target]
+        if len(names) > 12:
+            out[:, 12], out[:, 13], out[:, 14], out[:, 15] = passed_columns(
+                S, batch.pas[:, r, target], tyaw)
     return out
 
 
@@ -57,10 +74,11 @@ def observe(batch, world_state, target, layout="gate"):
     """Course observations of N drones: the paper's 8 values in the target gate's frame
     (``[x, y, z, yaw, vx, vy, vz, yaw_rate]``), for ``"gate+next"`` followed by the next gate's
     pose ``[x, y, z, yaw]`` in the target gate's frame (past the last gate: the virtual gate
-    :data:`VIRTUAL_GATE_DISTANCE_M` straight beyond it).
+    :data:`VIRTUAL_GATE_DISTANCE_M` straight beyond it), for ``"gate+next+passed"`` then by the
+    drone's position in the passed gate's frame and that gate's yaw in the target's frame.
 
     :param world_state: (N, 8) world ENU states. :param target: (N,) target indices.
-    :return: (N, 8) or (N, 12) float64 (names: :data:`OBS_LAYOUTS`).
+    :return: (N, 8), (N, 12) or (N, 16) float64 (names: :data:`OBS_LAYOUTS`).
     """
     S = np.asarray(world_state, dtype=np.float64).T
     return observe_columns(batch, S, np.asarray(target, dtype=np.int64), layout)
@@ -120,10 +138,12 @@ _NEG_PASSED, _NEG_IDLE = -reward.PASSED_PENALTY, -reward.IDLE_PENALTY
 _ADDITIVE_PENALTIES = (reward.CRASH_PENALTY, reward.CRASH_PENALTY, reward.OUT_OF_BOUNDS_PENALTY)
 
 
-def observe_one(course, state, target, layout="gate", frame=None):
+def observe_one(course, state, target, layout="gate", frame=None, passed_course=None):
     """:func:`observe` of one drone in Python floats (the same bits): ``state`` (8,) in the
     course frame, ``frame`` the first five values if at hand (:func:`period_tables`, while the
-    target stays). :return: float64 (8,) or (12,)."""
+    target stays); ``passed_course``: the course whose gate is the passed one (default
+    ``course``; the real one once seen, with the gates off their survey).
+    :return: float64 (8,), (12,) or (16,)."""
     tx, ty, tz, tyaw, c, s = course_tables(course)[0][target]
     vx, vy = float(state[4]), float(state[5])
     if frame is None:
@@ -136,4 +156,13 @@ def observe_one(course, state, target, layout="gate", frame=None):
         if nxt is None:
             nxt = course._cache["nxt"] = course.batch().nxt[0].tolist()
         obs += nxt[target]
+        if layout != "gate+next":
+            pc = course if passed_course is None else passed_course
+            pas = pc._cache.get("pas")
+            if pas is None:
+                pas = pc._cache["pas"] = pc.batch().pas[:, 0].T.tolist()
+            px, py, pz, pyaw, pc_, ps_ = pas[target]
+            dx, dy = float(state[0]) - px, float(state[1]) - py
+            obs += [pc_ * dx + ps_ * dy, -ps_ * dx + pc_ * dy, float(state[2]) - pz,
+                    wrap_float(pyaw - tyaw)]
     return np.array(obs)

@@ -15,7 +15,7 @@ from typing import Tuple
 import numpy as np
 
 from . import reward, spec
-from .frames import world_to_gate_vector
+from .frames import GatePose, world_to_gate_vector
 from .reward import GATE_CRASH, GROUND_CRASH, NONE, OUT_OF_BOUNDS, TIMEOUT
 from .spec import wrap_angle, wrap_float
 
@@ -183,7 +183,8 @@ class CourseBatch(object):
 
     ``g*`` arrays (N, G): the real gates (``real`` masks the padding); ``t*`` arrays (N, G + 2):
     target lookup, gates then the two virtual gates beyond the last; ``nxt`` (N, G + 1, 4): the
-    pose ``[x, y, z, yaw]`` of gate j + 1 in gate j's frame.
+    pose ``[x, y, z, yaw]`` of gate j + 1 in gate j's frame; ``pas`` (6, N, G + 2): the gate
+    passed before target j (``x, y, z, yaw, cos, sin``; before gate 0 :func:`start_gate`).
     """
 
     def __init__(self, courses, capacity=None):
@@ -200,6 +201,7 @@ class CourseBatch(object):
         self.gc, self.gs = np.ones((n, g)), np.zeros((n, g))
         self.t = np.zeros((6, n, g + 2))  # x, y, z, yaw, cos, sin
         self.nxt = np.zeros((n, g + 1, 4))
+        self.pas = np.zeros((6, n, g + 2))
         self.lo, self.hi = np.zeros((3, n)), np.zeros((3, n))
         self.floor = np.zeros(n)
         for i, c in enumerate(courses):
@@ -224,6 +226,9 @@ class CourseBatch(object):
             if j < g:
                 self.gx[i, j], self.gy[i, j], self.gz[i, j] = gp.x, gp.y, gp.z
                 self.gc[i, j], self.gs[i, j] = c, s
+        self.pas[:, i, 1:] = self.t[:, i, :-1]
+        sg = start_gate(course)
+        self.pas[:, i, 0] = (sg.x, sg.y, sg.z, sg.yaw, math.cos(sg.yaw), math.sin(sg.yaw))
         for j in range(g + 1):
             a, b = ext[j], ext[j + 1]
             dx, dy = b.x - a.x, b.y - a.y
@@ -245,6 +250,20 @@ class CourseBatch(object):
     def target_arrays(self, target, rows=None):
         """:meth:`target_table` as a tuple of six (N,) arrays."""
         return tuple(self.target_table(target, rows))
+
+
+def start_gate(course):
+    """The virtual gate "passed" before the first one (the ``gate+next+passed`` observation's
+    passed gate while gate 0 is the target): :data:`~gate_sim.core.course_file.
+    VIRTUAL_GATE_DISTANCE_M` behind the start along the heading start -> gate 0, facing it, so
+    the drone starts that far past it, centred."""
+    from .course_file import VIRTUAL_GATE_DISTANCE_M
+
+    x, y, z = (float(v) for v in course.start[:3])
+    g = course.gates[0]
+    h = math.atan2(g.y - y, g.x - x)
+    d = VIRTUAL_GATE_DISTANCE_M
+    return GatePose(x - d * math.cos(h), y - d * math.sin(h), z, h)
 
 
 def _to_frame(px, py, pz, gx, gy, gz, c, s):

@@ -33,7 +33,7 @@ def course_observation_space(layout_dim, extent_m):
     high_v = 2.0 * spec.ACTION_SCALE
     low = [-p, -p, -p, -np.pi] + list(-high_v)
     high = [p, p, p, np.pi] + list(high_v)
-    if layout_dim == 12:
+    for _ in range((int(layout_dim) - 8) // 4):  # the next gate's pose, the passed gate's
         low += [-p, -p, -p, -np.pi]
         high += [p, p, p, np.pi]
     return gym.spaces.Box(np.array(low, np.float32), np.array(high, np.float32),
@@ -125,6 +125,7 @@ class GateCourseEnv(gym.Env):
         key = np.array([noise.key_from_generator(self.np_random)], dtype=np.uint64)
         if self._offsets is not None:  # then the real gates (the course file is the survey)
             self._survey, self._revealed = course, False
+            self._passed_seen = True  # the start gate is where the drone starts from
             self._course = course = self._offsets.draw(course, self.np_random)
         self._tab = course_tables(course)
         self._n_gates = int(course.n_gates)
@@ -153,7 +154,7 @@ class GateCourseEnv(gym.Env):
         five values, if at hand (:func:`gate_sim.core.course_rules.period_tables`); with the
         second plant's old velocity estimate, its velocities."""
         st, p = self._state, self._plant
-        course = self._course
+        course = passed_course = self._course
         if self._offsets is not None:  # the surveyed target until it is revealed
             if not self._revealed and self._target < self._n_gates:
                 g = course.gate(self._target)
@@ -162,11 +163,14 @@ class GateCourseEnv(gym.Env):
                     <= self._offsets.reveal_m ** 2)
             if not self._revealed:
                 course, frame = self._survey, None
+            if not self._passed_seen:
+                passed_course = self._survey
         if p is not None and p.vel_delay:
             st = st.copy()
             st[4:8] = p.v_est
             frame = None
-        return observe_one(course, st, self._target, self.layout, frame).astype(np.float32)
+        return observe_one(course, st, self._target, self.layout, frame,
+                           passed_course).astype(np.float32)
 
     def step(self, action):
         if self._over:
@@ -189,6 +193,7 @@ class GateCourseEnv(gym.Env):
         self._since = 0 if passed else self._since + 1
         self._target += passed
         if passed:
+            self._passed_seen = self._revealed  # the passed gate, as last observed
             self._revealed = False  # the new target: surveyed until seen
         self._passed += passed
         if outcome == NONE and self._since >= cfg.max_episode_steps:

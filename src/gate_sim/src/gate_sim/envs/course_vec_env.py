@@ -16,7 +16,7 @@ import numpy as np
 
 from ..core import noise, spec
 from ..core.course_file import CourseError
-from ..core.course_obs import obs_layout_names, observe_columns, step_reward
+from ..core.course_obs import obs_layout_names, observe_columns, passed_columns, step_reward
 from ..core.course_rules import (
     COURSE_RULES,
     PAPER_RULES,
@@ -115,6 +115,8 @@ class VecGateCourse:
         self._offsets = self.config.gate_survey
         self._survey = None
         self._revealed = np.zeros(n, dtype=bool)
+        #: the passed gate was seen (its real pose observed; else the survey's)
+        self._passed_seen = np.zeros(n, dtype=bool)
 
     # (N, .) views of the component-first arrays
     world_state = property(lambda self: self._S.T,
@@ -239,6 +241,7 @@ class VecGateCourse:
             survey = courses
             courses = [self._offsets.draw(c, self._rngs[i]) for i, c in zip(idx, survey)]
             self._revealed[idx] = False
+            self._passed_seen[idx] = True  # the start gate is where the drone starts from
             if first:
                 self._survey = CourseBatch(survey)
             else:
@@ -283,6 +286,7 @@ class VecGateCourse:
 
     def _retarget(self, rows):
         """Refresh the target table and target frame of drones ``rows`` (new targets)."""
+        self._passed_seen[rows] = self._revealed[rows]  # the passed gate, as last observed
         self._revealed[rows] = False  # a new target: surveyed until seen
         T = self._T[:, rows] = self._batch.target_table(self.target[rows], rows)
         for full, part in zip(self._F, _frame(self._S[:, rows], T)):
@@ -300,8 +304,12 @@ class VecGateCourse:
         out[:, 7] = S[7]
         if self.obs_dim > 8:
             b = self._batch
-            out[:, 8:12] = b.nxt[b.rows if rows is None else rows,
-                                 self.target if rows is None else self.target[rows]]
+            r = b.rows if rows is None else rows
+            tgt = self.target if rows is None else self.target[rows]
+            out[:, 8:12] = b.nxt[r, tgt]
+            if self.obs_dim > 12:
+                out[:, 12], out[:, 13], out[:, 14], out[:, 15] = passed_columns(
+                    S, b.pas[:, r, tgt], T[3])
         return out
 
     def _observation(self, rows=None):
@@ -334,13 +342,26 @@ class VecGateCourse:
         self._revealed |= d2 <= self._offsets.reveal_m ** 2
         hidden = np.flatnonzero(~self._revealed)
         if hidden.size == 0:
-            return self._assemble(self._F, S, T), T
+            out = self._assemble(self._F, S, T)
+            if self.obs_dim > 12:
+                self._survey_passed(out, S, T)
+            return out, T
         T_obs = T.copy()
         T_obs[:, hidden] = self._survey.target_table(self.target[hidden], hidden)
         out = self._assemble(list(_frame(S, T_obs)), S, T_obs)
         if self.obs_dim > 8:  # the next gate as the survey has it, in the surveyed target's frame
             out[hidden, 8:12] = self._survey.nxt[hidden, self.target[hidden]]
+        if self.obs_dim > 12:
+            self._survey_passed(out, S, T_obs)
         return out, T_obs
+
+    def _survey_passed(self, out, S, T_obs):
+        """The ``passed_*`` values of the drones whose passed gate was never seen: the survey's."""
+        unseen = np.flatnonzero(~self._passed_seen)
+        if unseen.size:
+            P = self._survey.pas[:, unseen, self.target[unseen]]
+            out[unseen, 12], out[unseen, 13], out[unseen, 14], out[unseen, 15] = passed_columns(
+                S[:, unseen], P, T_obs[3, unseen])
 
     def _rules_columns(self):
         """The period's rules and reward for all drones, vectorised (:func:`events_columns`,

@@ -132,3 +132,38 @@ def test_trainer_evaluates_by_step_count():
     assert [r["steps"] for r in trainer.history] == [40, 80, 90]
     trainer.train(total_steps=130)
     assert [r["steps"] for r in trainer.history] == [40, 80, 90, 120, 130]
+
+
+def test_trainer_pretrains_on_the_racers_demonstrations():
+    """demonstrator 'racer' on a course: the labels are the racer's on all 16 inputs, and
+    bc_pretrain_updates clone steps run once, when the last demonstration is stored, bringing
+    the actor close to the labels (and the target actor equal to it)."""
+    from gate_policy.racer import Racer
+    from gate_sim.envs.course_vec_env import VecGateCourse
+
+    cfg = TrainConfig(num_envs=4, action_repeat=5, total_steps=5 * 4 * 40, course="random:5",
+                      observation="gate+next+passed", demonstrator="racer", demo_decisions=80,
+                      learning_starts=10_000, bc_pretrain_updates=300, batch_size=32,
+                      actor_lr=1e-3, buffer_size=1000, eval_episodes=2, eval_screen_episodes=0,
+                      eval_every_s=1e9, torch_threads=1)
+    env = VecGateCourse(4, course="random:5", observation="gate+next+passed",
+                        config=SimConfig(stochastic=True))
+    trainer = Trainer(cfg, env)
+    before = torch.nn.utils.parameters_to_vector(trainer.agent.actor.parameters()).clone()
+    calls = []
+    real = trainer.agent.clone_step
+    trainer.agent.clone_step = lambda b: calls.append(trainer.decisions) or real(b)
+    trainer.train()
+    buf = trainer.buffer
+    np.testing.assert_array_equal(buf.demo[:80], 1.0)
+    np.testing.assert_array_equal(buf.demo[80:buf.size], 0.0)
+    np.testing.assert_allclose(buf.expert[:80], Racer()(buf.obs[:80]), atol=1e-6)
+    assert calls == [80] * 300
+    after = torch.nn.utils.parameters_to_vector(trainer.agent.actor.parameters())
+    assert not torch.equal(before, after)
+    for a, b in zip(trainer.agent.actor.parameters(), trainer.agent.actor_targ.parameters()):
+        torch.testing.assert_close(a, b)
+    with torch.no_grad():
+        pi = trainer.agent.actor(torch.from_numpy(buf.obs[:80]))
+    err = float(((pi - torch.from_numpy(buf.expert[:80])) ** 2).sum(-1).mean())
+    assert err < 0.5 * float((torch.from_numpy(buf.expert[:80]) ** 2).sum(-1).mean()), err

@@ -23,7 +23,7 @@ from .tflite_policy import PolicyLoadError
 _log = logging.getLogger(__name__)
 
 #: Controller kinds this module loads (gate_td3 adds "torch").
-KINDS = ("tflite", "pd")
+KINDS = ("tflite", "pd", "racer")
 
 
 class ControllerError(ValueError):
@@ -205,6 +205,19 @@ def load_pd(gains=None, label="pd", action_repeat=1):
                       batched=True)
 
 
+def load_racer(gains=None, label="racer", action_repeat=1):
+    """The course racer (:class:`gate_policy.racer.Racer`, 16 inputs ``gate+next+passed``);
+    ``gains``: None (defaults) or a mapping. Bad gains raise :class:`ControllerError`."""
+    from .racer import RACER_LAYOUT, Racer, RacerGains
+
+    try:
+        g = RacerGains() if not gains else RacerGains.from_dict(dict(gains))
+    except (TypeError, ValueError) as e:
+        raise ControllerError("racer gains: %s" % e)
+    return Controller(label, "racer", Racer(g), action_repeat, {"gains": g.to_dict()},
+                      batched=True, layout=RACER_LAYOUT)
+
+
 def load_tflite(path, label=None, action_repeat=None):
     """An exported actor through :class:`gate_policy.tflite_policy.TFLitePolicy`.
 
@@ -233,7 +246,8 @@ def load_tflite(path, label=None, action_repeat=None):
 
 
 def load_controller(spec_str, pd_gains=None, action_repeat=None, label=None):
-    """``"pd"`` or a ``*.tflite`` path -> :class:`Controller`.
+    """``"pd"``, ``"racer"`` (16 inputs: courses only) or a ``*.tflite`` path ->
+    :class:`Controller`.
 
     :param action_repeat: None: the trained value (actor.json; 1 for PD).
     :raises ControllerError: an unknown spec or bad PD gains.
@@ -242,8 +256,11 @@ def load_controller(spec_str, pd_gains=None, action_repeat=None, label=None):
     s = str(spec_str).strip()
     if s.lower() == "pd":
         return load_pd(pd_gains, label=label or "pd", action_repeat=action_repeat or 1)
+    if s.lower() == "racer":
+        return load_racer(None, label=label or "racer", action_repeat=action_repeat or 1)
     if os.path.splitext(s)[1].lower() != ".tflite":
-        raise ControllerError("unknown controller %r: expected 'pd' or an actor .tflite file" % s)
+        raise ControllerError("unknown controller %r: expected 'pd', 'racer' or an actor .tflite "
+                              "file" % s)
     path = os.path.abspath(os.path.expanduser(s))
     if not os.path.isfile(path):
         raise PolicyLoadError("policy file not found: %s" % path)

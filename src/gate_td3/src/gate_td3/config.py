@@ -29,6 +29,10 @@ def check_update_impl(value, stacklevel=2) -> str:
     return "fused"
 
 
+#: accepted values of ``demonstrator``
+DEMONSTRATORS = ("pd", "racer")
+
+
 @dataclass
 class TrainConfig:
     """TD3 (Algorithm 2) settings. Steps count simulator periods (50 Hz) summed over all drones."""
@@ -72,7 +76,16 @@ class TrainConfig:
     #: the clean PD action as label (0 = plain TD3 warm-up with random actions)
     demo_decisions: int = 0
     bc_weight: float = 0.0  #: weight of the Q-filtered behaviour-cloning term on demonstrations
+    #: supervised actor steps (batch ``batch_size``) on the demonstrations the moment the last one
+    #: is stored: plain behaviour cloning before TD3 takes over (0 = none; gate_td3.td3.TD3.
+    #: clone_step; docs/training.md "Demonstrations")
+    bc_pretrain_updates: int = 0
     pd_gains: Dict[str, Any] = field(default_factory=dict)  #: PD demonstrator gain overrides
+    #: the demonstrator: "pd" (gate_policy.pd, on the paper's 8 inputs, chained gate by gate on
+    #: a course) or "racer" (gate_policy.racer, courses only: needs observation
+    #: "gate+next+passed")
+    demonstrator: str = "pd"
+    racer_gains: Dict[str, Any] = field(default_factory=dict)  #: racer gain overrides
 
     # --- evaluation / outputs ---
     eval_every_s: float = 30.0  #: wall seconds between evaluations
@@ -132,6 +145,7 @@ class TrainConfig:
                              % (self.eval_screen_episodes,))
         for n in ("target_noise", "target_noise_clip", "ou_sigma", "ou_theta", "learning_starts",
                   "updates_per_decision", "grad_clip", "demo_decisions", "bc_weight",
+                  "bc_pretrain_updates",
                   "eval_every_s", "checkpoint_every_s", "stop_at_success"):
             pos(n, strict=False)
         for n in ("solved_lr_scale", "solved_update_scale"):
@@ -158,6 +172,14 @@ class TrainConfig:
         if self.observation not in OBS_LAYOUTS:
             raise ValueError("observation must be one of %s, got %r"
                              % (", ".join(sorted(OBS_LAYOUTS)), self.observation))
+        if self.demonstrator not in DEMONSTRATORS:
+            raise ValueError("demonstrator must be one of %s, got %r"
+                             % (", ".join(DEMONSTRATORS), self.demonstrator))
+        if self.demonstrator == "racer" and self.observation != "gate+next+passed":
+            raise ValueError("demonstrator 'racer' flies on the 16-input observation: set "
+                             "observation: gate+next+passed (got %r)" % (self.observation,))
+        if not isinstance(self.racer_gains, dict):
+            raise ValueError("racer_gains must be a mapping of gate_policy.racer.RacerGains keys")
         if not isinstance(self.course, str):
             raise ValueError("course must be a string (a course name, a YAML path, random:N or "
                              "empty), got %r" % (self.course,))

@@ -66,12 +66,15 @@ def check_observation_range(obs_dim=spec.STATE_DIM):
     Positions within :data:`gate_sim.core.spec.BOUNDS_M`, yaw within [-pi, pi], linear and yaw rates
     within twice the command limits (:data:`gate_sim.core.spec.ACTION_SCALE`), the same velocity
     range as the simulator's observation space: a superset of what a flight sees. For 12 inputs
-    the next gate's pose within :data:`NEXT_GATE_CHECK_LOW` / ``_HIGH`` follows.
+    the next gate's pose within :data:`NEXT_GATE_CHECK_LOW` / ``_HIGH`` follows; for 16 the
+    passed gate's four values within the same box.
     """
     high_v = 2.0 * spec.ACTION_SCALE
     low = np.concatenate([spec.BOUNDS_M[:, 0], [-np.pi], -high_v])
     high = np.concatenate([spec.BOUNDS_M[:, 1], [np.pi], high_v])
     if layout_of(obs_dim) != "gate":
+        low, high = np.r_[low, NEXT_GATE_CHECK_LOW], np.r_[high, NEXT_GATE_CHECK_HIGH]
+    if obs_dim > 12:  # the drone in the passed gate's frame, that gate's yaw in the target's
         low, high = np.r_[low, NEXT_GATE_CHECK_LOW], np.r_[high, NEXT_GATE_CHECK_HIGH]
     return low.astype(np.float32), high.astype(np.float32)
 

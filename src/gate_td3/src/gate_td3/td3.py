@@ -253,6 +253,24 @@ class TD3:
             out["actor_loss"] = float(actor_loss.detach())
         return out
 
+    def clone_step(self, batch: ReplayBatch) -> float:
+        """One supervised actor step on a batch's demonstrations: mean squared distance of
+        mu(s) to the demonstrator's action over the rows with one (no Q-filter, no critic), Adam;
+        then the target actor is set to the actor. The trainer's pre-training once the
+        demonstrations are in (``bc_pretrain_updates``). Returns the loss."""
+        if batch.expert is None or batch.demo is None:
+            raise ValueError("clone_step needs a batch with demonstrations (expert, demo)")
+        mask = batch.demo.unsqueeze(-1) > 0
+        sq = ((self.actor(batch.obs) - batch.expert) ** 2).sum(-1, keepdim=True)
+        loss = (sq * mask).sum() / mask.sum().clamp_min(1)
+        self.actor_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.actor_opt.step()
+        with torch.no_grad():
+            for dst, src in zip(self.actor_targ.parameters(), self.actor.parameters()):
+                dst.copy_(src)
+        return float(loss)
+
     def bc_loss(self, obs, pi, q_pi, expert, demo, out):
         """Behaviour cloning with a Q-filter (Nair et al. 2018, "Overcoming exploration in RL
         with demonstrations"): pull mu(s) toward the demonstrator's action only on demonstration

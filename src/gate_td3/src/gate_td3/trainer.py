@@ -40,6 +40,19 @@ def evaluate_config(cfg, policy, episodes, seed):
                     cfg.task(), cfg.observation)
 
 
+def make_demonstrator(cfg):
+    """The demonstrator of ``cfg`` as a batched callable on the run's observations: the PD on the
+    paper's 8 inputs (chained gate by gate on a course) or the racer on all 16."""
+    if cfg.demonstrator == "racer":
+        from gate_policy.racer import Racer, RacerGains
+
+        return Racer(RacerGains.from_dict(cfg.racer_gains))
+    from gate_policy.pd import PDController, PDGains
+
+    pd = PDController(PDGains.from_dict(cfg.pd_gains))
+    return lambda obs: pd(obs[:, :spec.STATE_DIM])
+
+
 class TrainingDiverged(RuntimeError):
     """Raised when a loss or an observation becomes non-finite."""
 
@@ -72,9 +85,7 @@ class Trainer:
         self.outcome_names = self.task.rules.outcome_names
         self.buffer = ReplayBuffer(cfg.buffer_size, obs_dim=self.obs_dim,
                                    rng=np.random.default_rng(cfg.seed + 1))
-        from gate_policy.pd import PDController, PDGains
-
-        self.demonstrator = PDController(PDGains.from_dict(cfg.pd_gains))
+        self.demonstrator = make_demonstrator(cfg)
         self.ou = OUNoise(env.num_envs, sigma=cfg.ou_sigma, theta=cfg.ou_theta,
                           rng=np.random.default_rng(cfg.seed + 2))
         self.callbacks = list(callbacks or [])
@@ -100,12 +111,22 @@ class Trainer:
         """Exploration action and, while demonstrating, the demonstrator's clean action."""
         n = self.env.num_envs
         if self.decisions < self.cfg.demo_decisions:
-            # the PD flies on the paper's 8 inputs: chained gate by gate on a course
-            expert = self.demonstrator(obs[:, :spec.STATE_DIM])
+            expert = self.demonstrator(obs)
             return np.clip(expert + self.ou.sample(), -1.0, 1.0), expert
         if self.decisions < self.cfg.learning_starts:
             return self.rng.uniform(-1.0, 1.0, (n, 4)), None
         return np.clip(self.agent.act(obs) + self.ou.sample(), -1.0, 1.0), None
+
+    def pretrain(self):
+        """``bc_pretrain_updates`` supervised actor steps on the demonstrations in the buffer
+        (:meth:`gate_td3.td3.TD3.clone_step`); the loss of the last goes to the log."""
+        loss = None
+        for _ in range(self.cfg.bc_pretrain_updates):
+            loss = self.agent.clone_step(self.buffer.sample(self.cfg.batch_size))
+            if not math.isfinite(loss):
+                raise TrainingDiverged("non-finite behaviour cloning loss")
+        if loss is not None:
+            self._last_losses["bc_pretrain_loss"] = loss
 
     def train(self, total_steps=None, stop: Optional[Callable[[], bool]] = None):
         """Train until ``total_steps`` simulator periods (over all drones) or ``stop()``."""
@@ -152,6 +173,8 @@ class Trainer:
             obs = next_obs
             self.steps += env.num_envs * cfg.action_repeat
             self.decisions += env.num_envs
+            if expert is not None and self.decisions >= cfg.demo_decisions:
+                self.pretrain()  # the last demonstrations are in
             if self.decisions >= cfg.learning_starts and self.buffer.size >= cfg.batch_size:
                 self._owed += env.num_envs * self.updates_per_decision()
                 while self._owed >= 1.0:

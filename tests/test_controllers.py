@@ -201,6 +201,21 @@ def test_adapt_observation():
         adapt_observation(np.zeros(5), "gate")
 
 
+def test_adapt_observation_of_16_inputs():
+    o16 = np.arange(32, dtype=np.float32).reshape(2, 16)
+    np.testing.assert_array_equal(adapt_observation(o16, "gate+next+passed"), o16)
+    np.testing.assert_array_equal(adapt_observation(o16, "gate+next"), o16[:, :12])
+    np.testing.assert_array_equal(adapt_observation(o16[0], "gate"), o16[0, :8])
+    # a 16-input controller needs the course's passed gate: 12 or 8 values are refused
+    for n, words in ((12, 'a "gate+next" observation does not carry'),
+                     (8, "the single gate's 8 values do not have")):
+        with pytest.raises(ValueError, match="%d values; a 16-input controller" % n) as e:
+            adapt_observation(o16[:, :n], "gate+next+passed")
+        assert 'needs a "gate+next+passed" observation' in str(e.value) and words in str(e.value)
+    with pytest.raises(ValueError, match="from 8, 12 or 16"):
+        adapt_observation(np.zeros(14), "gate+next")
+
+
 def test_older_8_input_json_without_layout_keeps_working(actor_tflite, tmp_path):
     def strip(m):
         m["input"].pop("layout")

@@ -496,3 +496,76 @@ def test_check_observations_for_12_inputs():
     obs = sample_observations(500, seed=1, obs_dim=12)
     assert obs.shape == (500, 12) and np.all(obs >= low) and np.all(obs <= high)
     assert obs[:, 8].min() < 0.0 < obs[:, 8].max()  # the next gate's x both sides
+
+
+def test_check_observations_for_16_inputs():
+    from gate_td3.export import (
+        NEXT_GATE_CHECK_HIGH,
+        PASSED_GATE_CHECK_HIGH,
+        PASSED_GATE_CHECK_LOW,
+        check_observation_range,
+        layout_of,
+    )
+
+    assert layout_of(16) == "gate+next+passed"
+    low12, high12 = check_observation_range(12)
+    low, high = check_observation_range(16)
+    assert low.shape == (16,) and np.array_equal(low[:12], low12)
+    assert np.array_equal(high[:12], high12)
+    np.testing.assert_allclose(high[8:12], NEXT_GATE_CHECK_HIGH.astype(np.float32))
+    np.testing.assert_allclose(low[12:], PASSED_GATE_CHECK_LOW.astype(np.float32))
+    np.testing.assert_allclose(high[12:], PASSED_GATE_CHECK_HIGH.astype(np.float32))
+    obs = sample_observations(500, seed=1, obs_dim=16)
+    assert obs.shape == (500, 16) and np.all(obs >= low) and np.all(obs <= high)
+
+
+def test_16_input_actor_exports_and_loads(tmp_path, capsys):
+    """``export --random --obs-dim 16``: its actor.json names the ``gate+next+passed`` inputs
+    (gate_sim's OBS_LAYOUTS), and gate_policy loads it with that layout (16 values only)."""
+    from gate_policy.controllers import load_tflite
+    from gate_sim.core.course_obs import OBS_LAYOUTS, OBS_UNITS
+
+    out = tmp_path / "actor16.tflite"
+    assert export_mod.main(["--random", "--obs-dim", "16", "--out", str(out),
+                            "--n-check", "20"]) == 0
+    meta = json.loads(Path(metadata_path(out)).read_text())
+    entry = meta["input"]
+    assert entry["layout"] == "gate+next+passed" and entry["shape"] == [1, 16]
+    assert entry["names"] == list(OBS_LAYOUTS["gate+next+passed"])
+    assert entry["units"] == list(OBS_UNITS["gate+next+passed"])
+    assert "passed gate" in entry["description"]
+    with pytest.warns(UserWarning, match="action_repeat"):
+        c = load_tflite(str(out))
+    assert c.layout == "gate+next+passed" and c.obs_dim == 16 and c.policy.obs_dim == 16
+    obs = sample_observations(4, seed=2, obs_dim=16)
+    a = c.act_batch(obs)
+    assert a.shape == (4, 4) and np.all(np.abs(a) <= 1.0)
+    with pytest.raises(ValueError, match="gate\\+next\\+passed"):
+        c.act_batch(obs[:, :12])  # a 12-value observation has no passed gate
+
+
+def test_layout_from_metadata_refuses_unknown_layouts_and_wrong_names():
+    from gate_policy.controllers import layout_from_metadata
+    from gate_sim.core.course_obs import OBS_LAYOUTS
+
+    names = list(OBS_LAYOUTS["gate+next+passed"])
+    ok = {"input": {"layout": "gate+next+passed", "names": names, "shape": [1, 16]}}
+    assert layout_from_metadata(ok) == "gate+next+passed"
+    assert layout_from_metadata({"input": {"shape": [1, 16]}}) == "gate+next+passed"
+    bad = {
+        "unknown": ({"layout": "gate+prev", "shape": [1, 16]},
+                    "x.json: input.layout must be one of gate, gate\\+next, gate\\+next\\+passed, "
+                    "got 'gate\\+prev'"),
+        "names": ({"layout": "gate+next+passed", "names": names[:12] + ["a", "b", "c", "d"],
+                   "shape": [1, 16]},
+                  "x.json: input.names .* do not match input.layout 'gate\\+next\\+passed'"),
+        "12 names": ({"layout": "gate+next+passed", "names": list(OBS_LAYOUTS["gate+next"])},
+                     "do not match input.layout 'gate\\+next\\+passed'"),
+        "shape": ({"layout": "gate+next+passed", "shape": [1, 12]},
+                  "input.layout 'gate\\+next\\+passed' has 16 inputs but input.shape is "
+                  "\\[1, 12\\]"),
+        "no layout": ({"shape": [1, 10]}, "input.shape \\[1, 10\\] has no known observation"),
+    }
+    for key, (entry, msg) in bad.items():
+        with pytest.raises(ValueError, match=msg):
+            layout_from_metadata({"input": entry}, "x.json")

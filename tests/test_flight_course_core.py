@@ -1,5 +1,5 @@
 """The flight node on a race course (issue 11, deliverable 4) without ROS: FlightCore with a
-``gate_sim.course.Course`` -- the course observation (8 or 12 inputs as the controller's layout
+``gate_sim.course.Course`` -- the course observation (8, 12 or 16 inputs as the controller's layout
 says), the simulator's pass rule (``CourseProgress``), the switch to the next gate at each pass,
 ``gate_index``, PASSED -> STOP after the last gate, gate_crash -> HOLD, ``max_fly_s`` per gate,
 the course's flight volume as the geofence (vehicle floor / ceiling inside it), the course start
@@ -191,6 +191,92 @@ def test_twelve_input_controller_gets_the_next_gate():
     assert np.allclose(obs[0][8:11], nxt0) and obs[0][11] == pytest.approx(0.2)
     assert np.allclose(obs[-1][8:12], [4.0, 0.0, 0.0, 0.0])
     assert d.core.observation_names == course_obs.OBS_LAYOUTS["gate+next"]
+
+
+class EnvDrone(Drone):
+    """:class:`Drone` whose flight is a :class:`VecGateCourse` (``observation="gate+next+passed"``,
+    the paper's deterministic plant, no autoreset) on the course FlightCore flies: in FLY each
+    decision is stepped in the env and the env's state is fed back as the pose and velocity, so
+    FlightCore's observation of each step can be compared with the env's. Before FLY the drone
+    rests at the course start (the env's reset state)."""
+
+    def __init__(self, controller, **params):
+        Drone.__init__(self, controller=controller, **params)
+        self.venv = self.env_obs = None
+        self.pairs = []  # (FlightCore's observation, the env's, FlightCore's target, the env's)
+
+    def start_env(self, course):
+        from gate_sim.envs.course_vec_env import VecGateCourse
+
+        self.venv = VecGateCourse(1, course=course, observation="gate+next+passed",
+                                  autoreset=False)
+        self.env_obs = self.venv.reset(seed=0)[0][0]
+
+    def fly(self, out, t, apply_requests=True):
+        if out.state == FLY and out.decided and self.venv is not None and self.venv.active[0]:
+            self.pairs.append((out.observation, self.env_obs, self.core.gate_index,
+                               int(self.venv.target[0])))
+            action = np.clip(self.controller.last, -1.0, 1.0)
+            obs, _, term, trunc, _ = self.venv.step(action[None].astype(np.float32))
+            self.env_obs = obs[0]
+            Drone.fly(self, out, t, apply_requests)  # the FCU side (requests, setpoints)
+            s = self.venv.world_state[0]
+            self.pos, self.yaw = s[0:3].copy(), float(s[3])
+            self.vel, self.rate = s[4:7].copy(), float(s[7])
+            return
+        Drone.fly(self, out, t, apply_requests)
+
+
+class Sixteen(object):
+    """A 16-input controller: PD on the first 8 values; remembers its last action."""
+
+    layout = "gate+next+passed"
+
+    def __init__(self):
+        self.pd, self.last = load_pd(), None
+
+    def __call__(self, obs):
+        assert np.shape(obs) == (16,)
+        self.last = np.asarray(self.pd(obs[:8]), dtype=np.float64)
+        return self.last
+
+
+@pytest.mark.parametrize("corrected", [False, True], ids=["surveyed", "corrected"])
+def test_sixteen_input_observation_is_the_envs_along_a_flight(corrected):
+    """FlightCore's ``gate+next+passed`` observation (as float32) equals VecGateCourse's bit for
+    bit at every decision of
+    a flight over both gates (the start gate, then gate 0 as the passed gate); ``corrected``:
+    with ~gate_poses corrections before takeover (gate 0 moved and turned, gate 1 moved), the
+    target, next and passed gates are the corrected ones (the env flies the corrected course)."""
+    ctrl = Sixteen()
+    d = EnvDrone(ctrl, passed_hover_s=0.5)
+    assert d.core.observation_names == course_obs.OBS_LAYOUTS["gate+next+passed"]
+    if corrected:
+        gates = (GatePose(-0.9, 0.15, 1.55, 0.08), GatePose(4.1, 0.8, 1.8, 0.25))
+        q = np.array([frames.yaw_to_quaternion(g.yaw) for g in gates])
+        assert d.core.on_gate_poses(0.0, np.array([g.position for g in gates]), q) is None
+    d.start_env(d.core.task.course)
+    out = d.run_until((STOP, HOLD), timeout_s=60.0)
+    assert out.state == STOP, d.core.transitions
+    assert len(d.pairs) > 50 and {k for _, _, k, _ in d.pairs} == {0, 1}
+    for mine, env, k, k_env in d.pairs:
+        assert k == k_env and mine.shape == (16,) and env.shape == (16,)
+        np.testing.assert_array_equal(mine.astype(np.float32), env)  # the same bits
+    course = d.core.task.course
+    sg = course_rules.start_gate(course)
+    first = d.pairs[0][0]
+    # at the start: 4 m past the start gate, centred, the start gate yawed toward gate 0
+    assert first[12] == pytest.approx(4.0, abs=1e-6) and abs(first[13]) < 1e-6
+    assert first[15] == pytest.approx(float(spec.wrap_angle(sg.yaw - course.gates[0].yaw)))
+    # just after the pass of gate 0: just past it, inside its opening, gate 0's yaw less gate 1's
+    after = next(m for m, _, k, _ in d.pairs if k == 1)
+    assert 0.0 < after[12] < 0.3 and abs(after[13]) < 0.5
+    assert after[15] == pytest.approx(course.gates[0].yaw - course.gates[1].yaw)
+
+
+def test_sixteen_input_controller_needs_a_course():
+    with pytest.raises(ValueError, match="gate\\+next\\+passed.*needs a course"):
+        FlightCore(Sixteen(), GatePose(0.0, 0.0, 1.0, 0.0), FlightParams(sim=True))
 
 
 def test_touching_a_gate_frame_holds():

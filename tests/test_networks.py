@@ -13,6 +13,7 @@ from gate_sim.core import spec
 from gate_td3.networks import (
     NEXT_GATE_OFFSET,
     NEXT_GATE_SCALE,
+    OBS_DIMS,
     OBS_OFFSET,
     OBS_SCALE,
     Actor,
@@ -105,8 +106,25 @@ def test_twelve_input_nets_and_scaling():
     assert norm[:, 8:].abs().max() <= 1.0 + 1e-6  # the documented ranges map into [-1, 1]
     assert NEXT_GATE_OFFSET[0] == 4.5 and NEXT_GATE_SCALE[3] == pytest.approx(np.pi / 2)
     for bad in (9, 0, 8.5, True):
-        with pytest.raises(ValueError, match="obs_dim must be one of 8, 12"):
+        with pytest.raises(ValueError, match="obs_dim must be one of 8, 12, 16"):
             Actor(obs_dim=bad)
+
+
+def test_sixteen_input_nets_and_scaling():
+    """16 inputs (``gate+next+passed``): the 12 scaled as before, then the passed gate's."""
+    from gate_sim.core.course_obs import OBS_LAYOUTS
+    from gate_td3.networks import PASSED_GATE_OFFSET, PASSED_GATE_SCALE
+
+    assert OBS_DIMS == tuple(len(OBS_LAYOUTS[k]) for k in ("gate", "gate+next",
+                                                           "gate+next+passed"))
+    actor, critic = Actor(obs_dim=16), Critic(obs_dim=16)
+    assert actor.l1.weight.shape == (400, 16) and critic.l1.weight.shape == (400, 20)
+    obs = torch.as_tensor(np.random.default_rng(3).uniform(-1, 1, (50, 16)), dtype=torch.float32)
+    assert actor(obs).shape == (50, 4) and critic(obs, torch.zeros(50, 4)).shape == (50, 1)
+    norm = ObsNorm(16)(obs)
+    torch.testing.assert_close(norm[:, :12], ObsNorm(12)(obs[:, :12]), rtol=0, atol=0)
+    torch.testing.assert_close(norm[:, 12:], (obs[:, 12:] - torch.as_tensor(PASSED_GATE_OFFSET))
+                               / torch.as_tensor(PASSED_GATE_SCALE))
 
 
 def test_eight_input_default_unchanged():

@@ -200,3 +200,12 @@ def test_preset_inherit_and_errors(tmp_path):
     with pytest.raises(ValueError, match="unknown preset 'nonexistent_preset' \\(known: course, "
                                          "course_plants, default, paper, robust, scratch\\)"):
         make_config("nonexistent_preset")
+
+
+def test_sixteen_input_observation_needs_a_course():
+    """``observation: gate+next+passed`` (16 inputs) trains on a course only: the single gate
+    has no passed gate; with a course it is 16 inputs."""
+    with pytest.raises(ValueError, match="'gate\\+next\\+passed' needs a course"):
+        TrainConfig(observation="gate+next+passed")
+    cfg = TrainConfig(observation="gate+next+passed", course="random:3")
+    assert cfg.obs_dim == 16

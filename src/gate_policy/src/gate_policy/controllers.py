@@ -3,8 +3,10 @@
 Used by the flight node, replay and (extended with ``actor.pt`` by :mod:`gate_td3.controllers`)
 the evaluator. Also the one reader of ``actor.json``'s ``training_config.action_repeat`` and of
 its observation layout (:func:`layout_from_metadata`); :func:`adapt_observation` turns a course
-observation (8 or 12 values) into the one a controller takes, so 8-input actors fly courses gate
-by gate and 12-input actors fly the single gate. numpy only (Python 3.8, the vehicle); no torch.
+observation (8, 12 or 16 values) into the one a controller takes, so 8-input actors fly courses
+gate by gate, 12-input actors fly the single gate and 16-input observations serve 12- and 8-input
+actors. A 16-input actor (``"gate+next+passed"``: the passed gate too) needs a course's 16 values;
+nothing is made up for it. numpy only (Python 3.8, the vehicle); no torch.
 """
 from __future__ import annotations
 
@@ -70,7 +72,8 @@ def layout_dim(layout):
 
 
 def layout_for_dim(dim):
-    """The observation layout with ``dim`` inputs (8: ``"gate"``, 12: ``"gate+next"``)."""
+    """The observation layout with ``dim`` inputs (8: ``"gate"``, 12: ``"gate+next"``, 16:
+    ``"gate+next+passed"``)."""
     by_dim = {len(v): k for k, v in OBS_LAYOUTS.items()}
     if dim not in by_dim:
         raise ValueError("no observation layout has %r inputs (known: %s)"
@@ -82,31 +85,41 @@ def layout_for_dim(dim):
 def adapt_observation(obs, layout):
     """The observation a controller of ``layout`` takes, from a course or single-gate one.
 
-    ``obs``: (..., 8) (the paper's gate-frame state; on the single gate) or (..., 12) (a course
-    observation, ``"gate+next"``). ``"gate"`` takes the first 8 values (an 8-input actor flies a
-    course gate by gate); ``"gate+next"`` takes 12, appending :data:`SINGLE_GATE_NEXT` to an
-    8-value one. Returns the input unchanged when it already fits.
+    ``obs``: (..., 8) (the paper's gate-frame state; on the single gate), (..., 12) (a course
+    observation, ``"gate+next"``) or (..., 16) (``"gate+next+passed"``). A smaller layout takes
+    the first values (an 8-input actor flies a course gate by gate; a 12-input one drops the
+    passed gate); ``"gate+next"`` appends :data:`SINGLE_GATE_NEXT` to an 8-value one. Returns the
+    input unchanged when it already fits.
 
-    :raises ValueError: an unknown layout or an observation of another size.
+    :raises ValueError: an unknown layout, an observation of another size, or a 16-input
+        controller given 8 or 12 values (the passed gate is the course's: only a
+        ``"gate+next+passed"`` observation has it).
     """
     dim = layout_dim(layout)
     a = np.asarray(obs)
     n = a.shape[-1] if a.ndim else 0
     if n == dim:
         return a
-    if n == 12 and dim == 8:
-        return a[..., :8]
+    if n in (12, 16) and dim < n:
+        return a[..., :dim]
     if n == 8 and dim == 12:
         nxt = np.broadcast_to(np.asarray(SINGLE_GATE_NEXT, dtype=a.dtype), a.shape[:-1] + (4,))
         return np.concatenate([a, nxt], axis=-1)
-    raise ValueError("observation has %d values; a %r controller takes %d (from 8 or 12)"
+    if dim == 16 and n in (8, 12):
+        raise ValueError(
+            "observation has %d values; a 16-input controller (%r) needs a \"gate+next+passed\" "
+            "observation: the course's passed gate (its tables, CourseBatch.pas), which %s"
+            % (n, layout, "the single gate's 8 values do not have (fly it on a course)" if n == 8
+               else "a \"gate+next\" observation does not carry"))
+    raise ValueError("observation has %d values; a %r controller takes %d (from 8, 12 or 16)"
                      % (n, layout, dim))
 
 
 def layout_from_metadata(metadata, source="actor.json"):
     """Observation layout of an actor.json dict: ``input.layout``, checked against
     ``input.names`` and ``input.shape`` where present; a file without ``layout`` is ``"gate"``
-    when it declares 8 inputs (older exports) and ``"gate+next"`` for 12.
+    when it declares 8 inputs (older exports), ``"gate+next"`` for 12, ``"gate+next+passed"`` for
+    16.
 
     :raises ValueError: an unknown layout, or names / shape that do not match it (named).
     """
@@ -138,14 +151,15 @@ def layout_from_metadata(metadata, source="actor.json"):
 class Controller(object):
     """A loaded controller: ``controller(obs) -> (4,)`` normalised action in [-1, 1].
 
-    ``obs`` may be 8 or 12 values (single gate or course); it is adapted to the controller's
-    layout (:func:`adapt_observation`).
+    ``obs`` may be 8, 12 or 16 values (single gate or course); it is adapted to the controller's
+    layout (:func:`adapt_observation`; a 16-input controller takes only 16).
 
     :ivar label: name for logs and tables. :ivar kind: ``"tflite"``, ``"pd"`` (or ``"torch"``).
     :ivar action_repeat: setpoint periods each decision is held (the trained value).
     :ivar info: extra facts (sha256, runtime, gains, where action_repeat came from).
     :ivar batched: True when ``policy`` accepts (N, D) at once.
-    :ivar layout: the observation layout ``policy`` takes (``"gate"``: 8, ``"gate+next"``: 12).
+    :ivar layout: the observation layout ``policy`` takes (``"gate"``: 8, ``"gate+next"``: 12,
+        ``"gate+next+passed"``: 16).
     """
 
     def __init__(self, label, kind, policy, action_repeat=1, info=None, batched=False,
@@ -168,7 +182,7 @@ class Controller(object):
         return self.policy(adapt_observation(obs, self.layout))
 
     def act_batch(self, obs):
-        """(N, 8 or 12) observations -> (N, 4) actions (one call per row where not batched)."""
+        """(N, 8, 12 or 16) observations -> (N, 4) actions (one call per row where not batched)."""
         obs = adapt_observation(np.asarray(obs, dtype=np.float32), self.layout)
         if self.batched:
             return np.asarray(self.policy(obs), dtype=np.float64)

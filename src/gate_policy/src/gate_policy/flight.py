@@ -527,18 +527,19 @@ class FlightCore(object):
 
     FLY follows the gates of the :attr:`task` (:class:`FlightTask`; the single gate is a one-gate
     course) in order: the observation is the target gate's (:attr:`gate`; on a course in the
-    controller's ``layout``: 8 or 12 inputs), a pass is the task's rule, each pass switches
+    controller's ``layout``: 8, 12 or 16 inputs), a pass is the task's rule, each pass switches
     :attr:`gate` to the next gate (:attr:`gate_index`), the last one goes to PASSED; on a course
     touching a gate's frame (``gate_crash``) holds; ``max_fly_s`` applies per gate; geofence and
     start check are the task's (a course: :func:`course_fence`, :func:`course_start_faults`).
 
-    :param controller: callable, observation (8 or 12,) -> normalised action (4,) in [-1, 1]
-        (a :class:`gate_policy.controllers.Controller`; its ``layout`` picks the course
-        observation, default ``"gate"``).
+    :param controller: callable, observation (8, 12 or 16,) -> normalised action (4,) in
+        [-1, 1] (a :class:`gate_policy.controllers.Controller`; its ``layout`` picks the course
+        observation, default ``"gate"``; ``"gate+next+passed"`` needs a course).
     :param gate: :class:`gate_sim.core.frames.GatePose` in the world (ignored on a course: gate 0).
     :param params: :class:`FlightParams`.
     :param course: a :class:`gate_sim.core.course_file.Course`, or None (the single gate).
-    :raises ValueError: a course that does not fit the params (:func:`course_fence`).
+    :raises ValueError: a course that does not fit the params (:func:`course_fence`), or a
+        ``"gate+next+passed"`` controller without a course (the single gate has no passed gate).
     """
 
     def __init__(self, controller, gate, params=None, course=None):
@@ -548,6 +549,10 @@ class FlightCore(object):
         self.course = course
         self.layout = getattr(controller, "layout", "gate")
         course_obs.obs_layout_names(self.layout)  # ValueError on an unknown layout
+        if course is None and self.layout == "gate+next+passed":
+            raise ValueError("a 16-input controller (observation layout 'gate+next+passed') needs "
+                             "a course (~course): the passed gate is the course's; the single "
+                             "gate gives 8 values (12 with the virtual next gate)")
         self.task = flight_task(gate, p, course, self.layout)
         # target, gates passed, outcome (set by _gate_progress; the timeout is max_fly_s, per gate)
         self.progress = course_progress.CourseProgress(self.task.course,
@@ -836,7 +841,8 @@ class FlightCore(object):
     @property
     def observation_names(self):
         """Names of the observation values (``gate_sim.course.OBS_LAYOUTS``; 8 on the single
-        gate, where a 12-input controller gets the virtual next gate appended)."""
+        gate, where a 12-input controller gets the virtual next gate appended; 8, 12 or 16 on a
+        course, the controller's layout)."""
         return course_obs.obs_layout_names(self.task.layout)
 
     @property
@@ -854,7 +860,12 @@ class FlightCore(object):
 
     def observation(self, t=None):
         """Observation in the target gate's frame (:attr:`gate`; ``"gate+next"``: then the next
-        gate's pose in it) from the latest pose and velocity (zero velocity if none)."""
+        gate's pose in it; ``"gate+next+passed"``: then the drone's position in the passed gate's
+        frame and that gate's yaw in the target's, before gate 0
+        :func:`gate_sim.core.course_rules.start_gate`) from the latest pose and velocity (zero
+        velocity if none): the course env's values (:func:`gate_sim.core.course_obs.
+        observe_columns`) from the course's tables, the gates as last corrected
+        (:meth:`on_gate_poses`)."""
         if self._pose is None:
             return None
         _, pos, yaw = self._pose
@@ -865,7 +876,12 @@ class FlightCore(object):
         obs = frames.world_to_gate_state(pos, yaw, vel, rate, self.gate)
         if self.task.layout == "gate":
             return obs
-        return np.concatenate((obs, self.task.course.batch().nxt[0, self.progress.target]))
+        b, k = self.task.course.batch(), self.progress.target
+        if self.task.layout == "gate+next":
+            return np.concatenate((obs, b.nxt[0, k]))
+        # the passed gate (CourseBatch.pas; a course is in the world frame: ``pos`` as it is)
+        passed = np.array(course_obs.passed_columns(pos, b.pas[:, 0, k], b.t[3, 0, k]))
+        return np.concatenate((obs, b.nxt[0, k], passed))
 
     def geofence_fault(self, obs, position, velocity=None):
         """Text of the geofence violation, or None: the task's course-frame box and world box

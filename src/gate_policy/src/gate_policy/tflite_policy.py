@@ -17,11 +17,12 @@ import numpy as np
 
 #: The model's tensor contract: one observation in, one normalised action out. INPUT_SHAPE is
 #: the paper's (and the default of an actor.json without an input shape); a course actor's
-#: input is ``(1, 12)`` (``input.shape`` of its actor.json, :attr:`TFLitePolicy.input_shape`).
+#: input is ``(1, 12)`` or ``(1, 16)`` (``input.shape`` of its actor.json,
+#: :attr:`TFLitePolicy.input_shape`).
 INPUT_SHAPE = (1, 8)
 #: Observation sizes an exported actor may take (gate_sim.core.course_obs.OBS_LAYOUTS: "gate" 8,
-#: "gate+next" 12).
-INPUT_SIZES = (8, 12)
+#: "gate+next" 12, "gate+next+passed" 16).
+INPUT_SIZES = (8, 12, 16)
 OUTPUT_SHAPE = (1, 4)
 TENSOR_DTYPE = np.float32
 
@@ -227,7 +228,7 @@ class TFLitePolicy(object):
     :param num_threads: interpreter threads (1 is fastest for this small MLP).
     :raises PolicyLoadError: missing or unreadable files, invalid metadata, sha256 mismatch,
         corrupt model, or input/output tensors other than float32 [1, D] -> [1, 4] with the
-        D of actor.json's ``input.shape`` (8 or 12).
+        D of actor.json's ``input.shape`` (8, 12 or 16).
 
     Attributes: ``metadata`` (the parsed json), ``action_scale`` ((4,) float64 from the
     metadata), ``sha256``, ``interpreter_module`` (which runtime is in use), ``input_shape``

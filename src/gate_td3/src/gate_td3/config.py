@@ -46,7 +46,9 @@ class TrainConfig:
     #: "random:N:v1" (issue 11's ranges); never a held-out course (refused by task())
     course: str = ""
     #: observation layout (gate_sim.core.course_obs.OBS_LAYOUTS): "gate" = the paper's 8 inputs,
-    #: "gate+next" = 12 (plus the next gate's pose in the current gate's frame)
+    #: "gate+next" = 12 (plus the next gate's pose in the current gate's frame),
+    #: "gate+next+passed" = 16 (plus the drone in the passed gate's frame and that gate's yaw; a
+    #: course only: the single gate has no passed gate)
     observation: str = "gate"
 
     # --- TD3 (paper symbols) ---
@@ -161,10 +163,15 @@ class TrainConfig:
         if not isinstance(self.course, str):
             raise ValueError("course must be a string (a course name, a YAML path, random:N or "
                              "empty), got %r" % (self.course,))
+        if self.observation == "gate+next+passed" and not self.course:
+            raise ValueError("observation 'gate+next+passed' needs a course (the passed gate is "
+                             "the course's); the single gate (course empty) gives 'gate' or "
+                             "'gate+next'")
 
     @property
     def obs_dim(self) -> int:
-        """Observation size of :attr:`observation` (8 or 12): the replay buffer's and the nets'."""
+        """Observation size of :attr:`observation` (8, 12 or 16): the replay buffer's and the
+        nets'."""
         from gate_sim.core.course_obs import obs_layout_names
 
         return len(obs_layout_names(self.observation))

@@ -1,8 +1,8 @@
 """Export the trained actor to TFLite (litert-torch), verified, with its ``actor.json`` beside it.
 
 The model's contract (raw float32 [1, D] observation in, D = the actor's ``obs_dim``: 8, the
-paper's gate-frame state, or 12 on a course; [1, 4] normalised action out, before
-``spec.ACTION_SCALE``) is :mod:`gate_td3.networks`; ``actor.json`` names the inputs
+paper's gate-frame state, 12 on a course, 16 with the passed gate; [1, 4] normalised action out,
+before ``spec.ACTION_SCALE``) is :mod:`gate_td3.networks`; ``actor.json`` names the inputs
 (``input.layout``, ``input.names``, ``input.shape``); the vehicle loads it with
 :class:`gate_policy.tflite_policy.TFLitePolicy`. An export is checked against torch before it is
 moved into place, so a failed one never leaves a file at the target.
@@ -50,14 +50,20 @@ def metadata_path(out_path):
 #: next gate in the current gate's frame, a superset of what a course gives (gates 3-6 m apart).
 NEXT_GATE_CHECK_LOW = np.array([-8.0, -8.0, -3.0, -np.pi])
 NEXT_GATE_CHECK_HIGH = np.array([8.0, 8.0, 3.0, np.pi])
+#: Box of the export check's passed-gate values (16-input actors): the drone's x, y, z (m) in the
+#: passed gate's frame and that gate's yaw (rad) in the target's, a superset of what a course gives.
+PASSED_GATE_CHECK_LOW = np.array([-2.0, -8.0, -3.0, -np.pi])
+PASSED_GATE_CHECK_HIGH = np.array([12.0, 8.0, 3.0, np.pi])
 
 
 def layout_of(obs_dim):
-    """The observation layout name (gate_sim.course.OBS_LAYOUTS) with ``obs_dim`` inputs."""
+    """The observation layout name (gate_sim.course.OBS_LAYOUTS) with ``obs_dim`` inputs (8:
+    ``"gate"``, 12: ``"gate+next"``, 16: ``"gate+next+passed"``)."""
     for name, names in OBS_LAYOUTS.items():
         if len(names) == obs_dim:
             return name
-    raise ValueError("no observation layout has %r inputs" % (obs_dim,))
+    raise ValueError("no observation layout has %r inputs (known: %s)" % (
+        obs_dim, ", ".join("%s %d" % (k, len(v)) for k, v in OBS_LAYOUTS.items())))
 
 
 def check_observation_range(obs_dim=spec.STATE_DIM):
@@ -65,14 +71,18 @@ def check_observation_range(obs_dim=spec.STATE_DIM):
 
     Positions within :data:`gate_sim.core.spec.BOUNDS_M`, yaw within [-pi, pi], linear and yaw rates
     within twice the command limits (:data:`gate_sim.core.spec.ACTION_SCALE`), the same velocity
-    range as the simulator's observation space: a superset of what a flight sees. For 12 inputs
-    the next gate's pose within :data:`NEXT_GATE_CHECK_LOW` / ``_HIGH`` follows.
+    range as the simulator's observation space: a superset of what a flight sees. For 12 and 16
+    inputs the next gate's pose within :data:`NEXT_GATE_CHECK_LOW` / ``_HIGH`` follows, for 16
+    then the passed gate's values within :data:`PASSED_GATE_CHECK_LOW` / ``_HIGH``.
     """
     high_v = 2.0 * spec.ACTION_SCALE
     low = np.concatenate([spec.BOUNDS_M[:, 0], [-np.pi], -high_v])
     high = np.concatenate([spec.BOUNDS_M[:, 1], [np.pi], high_v])
-    if layout_of(obs_dim) != "gate":
+    layout = layout_of(obs_dim)
+    if layout != "gate":
         low, high = np.r_[low, NEXT_GATE_CHECK_LOW], np.r_[high, NEXT_GATE_CHECK_HIGH]
+    if layout == "gate+next+passed":
+        low, high = np.r_[low, PASSED_GATE_CHECK_LOW], np.r_[high, PASSED_GATE_CHECK_HIGH]
     return low.astype(np.float32), high.astype(np.float32)
 
 
@@ -257,7 +267,10 @@ def export_actor(actor, out_path, config, n_check=DEFAULT_N_CHECK, tol=DEFAULT_T
                 "frame": "gate",
                 "description": "raw observation, SI units, in the (current target) gate's frame"
                                + ("" if layout == "gate" else "; then the next gate's pose in "
-                                  "that frame"),
+                                  "that frame")
+                               + ("; then the drone's position in the passed gate's frame and "
+                                  "that gate's yaw in the target's" if layout == "gate+next+passed"
+                                  else ""),
                 "shape": io["input"]["shape"],
                 "dtype": io["input"]["dtype"],
                 "tensor_name": io["input"]["name"],
@@ -318,7 +331,8 @@ def main(argv=None):
     parser.add_argument("--out", required=True, help="target .tflite path")
     parser.add_argument("--seed", type=int, default=0, help="torch seed of the random actor")
     parser.add_argument("--obs-dim", type=int, default=spec.STATE_DIM, choices=OBS_DIMS,
-                        help="inputs of the random actor: 8 (gate) or 12 (gate+next, a course)")
+                        help="inputs of the random actor: 8 (gate), 12 (gate+next, a course) or "
+                        "16 (gate+next+passed, a course)")
     parser.add_argument("--n-check", type=int, default=DEFAULT_N_CHECK)
     parser.add_argument("--tol", type=float, default=DEFAULT_TOL)
     args = parser.parse_args(argv)

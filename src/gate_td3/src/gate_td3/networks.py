@@ -26,8 +26,15 @@ OBS_OFFSET = np.array([-4.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float3
 #: frame, x ~ 4.5 m ahead +- 3 m, y +- 3 m, z +- 1 m (m) and yaw +- pi/2 (rad).
 NEXT_GATE_SCALE = np.array([3.0, 3.0, 1.0, np.pi / 2], dtype=np.float32)
 NEXT_GATE_OFFSET = np.array([4.5, 0.0, 0.0, 0.0], dtype=np.float32)
-#: Supported observation sizes: the paper's state, and the state plus the next gate's pose.
-OBS_DIMS = (spec.STATE_DIM, spec.STATE_DIM + len(NEXT_GATE_SCALE))
+#: Scaling of the 4 inputs after those of ``"gate+next+passed"``: the drone in the passed gate's
+#: frame, x from 0 just past it to ~8 m (4 m at the start: the start gate), y +- 3 m, z +- 1 m
+#: (m), and that gate's yaw in the target gate's frame +- pi/2 (rad).
+PASSED_GATE_SCALE = np.array([4.0, 3.0, 1.0, np.pi / 2], dtype=np.float32)
+PASSED_GATE_OFFSET = np.array([4.0, 0.0, 0.0, 0.0], dtype=np.float32)
+#: Supported observation sizes: the paper's state, plus the next gate's pose, plus the passed
+#: gate (gate_sim.core.course_obs.OBS_LAYOUTS "gate", "gate+next", "gate+next+passed").
+OBS_DIMS = (spec.STATE_DIM, spec.STATE_DIM + len(NEXT_GATE_SCALE),
+            spec.STATE_DIM + len(NEXT_GATE_SCALE) + len(PASSED_GATE_SCALE))
 
 HIDDEN = (400, 300)
 
@@ -36,7 +43,8 @@ def check_obs_dim(obs_dim) -> int:
     """``obs_dim`` as an int; ValueError naming it unless it is one of :data:`OBS_DIMS`."""
     if isinstance(obs_dim, bool) or int(obs_dim) != obs_dim or int(obs_dim) not in OBS_DIMS:
         raise ValueError("obs_dim must be one of %s (8: gate-frame state, 12: plus the next "
-                         "gate's pose), got %r" % (", ".join(map(str, OBS_DIMS)), obs_dim))
+                         "gate's pose, 16: plus the passed gate), got %r"
+                         % (", ".join(map(str, OBS_DIMS)), obs_dim))
     return int(obs_dim)
 
 
@@ -45,7 +53,10 @@ def obs_scaling(obs_dim=spec.STATE_DIM):
     obs_dim = check_obs_dim(obs_dim)
     if obs_dim == spec.STATE_DIM:
         return OBS_OFFSET, OBS_SCALE
-    return np.r_[OBS_OFFSET, NEXT_GATE_OFFSET], np.r_[OBS_SCALE, NEXT_GATE_SCALE]
+    if obs_dim == OBS_DIMS[1]:
+        return np.r_[OBS_OFFSET, NEXT_GATE_OFFSET], np.r_[OBS_SCALE, NEXT_GATE_SCALE]
+    return (np.r_[OBS_OFFSET, NEXT_GATE_OFFSET, PASSED_GATE_OFFSET],
+            np.r_[OBS_SCALE, NEXT_GATE_SCALE, PASSED_GATE_SCALE])
 
 
 def glorot_normal_(layer: nn.Linear):

@@ -74,7 +74,8 @@ def polyak_update(target: torch.nn.Module, source: torch.nn.Module, tau: float):
 class TD3:
     """The TD3 learner: actor, twin critics, their targets and Adam optimisers.
 
-    :param obs_dim: observation size, 8 (the paper's state) or 12 (plus the next gate's pose).
+    :param obs_dim: observation size, 8 (the paper's state), 12 (plus the next gate's pose) or 16
+        (plus the passed gate).
     :param update_impl: deprecated (issue 18): ``"fused"``, the only implementation; ``"plain"``
         warns and runs it too (the plain reference is ``tests/td3_oracle.py``).
     :param bf16: opt-in bfloat16 autocast of the update's matmuls (not the same maths).

@@ -21,7 +21,9 @@ from gate_sim.envs.course_vec_env import VecGateCourse
 
 
 @pytest.mark.parametrize("course,layout", [("random:3", "gate"), ("random:2", "gate+next"),
-                                           ("hairpin", "gate+next"), ("single", "gate")])
+                                           ("hairpin", "gate+next"), ("single", "gate"),
+                                           ("random:3", "gate+next+passed"),
+                                           ("hairpin", "gate+next+passed")])
 def test_check_env(course, layout):
     env = gymnasium.make("gate_sim/GateCourse-v0", course=course, observation=layout,
                          stochastic=True)
@@ -51,18 +53,19 @@ def _vec_run(n, seed, course, layout, cfg, repeat, decisions):
     return first, log
 
 
+@pytest.mark.parametrize("layout", ["gate+next", "gate+next+passed"])
 @pytest.mark.parametrize("repeat", [1, 3])
 @pytest.mark.parametrize("n", [2, 5])  # 2: the rules drone by drone (SCALAR_MAX_DRONES), 5: columns
-def test_vectorised_drone_i_equals_the_single_env_with_its_seed(repeat, n):
+def test_vectorised_drone_i_equals_the_single_env_with_its_seed(repeat, n, layout):
     from gate_sim.envs.course_vec_env import SCALAR_MAX_DRONES
 
     assert 2 <= SCALAR_MAX_DRONES < 5
     cfg = SimConfig(stochastic=True, latency_steps_min=0, latency_steps_max=2)
     seed = 40
-    first, log = _vec_run(n, seed, "random:2", "gate+next", cfg, repeat, 4500 // n // repeat)
+    first, log = _vec_run(n, seed, "random:2", layout, cfg, repeat, 4500 // n // repeat)
     episodes = outcomes = 0
     for i in range(n):
-        env = GateCourseEnv(course="random:2", observation="gate+next", config=cfg)
+        env = GateCourseEnv(course="random:2", observation=layout, config=cfg)
         obs, info = env.reset(seed=seed + i)
         assert np.array_equal(obs, first[i])
         for rec in log[i]:

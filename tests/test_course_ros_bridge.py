@@ -3,7 +3,7 @@ together in one process without a ROS master (the messages are handed over in me
 ``tests/parity/parity_lib.wire``; the rostest tests/ros/gate_sim_course.test does the same
 through ROS):
 
-* the bridge's course observation (8 and 12 values), reward, outcome, target and gates passed
+* the bridge's course observation (8, 12 and 16 values), reward, outcome, target and gates passed
   equal GateCourseEnv's for the same node seed and actions (course_period == VecGateCourse);
 * a reset's ``course`` field: empty = the node's ~course, a name, random:N drawn from the seed,
   YAML text; the response carries the course's name, YAML and gates; a bad course is a
@@ -38,7 +38,8 @@ def pd(obs):
 
 
 @pytest.mark.parametrize("course,observation,stochastic", [
-    ("random:5", "gate+next", True), ("slalom", "gate", False), ("hairpin", "gate+next", True)])
+    ("random:5", "gate+next", True), ("slalom", "gate", False), ("hairpin", "gate+next", True),
+    ("random:4", "gate+next+passed", True), ("hairpin", "gate+next+passed", False)])
 def test_bridge_course_episode_equals_the_course_env(course, observation, stochastic):
     cfg = SimConfig(stochastic=stochastic)
     node, bridge = wire({"stochastic": stochastic}, course, observation)
@@ -142,13 +143,14 @@ def test_single_gate_node_outcome_fields_and_course_on_demand():
     assert resp.course == "slalom" and node._course is not None
 
 
-def test_bridge_vec_env_course_mode_equals_vec_gate_course():
+@pytest.mark.parametrize("observation", ["gate+next", "gate+next+passed"])
+def test_bridge_vec_env_course_mode_equals_vec_gate_course(observation):
     """Deterministic fixed course: the trajectory does not depend on the seed."""
     cfg = SimConfig(stochastic=False)
-    node, bridge = wire({}, "slalom", "gate+next", cfg)
+    node, bridge = wire({}, "slalom", observation, cfg)
     benv = BridgeVecEnv(bridge)
-    venv = VecGateCourse(1, course="slalom", observation="gate+next", config=cfg)
-    assert benv.obs_dim == venv.obs_dim == 12
+    venv = VecGateCourse(1, course="slalom", observation=observation, config=cfg)
+    assert benv.obs_dim == venv.obs_dim == len(bridge.obs_names)
     b_obs, _ = benv.reset(seed=0)
     v_obs, _ = venv.reset(seed=0)
     np.testing.assert_allclose(b_obs, v_obs, atol=1e-6)
@@ -174,3 +176,14 @@ def test_bridge_vec_env_course_mode_equals_vec_gate_course():
             np.testing.assert_array_equal(b[4]["episode_length"], v[4]["episode_length"])
         b_obs = b[0]
     assert ends >= 2
+
+
+@pytest.mark.parametrize("observation", ["gate+next", "gate+next+passed"])
+def test_single_gate_bridge_refuses_course_layouts(observation):
+    """The single-gate bridge gives the paper's 8 values: a course layout (the next gate, the
+    passed gate) needs ``course=`` and is refused without one, naming the layout."""
+    from gate_td3.bridge_env import GateBridgeEnv
+
+    with pytest.raises(ValueError, match="observation '%s' needs a course"
+                       % observation.replace("+", "\\+")):
+        GateBridgeEnv(connect=False, observation=observation)

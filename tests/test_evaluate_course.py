@@ -121,6 +121,26 @@ def test_8_input_pd_and_12_input_actor_get_their_layouts(actor12):
     assert set(res["outcome"].tolist()) <= {1, 2, 3, 4, 5}
 
 
+def test_16_input_controller_gets_the_passed_gate_and_needs_a_course():
+    """A ``gate+next+passed`` controller is evaluated on a course with the env's 16 values; the
+    single gate (8 values, no passed gate) is refused, saying why."""
+    from gate_policy.controllers import Controller, load_pd
+    from gate_sim.core.course_obs import OBS_LAYOUTS
+    from gate_td3.rollouts import PAPER
+
+    pd, seen = load_pd(), []
+
+    def policy(obs):
+        seen.append(obs.shape)
+        return pd.act_batch(obs[:, :8])
+
+    c = Controller("sixteen", "torch", policy, batched=True, layout="gate+next+passed")
+    res = run_controller(c, 2, parse_course_arg("slalom"), seed=0, stochastic=False)
+    assert len(res["outcome"]) == 2 and set(seen) == {(2, len(OBS_LAYOUTS[c.layout]))}
+    with pytest.raises(ValueError, match="8 values; a 16-input controller"):
+        run_controller(c, 2, PAPER, seed=0, stochastic=False)
+
+
 @pytest.mark.parametrize("course, words", [
     ("nope", ["bad --course nope", "nope"]),
     ("random:x", ["random:N"]),

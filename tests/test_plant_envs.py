@@ -62,13 +62,15 @@ def _check_vec_equals_singles(cfg, n, course, observation, repeat, steps=150, se
     return vec, ends
 
 
+@pytest.mark.parametrize("layout", ["gate+next", "gate+next+passed"])
 @pytest.mark.parametrize("n", [3, 9])
 @pytest.mark.parametrize("plant", ["second_order", "mix"])
-def test_vec_env_equals_single_envs_on_the_second_plant(plant, n):
+def test_vec_env_equals_single_envs_on_the_second_plant(plant, n, layout):
     """Both code paths: n = 3 runs the rules drone by drone (SCALAR_MAX_DRONES), n = 9 in
-    columns; random courses with the 12-input observation, decisions held 5 periods."""
+    columns; random courses with the 12- and 16-input observations, decisions held 5
+    periods."""
     assert (n <= SCALAR_MAX_DRONES) == (n == 3)
-    vec, ends = _check_vec_equals_singles(_cfg(plant), n, "random:3", "gate+next", 5, 120)
+    vec, ends = _check_vec_equals_singles(_cfg(plant), n, "random:3", layout, 5, 120)
     assert ends > 0  # autoresets drew new plants
     if plant == "mix":
         assert vec.plant.second.any() and not vec.plant.second.all()

@@ -26,10 +26,11 @@ def steer(obs):
     return a
 
 
+@pytest.mark.parametrize("layout", ["gate+next", "gate+next+passed"])
 @pytest.mark.parametrize("n, repeat", [(3, 1), (3, 5), (9, 1), (9, 5)])
-def test_vec_env_equals_single_envs_with_gates_off_their_survey(n, repeat):
+def test_vec_env_equals_single_envs_with_gates_off_their_survey(n, repeat, layout):
     assert (n <= SCALAR_MAX_DRONES) == (n == 3)
-    course, layout, seed = "hairpin", "gate+next", 11
+    course, seed = "hairpin", 11
     singles = [GateCourseEnv(course=course, observation=layout, config=CFG) for _ in range(n)]
     vec = VecGateCourse(n, course=course, observation=layout, config=CFG)
     obs, _ = vec.reset(seed=seed)
@@ -80,6 +81,33 @@ def test_the_observation_is_the_surveyed_gate_until_revealed():
         want = observe_one(real if seen else survey, st, 0).astype(np.float32)
         np.testing.assert_array_equal(obs, want)
     assert seen
+
+
+@pytest.mark.parametrize("reveal_m", [0.0, 100.0])
+def test_the_passed_gate_is_the_one_last_seen(reveal_m):
+    """``gate+next+passed``: the passed gate is the real one if it was revealed by the time it
+    was passed, else the surveyed one; the start gate is the real course's (where the drone
+    starts). Never revealed (``gate_reveal_m`` 0): the survey's after the first pass; revealed
+    at once (100 m): the real course's throughout."""
+    layout = "gate+next+passed"
+    cfg = SimConfig.from_dict({"gate_reveal_m": reveal_m}, base=CFG)
+    env = GateCourseEnv(course="hairpin", observation=layout, config=cfg)
+    obs, _ = env.reset(seed=5)
+    real, survey = env.course, env.survey_course
+    assert real.gates != survey.gates
+    passes = 0
+    for _ in range(1500):
+        st, k = env.world_state, env.target
+        if reveal_m:
+            want = observe_one(real, st, k, layout)
+        else:  # the survey's target and next gate; the passed gate: the real start gate first
+            want = observe_one(survey, st, k, layout, passed_course=real if k == 0 else survey)
+        np.testing.assert_array_equal(obs, want.astype(np.float32))
+        obs, _, term, trunc, info = env.step(steer(obs)[0])
+        passes += info["passed"]
+        if term or trunc:
+            break
+    assert passes >= 2
 
 
 def test_the_rules_judge_the_real_gates():

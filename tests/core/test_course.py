@@ -395,6 +395,56 @@ def test_observation_layouts_and_the_virtual_gate():
                                         last.y + 4 * math.sin(last.yaw)))
 
 
+def test_start_gate_and_the_passed_gate_values():
+    """``gate+next+passed``: before gate 0 the passed gate is :func:`course_rules.start_gate`
+    (4 m behind the start on the heading start -> gate 0, facing gate 0's way), so the drone at
+    the start is 4 m past it, centred; just after the pass of gate k it is gate k, the drone a
+    few cm past it inside its opening, and passed_yaw is gate k's yaw less gate k + 1's."""
+    names = course_obs.OBS_LAYOUTS["gate+next+passed"]
+    assert len(names) == 16 and names[:12] == course_obs.OBS_LAYOUTS["gate+next"]
+    assert names[12:] == ("passed_x", "passed_y", "passed_z", "passed_yaw")
+    assert course_obs.OBS_UNITS["gate+next+passed"][12:] == ("m", "m", "m", "rad")
+    # straight: the start gate 4 m behind the start, yaw 0
+    assert course_rules.start_gate(two_gates()) == GatePose(-10.0, 0.0, 1.5, 0.0)
+    # a yawed segment: the heading start -> gate 0 is atan2(4, 3); the start yaw plays no part
+    d = dict(base_dict(), start=[0.0, 0.0, 1.0, 1.0], gates=[[3.0, 4.0, 1.2, 0.3]],
+             flight_volume={"x": [-8, 8], "y": [-6, 8], "z": [0, 3.5]})
+    c = course_from_dict(d, "yawed.yaml")
+    sg = course_rules.start_gate(c)
+    h = math.atan2(4.0, 3.0)
+    assert (sg.x, sg.y, sg.z, sg.yaw) == pytest.approx((-2.4, -3.2, 1.0, h))
+    obs = course_obs.observe(c.batch(), np.array([c.start_state()]), np.array([0]),
+                             "gate+next+passed")[0]
+    np.testing.assert_allclose(obs[12:15], [4.0, 0.0, 0.0], atol=1e-12)
+    assert obs[15] == pytest.approx(h - 0.3)
+    # the tables: pas[:, :, 0] the start gate, pas[:, :, j] the target table of gate j - 1
+    c = random_course(5, 3)
+    b = c.batch()
+    sg = course_rules.start_gate(c)
+    np.testing.assert_array_equal(b.pas[:, 0, 0], [sg.x, sg.y, sg.z, sg.yaw, math.cos(sg.yaw),
+                                                   math.sin(sg.yaw)])
+    np.testing.assert_array_equal(b.pas[:, 0, 1:], b.t[:, 0, :-1])
+    st = c.start_state()
+    obs = course_obs.observe_one(c, st, 0, "gate+next+passed")
+    assert obs[12] == pytest.approx(4.0) and abs(obs[13]) < 1e-9 and abs(obs[14]) < 1e-9
+    # just after each pass: a few cm past gate k, 0.2 m off its centre (inside the opening)
+    p = CourseProgress(c)
+    yaw, vel, wz = 0.1, np.array([1.0, 0.2, 0.0]), 0.0
+    for k in range(c.n_gates):
+        g = c.gate(k)
+        before = frames.gate_to_world_position(np.array([-0.05, 0.2, -0.1]), g)
+        after = frames.gate_to_world_position(np.array([0.05, 0.2, -0.1]), g)
+        p.target = k
+        _, passed = p.update(before, after)
+        assert passed and p.target == k + 1
+        obs = p.observation(after, yaw, vel, wz, "gate+next+passed")
+        assert 0.0 < obs[12] < 0.1 and abs(obs[13]) < spec.GATE_OPENING_HALF_M[0]
+        np.testing.assert_allclose(obs[12:15], [0.05, 0.2, -0.1], atol=1e-9)
+        assert obs[15] == pytest.approx(float(spec.wrap_angle(g.yaw - c.gate(k + 1).yaw)))
+        np.testing.assert_array_equal(obs, course_obs.observe_one(
+            c, np.r_[after, yaw, vel, wz], k + 1, "gate+next+passed"))
+
+
 # -- lap-time lower bound and reward ------------------------------------------------------------
 
 

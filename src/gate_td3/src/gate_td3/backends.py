@@ -4,7 +4,8 @@
 :class:`gate_sim.envs.course_vec_env.VecGateFlight`
 interface the trainer uses: ``local`` is a ``VecGateFlight`` of ``cfg.num_envs`` drones in this
 process, or with ``cfg.course`` set a :class:`gate_sim.course_vec_env.VecGateCourse` (each drone
-on its own course; observation layout ``cfg.observation``); ``ros`` flies the gate_sim node's
+on its own course; observation layout ``cfg.observation``: 8, 12 or 16 values; the single gate
+8 or 12, :class:`NextGateObs`); ``ros`` flies the gate_sim node's
 ``~drones`` through its topics, configured from the node's parameters: one drone is a
 :class:`BridgeVecEnv` over one :class:`gate_td3.bridge_env.GateBridgeEnv`, N > 1 drones a
 :class:`gate_td3.bridge_env.GateBridgeVecEnv` (drone i seeded seed + i, as the local backend's).
@@ -183,9 +184,7 @@ def _ros_backend(cfg, node=None, timeout_s=None, batched=None):
         except Exception:
             pass
     venv = env if drones > 1 else BridgeVecEnv(env)
-    if not cfg.course and cfg.observation != "gate":
-        return NextGateObs(venv)
-    return venv
+    return single_gate_obs(venv, cfg)
 
 
 def node_drones(node):
@@ -196,6 +195,18 @@ def node_drones(node):
 
     value = rospy.get_param("/" + node.strip("/") + "/drones", 1)
     return integer("drones", 1 if value == "" else value, minimum=1, maximum=MAX_DRONES)
+
+
+def single_gate_obs(env, cfg):
+    """``env`` (a single-gate vectorised env, or any env on a course) as the trainer takes it:
+    on the single gate ``"gate+next"`` through :class:`NextGateObs`; ``"gate+next+passed"``
+    refused there (the passed gate is a course's; TrainConfig refuses it too)."""
+    if cfg.course or cfg.observation == "gate":
+        return env
+    if cfg.observation != "gate+next":
+        raise ValueError("observation %r needs a course (the passed gate is the course's): the "
+                         "single gate gives 'gate' or 'gate+next'" % (cfg.observation,))
+    return NextGateObs(env)
 
 
 class NextGateObs:
@@ -239,8 +250,7 @@ def local_backend(cfg):
                              config=sim_config(cfg))
     from gate_sim.envs.course_vec_env import VecGateFlight
 
-    env = VecGateFlight(cfg.num_envs, config=sim_config(cfg))
-    return env if cfg.observation == "gate" else NextGateObs(env)
+    return single_gate_obs(VecGateFlight(cfg.num_envs, config=sim_config(cfg)), cfg)
 
 
 def make_backend(name, cfg, **kwargs):

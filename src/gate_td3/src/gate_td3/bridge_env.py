@@ -9,7 +9,9 @@ world (the origin). The single gate is the paper's one-gate course in the gate f
 (:func:`gate_sim.course.paper_course`, :data:`~gate_sim.course.PAPER_RULES`, no progress term)
 with the gate pose as origin; a race course (``course=``, docs/course.md "ROS") is in the world
 frame and each reset asks the node for it (the reset service's ``course`` field). The
-observation (8 or 12 values, ``observation=``; for the paper's course the gate-frame state),
+observation (8, 12 or 16 values, ``observation=``: :func:`gate_sim.core.course_obs.observe_one` of
+the course the node reports, so ``"gate+next+passed"``'s passed gate is that course's; for the
+paper's course the gate-frame state),
 reward, rules and timeout are :func:`gate_sim.course.period_one`'s on the pose turned into the
 course frame; on a course ``info`` carries ``target``, ``gates_passed``, ``passed`` like
 :class:`gate_sim.envs.course_env.GateCourseEnv`.
@@ -158,7 +160,8 @@ class GateBridgeEnv(gym.Env):
         :class:`gate_sim.course.Course`, a shipped name, a course file or ``"random:N"`` (the node
         draws a new random N-gate course from each reset's seed: reproducible). The gate pose is
         then unused; ``reset(options={"state": ...})`` takes a world state.
-    :param observation: course mode: ``"gate"`` (8 values) or ``"gate+next"`` (12).
+    :param observation: course mode: ``"gate"`` (8 values), ``"gate+next"`` (12) or
+        ``"gate+next+passed"`` (16); the single gate: ``"gate"`` only.
     :param progress_weight: course mode: the reward's progress weight, 1/m.
     """
 

@@ -199,7 +199,7 @@ def export_actor(actor, out_path, config, n_check=DEFAULT_N_CHECK, tol=DEFAULT_T
     """Convert ``actor`` to TFLite at ``out_path``, verify it, and write ``actor.json`` beside it.
 
     :param actor: a :class:`gate_td3.networks.Actor` (any device / mode; it is copied, not
-        changed); its ``obs_dim`` (8 or 12) sets the input size and layout.
+        changed); its ``obs_dim`` (8, 12 or 16) sets the input size and layout.
     :param out_path: target ``.tflite`` path; the metadata goes to :func:`metadata_path`.
     :param config: training configuration dict, stored verbatim in the metadata (JSON types,
         numpy values are converted).

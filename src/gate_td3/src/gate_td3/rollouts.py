@@ -46,7 +46,8 @@ class Task:
         built by the env from its SimConfig).
     :param rules: :class:`gate_sim.course.Rules` (its ``progress_weight`` is the reward's).
     :param observation: the env's layout (None: the policy's); a policy of another layout gets
-        :func:`gate_policy.controllers.adapt_observation` of it (the virtual next gate).
+        :func:`gate_policy.controllers.adapt_observation` of it (the virtual next gate; a
+        16-input policy on the single gate is refused: the passed gate is a course's).
     :param row: the keys of :func:`summarize`'s row, in order.
     :param kind: its report format (:mod:`gate_td3.evaluate`, :mod:`gate_td3.logs`).
     """

@@ -41,7 +41,8 @@ def passed_columns(S, P, target_yaw):
 
 
 def obs_layout_names(layout):
-    """The input names of observation layout ``layout`` ("gate" or "gate+next")."""
+    """The input names of observation layout ``layout`` ("gate", "gate+next" or
+    "gate+next+passed")."""
     try:
         return OBS_LAYOUTS[layout]
     except (KeyError, TypeError):

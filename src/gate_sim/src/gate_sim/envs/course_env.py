@@ -3,10 +3,10 @@ of the gate task (``gate_sim/GateFlight-v0``, :class:`gate_sim.env.GateFlightEnv
 for the paper's gate).
 
 ``gymnasium.make("gate_sim/GateCourse-v0", course=FILE | NAME | "random:N",
-observation="gate" | "gate+next", stochastic=..., config=SimConfig(...))``. A step is the
-vectorised env's period (:class:`gate_sim.envs.course_vec_env.VecGateCourse`) in Python floats
-(:func:`gate_sim.course.period_one`), the same bits without numpy's per-call cost; the course
-contract is :mod:`gate_sim.course`, the reward and rules ``docs/course.md``.
+observation="gate" | "gate+next" | "gate+next+passed", stochastic=..., config=SimConfig(...))``.
+A step is the vectorised env's period (:class:`gate_sim.envs.course_vec_env.VecGateCourse`) in
+Python floats (:func:`gate_sim.course.period_one`), the same bits without numpy's per-call cost;
+the course contract is :mod:`gate_sim.course`, the reward and rules ``docs/course.md``.
 """
 from __future__ import annotations
 
@@ -45,7 +45,8 @@ class GateCourseEnv(gym.Env):
 
     :param course: a :class:`gate_sim.core.course_file.Course`, a shipped name, a YAML path,
         ``"random:N"`` (a new random course per reset, drawn from ``np_random``) or ``"paper"``.
-    :param observation: ``"gate"`` (8 values) or ``"gate+next"`` (12).
+    :param observation: ``"gate"`` (8 values), ``"gate+next"`` (12) or ``"gate+next+passed"``
+        (16).
     :param stochastic: the paper's stochastic model; ignored when ``config`` is given.
     :param config: a :class:`gate_sim.config.SimConfig`; keyword ``overrides`` apply on top;
         ``max_episode_steps`` is the limit of steps without passing the target (timeout).

@@ -54,7 +54,8 @@ class VecGateCourse:
     :param course: where each episode's course comes from: a :class:`gate_sim.course.Course`,
         a shipped name, a YAML path, ``"random:N"`` (a new random N-gate course per episode,
         drawn from the drone's generator) or ``"paper"``; or a list of ``num_envs`` of those.
-    :param observation: ``"gate"`` (8 values) or ``"gate+next"`` (12), :data:`OBS_LAYOUTS`.
+    :param observation: ``"gate"`` (8 values), ``"gate+next"`` (12) or ``"gate+next+passed"``
+        (16), :data:`OBS_LAYOUTS`.
     :param stochastic: the paper's stochastic model (ignored if ``config`` is given).
     :param config: a :class:`SimConfig` (its ``bounds_m`` / ``start_region`` are used by the
         ``"paper"`` course only); ``overrides`` apply on top. ``max_episode_steps`` is the limit

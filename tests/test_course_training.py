@@ -162,3 +162,23 @@ def test_backend_observation_mismatch_is_refused():
 
     with pytest.raises(ValueError, match="8 observation values.*needs 12"):
         Trainer(cfg, EightObs()).train(total_steps=10)
+
+
+def test_16_input_actor_trains_on_courses_and_not_on_the_single_gate(tmp_path):
+    """``observation: gate+next+passed``: a 16-input buffer and actor on courses (the env's
+    passed gate in the buffer, the demonstrator on the first 8); on the single gate ``train``
+    exits 2 naming it, before the run folder."""
+    cfg = make_config("course", overrides=dict(TINY, num_envs=3, observation="gate+next+passed"))
+    tr = Trainer(cfg, make_backend("local", cfg))
+    assert tr.buffer.obs.shape[1] == 16 and tr.agent.obs_dim == 16 and tr.env.obs_dim == 16
+    obs, _ = tr.env.reset(seed=0)
+    np.testing.assert_allclose(obs[:, 12], 4.0, atol=1e-5)  # 4 m past the start gate
+    tr.train(total_steps=150)
+    assert tr.buffer.size > 0 and np.any(tr.buffer.obs[:tr.buffer.size, 12:] != 0.0)
+    ev = tr.evaluate(episodes=3)
+    assert ev["episodes"] == 3 and "completion_pct" in ev
+    run_dir = tmp_path / "run"
+    rc, _, err = run_main(["--preset", "default", "--backend", "local", "--steps", "10",
+                           "--run-dir", str(run_dir), "--set", "observation=gate+next+passed"])
+    assert rc == 2 and "gate+next+passed" in err and "needs a course" in err, err
+    assert not run_dir.exists()

@@ -161,6 +161,21 @@ def test_bad_course_exits_2(tmp_path, capsys, course, words):
     assert not (tmp_path / "ev").exists()
 
 
+def test_16_input_actor_pt_on_a_course_and_refused_on_the_single_gate(tmp_path, capsys):
+    """A 16-input ``actor.pt`` (read off l1.weight) is evaluated on a course; without --course
+    (the single gate) evaluate exits 2 saying it needs a course, before the output folder."""
+    torch.manual_seed(0)
+    torch.save(Actor(16).state_dict(), tmp_path / "actor.pt")
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump({"train": {"action_repeat": 5}}))
+    pt = tmp_path / "actor.pt"
+    rc, out, err = _main(["--course", "slalom", "--policy", pt, "--episodes", "2",
+                          "--out", tmp_path / "ev16"], capsys)
+    assert rc == 0, err
+    rc, out, err = _main(["--policy", pt, "--episodes", "2", "--out", tmp_path / "ev"], capsys)
+    assert rc == 2 and "takes 16 inputs (gate+next+passed)" in err and "--course" in err, err
+    assert not (tmp_path / "ev").exists()
+
+
 def test_course_with_sweeps_is_refused(tmp_path, capsys):
     rc, _, err = _main(["--course", "slalom", "--sweeps", "--policy", "pd", "--episodes", "2",
                         "--out", tmp_path / "ev"], capsys)

@@ -121,6 +121,20 @@ def test_replay_errors(tmp_path, capsys):
         replay.main(["--policy", "pd", "--out", str(tmp_path / "x.avi")])
 
 
+def test_replay_refuses_a_16_input_controller(tmp_path, capsys, monkeypatch):
+    """The replay flies the single gate: a ``gate+next+passed`` controller (the passed gate is a
+    course's) is refused before anything is written."""
+    from gate_policy.controllers import Controller
+
+    sixteen = Controller("sixteen", "tflite", lambda obs: np.zeros(4), layout="gate+next+passed")
+    monkeypatch.setattr(replay, "load_controller", lambda spec: sixteen)
+    out = tmp_path / "x.gif"
+    assert replay.main(["--policy", "a16.tflite", "--out", str(out)]) == replay.EXIT_POLICY
+    err = capsys.readouterr().err
+    assert "takes 16 inputs (gate+next+passed)" in err and "single gate" in err
+    assert not out.exists()
+
+
 def test_replay_is_installed():
     node = ROOT / "src" / "gate_policy" / "nodes" / "replay"
     assert os.access(node, os.X_OK)

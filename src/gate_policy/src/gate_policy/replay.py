@@ -32,11 +32,17 @@ class ReplayError(RuntimeError):
 
 
 def load_policy(spec_str):
-    """The :class:`gate_policy.controllers.Controller` for ``--policy`` (``pd`` or a .tflite)."""
+    """The :class:`gate_policy.controllers.Controller` for ``--policy`` (``pd`` or a .tflite);
+    a 16-input one (``gate+next+passed``) is refused: the replay flies the single gate, which has
+    no passed gate."""
     try:
-        return load_controller(spec_str)
+        controller = load_controller(spec_str)
     except (ControllerError, PolicyLoadError) as e:
         raise ReplayError("cannot load the policy: %s" % e, EXIT_POLICY) from e
+    if getattr(controller, "layout", "gate") == "gate+next+passed":
+        raise ReplayError("policy %s takes 16 inputs (gate+next+passed): the passed gate is a "
+                          "course's and the replay flies the single gate" % spec_str, EXIT_POLICY)
+    return controller
 
 
 class GifWriter:

@@ -209,6 +209,11 @@ def run(args) -> int:
             pol.label = "%s #%d" % (base, k)
             k += 1
         policies.append(pol)
+    if tasks[0].kind != "course":
+        for pol in policies:
+            if getattr(pol, "layout", "gate") == "gate+next+passed":
+                raise EvalError("policy %s takes 16 inputs (gate+next+passed): the passed gate is "
+                                "a course's, so it flies courses only (give --course)" % pol.label)
     if fmt["reference"] and not any(p.kind == "pd" for p in policies):
         policies.append(_load("pd", args.pd_gains or None))
         policies[-1].label = fmt["reference"]

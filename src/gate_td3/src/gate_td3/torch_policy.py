@@ -3,7 +3,7 @@
 ``*.pt`` is an :class:`gate_td3.networks.Actor` state_dict as the trainer saves it, run as one
 batched torch forward (kind ``"torch"``); its action repeat comes from the sibling
 ``config.yaml`` (``train.action_repeat``), else the sibling ``actor.json``, else 1 with a warning.
-Its observation size (8, or 12 on a course) is the ``obs_dim`` of a ``{"actor": ...,
+Its observation size (8, or 12 or 16 on a course) is the ``obs_dim`` of a ``{"actor": ...,
 "obs_dim": N}`` file, else read off ``l1.weight``, else 8.
 ``"pd"`` and ``*.tflite`` go to gate_policy's loader. Used by the evaluator (docs/evaluation.md).
 """

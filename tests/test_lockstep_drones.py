@@ -9,8 +9,9 @@ ROS):
   (gate_sim.ros.interface.drone_ns / in_ns), one drone keeps today's;
 * parity: for the same master seed, drone i through the node and bridge equals drone i of the
   local backend's vectorised env (gate_td3.backends.local_backend: seed + i), on the single gate
-  and on courses, for 1, 4 and 32 drones: outcomes, done indices and info identical, states
-  within 1e-9, observations within 1e-6, with same-step autoreset and action repeat;
+  and on courses (8, 12 and 16 inputs), for 1, 4 and 32 drones: outcomes, done indices and info
+  identical, states within 1e-9, observations within 1e-6, with same-step autoreset and action
+  repeat;
 * VecGateCourse.reset_drones is the same-step autoreset's episode start, and seed s + i for
   drone i gives reset(seed=s);
 * the node's clock waits for all N commands; a missing one is reported naming the drone; a
@@ -203,7 +204,7 @@ def test_single_gate_drone_i_through_ros_is_drone_i_of_the_local_backend(drones,
 
 @pytest.mark.parametrize("drones", [1, 4, 32])
 @pytest.mark.parametrize("course,observation,repeat", [
-    ("random:3", "gate+next", 1), ("slalom", "gate", 3)])
+    ("random:3", "gate+next", 1), ("slalom", "gate", 3), ("random:3", "gate+next+passed", 1)])
 def test_course_drone_i_through_ros_is_drone_i_of_the_local_backend(drones, course,
                                                                     observation, repeat):
     steps = {1: 900, 4: 500, 32: 250}[drones] // repeat
@@ -213,7 +214,7 @@ def test_course_drone_i_through_ros_is_drone_i_of_the_local_backend(drones, cour
 
 @pytest.mark.parametrize("drones, course, observation, repeat", [
     (4, None, "gate", 1), (32, None, "gate", 3), (4, "random:3", "gate+next", 1),
-    (32, "slalom", "gate", 1)])
+    (32, "slalom", "gate", 1), (4, "random:3", "gate+next+passed", 1)])
 def test_the_batched_option_is_drone_i_of_the_local_backend_too(drones, course, observation,
                                                                  repeat):
     """GateBridgeVecEnv(batched=True): one ~commands and one ~states message per period (the

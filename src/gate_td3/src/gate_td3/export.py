@@ -51,9 +51,10 @@ def metadata_path(out_path):
 NEXT_GATE_CHECK_LOW = np.array([-8.0, -8.0, -3.0, -np.pi])
 NEXT_GATE_CHECK_HIGH = np.array([8.0, 8.0, 3.0, np.pi])
 #: Box of the export check's passed-gate values (16-input actors): the drone's x, y, z (m) in the
-#: passed gate's frame and that gate's yaw (rad) in the target's, a superset of what a course gives.
-PASSED_GATE_CHECK_LOW = np.array([-2.0, -8.0, -3.0, -np.pi])
-PASSED_GATE_CHECK_HIGH = np.array([12.0, 8.0, 3.0, np.pi])
+#: passed gate's frame and that gate's yaw (rad) in the target's, a superset of what a course gives
+#: (PD on random:5: x -7.4 .. 12 m, y +- 7.2 m, z +- 1.1 m, yaw +- 3.1 rad).
+PASSED_GATE_CHECK_LOW = np.array([-10.0, -10.0, -3.0, -np.pi])
+PASSED_GATE_CHECK_HIGH = np.array([16.0, 10.0, 3.0, np.pi])
 
 
 def layout_of(obs_dim):

@@ -27,9 +27,9 @@ OBS_OFFSET = np.array([-4.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float3
 NEXT_GATE_SCALE = np.array([3.0, 3.0, 1.0, np.pi / 2], dtype=np.float32)
 NEXT_GATE_OFFSET = np.array([4.5, 0.0, 0.0, 0.0], dtype=np.float32)
 #: Scaling of the 4 inputs after those of ``"gate+next+passed"``: the drone in the passed gate's
-#: frame, x from 0 just past it to ~8 m (4 m at the start: the start gate), y +- 3 m, z +- 1 m
+#: frame, x 4 m +- 5 m (0 just past it, 4 m at the start: the start gate), y +- 3 m, z +- 1 m
 #: (m), and that gate's yaw in the target gate's frame +- pi/2 (rad).
-PASSED_GATE_SCALE = np.array([4.0, 3.0, 1.0, np.pi / 2], dtype=np.float32)
+PASSED_GATE_SCALE = np.array([5.0, 3.0, 1.0, np.pi / 2], dtype=np.float32)
 PASSED_GATE_OFFSET = np.array([4.0, 0.0, 0.0, 0.0], dtype=np.float32)
 #: Supported observation sizes: the paper's state, plus the next gate's pose, plus the passed
 #: gate (gate_sim.core.course_obs.OBS_LAYOUTS "gate", "gate+next", "gate+next+passed").

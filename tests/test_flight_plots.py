@@ -19,8 +19,9 @@ from gate_sim.ros import interface  # noqa: E402
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def write_bag(path, gate_frame_topics=True, seconds=4.0, rate=50.0):
-    """A straight flight along +x towards a gate at the origin, with the node's topics."""
+def write_bag(path, gate_frame_topics=True, seconds=4.0, rate=50.0, extra_obs=()):
+    """A straight flight along +x towards a gate at the origin, with the node's topics
+    (``extra_obs``: values appended to each observation, a course actor's next / passed gate)."""
     t0 = 1000.0
     n = int(seconds * rate)
     states = [(0.0, "WAIT_POSE"), (0.1, "STREAM_ZERO"), (1.6, "WAIT_OFFBOARD"), (1.8, "FLY"),
@@ -52,7 +53,8 @@ def write_bag(path, gate_frame_topics=True, seconds=4.0, rate=50.0):
             bag.write(interface.CMD_TOPIC, sp, stamp)
             if gate_frame_topics:
                 bag.write("/gate_policy/observation",
-                          Float64MultiArray(data=[x, 0.0, 0.05 * math.sin(ts), 0.1, v, 0, 0, 0]),
+                          Float64MultiArray(data=[x, 0.0, 0.05 * math.sin(ts), 0.1, v, 0, 0, 0]
+                                            + list(extra_obs)),
                           stamp)
                 bag.write("/gate_policy/command", Float64MultiArray(data=[cmd, 0, 0, 0]), stamp)
 
@@ -77,6 +79,14 @@ def test_load_flight(tmp_path):
     assert d["command"][1].shape == (200, 4)
     assert d["pose_topic"] == "/vrpn_client_node/drone/pose"
     assert np.allclose(d["pose"][1][:, 3], 0.1)
+
+
+@pytest.mark.parametrize("extra", [4, 8], ids=["gate+next", "gate+next+passed"])
+def test_course_observations_are_read_by_their_first_8(tmp_path, extra):
+    bag = str(tmp_path / "flight.bag")
+    write_bag(bag, extra_obs=[4.0] * extra)
+    d = flight_plots.load_flight(bag)
+    assert d["observation"][1].shape == (200, 8) and np.allclose(d["observation"][1][:, 3], 0.1)
 
 
 def test_plot_flight_writes_pngs(tmp_path):

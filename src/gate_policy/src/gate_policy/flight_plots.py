@@ -15,7 +15,11 @@ import sys
 import numpy as np
 
 from gate_sim.core import frames, spec
+from gate_sim.core.course_obs import OBS_LAYOUTS
 from gate_sim.ros import interface
+
+#: The observation sizes ``~observation`` may carry (8, 12, 16); the plots take the first 8.
+_OBS_SIZES = frozenset(len(v) for v in OBS_LAYOUTS.values())
 
 DEFAULT_NODE = "/" + interface.POLICY_NODE_NAME
 #: State names marked in the plots, with their labels and colours.
@@ -78,7 +82,8 @@ def load_flight(bag_path, node=DEFAULT_NODE, pose_topic=None):
             elif kind == "gate_index":
                 data[kind].append((ts, [float(msg.data)]))
             elif kind == "observation":
-                if len(msg.data) in (8, 12):  # a course actor's 12: the first 8 are the state
+                # a course actor's 12 or 16 (OBS_LAYOUTS): the first 8 are the state
+                if len(msg.data) in _OBS_SIZES:
                     data[kind].append((ts, list(msg.data)[:8]))
             elif kind == "command":
                 if len(msg.data) == 4:

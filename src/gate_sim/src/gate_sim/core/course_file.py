@@ -18,6 +18,7 @@ from . import spec
 from .course_rules import (
     _DHZ,
     _GHZ,
+    VIRTUAL_GATE_DISTANCE_M,
     CourseBatch,
     _drone_touches_gate,
     _gate_extent_xy,
@@ -33,8 +34,9 @@ from .spec import wrap_angle
 DEFAULT_VOLUME_M = np.array([[-8.0, 8.0], [-6.0, 6.0], [0.0, 3.5]])
 #: Default floor height, m (the volume's bottom).
 DEFAULT_FLOOR_Z_M = 0.0
-#: Distance of the virtual gate(s) straight beyond the last gate, m (the observation after it).
-VIRTUAL_GATE_DISTANCE_M = 4.0
+# VIRTUAL_GATE_DISTANCE_M (imported above, a name of this module as before): the distance of the
+# virtual gate(s) straight beyond the last gate, m (the observation after it); defined in
+# course_rules, whose start_gate lies as far behind the start (no import back to this module).
 #: The flyability rule of long courses (issue 20): every straight segment (start -> gates[0],
 #: gate -> next gate) clears every other gate's frame by this much, m (the random generator's
 #: default ``clearance_m``; every shipped course keeps it).

@@ -19,6 +19,10 @@ from .frames import GatePose, world_to_gate_vector
 from .reward import GATE_CRASH, GROUND_CRASH, NONE, OUT_OF_BOUNDS, TIMEOUT
 from .spec import wrap_angle, wrap_float
 
+#: Distance of the virtual gate(s) straight beyond the last gate, m, and of :func:`start_gate`
+#: behind the start (re-exported by :mod:`gate_sim.core.course_file`, where courses use it).
+VIRTUAL_GATE_DISTANCE_M = 4.0
+
 # -- outcome codes: gate_sim.reward's integers, code 1 means "finished" on a course --------------
 #: The course is complete: the last gate was passed (same code as ``reward.SUCCESS``).
 FINISHED = reward.SUCCESS
@@ -257,8 +261,6 @@ def start_gate(course):
     passed gate while gate 0 is the target): :data:`~gate_sim.core.course_file.
     VIRTUAL_GATE_DISTANCE_M` behind the start along the heading start -> gate 0, facing it, so
     the drone starts that far past it, centred."""
-    from .course_file import VIRTUAL_GATE_DISTANCE_M
-
     x, y, z = (float(v) for v in course.start[:3])
     g = course.gates[0]
     h = math.atan2(g.y - y, g.x - x)

@@ -817,7 +817,9 @@ def test_from_config_obs_dim():
 
     assert TD3.from_config(WithObsDim()).obs_dim == 12
     assert TD3.from_config(WithObsDim(), obs_dim=8).obs_dim == 8
-    with pytest.raises(ValueError, match="obs_dim must be one of 8, 12 .*got 9"):
+    assert TD3.from_config(TrainConfig(course="random:3", observation="gate+next+passed")) \
+        .obs_dim == 16
+    with pytest.raises(ValueError, match="obs_dim must be one of 8, 12, 16 .*got 9"):
         TD3.from_config(cfg, obs_dim=9)
 
 

@@ -121,6 +121,26 @@ def test_8_input_pd_and_12_input_actor_get_their_layouts(actor12):
     assert set(res["outcome"].tolist()) <= {1, 2, 3, 4, 5}
 
 
+def test_16_input_controller_gets_the_passed_gate_and_needs_a_course():
+    """A ``gate+next+passed`` controller is evaluated on a course with the env's 16 values; the
+    single gate (8 values, no passed gate) is refused, saying why."""
+    from gate_policy.controllers import Controller, load_pd
+    from gate_sim.core.course_obs import OBS_LAYOUTS
+    from gate_td3.rollouts import PAPER
+
+    pd, seen = load_pd(), []
+
+    def policy(obs):
+        seen.append(obs.shape)
+        return pd.act_batch(obs[:, :8])
+
+    c = Controller("sixteen", "torch", policy, batched=True, layout="gate+next+passed")
+    res = run_controller(c, 2, parse_course_arg("slalom"), seed=0, stochastic=False)
+    assert len(res["outcome"]) == 2 and set(seen) == {(2, len(OBS_LAYOUTS[c.layout]))}
+    with pytest.raises(ValueError, match="8 values; a 16-input controller"):
+        run_controller(c, 2, PAPER, seed=0, stochastic=False)
+
+
 @pytest.mark.parametrize("course, words", [
     ("nope", ["bad --course nope", "nope"]),
     ("random:x", ["random:N"]),
@@ -138,6 +158,21 @@ def test_bad_course_exits_2(tmp_path, capsys, course, words):
     assert "evaluate: error" in err
     for w in words:
         assert w in err, err
+    assert not (tmp_path / "ev").exists()
+
+
+def test_16_input_actor_pt_on_a_course_and_refused_on_the_single_gate(tmp_path, capsys):
+    """A 16-input ``actor.pt`` (read off l1.weight) is evaluated on a course; without --course
+    (the single gate) evaluate exits 2 saying it needs a course, before the output folder."""
+    torch.manual_seed(0)
+    torch.save(Actor(16).state_dict(), tmp_path / "actor.pt")
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump({"train": {"action_repeat": 5}}))
+    pt = tmp_path / "actor.pt"
+    rc, out, err = _main(["--course", "slalom", "--policy", pt, "--episodes", "2",
+                          "--out", tmp_path / "ev16"], capsys)
+    assert rc == 0, err
+    rc, out, err = _main(["--policy", pt, "--episodes", "2", "--out", tmp_path / "ev"], capsys)
+    assert rc == 2 and "takes 16 inputs (gate+next+passed)" in err and "--course" in err, err
     assert not (tmp_path / "ev").exists()
 
 

@@ -30,7 +30,7 @@ class RacerGains:
     v_pass_min: float = 0.8  #: m/s, speed at the plane before a turn of 135 degrees or more
     turn_slow_start_rad: float = math.radians(45.0)  #: turns up to this pass at ``v_max``
     decel_per_s: float = 1.5  #: speed may exceed the pass speed by this much per metre to go
-    lead: float = 2.0  #: horizontal commands track the wanted velocity this much faster than the lag
+    lead: float = 2.0  #: horizontal commands track the wanted velocity this much faster than lag
     kp_z: float = 1.5
     kd_z: float = 0.1
     kp_yaw: float = 2.0

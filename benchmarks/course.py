@@ -84,7 +84,8 @@ def conditions():
     courses of the wide generator and of issue 11's (``v1``), each shipped course, each
     held-out course, and random 5-gate courses (wide, and v1: what today's ``course`` preset
     trains on) with the gates off their survey (surveyed poses only / revealed within 1.5 m) and
-    on the second plant."""
+    on the second plant, and random 5-gate courses on the randomised mix of both plants (the
+    ``course_plants`` preset's)."""
     from gate_sim.core.course_file import held_out_courses, named_courses
     from gate_sim.core.plant import NAMED_PLANTS
 
@@ -100,6 +101,8 @@ def conditions():
                   dict(OFF_SURVEY, gate_reveal_m=1.5)),
                  ("random 5-gate (%s), second plant" % gen, arg,
                   dict(NAMED_PLANTS["second_order"]))]
+    rows.append(("random 5-gate (wide), both plants randomised (mix)", "random:5",
+                 dict(NAMED_PLANTS["mix"])))
     return rows
 
 
@@ -136,7 +139,8 @@ class CourseTable:
 
     def controllers(self):
         """``[(label, Controller)]``: the actors (``--course-policy``; with ``--course-train``
-        the one it trains; none given: the latest course run's), then the chained PD."""
+        the one it trains; none given: the latest course run's), then the racer (the ``course``
+        preset's demonstrator) and the chained PD."""
         from gate_td3.torch_policy import load_controller
 
         paths = list(self.policies)
@@ -152,7 +156,8 @@ class CourseTable:
             if not os.path.isfile(path):
                 raise FileNotFoundError("course actor %s: no such file" % path)
         out = [(path, load_controller(path)) for path in paths]
-        return out + [("pd (chained)", load_controller("pd", label="pd (chained)"))]
+        return out + [("racer", load_controller("racer")),
+                      ("pd (chained)", load_controller("pd", label="pd (chained)"))]
 
     def measure(self):
         """``(controller labels, [(row label, [cell per controller])])``."""

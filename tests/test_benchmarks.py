@@ -97,8 +97,11 @@ def test_course_table_rows_columns_and_cells():
     for want in ("random 5-gate (wide)", "random 10-gate (v1)", "shipped hairpin",
                  "held-out heldout_loop10", "random 5-gate (wide), gates off survey, surveyed only",
                  "random 5-gate (v1), gates off survey, revealed within 1.5 m",
-                 "random 5-gate (wide), second plant", "random 5-gate (v1), second plant"):
+                 "random 5-gate (wide), second plant", "random 5-gate (v1), second plant",
+                 "random 5-gate (wide), both plants randomised (mix)"):
         assert want in labels
+    assert [n for n, _ in course.CourseTable(episodes=4, verbose=False).controllers()
+            if n in ("racer", "pd (chained)")] == ["racer", "pd (chained)"]
     t = course.CourseTable(episodes=4, verbose=False)
     t.controllers = lambda: [(n, c) for n, c in course.CourseTable.controllers(t) if "pd" in n]
     names, rows = t.measure()

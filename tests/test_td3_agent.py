@@ -883,3 +883,55 @@ def test_critic_layer_norm_from_config():
 
     assert TD3.from_config(TrainConfig(critic_layer_norm=True)).critic_layer_norm is True
     assert TD3.from_config(TrainConfig()).critic_layer_norm is False
+
+
+def test_critic_only_update_and_clone_step():
+    """update(actor=False) moves the critics and, by Polyak, their targets, never the actor or
+    its target; clone_step pulls mu(s) to the demonstrator's labels on demonstration rows only
+    and sets the target actor to the actor."""
+    tau = 0.1
+    agent = make_agent(polyak_tau=tau, policy_delay=1, impl="fused")
+    obs, act, rew, next_obs, term = make_batch()
+    actor0, targ0 = net_params(agent, "actor"), net_params(agent, "actor_targ")
+    c1_t0 = net_params(agent, "critic1_targ")
+    for _ in range(2):
+        out = agent.update(ReplayBatch(obs, act, rew, next_obs, term), actor=False)
+        assert "actor_loss" not in out
+    assert same(net_params(agent, "actor"), actor0) and same(net_params(agent, "actor_targ"),
+                                                             targ0)
+    assert not same(net_params(agent, "critic1_targ"), c1_t0)
+    # clone steps: labels on the first half only
+    expert = torch.full((B, 4), 0.5)
+    demo = (torch.arange(B) < B // 2).float()
+    batch = ReplayBatch(obs, act, rew, next_obs, term, expert, demo)
+    with torch.no_grad():
+        gap0 = (agent.actor(obs[: B // 2]) - 0.5).square().sum(-1).mean()
+    for _ in range(50):
+        loss = agent.clone_step(batch)
+    with torch.no_grad():
+        gap = (agent.actor(obs[: B // 2]) - 0.5).square().sum(-1).mean()
+    assert gap < 0.1 * gap0 and loss == pytest.approx(float(gap), rel=0.5)
+    for a, b in zip(agent.actor.parameters(), agent.actor_targ.parameters()):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="demonstrations"):
+        agent.clone_step(ReplayBatch(obs, act, rew, next_obs, term))
+
+
+def test_bc_anchor_adds_the_unfiltered_term():
+    """bc_anchor > 0 adds the behaviour cloning term on every demonstration row, also where the
+    critic rates the actor's action higher (where the Q-filtered term is 0)."""
+    agent = make_agent(impl="fused", bc_weight=1.0)
+    obs, act, rew, next_obs, term = make_batch()
+    with torch.no_grad():
+        pi = agent.actor(obs)
+        q_pi = agent.q1(obs, pi)
+    # the demonstrator's action is the actor's own, nudged: the filter passes rows by chance
+    expert = (pi + 0.3).clamp(-1, 1)
+    demo = torch.ones(B)
+    out = {}
+    plain = agent.bc_loss(obs, pi, q_pi, expert, demo, out)
+    agent.bc_anchor = 2.0
+    anchored = agent.bc_loss(obs, pi, q_pi, expert, demo, {})
+    scale = q_pi.abs().mean().clamp_min(1e-3)
+    sq = ((pi - expert) ** 2).sum(-1).mean()
+    torch.testing.assert_close(anchored, plain + scale * 2.0 * sq)

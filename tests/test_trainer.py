@@ -167,3 +167,19 @@ def test_trainer_pretrains_on_the_racers_demonstrations():
         pi = trainer.agent.actor(torch.from_numpy(buf.obs[:80]))
     err = float(((pi - torch.from_numpy(buf.expert[:80])) ** 2).sum(-1).mean())
     assert err < 0.5 * float((torch.from_numpy(buf.expert[:80]) ** 2).sum(-1).mean()), err
+
+
+def test_bc_anchor_schedule():
+    """bc_anchor_weight holds through the demonstrations and falls linearly to 0 over
+    bc_anchor_decisions after the last."""
+    cfg = TrainConfig(demo_decisions=100, bc_anchor_weight=2.0, bc_anchor_decisions=50,
+                      torch_threads=1)
+    tr = Trainer(cfg, VecGateFlight(2, config=SimConfig(stochastic=False)))
+    got = []
+    for d in (0, 100, 125, 150, 400):
+        tr.decisions = d
+        got.append(tr.bc_anchor())
+    assert got == [2.0, 2.0, 1.0, 0.0, 0.0]
+    tr.cfg = cfg.replace(bc_anchor_weight=0.0)
+    tr.decisions = 0
+    assert tr.bc_anchor() == 0.0

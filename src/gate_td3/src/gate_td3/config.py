@@ -82,6 +82,12 @@ class TrainConfig:
     #: is stored: plain behaviour cloning before TD3 takes over (0 = none; gate_td3.td3.TD3.
     #: clone_step; docs/training.md "Demonstrations")
     bc_pretrain_updates: int = 0
+    #: an unfiltered behaviour cloning term on the demonstrations, this weight (relative to the
+    #: Q-filtered one) when the last demonstration is stored, falling linearly to 0 over
+    #: ``bc_anchor_decisions`` decisions: the actor stays near the demonstrator while the critic
+    #: learns, then RL may leave it (0 = none; gate_td3.td3.TD3.bc_loss)
+    bc_anchor_weight: float = 0.0
+    bc_anchor_decisions: int = 0
     pd_gains: Dict[str, Any] = field(default_factory=dict)  #: PD demonstrator gain overrides
     #: the demonstrator: "pd" (gate_policy.pd, on the paper's 8 inputs, chained gate by gate on
     #: a course) or "racer" (gate_policy.racer, courses only: needs observation
@@ -147,7 +153,7 @@ class TrainConfig:
                              % (self.eval_screen_episodes,))
         for n in ("target_noise", "target_noise_clip", "ou_sigma", "ou_theta", "learning_starts",
                   "updates_per_decision", "grad_clip", "demo_decisions", "bc_weight",
-                  "bc_pretrain_updates",
+                  "bc_pretrain_updates", "bc_anchor_weight", "bc_anchor_decisions",
                   "eval_every_s", "checkpoint_every_s", "stop_at_success"):
             pos(n, strict=False)
         for n in ("solved_lr_scale", "solved_update_scale"):

@@ -115,6 +115,8 @@ class TD3:
         self.target_noise, self.target_noise_clip = float(target_noise), float(target_noise_clip)
         self.grad_clip = float(grad_clip)
         self.bc_weight = float(bc_weight)
+        #: weight of the unfiltered behaviour cloning term (:meth:`bc_loss`), set by the trainer
+        self.bc_anchor = 0.0
         self.updates = 0  #: critic updates so far (j in Algorithm 2)
 
     def _init_critics(self, critic1, critic2):
@@ -216,11 +218,13 @@ class TD3:
     def _autocast(self):
         return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16)
 
-    def update(self, batch) -> Dict[str, float]:
+    def update(self, batch, actor=True) -> Dict[str, float]:
         """One critic update, plus the delayed actor / target update every ``policy_delay``.
 
         :param batch: a :class:`gate_td3.buffers.ReplayBatch` (or a sequence in its field
             order: the first five fields, optionally ``expert``, ``demo`` and ``horizon``).
+        :param actor: False: the critics and their targets only (the actor and its target stay;
+            the trainer's critic warm-up after behaviour cloning).
         """
         batch = as_replay_batch(batch)
         obs, act, rew, next_obs, term = batch.obs, batch.act, batch.rew, batch.next_obs, batch.term
@@ -242,6 +246,12 @@ class TD3:
             qm = q.mean(dim=(1, 2))
         out = {"critic_loss": float(critic_loss.detach()), "q1": float(qm[0]),
                "q2": float(qm[1])}
+        if not actor:
+            with torch.no_grad():
+                n = len(self._polyak_dst) - len(list(self.actor.parameters()))
+                torch._foreach_mul_(self._polyak_dst[:n], 1.0 - self.tau)
+                torch._foreach_add_(self._polyak_dst[:n], self._polyak_src[:n], alpha=self.tau)
+            return out
         if self.updates % self.policy_delay == 0:
             with self._autocast():
                 pi = self.actor(obs)
@@ -276,14 +286,21 @@ class TD3:
         """Behaviour cloning with a Q-filter (Nair et al. 2018, "Overcoming exploration in RL
         with demonstrations"): pull mu(s) toward the demonstrator's action only on demonstration
         samples where the critic rates that action higher than the actor's. Scaled by mean |Q| so
-        the weight is independent of the reward scale (as in TD3+BC, Fujimoto and Gu 2021)."""
+        the weight is independent of the reward scale (as in TD3+BC, Fujimoto and Gu 2021).
+        With :attr:`bc_anchor` > 0 (the trainer's decaying ``bc_anchor_weight``) that much of
+        the same term on every demonstration sample, unfiltered, is added: the actor stays near
+        the demonstrator while the critic is still poor."""
         with torch.no_grad(), self._autocast():
             q_exp = self.q1(obs, expert).float()
-            mask = (demo.unsqueeze(-1) > 0) & (q_exp > q_pi)
+            is_demo = demo.unsqueeze(-1) > 0
+            mask = is_demo & (q_exp > q_pi)
             scale = q_pi.abs().mean().clamp_min(1e-3)
         sq = ((pi - expert) ** 2).sum(-1, keepdim=True)
         out["bc_share"] = float(mask.float().mean())
-        return scale * (sq * mask).sum() / mask.sum().clamp_min(1)
+        loss = (sq * mask).sum() / mask.sum().clamp_min(1)
+        if self.bc_anchor > 0:
+            loss = loss + self.bc_anchor * (sq * is_demo).sum() / is_demo.sum().clamp_min(1)
+        return scale * loss
 
     # ------------------------------------------------------------------------------------
     def state_dict(self):

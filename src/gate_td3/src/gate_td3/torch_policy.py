@@ -126,24 +126,24 @@ def load_torch(path, label=None, action_repeat=None):
 
 
 def load_controller(spec_str, pd_gains=None, action_repeat=None, label=None):
-    """``"pd"``, a ``*.tflite`` or a ``*.pt`` path -> :class:`Controller` (label: the spec as
-    given).
+    """``"pd"``, ``"racer"``, a ``*.tflite`` or a ``*.pt`` path -> :class:`Controller` (label:
+    the spec as given).
 
     :raises ControllerError: an unknown spec or bad PD gains.
     :raises PolicyLoadError: a missing or corrupt policy file.
     """
     s = str(spec_str).strip()
     ext = os.path.splitext(s)[1].lower()
-    if s.lower() != "pd" and ext not in (".tflite", ".pt"):
-        raise ControllerError("unknown policy %r: expected a .tflite file, an actor .pt file "
-                              "or 'pd'" % s)
+    if s.lower() not in ("pd", "racer") and ext not in (".tflite", ".pt"):
+        raise ControllerError("unknown policy %r: expected a .tflite file, an actor .pt file, "
+                              "'pd' or 'racer'" % s)
     if ext == ".pt":
         path = os.path.expanduser(s)
         if not os.path.isfile(path):
             raise PolicyLoadError("policy file not found: %s" % os.path.abspath(path))
         return load_torch(path, label=label or s, action_repeat=action_repeat)
     ctl = base.load_controller(s, pd_gains=pd_gains, action_repeat=action_repeat,
-                               label=label or (None if s.lower() == "pd" else s))
+                               label=label or (None if s.lower() in ("pd", "racer") else s))
     if ctl.kind == "tflite":  # the evaluator's summary.json records the full digest
         ctl.info["sha256"] = ctl.policy.sha256
     return ctl

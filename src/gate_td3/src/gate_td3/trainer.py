@@ -117,14 +117,35 @@ class Trainer:
             return self.rng.uniform(-1.0, 1.0, (n, 4)), None
         return np.clip(self.agent.act(obs) + self.ou.sample(), -1.0, 1.0), None
 
+    def bc_anchor(self):
+        """The weight of the unfiltered behaviour cloning term now: ``bc_anchor_weight`` during
+        and at the end of the demonstrations, then falling linearly to 0 over
+        ``bc_anchor_decisions`` decisions."""
+        cfg = self.cfg
+        if cfg.bc_anchor_weight <= 0:
+            return 0.0
+        past = self.decisions - cfg.demo_decisions
+        if past <= 0:
+            return cfg.bc_anchor_weight
+        if past >= cfg.bc_anchor_decisions:
+            return 0.0
+        return cfg.bc_anchor_weight * (1.0 - past / cfg.bc_anchor_decisions)
+
     def pretrain(self):
         """``bc_pretrain_updates`` supervised actor steps on the demonstrations in the buffer
-        (:meth:`gate_td3.td3.TD3.clone_step`); the loss of the last goes to the log."""
+        (:meth:`gate_td3.td3.TD3.clone_step`), then as many critic-only updates, so that the
+        critics rate the cloned actor before its gradient steps them; the loss of the last clone
+        step goes to the log."""
         loss = None
-        for _ in range(self.cfg.bc_pretrain_updates):
-            loss = self.agent.clone_step(self.buffer.sample(self.cfg.batch_size))
+        cfg = self.cfg
+        for _ in range(cfg.bc_pretrain_updates):
+            loss = self.agent.clone_step(self.buffer.sample(cfg.batch_size))
             if not math.isfinite(loss):
                 raise TrainingDiverged("non-finite behaviour cloning loss")
+        for _ in range(cfg.bc_pretrain_updates):
+            losses = self.agent.update(self.buffer.sample(cfg.batch_size), actor=False)
+            if not all(math.isfinite(v) for v in losses.values()):
+                raise TrainingDiverged("non-finite loss: %s" % losses)
         if loss is not None:
             self._last_losses["bc_pretrain_loss"] = loss
 
@@ -176,6 +197,7 @@ class Trainer:
             if expert is not None and self.decisions >= cfg.demo_decisions:
                 self.pretrain()  # the last demonstrations are in
             if self.decisions >= cfg.learning_starts and self.buffer.size >= cfg.batch_size:
+                self.agent.bc_anchor = self.bc_anchor()
                 self._owed += env.num_envs * self.updates_per_decision()
                 while self._owed >= 1.0:
                     self._owed -= 1.0

@@ -1,5 +1,5 @@
-# course_plants: `course` (random 5-gate courses, 12 inputs, its TD3 levers and chained PD
-# demonstrations) on a randomised mix of both plants, drawn per episode (docs/plant.md): half
+# course_plants: `course` (random 5-gate courses of the wide generator, 16 inputs, its TD3
+# levers and the racer's demonstrations) on a randomised mix of both plants, drawn per episode (docs/plant.md): half
 # the episodes the paper's first-order plant, half the second plant (zeta 0.5-1.0, omega_n
 # 3-6 rad/s horizontal and 12-24 rad/s vertical / yaw, acceleration limits 2.5-6 m/s^2
 # horizontal, 3-8 m/s^2 vertical, 4-12 rad/s^2 yaw, the velocity estimate one period old), and

@@ -10,7 +10,7 @@ import os
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional
 
 #: accepted values of the deprecated ``update_impl`` (:func:`check_update_impl`)
 UPDATE_IMPLS = ("fused", "plain")
@@ -112,6 +112,9 @@ class TrainConfig:
     solved_update_scale: float = 1.0
     stop_at_success: float = 0.0  #: stop early once eval success >= this (0 = never)
     checkpoint_every_s: float = 120.0
+    #: keep the exported actor as it stood at these wall minutes in ``at_<m>min/`` of the run
+    #: folder (gate_td3.logs.RunLogger.snapshot; the time-to-policy goals' checkpoints)
+    snapshot_minutes: List[float] = field(default_factory=list)
     #: which evaluation's actor is exported (gate_td3.selection): "time" = success within 0.5
     #: points of the best, then the shortest mean time to gate; "return" = (success, mean return),
     #: the paper's ranking
@@ -173,6 +176,12 @@ class TrainConfig:
             raise ValueError("select_by must be one of %s, got %r"
                              % (", ".join(SELECT_MODES), self.select_by))
         self.update_impl = check_update_impl(self.update_impl, stacklevel=4)
+        if not isinstance(self.snapshot_minutes, (list, tuple)) or not all(
+                isinstance(m, (int, float)) and not isinstance(m, bool) and m > 0
+                for m in self.snapshot_minutes):
+            raise ValueError("snapshot_minutes must be a list of minutes > 0, got %r"
+                             % (self.snapshot_minutes,))
+        self.snapshot_minutes = [float(m) for m in self.snapshot_minutes]
         if not isinstance(self.sim, dict):
             raise ValueError("sim must be a mapping of gate_sim config keys")
         from gate_sim.core.course_obs import OBS_LAYOUTS

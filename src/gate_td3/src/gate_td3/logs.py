@@ -10,6 +10,7 @@ import datetime
 import math
 import os
 import random
+import shutil
 import sys
 import time
 from typing import Dict, List, Optional
@@ -96,6 +97,7 @@ class RunLogger:
             self.tb.flush()
         if self.selector.offer(row):
             self.export_best(trainer, row)
+        self.snapshot(row)
         if time.monotonic() - self.last_ckpt >= self.cfg.checkpoint_every_s:
             save_checkpoint(self.run_dir, trainer, self.backend)
             self.last_ckpt = time.monotonic()
@@ -125,6 +127,20 @@ class RunLogger:
             if new:
                 w.writeheader()
             w.writerow(row)
+
+    def snapshot(self, row):
+        """For each ``snapshot_minutes`` m not yet passed (``row["wall_s"]`` <= 60 m): copy the
+        exported actor (``actor.pt``, ``actor.tflite``, ``actor.json``) into ``at_<m>min/``, so
+        that folder holds the actor the run would have exported had it stopped at m minutes."""
+        src = [os.path.join(self.run_dir, n) for n in ("actor.pt", "actor.tflite", "actor.json")]
+        if not all(os.path.isfile(p) for p in src):
+            return
+        for m in self.cfg.snapshot_minutes:
+            if row["wall_s"] <= 60.0 * float(m):
+                out = os.path.join(self.run_dir, "at_%gmin" % float(m))
+                os.makedirs(out, exist_ok=True)
+                for p in src:
+                    shutil.copy2(p, os.path.join(out, os.path.basename(p)))
 
     def export_best(self, trainer, row):
         """``actor.pt``, ``actor.tflite`` and ``actor.json`` of the current actor."""

@@ -119,7 +119,47 @@ def cell(res):
               for c in range(1, len(names)) if names[c] != "finished"}
     return {"completion_pct": s["completion_pct"], "outcomes_pct": shares,
             "lap_over_bound": s["lap_time_over_bound_mean"],
-            "gates_passed": s["gates_passed_mean"], "episodes": s["episodes"]}
+            "gates_passed": s["gates_passed_mean"], "episodes": s["episodes"],
+            "crash_sites_pct": crash_sites(res)}
+
+
+#: where a gate crash happened, by the gate hit relative to the target then (:func:`crash_sites`)
+CRASH_SITES = ("target", "passed", "next", "unseen")
+
+
+def crash_sites(res):
+    """% of episodes ending in a gate crash, by the gate whose frame the drone hit: the target,
+    the gate just passed, the next one (the three the 16-input observation holds) or another
+    ("unseen": two or more ahead, or an earlier one). The gate is the one whose box, grown by
+    the drone's half box, holds the final position (the nearest such), from ``run_episodes``'
+    ``final_state``, ``gates_passed`` (= the target index) and ``courses``."""
+    import math
+
+    import numpy as np
+
+    from gate_sim.core import spec
+    from gate_sim.core.reward import GATE_CRASH
+
+    reach = spec.GATE_HALF_M + spec.DRONE_HALF_M + 1e-6
+    out = dict.fromkeys(CRASH_SITES, 0)
+    rows = np.flatnonzero(res["outcome"] == GATE_CRASH)
+    for i in rows:
+        course, p, target = res["courses"][i], res["final_state"][i], int(res["gates_passed"][i])
+        best = None
+        for j, g in enumerate(course.gates):
+            c, s_ = math.cos(g.yaw), math.sin(g.yaw)
+            dx, dy = p[0] - g.x, p[1] - g.y
+            local = np.abs([c * dx + s_ * dy, -s_ * dx + c * dy, p[2] - g.z])
+            if np.all(local <= reach):
+                d = float(np.hypot(dx, dy))
+                if best is None or d < best[0]:
+                    best = (d, j)
+        j = None if best is None else best[1]
+        site = ("target" if j == target else "passed" if j == target - 1 else
+                "next" if j == target + 1 else "unseen")
+        out[site] += 1
+    n = max(len(res["outcome"]), 1)
+    return {k: 100.0 * v / n for k, v in out.items()}
 
 
 class CourseTable:
@@ -179,8 +219,12 @@ class CourseTable:
 
 def _fmt_cell(c):
     nan = c["lap_over_bound"] != c["lap_over_bound"]
-    outs = ", ".join("%s %.1f" % (k.replace("_", " "), v) for k, v in c["outcomes_pct"].items()
-                     if v > 0)
+    def share(k, v):
+        sites = c.get("crash_sites_pct") if k == "gate_crash" else None
+        where = ", ".join("%s %.1f" % kv for kv in sites.items() if kv[1] > 0) if sites else ""
+        return "%s %.1f%s" % (k.replace("_", " "), v, " (%s)" % where if where else "")
+
+    outs = ", ".join(share(k, v) for k, v in c["outcomes_pct"].items() if v > 0)
     return "**%.1f %%**; %s; %s; %.2f gates" % (
         c["completion_pct"], outs or "no failures", "lap -" if nan else
         "lap x%.2f bound" % c["lap_over_bound"], c["gates_passed"])
@@ -188,7 +232,8 @@ def _fmt_cell(c):
 
 def format_table(names, rows, episodes):
     """Markdown: a row per condition, a column per controller; each cell completion %, the
-    failure outcomes (% of episodes), mean lap time over the lower bound, mean gates passed."""
+    failure outcomes (% of episodes; gate crashes by the gate hit, :func:`crash_sites`), mean lap
+    time over the lower bound, mean gates passed."""
     lines = ["| course (%d stochastic episodes each, seeds from %d) | %s |"
              % (episodes, SEED, " | ".join(names)),
              "|---|%s" % ("---|" * len(names))]

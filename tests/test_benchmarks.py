@@ -121,3 +121,33 @@ def test_course_table_bad_arguments_exit_2(capsys):
     assert suite.main(["--course", "--course-policy", "/nonexistent/actor.tflite",
                        "--course-episodes", "2"]) == 2
     assert "/nonexistent/actor.tflite: no such file" in capsys.readouterr().err
+
+
+def test_crash_sites_name_the_gate_hit():
+    """crash_sites: a gate crash is put on the target, the gate just passed, the next one or an
+    unseen one, by where the drone ended; other outcomes count nowhere."""
+    import numpy as np
+
+    from benchmarks import course
+    from gate_sim.core.course_file import named_courses
+    from gate_sim.core.reward import GATE_CRASH, OUT_OF_BOUNDS
+
+    c = named_courses(held_out=False)["hairpin"]
+    g = c.gates
+
+    def at(j, side=0.8):  # on gate j's frame, beside its opening
+        s = np.zeros(8)
+        s[0] = g[j].x - np.sin(g[j].yaw) * side
+        s[1] = g[j].y + np.cos(g[j].yaw) * side
+        s[2] = g[j].z
+        return s
+
+    res = {"outcome": np.array([GATE_CRASH] * 4 + [OUT_OF_BOUNDS]),
+           "final_state": np.stack([at(2), at(1), at(3), at(5), at(2)]),
+           "gates_passed": np.array([2, 2, 2, 2, 2]), "courses": [c] * 5}
+    got = course.crash_sites(res)
+    assert got == {"target": 20.0, "passed": 20.0, "next": 20.0, "unseen": 20.0}
+    text = course._fmt_cell({"completion_pct": 0.0, "outcomes_pct": {"gate_crash": 80.0,
+                             "out_of_bounds": 20.0}, "lap_over_bound": float("nan"),
+                             "gates_passed": 2.0, "crash_sites_pct": got})
+    assert "gate crash 80.0 (target 20.0, passed 20.0, next 20.0, unseen 20.0)" in text

@@ -1,8 +1,9 @@
-"""Training on race courses (issue 11): a tiny ``course`` preset run through ``train.main`` (course
-metrics in progress.csv and the final report, a 12-input export that gate_policy's loader flies),
-bad course input (exit 2 before anything trains), the demonstrator on the first 8 inputs, and a
-12-input actor trained on the single gate. Runs are tiny: 4 drones, 300 steps, 10 evaluation
-episodes of at most 100 periods per gate.
+"""Training on race courses (issues 11, 21): tiny ``course`` and ``course_v1`` preset runs through
+``train.main`` (course metrics in progress.csv and the final report, 16- and 12-input exports
+that gate_policy's loader flies, the 5-minute snapshot), bad course input (exit 2 before anything
+trains), the demonstrators (the racer on all 16 inputs, the PD on the first 8), and a 12-input
+actor trained on the single gate. Runs are tiny: 4 drones, 300 steps, 10 evaluation episodes of
+at most 100 periods per gate.
 """
 import contextlib
 import csv
@@ -18,12 +19,13 @@ from gate_td3.config import make_config
 from gate_td3.trainer import Trainer
 
 TINY = {"num_envs": 4, "demo_decisions": 50, "learning_starts": 50, "batch_size": 32,
+        "bc_pretrain_updates": 20, "bc_anchor_decisions": 100,
         "eval_episodes": 10, "eval_every_s": 0, "report_episodes": 10, "torch_threads": 1,
         "sim": {"max_episode_steps": 100}}
 
 
-def flags(run_dir, *extra):
-    out = ["--preset", "course", "--backend", "local", "--steps", "300", "--seed", "0",
+def flags(run_dir, *extra, preset="course"):
+    out = ["--preset", preset, "--backend", "local", "--steps", "300", "--seed", "0",
            "--run-dir", str(run_dir)]
     for k, v in TINY.items():
         out += ["--set", "%s=%s" % (k, "{max_episode_steps: 100}" if k == "sim" else v)]
@@ -41,6 +43,13 @@ def run_main(argv):
 def course_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("course") / "run"
     rc, out, err = run_main(flags(run_dir))
+    return run_dir, rc, out, err
+
+
+@pytest.fixture(scope="module")
+def course_v1_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("course_v1") / "run"
+    rc, out, err = run_main(flags(run_dir, preset="course_v1"))
     return run_dir, rc, out, err
 
 
@@ -71,14 +80,40 @@ def test_course_preset_trains_and_reports_course_metrics(course_run):
     rep = summary["exported_report"]
     assert rep["episodes"] == 10 and "completion_pct" in rep and "gates_passed_mean" in rep
     assert "eval_completion_pct" in summary["exported_selection_eval"]
-    assert "completion" in out and "course random:5:v1" in out
+    assert "completion" in out and "course random:5)" in out
+    # the run is far inside 5 minutes: the 5- and 20-minute snapshots are the exported actor
+    for m in ("at_5min", "at_20min"):
+        assert (run_dir / m / "actor.tflite").read_bytes() == \
+            (run_dir / "actor.tflite").read_bytes()
 
 
-def test_course_export_names_12_inputs_and_loads_in_gate_policy(course_run):
+def test_course_export_names_16_inputs_and_loads_in_gate_policy(course_run):
     from gate_policy.controllers import load_controller
     from gate_sim.core.course_obs import OBS_LAYOUTS
 
     run_dir, rc, _, err = course_run
+    assert rc == 0, err
+    meta = json.loads((run_dir / "actor.json").read_text())
+    assert meta["input"]["shape"] == [1, 16] and meta["input"]["layout"] == "gate+next+passed"
+    assert meta["input"]["names"] == list(OBS_LAYOUTS["gate+next+passed"])
+    tc = meta["training_config"]
+    assert tc["course"] == "random:5" and tc["demonstrator"] == "racer"
+    c = load_controller(str(run_dir / "actor.tflite"))
+    assert c.obs_dim == 16 and c.action_repeat == 5
+    o = np.array([-3.0, 0.2, 0.1, 0.1, 1.0, 0.0, 0.0, 0.0, 4.0, 1.0, 0.3, 0.4,
+                  1.0, 0.2, 0.0, 0.3])
+    a = c(o)
+    assert a.shape == (4,) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+    with pytest.raises(ValueError, match="gate\\+next\\+passed"):
+        c(o[:12])  # a 12-value observation cannot feed it
+
+
+def test_course_v1_export_names_12_inputs_and_loads_in_gate_policy(course_v1_run):
+    from gate_policy.controllers import load_controller
+    from gate_sim.core.course_obs import OBS_LAYOUTS
+
+    run_dir, rc, out, err = course_v1_run
+    assert "course random:5:v1" in out
     assert rc == 0, err
     meta = json.loads((run_dir / "actor.json").read_text())
     assert meta["input"]["shape"] == [1, 12] and meta["input"]["layout"] == "gate+next"
@@ -118,10 +153,32 @@ def test_bad_course_exits_2_before_training(tmp_path, course, words):
     assert rc == 2 and "observation" in err and "gate+nope" in err
 
 
+def test_course_preset_is_issue_21s_recipe():
+    cfg = make_config("course")
+    assert (cfg.course, cfg.observation, cfg.demonstrator) == ("random:5", "gate+next+passed",
+                                                               "racer")
+    assert (cfg.demo_decisions, cfg.bc_pretrain_updates, cfg.bc_anchor_weight,
+            cfg.bc_anchor_decisions) == (40_000, 5000, 2.0, 200_000)
+    assert cfg.snapshot_minutes == [5.0, 20.0]
+    old = make_config("course_v1")
+    assert (old.course, old.observation, old.demonstrator) == ("random:5:v1", "gate+next", "pd")
+
+
+def test_course_demonstrator_is_the_racer_on_all_16_inputs():
+    from gate_policy.racer import Racer
+
+    cfg = make_config("course", overrides=dict(TINY, num_envs=3))
+    tr = Trainer(cfg, make_backend("local", cfg))
+    obs, _ = tr.env.reset(seed=0)
+    assert obs.shape == (3, 16)
+    _, expert = tr.explore(obs)
+    np.testing.assert_allclose(expert, Racer()(obs))
+
+
 def test_demonstrator_flies_on_the_first_8_inputs():
     from gate_policy.pd import PDController, PDGains
 
-    cfg = make_config("course", overrides=dict(TINY, num_envs=3))
+    cfg = make_config("course_v1", overrides=dict(TINY, num_envs=3))
     tr = Trainer(cfg, make_backend("local", cfg))
     assert tr.buffer.obs.shape[1] == 12 and tr.agent.obs_dim == 12
     obs, _ = tr.env.reset(seed=0)

@@ -124,16 +124,17 @@ OLD_PRESET_DIFFS = {
     "scratch": dict(_DEFAULT_DIFF, demo_decisions=0, bc_weight=0.0, n_step=8, batch_size=128,
                     learning_starts=5_000, eval_every_s=10.0),
     # (course: "random:5" at f8771ef; the same courses are "random:5:v1" since issue 20 made
-    # the wide generator ranges random:N's default)
-    "course": dict(_DEFAULT_DIFF, total_steps=6_000_000, course="random:5:v1",
+    # the wide generator ranges random:N's default; since issue 21 the file is course_v1.yaml,
+    # and "course" trains the new recipe)
+    "course_v1": dict(_DEFAULT_DIFF, total_steps=6_000_000, course="random:5:v1",
                    observation="gate+next", updates_per_decision=0.125, demo_decisions=40_000,
                    pd_gains=dict(v_forward_min=2.0, kp_y=1.0, kd_y=0.1), eval_every_s=60.0),
 }
 
 
 #: presets added since (each its own test of what it sets): ``course_plants`` (issue 20,
-#: tests/test_plant_envs.py)
-NEW_PRESETS = ("course_plants",)
+#: tests/test_plant_envs.py), ``course`` (issue 21's recipe, tests/test_course_training.py)
+NEW_PRESETS = ("course", "course_plants")
 
 
 def test_preset_files_are_the_presets():
@@ -198,7 +199,8 @@ def test_preset_inherit_and_errors(tmp_path):
     with pytest.raises(ValueError, match="unknown preset 'missing' \\(known: base, child, "):
         load_preset("orphan", str(tmp_path))
     with pytest.raises(ValueError, match="unknown preset 'nonexistent_preset' \\(known: course, "
-                                         "course_plants, default, paper, robust, scratch\\)"):
+                                         "course_plants, course_v1, default, paper, robust, "
+                                         "scratch\\)"):
         make_config("nonexistent_preset")
 
 

@@ -38,7 +38,7 @@
        doc="sim:=false: also include vehicle.launch (mavros, VRPN, relay) here; one terminal, less safe: stopping this launch stops mavros too"/>
   <arg name="policy" default="$(env HOME)/.ros/gate_td3/latest/actor.tflite"
        doc="actor.tflite (its actor.json beside it); default the latest training run's"/>
-  <arg name="controller" default="tflite" doc="tflite (the trained actor) | pd (PD baseline)"/>
+  <arg name="controller" default="tflite" doc="tflite (the trained actor) | pd (PD baseline) | racer (the course racer, courses only)"/>
   <arg name="course" default=""
        doc="empty: the single gate (gate_x..gate_yaw); else a race course: a shipped name (single, slalom, hairpin) or a course file (YAML, docs/course.md); it replaces the gate args, in the simulator and on the vehicle"/>
   <!-- the gate pose: empty is unset (the nodes then take 0.0 in the simulator; on the vehicle

@@ -5,7 +5,9 @@
 # this file. Units: SI (m, s, rad, m/s, rad/s). World frame: ENU.
 
 # --- controller -----------------------------------------------------------------------------------
-controller: tflite        # tflite (the trained actor) | pd (gate_policy.pd.PDController baseline)
+controller: tflite        # tflite (the trained actor) | pd (gate_policy.pd.PDController baseline) |
+                          # racer (gate_policy.racer.Racer, the course preset's demonstrator;
+                          # courses only)
 policy: ""                # actor.tflite path (its actor.json beside it); "" =
                           # ~/.ros/gate_td3/latest/actor.tflite; missing / corrupt / sha256
                           # mismatch: the node exits (status 3) before it advertises anything, so

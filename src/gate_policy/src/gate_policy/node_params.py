@@ -24,7 +24,7 @@ from .tflite_policy import PolicyLoadError
 
 #: ``~policy`` when empty: the trainer's latest export.
 DEFAULT_POLICY = "~/.ros/gate_td3/latest/actor.tflite"
-CONTROLLERS = ("tflite", "pd")
+CONTROLLERS = ("tflite", "pd", "racer")
 TRIGGERS = ("pose", "timer")
 #: mavros's velocity setpoint frame parameter (absent: mavros's default LOCAL_NED).
 MAV_FRAME_PARAM = interface.MAV_FRAME_PARAM
@@ -44,7 +44,8 @@ def _flight(*names):
 PARAMS = (
     Section("controller"),
     Param("controller", "tflite",
-          "tflite (the trained actor) | pd (gate_policy.pd.PDController baseline)"),
+          "tflite (the trained actor) | pd (gate_policy.pd.PDController baseline) | racer "
+          "(gate_policy.racer.Racer, the course preset's demonstrator; courses only)"),
     Param("policy", "", "actor.tflite path (its actor.json beside it); \"\" = %s; missing / "
           "corrupt / sha256 mismatch: the node exits (status 3) before it advertises anything, "
           "so nothing is ever armed or switched" % DEFAULT_POLICY),
@@ -250,8 +251,10 @@ def load_node_controller(settings):
     :raises gate_policy.tflite_policy.PolicyLoadError: missing, corrupt or mismatched policy files.
     """
     pd = settings["controller"] == "pd"
+    builtin = settings["controller"] in ("pd", "racer")
     try:
-        return load_controller("pd" if pd else settings["policy"], pd_gains=settings["pd_gains"],
+        return load_controller(settings["controller"] if builtin else settings["policy"],
+                               pd_gains=settings["pd_gains"],
                                action_repeat=settings["action_repeat"])
     except ControllerError as e:
         raise ParamError("~%s: %s" % ("pd_gains" if pd else "policy", e))

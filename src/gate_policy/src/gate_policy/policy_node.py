@@ -417,6 +417,8 @@ def describe(controller):
     """The controller's part of the node's start-up log line."""
     if controller.kind == "pd":
         return "PD %s" % controller.info["gains"]
+    if controller.kind == "racer":
+        return "racer %s" % controller.info["gains"]
     return "TFLite %s (sha256 %s..., %s)" % (controller.policy.path, controller.info["sha256"],
                                              controller.info["interpreter"])
 

@@ -315,8 +315,10 @@ class _Presets(Mapping):
 #: the presets (src/gate_td3/presets/*.yaml; docs/training.md, "Presets"): ``paper`` (the
 #: paper's recipe), ``default`` (tuned: many drones, 10 Hz decisions, PD demonstrations),
 #: ``robust`` (``default`` plus domain randomisation), ``scratch`` (``default`` without
-#: demonstrations), ``course`` (random 5-gate race courses, 12 inputs; docs/course.md) and
-#: ``course_plants`` (``course`` on a randomised mix of both plants; docs/plant.md)
+#: demonstrations), ``course`` (random 5-gate race courses of the wide generator, 16 inputs, the
+#: racer's demonstrations cloned first; docs/course.md), ``course_v1`` (``course`` before issue
+#: 21: v1 courses, 12 inputs, PD demonstrations) and ``course_plants`` (``course`` on a
+#: randomised mix of both plants; docs/plant.md)
 PRESETS: Mapping = _Presets()
 
 

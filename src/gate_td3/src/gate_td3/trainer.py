@@ -5,8 +5,10 @@ A backend is any object with the :class:`gate_sim.envs.course_vec_env.VecGateFli
 terminated, truncated, info)`` with same-step autoreset and ``info["final_observation"]`` /
 ``info["done_index"]`` for finished drones (:mod:`gate_td3.backends`).
 
-The observations have ``cfg.obs_dim`` (8, 12 or 16) values, the PD demonstrator flies gate by gate
-on their first 8, and evaluations run on the config's task (:meth:`TrainConfig.task`: the single
+The observations have ``cfg.obs_dim`` (8, 12 or 16) values; the demonstrator
+(:func:`make_demonstrator`) is the PD on their first 8 (gate by gate on a course) or the racer on
+all 16, optionally cloned into the actor once its demonstrations are in (:meth:`Trainer.pretrain`)
+and kept as a fading anchor (:meth:`Trainer.bc_anchor`); evaluations run on the config's task (:meth:`TrainConfig.task`: the single
 gate or ``cfg.course``), whose rules name the outcomes; on a course, for model selection
 ``eval_success_pct`` is the completion % and ``eval_time_to_gate_mean_s`` the mean lap time
 (docs/course.md, "Training").

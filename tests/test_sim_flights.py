@@ -97,6 +97,17 @@ def test_course_flights_pass_on_finished_and_count_gates():
     assert not any(c.startswith("gate_x:=") for c in cmd)
     cmd = sim_flights.flight_command(Args, (1.0, 2.0, 0.5, 0.1), 0)
     assert "gate_x:=1.0" in cmd and not any(c.startswith("course:=") for c in cmd)
+    Args.launch_arg = ["gate_offsets:=true"]
+    cmd = sim_flights.flight_command(Args, "hairpin", 3)
+    assert cmd[-2:] == ["gate_offsets:=true", "output:=log"]
+
+
+@pytest.mark.parametrize("bad", ["gate_offsets", "seed:=3", ":=1"])
+def test_bad_launch_arg_exits_2(tmp_path, bad):
+    with pytest.raises(SystemExit) as e:
+        sim_flights.main(["--controller", "pd", "--course", "hairpin", "--out", str(tmp_path),
+                          "--launch-arg", bad])
+    assert e.value.code == 2
 
 
 def test_bad_course_argument_exits_2(tmp_path):

@@ -268,7 +268,7 @@ def flight_command(args, target, seed):
     else:
         cmd += ["gate_x:=%r" % target[0], "gate_y:=%r" % target[1], "gate_z:=%r" % target[2],
                 "gate_yaw:=%r" % target[3]]
-    return cmd + ["output:=log"]
+    return cmd + list(getattr(args, "launch_arg", None) or []) + ["output:=log"]
 
 
 def target_label(target):
@@ -530,7 +530,11 @@ def main(argv=None):
                    help='explicit seeds "3,3,7" (repeats allowed); overrides --flights/--seed0')
     p.add_argument("--record", action="store_true",
                    help="record each flight (flight.launch record:=) to logs/.../flight.bag")
-    p.add_argument("--controller", default="tflite", choices=("tflite", "pd"))
+    p.add_argument("--controller", default="tflite", choices=("tflite", "pd", "racer"))
+    p.add_argument("--launch-arg", action="append", default=[], metavar="NAME:=VALUE",
+                   help="an extra flight.launch argument for every flight (repeatable), e.g. "
+                        "gate_offsets:=true (the gates off their survey, corrected on "
+                        "~gate_poses)")
     p.add_argument("--policy", default=os.path.expanduser("~/.ros/gate_td3/latest/actor.tflite"),
                    help="actor.tflite (actor.json beside it); ignored by --controller pd")
     p.add_argument("--timeout", type=float, default=0.0,
@@ -568,6 +572,13 @@ def main(argv=None):
             p.error(str(e))
     if args.flights < 1 or args.timeout < 0:
         p.error("--flights must be >= 1 and --timeout >= 0")
+    for a in args.launch_arg:
+        name = a.split(":=", 1)[0]
+        if ":=" not in a or not name or not name.replace("_", "").isalnum():
+            p.error("--launch-arg must be NAME:=VALUE, got %r" % a)
+        if name in ("sim", "controller", "policy", "auto_offboard", "stochastic", "seed",
+                    "course", "output"):
+            p.error("--launch-arg %s: set by sim_flights itself (use its own option)" % name)
     args.timeout = args.timeout or 40.0
     try:
         seeds = ([int(v) for v in args.seeds.split(",") if v.strip()] if args.seeds.strip()

@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from ..core.spec import wrap_angle
 from ..core.survey import GateCamera, GateOffsets
 from .interface import (
     ARMING_SERVICE,
@@ -197,6 +198,14 @@ class RealtimeNode(object):
             np.round(self.sim.state[:4], 3).tolist(), self.sim.floor_gate_z + self.sim.gate.z,
             "stochastic" if self.config.stochastic else "deterministic",
             1.0 / self.pose_period, 1.0 / self.ts, fid)
+        if getattr(self, "real_course", None) is not None:
+            pairs = list(zip(self.course.gates, self.real_course.gates))
+            rospy.loginfo("gate_sim realtime: the gates stand off their survey (the course "
+                          "file's), by up to %.3f m on an axis and %.3f rad in yaw; the camera "
+                          "stand-in publishes them as seen",
+                          max(max(abs(a.x - b.x), abs(a.y - b.y), abs(a.z - b.z))
+                              for a, b in pairs),
+                          max(abs(float(wrap_angle(a.yaw - b.yaw))) for a, b in pairs))
         if self.battery.drain_per_s or self.battery.fraction < 1.0 or not self.local_frame.identity:
             rospy.logwarn("gate_sim realtime: fault injection: battery %.0f %% draining %.3g %%/s "
                           "armed; PX4 local frame rotated %.3f rad, offset %s m", 100.0

@@ -9,8 +9,9 @@ The observations have ``cfg.obs_dim`` (8, 12 or 16) values; the demonstrator
 (:func:`make_demonstrator`) is the PD on their first 8 (gate by gate on a course) or the racer on
 all 16, optionally cloned into the actor once its demonstrations are in (:meth:`Trainer.pretrain`)
 and kept as a fading anchor (:meth:`Trainer.bc_anchor`); evaluations run on the config's task
-(:meth:`TrainConfig.task`: the single gate or ``cfg.course``), whose rules name the outcomes; on a course, for model selection
-``eval_success_pct`` is the completion % and ``eval_time_to_gate_mean_s`` the mean lap time
+(:meth:`TrainConfig.task`: the single gate or ``cfg.course``), whose rules name the outcomes; on
+a course, for model selection ``eval_success_pct`` is the completion % and
+``eval_time_to_gate_mean_s`` the mean lap time
 (docs/course.md, "Training").
 """
 from __future__ import annotations

@@ -129,10 +129,10 @@ def test_crash_sites_name_the_gate_hit():
     import numpy as np
 
     from benchmarks import course
-    from gate_sim.core.course_file import named_courses
+    from gate_sim.core.course_file import load_course
     from gate_sim.core.reward import GATE_CRASH, OUT_OF_BOUNDS
 
-    c = named_courses(held_out=False)["hairpin"]
+    c = load_course("hairpin")
     g = c.gates
 
     def at(j, side=0.8):  # on gate j's frame, beside its opening

@@ -192,7 +192,7 @@ def test_demonstrator_flies_on_the_first_8_inputs():
 
 def test_8_input_actor_on_courses_and_12_input_actor_on_the_single_gate():
     # an 8-input actor trained on courses (gate by gate)
-    cfg = make_config("course", overrides=dict(TINY, observation="gate"))
+    cfg = make_config("course_v1", overrides=dict(TINY, observation="gate"))
     tr = Trainer(cfg, make_backend("local", cfg))
     assert tr.agent.obs_dim == 8 and tr.env.obs_dim == 8
     ev = tr.evaluate(episodes=4)
@@ -209,7 +209,7 @@ def test_8_input_actor_on_courses_and_12_input_actor_on_the_single_gate():
 
 
 def test_backend_observation_mismatch_is_refused():
-    cfg = make_config("course", overrides=dict(TINY))
+    cfg = make_config("course_v1", overrides=dict(TINY))
 
     class EightObs:
         num_envs = 4

@@ -168,7 +168,13 @@ def test_preset_file_lists_only_what_it_changes(name):
     parent = data.pop("inherit", None)
     base = make_config(parent) if parent else TrainConfig()
     for key, value in data.items():
-        assert getattr(base, key) != getattr(apply_overrides(base, {key: value}), key), \
+        try:
+            changed = apply_overrides(base, {key: value})
+        except ValueError:
+            # valid only with the file's other keys (demonstrator: racer needs the 16 inputs,
+            # which need a course): then it is not the inherited value, which is valid alone
+            continue
+        assert getattr(base, key) != getattr(changed, key), \
             "%s: %s repeats the value it inherits" % (name, key)
 
 

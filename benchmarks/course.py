@@ -133,25 +133,19 @@ def crash_sites(res):
     ("unseen": two or more ahead, or an earlier one). The gate is the one whose box, grown by
     the drone's half box, holds the final position (the nearest such), from ``run_episodes``'
     ``final_state``, ``gates_passed`` (= the target index) and ``courses``."""
-    import math
-
     import numpy as np
 
-    from gate_sim.core import spec
+    from gate_sim.core.course_rules import _drone_touches_gate
     from gate_sim.core.reward import GATE_CRASH
 
-    reach = spec.GATE_HALF_M + spec.DRONE_HALF_M + 1e-6
     out = dict.fromkeys(CRASH_SITES, 0)
     rows = np.flatnonzero(res["outcome"] == GATE_CRASH)
     for i in rows:
         course, p, target = res["courses"][i], res["final_state"][i], int(res["gates_passed"][i])
         best = None
         for j, g in enumerate(course.gates):
-            c, s_ = math.cos(g.yaw), math.sin(g.yaw)
-            dx, dy = p[0] - g.x, p[1] - g.y
-            local = np.abs([c * dx + s_ * dy, -s_ * dx + c * dy, p[2] - g.z])
-            if np.all(local <= reach):
-                d = float(np.hypot(dx, dy))
+            if _drone_touches_gate(p, g):
+                d = float(np.hypot(p[0] - g.x, p[1] - g.y))
                 if best is None or d < best[0]:
                     best = (d, j)
         j = None if best is None else best[1]

@@ -129,6 +129,7 @@ class TD3:
         self._polyak_src = list(self.critics.parameters()) + list(self.actor.parameters())
         self._polyak_dst = list(self.critics_targ.parameters()) \
             + list(self.actor_targ.parameters())
+        self._n_critic_polyak = len(list(self.critics.parameters()))  # critics first
         return list(self.critics.parameters())
 
     @classmethod
@@ -247,8 +248,8 @@ class TD3:
         out = {"critic_loss": float(critic_loss.detach()), "q1": float(qm[0]),
                "q2": float(qm[1])}
         if not actor:
-            with torch.no_grad():
-                n = len(self._polyak_dst) - len(list(self.actor.parameters()))
+            with torch.no_grad():  # the critics' part of the one foreach Polyak step
+                n = self._n_critic_polyak
                 torch._foreach_mul_(self._polyak_dst[:n], 1.0 - self.tau)
                 torch._foreach_add_(self._polyak_dst[:n], self._polyak_src[:n], alpha=self.tau)
             return out
@@ -277,9 +278,7 @@ class TD3:
         self.actor_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.actor_opt.step()
-        with torch.no_grad():
-            for dst, src in zip(self.actor_targ.parameters(), self.actor.parameters()):
-                dst.copy_(src)
+        polyak_update(self.actor_targ, self.actor, 1.0)
         return float(loss)
 
     def bc_loss(self, obs, pi, q_pi, expert, demo, out):

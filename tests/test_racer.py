@@ -77,8 +77,8 @@ def test_load_controller_racer():
 
 def test_flies_wide_courses_the_pd_does_not():
     """The racer's reason to exist: on the wide generator's random courses, at the trainer's
-    10 Hz decisions, it finishes far more than the chained PD (measured 66-68 % vs 5.6 % on 300+
-    courses; docs/course.md "The racer")."""
+    10 Hz decisions, it finishes far more than the chained PD (69.6 % vs 5.6 % on 1000
+    courses in docs/course.md's table, python -m benchmarks --course at d2f56d6)."""
     from gate_td3.rollouts import evaluate
 
     kw = dict(episodes=60, seed=3_000_003, action_repeat=5, task="random:5")

@@ -1,7 +1,7 @@
 # course: random 5-gate courses of the wide generator with the 16-input observation (issue 21;
 # docs/course.md, "Training"): `default`'s TD3 levers; the racer's demonstrations (it flies onto
-# each gate's axis, slows before sharp turns and clears the gate just passed: 66 % of wide random
-# courses where the chained PD finishes 6 %), cloned into the actor once they are in (5000
+# each gate's axis, slows before sharp turns and clears the gate just passed: 69.6 % of wide random
+# courses where the chained PD finishes 5.6 %, docs/course.md's table), cloned into the actor once they are in (5000
 # supervised steps, then 5000 critic-only updates), and an unfiltered behaviour cloning term that
 # keeps the actor near the racer while the critic learns, fading out over 200k decisions; 0.125
 # critic updates per decision (updates are the cost, fresh transitions nearly free); evaluations

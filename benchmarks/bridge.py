@@ -1,6 +1,6 @@
 """ROS training-bridge rows: steps/s through :class:`gate_td3.bridge_env.GateBridgeEnv` and
-:class:`gate_td3.backends.BridgeVecEnv` in lockstep mode with ``/use_sim_time`` and ``/clock``,
-as in ``sim_train.launch``, without learning (``steer`` policy, resets in the timed loop); and
+the ros backend's :class:`gate_td3.bridge_env.GateBridgeVecEnv` (one drone) in lockstep mode
+with ``/use_sim_time`` and ``/clock``, as in ``sim_train.launch``, without learning (``steer`` policy, resets in the timed loop); and
 drone-steps/s through :class:`gate_td3.bridge_env.GateBridgeVecEnv` over a 32-drone node on the
 per-drone topics (issue 22; the row starts that node, :class:`DronesNode`).
 
@@ -63,32 +63,32 @@ def bridge_env_rate(seconds):
 
 
 def bridge_vec_rate(seconds, repeat=5):
-    """BridgeVecEnv.step(actions, repeat) as the trainer calls it: simulator periods per second."""
+    """The ros backend's env on the one-drone node (``GateBridgeVecEnv(1)``), stepped as the
+    trainer steps it: simulator periods per second."""
     _need_node()
-    from gate_td3.backends import BridgeVecEnv
+    from gate_td3.bridge_env import GateBridgeVecEnv, node_params_kwargs
 
-    env = _bridge()
-    periods = [0]
-    env_step = env.step
+    env = GateBridgeVecEnv(1, node=NODE, **node_params_kwargs(NODE, 5.0))
+    rate = _vec_rate(env, seconds, repeat)
+    env.close()
+    return ("ROS bridge GateBridgeVecEnv.step (1 drone, repeat %d, as the trainer)" % repeat,
+            rate, "steps/s", "simulator periods (one command message each)")
 
-    def counted_step(action):
-        periods[0] += 1
-        return env_step(action)
 
-    env.step = counted_step
-    venv = BridgeVecEnv(env)
-    obs, _ = venv.reset(seed=0)
+def _vec_rate(env, seconds, repeat):
+    """Drone-steps per second of ``env.step(steer, repeat)`` (a GateBridgeVecEnv)."""
+    obs, _ = env.reset(seed=0)
     st = {"obs": obs}
 
     def step():
-        before = periods[0]
-        st["obs"] = venv.step(sim.steer_actions(st["obs"]), repeat)[0]
-        return periods[0] - before
+        before = int(env._length.sum())
+        st["obs"], _, _, _, info = env.step(sim.steer_actions(st["obs"]), repeat)
+        done = info.get("done_index")
+        # periods of the drones that ended are counted in info (their length starts again)
+        extra = 0 if done is None else int(info["episode_length"][done].sum())
+        return int(env._length.sum()) - before + extra
 
-    rate = table.time_loop(step, seconds, warmup=0.2)
-    venv.close()
-    return ("ROS bridge BridgeVecEnv.step (repeat %d, as the trainer)" % repeat, rate, "steps/s",
-            "simulator periods (one command message each)")
+    return table.time_loop(step, seconds, warmup=0.2)
 
 
 #: the many-drone row's node (beside the one-drone /gate_sim on the same master: its drones'
@@ -143,19 +143,8 @@ def bridge_drones_rate(seconds, drones=32, repeat=5, batched=False):
     with DronesNode(drones):
         env = GateBridgeVecEnv(drones, node=DRONES_NODE, batched=batched,
                                **node_params_kwargs(DRONES_NODE, 5.0))
-        obs, _ = env.reset(seed=0)
-        st = {"obs": obs, "periods": 0}
         n = env.num_envs
-
-        def step():
-            before = int(env._length.sum())
-            st["obs"], _, _, _, info = env.step(sim.steer_actions(st["obs"]), repeat)
-            done = info.get("done_index")
-            # periods of the drones that ended are counted in info (their length starts again)
-            extra = 0 if done is None else int(info["episode_length"][done].sum())
-            return int(env._length.sum()) - before + extra
-
-        rate = table.time_loop(step, seconds, warmup=0.2)
+        rate = _vec_rate(env, seconds, repeat)
         env.close()
     if batched:
         return ("ROS bridge GateBridgeVecEnv.step (%d drones, batched option, repeat %d)"

@@ -1,8 +1,6 @@
 """Training backends and the ROS-free parts of the ROS bridge (no master needed).
 
 * ``make_backend``: ``local`` is a VecGateFlight; an unknown name is a ValueError naming it.
-* ``BridgeVecEnv`` over a single env reproduces ``VecGateFlight(1)`` exactly (action repeat,
-  early stop at episode end, same-step autoreset, the info keys the trainer reads).
 * The gate_sim node's parameter validation and the message conversions.
 The topic-level behaviour (node, bridge, timeouts, training launch) is in tests/ros/*.test.
 """
@@ -15,8 +13,7 @@ from gate_sim.core import frames, spec
 from gate_sim.core.frames import GatePose
 from gate_sim.core.reward import OUTCOMES
 from gate_sim.envs.course_vec_env import VecGateFlight
-from gate_sim.envs.env import GateFlightEnv
-from gate_td3.backends import BridgeVecEnv, make_backend
+from gate_td3.backends import make_backend
 from gate_td3.config import make_config
 
 
@@ -41,64 +38,6 @@ def test_make_backend_unknown_name():
     cfg = make_config("default")
     with pytest.raises(ValueError, match="gazebo"):
         make_backend("gazebo", cfg)
-
-
-@pytest.mark.parametrize("stochastic", [False, True])
-@pytest.mark.parametrize("repeat", [1, 5])
-def test_bridge_vec_env_matches_vec_gate_flight(stochastic, repeat):
-    """Same seed and actions: the adapter over one env equals VecGateFlight(1), autoresets
-    included."""
-    overrides = {"max_episode_steps": 300}
-    venv = VecGateFlight(1, stochastic=stochastic, **overrides)
-    bvec = BridgeVecEnv(GateFlightEnv(stochastic=stochastic, **overrides))
-    o1, _ = venv.reset(seed=7)
-    o2, _ = bvec.reset(seed=7)
-    np.testing.assert_array_equal(o1, o2)
-    rng = np.random.default_rng(0)
-    ends = 0
-    outcomes = set()
-    for k in range(1500 // repeat):
-        # steer toward the gate with noise, so episodes end in different ways
-        a = np.clip(np.array([[0.6, -o1[0, 1], -2.0 * o1[0, 2], -1.5 * o1[0, 3]]])
-                    + rng.normal(0.0, 0.6, (1, 4)), -1.0, 1.0)
-        o1, r1, t1, u1, i1 = venv.step(a, repeat)
-        o2, r2, t2, u2, i2 = bvec.step(a, repeat)
-        np.testing.assert_array_equal(o1, o2)
-        np.testing.assert_allclose(r1, r2, rtol=0, atol=1e-12)
-        assert r2.shape == (1,) and o2.shape == (1, 8) and o2.dtype == np.float32
-        np.testing.assert_array_equal(t1, t2)
-        np.testing.assert_array_equal(u1, u2)
-        assert t2.dtype == bool and u2.dtype == bool
-        np.testing.assert_array_equal(i1["outcome"], i2["outcome"])
-        assert ("done_index" in i1) == ("done_index" in i2)
-        if "done_index" in i1:
-            ends += 1
-            outcomes.add(int(i2["outcome"][0]))
-            np.testing.assert_array_equal(i1["done_index"], i2["done_index"])
-            np.testing.assert_array_equal(i1["final_observation"], i2["final_observation"])
-            np.testing.assert_allclose(i1["episode_return"], i2["episode_return"], atol=1e-9)
-            np.testing.assert_array_equal(i1["episode_length"], i2["episode_length"])
-    assert ends >= 2, "the test should cover autoresets"
-
-
-def test_bridge_vec_env_checks_input():
-    bvec = BridgeVecEnv(GateFlightEnv())
-    with pytest.raises(RuntimeError, match="reset"):
-        bvec.step(np.zeros((1, 4)))
-    bvec.reset(seed=0)
-    with pytest.raises(ValueError, match="shape"):
-        bvec.step(np.zeros(4))
-    with pytest.raises(ValueError, match="finite"):
-        bvec.step(np.full((1, 4), np.nan))
-    with pytest.raises(ValueError, match="repeat"):
-        bvec.step(np.zeros((1, 4)), repeat=0)
-
-
-def test_bridge_vec_env_reset_with_state():
-    bvec = BridgeVecEnv(GateFlightEnv())
-    st = np.array([[-4.0, 0.5, 0.2, 0.1, 0.0, 0.0, 0.0, 0.0]])
-    obs, _ = bvec.reset(seed=0, options={"state": st})
-    np.testing.assert_allclose(obs, st.astype(np.float32))
 
 
 # -- gate_sim node parameters --------------------------------------------------------------------

@@ -8,8 +8,8 @@ through ROS):
 * a reset's ``course`` field: empty = the node's ~course, a name, random:N drawn from the seed,
   YAML text; the response carries the course's name, YAML and gates; a bad course is a
   ServiceException naming it;
-* BridgeVecEnv in course mode == a one-drone VecGateCourse (info target / gates_passed / passed,
-  same-step autoreset);
+* the one-drone GateBridgeVecEnv (the ros backend's) in course mode == a one-drone VecGateCourse
+  (info target / gates_passed / passed, same-step autoreset);
 * the single-gate node path is unchanged (outcome fields of the single gate).
 """
 import numpy as np
@@ -27,8 +27,7 @@ from gate_sim.core.course_file import load_course  # noqa: E402
 from gate_sim.core.sim_config import SimConfig  # noqa: E402
 from gate_sim.envs.course_env import GateCourseEnv  # noqa: E402
 from gate_sim.envs.course_vec_env import VecGateCourse  # noqa: E402
-from gate_td3.backends import BridgeVecEnv  # noqa: E402
-from gate_td3.bridge_env import course_period  # noqa: E402
+from gate_td3.bridge_env import GateBridgeVecEnv, course_period  # noqa: E402
 
 
 def pd(obs):
@@ -148,7 +147,9 @@ def test_bridge_vec_env_course_mode_equals_vec_gate_course(observation):
     """Deterministic fixed course: the trajectory does not depend on the seed."""
     cfg = SimConfig(stochastic=False)
     node, bridge = wire({}, "slalom", observation, cfg)
-    benv = BridgeVecEnv(bridge)
+    benv = GateBridgeVecEnv(1, connect=False, config=cfg, course="slalom",
+                            observation=observation)
+    benv.envs = [bridge]
     venv = VecGateCourse(1, course="slalom", observation=observation, config=cfg)
     assert benv.obs_dim == venv.obs_dim == len(bridge.obs_names)
     b_obs, _ = benv.reset(seed=0)

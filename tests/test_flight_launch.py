@@ -295,12 +295,14 @@ def test_gate_sim_reads_start_as_the_launch_file_set_it(start, old, expected):
 
 
 @pytest.mark.parametrize("args, node_drones, trainer_set", [
-    ([], 1, None), (["drones:=4"], 4, "num_envs=4"), (["drones:=32", "preset:=course"], 32,
-                                                      "num_envs=32"),
-    (["drones:=4", "backend:=local"], None, "num_envs=4")])
+    ([], 32, None), (["preset:=paper"], 1, None), (["preset:=course"], 32, None),
+    (["extra_args:=--set eval_episodes=20 --set num_envs=8"], 8, "num_envs=8"),
+    (["drones:=4"], 4, "num_envs=4"), (["drones:=32", "preset:=course"], 32, "num_envs=32"),
+    (["drones:=1"], 1, "num_envs=1"), (["drones:=4", "backend:=local"], None, "num_envs=4")])
 def test_sim_train_drones_reaches_the_node_and_the_trainer(args, node_drones, trainer_set):
     """Issue 22: drones:=N is the gate_sim node's ~drones and the trainer's --set num_envs=N;
-    empty (the default) is one drone on today's topics and the preset's num_envs."""
+    empty (the default) gives the node the trainer's num_envs (the preset's, or extra_args'
+    --set num_envs) and leaves the trainer's alone."""
     from gate_sim.ros.sim_params import read_params
     from gate_td3.cli_args import LAUNCH_PARAMS, OPTIONAL_LAUNCH_PARAMS, launch_train_argv
 
@@ -317,6 +319,12 @@ def test_sim_train_drones_reaches_the_node_and_the_trainer(args, node_drones, tr
         assert "/gate_sim" not in names(data)
     else:
         assert read_params(_getter(p, "/gate_sim/")).drones == node_drones
+
+
+def test_sim_train_with_a_bad_preset_stops_while_the_launch_is_read():
+    rc, data, err = load("sim_train.launch", ["preset:=nope"])
+    assert rc != 0 and data is None
+    assert "unknown preset 'nope'" in err and "num_envs" in err, err
 
 
 def test_flight_launch_sim_flies_one_drone_on_the_plain_topics():

@@ -55,15 +55,18 @@ class _NoSubscriber(Pub):
         return 0
 
 
-def wire_drones(params, drones, course=None, observation="gate", config=None, batched=False):
+def wire_drones(params, drones, course=None, observation="gate", config=None, batched=False,
+                send_config=False):
     """A lockstep node of ``drones`` drones and a GateBridgeVecEnv over them, talking through
     in-memory publishers (one per drone and topic, as the node's start() makes them; with
-    ``batched`` the bridge's batched option: ``~commands`` and ``~states``)."""
+    ``batched`` the bridge's batched option: ``~commands`` and ``~states``; with
+    ``send_config`` the bridge sends ``config`` with every reset, as the trainer's does)."""
     if drones == 1:  # the one-drone node, as today (parity_lib.wire)
         node, bridge = wire(params, course, observation, config)
-        vec = GateBridgeVecEnv(1, connect=False, config=bridge.config,
+        vec = GateBridgeVecEnv(1, connect=False, config=bridge.config, send_config=send_config,
                                **({} if course is None else
                                   {"course": course, "observation": observation}))
+        bridge.config_request = vec.envs[0].config_request
         vec.envs = [bridge]
         return node, vec
     rospy, PoseStamped, TwistStamped, EpisodeOutcome, ResetRequest_, ResetResponse = \
@@ -86,7 +89,7 @@ def wire_drones(params, drones, course=None, observation="gate", config=None, ba
     g = node.gate
     vec = GateBridgeVecEnv(drones, connect=False, gate_x=g.x, gate_y=g.y, gate_z=g.z,
                            gate_yaw=g.yaw, config=config or node.config, timeout_s=5.0,
-                           batched=batched, **kw)
+                           batched=batched, send_config=send_config, **kw)
     node._states_msg = Float64MultiArray()
     node._states_pub = Pub(vec._on_states) if batched else _NoSubscriber()
     if batched:
@@ -124,11 +127,11 @@ def policy(obs, rng, k):
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
-def local_twin(drones, course, observation, stochastic, seed):
+def local_twin(drones, course, observation, stochastic, seed, sim=None):
     """The local backend's vectorised env of the same task (gate_td3.backends.local_backend)
-    and its TrainConfig."""
+    and its TrainConfig (``sim``: its simulator overrides)."""
     cfg = TrainConfig(num_envs=drones, stochastic=stochastic, course=course or "",
-                      observation=observation if course else "gate", seed=seed)
+                      observation=observation if course else "gate", seed=seed, sim=sim or {})
     return local_backend(cfg), cfg
 
 
@@ -365,3 +368,90 @@ def test_a_drone_reset_cannot_switch_rules_a_reset_of_all_can():
     o_l, _ = local.reset(seed=4)
     np.testing.assert_allclose(obs, o_l, rtol=0, atol=1e-6)
     np.testing.assert_allclose(ros.world_state, local.world_state, rtol=0, atol=1e-9)
+
+
+#: a trainer's simulator model unlike the node's own (the robust preset's randomisation, and the
+#: plant mix with a fresh velocity estimate)
+TRAINER_SIM = {"tau_low_s": [0.175, 0.175, 0.04, 0.04], "tau_high_s": [0.9, 0.9, 0.26, 0.26],
+               "latency_steps_min": 0, "latency_steps_max": 3, "noise_scale": 1.5}
+MIX_SIM = {"plant_randomize": True, "plant_accel_limit_range": [[2.5, 6.0]] * 4,
+           "latency_steps_max": 2}
+
+
+@pytest.mark.parametrize("drones, course, sim", [
+    (1, None, TRAINER_SIM), (4, None, TRAINER_SIM), (4, "random:3", TRAINER_SIM),
+    (4, "random:3", MIX_SIM), (1, "slalom", MIX_SIM)])
+def test_the_trainers_sim_config_reaches_the_nodes_episodes(drones, course, sim):
+    """Issue 22 item 4: the bridge sends the trainer's model with every reset (the reset's
+    sim_config) and the node's episodes follow it: drone i is drone i of the local backend
+    with that model, though the node's own (~stochastic false, no latency) differs."""
+    from gate_td3.backends import sim_config
+
+    local, cfg = local_twin(drones, course, "gate", True, 5, sim)
+    params = {"stochastic": False, "seed": 7}
+    if course is None:
+        params.update(GATE)
+    node, ros = wire_drones(params, drones, course, "gate", config=sim_config(cfg),
+                            send_config=True)
+    assert not node.config.stochastic and node.config.latency_steps_max == 0
+    ends, _ = compare_with_local(ros, local, cfg.seed, 300, 3, lambda: _clear(node))
+    assert ends >= 1
+    flown = node._configs[node._config_key]
+    assert flown.to_dict() == sim_config(cfg).to_dict()
+    # the drawn response times and latencies are the trainer's, outside the node's own model
+    taus = ros.envs[0]._tau if drones == 1 else node.vec.tau
+    assert not np.allclose(taus, node.config.tau_nominal_s)
+
+
+def test_without_the_trainers_model_the_node_flies_its_own():
+    """The parity above can fail: a bridge that does not send its model (sim_config "") gets
+    the node's own, and drone 0 leaves the local backend's with the trainer's model."""
+    from gate_td3.backends import sim_config
+
+    local, cfg = local_twin(4, None, "gate", True, 5, TRAINER_SIM)
+    params = dict(GATE, stochastic=False, seed=7)
+    node, ros = wire_drones(params, 4, config=sim_config(cfg), send_config=False)
+    with pytest.raises(AssertionError):
+        compare_with_local(ros, local, cfg.seed, 50, 3, lambda: _clear(node))
+    assert node._config_key == ""
+
+
+def test_a_bad_sim_config_in_a_reset_is_refused_naming_it():
+    node, ros = wire_drones(dict(GATE, seed=7), 2)
+    req = ros.envs[0]._req_cls()
+    req.seed = 1
+    for text, words in [("{no_such_key: 1}", "no_such_key"), ("[1, 2]", "mapping"),
+                        ("{ts_s: 0.01}", "ts_s 0.01 s is not the node's 0.02 s"),
+                        ("{noise_scale: -1}", "noise_scale"), ("{a: [", "invalid YAML")]:
+        req.sim_config = text
+        with pytest.raises(rospy.ServiceException, match="sim_config.*" + words):
+            node._on_reset(req)
+        with pytest.raises(rospy.ServiceException, match="sim_config.*" + words):
+            node._on_reset_drone(1, req)
+    assert node._config_key == ""  # nothing changed
+    # a drone's reset cannot change the model the drones fly; a reset of all can
+    req.sim_config = "{tau_scale: 1.5}"
+    with pytest.raises(rospy.ServiceException, match="drone_1.*reset all drones"):
+        node._on_reset_drone(1, req)
+    node._on_reset(req)
+    assert node.vec.config.tau_scale == 1.5
+    node._on_reset_drone(1, req)
+    req.sim_config = ""
+    with pytest.raises(rospy.ServiceException, match="cannot change"):
+        node._on_reset_drone(0, req)
+
+
+def test_the_one_drone_bridge_checks_its_input():
+    """The ros backend's env on a one-drone node (GateBridgeVecEnv(1)): step before reset, a
+    bad action shape, non-finite actions and repeat < 1 are refused; a start state is kept."""
+    node, ros = wire_drones(dict(GATE, seed=7), 1)
+    with pytest.raises(RuntimeError, match="reset"):
+        ros.step(np.zeros((1, 4)))
+    st = np.array([[-4.0, 0.5, 0.2, 0.1, 0.0, 0.0, 0.0, 0.0]])
+    obs, _ = ros.reset(seed=0, options={"state": st})
+    np.testing.assert_allclose(obs, st.astype(np.float32), atol=1e-6)
+    for bad, words in [(np.zeros(4), "shape"), (np.full((1, 4), np.nan), "finite")]:
+        with pytest.raises(ValueError, match=words):
+            ros.step(bad)
+    with pytest.raises(ValueError, match="repeat"):
+        ros.step(np.zeros((1, 4)), repeat=0)

@@ -11,7 +11,10 @@ child process (rospy is initialised once per process; this module's own process 
   the bridge's BridgeTimeout names the drone and carries the node's report;
 * a killed node: the trainer names the drone it waited for, keeps a checkpoint, exits 4, and
   ``--resume`` goes on with a new node;
-* bad ``~drones`` (0, negative, not an integer, more than 64): the node exits 2 naming it.
+* bad ``~drones`` (0, negative, not an integer, more than 64): the node exits 2 naming it;
+* the trainer's simulator model reaches the node (the ros backend sends it with every reset):
+  drone i is drone i of the local backend with the trainer's model, not the node's own; a
+  model whose period (ts_s) is not the node's stops the backend before it starts, naming it.
 
 ``python tests/test_lockstep_drones_ros.py check|fault ...`` is the child's entry point.
 """
@@ -173,6 +176,27 @@ def _log(proc, deadline):
     return proc._seen
 
 
+@pytest.mark.parametrize("drones", [1, 4])
+def test_the_trainers_sim_config_reaches_the_node(master, drones):
+    """Issue 22 item 4: gate_td3.backends.make_backend("ros", cfg) with the robust preset's
+    randomisation on a node whose own model is deterministic."""
+    env, node = master
+    node("_drones:=%d" % drones, "_stochastic:=false", "_seed:=3", "_gate_x:=1.0",
+         "_gate_yaw:=0.4")
+    res = _child(env, "config", drones)
+    assert res["ends"] >= 1 and res["disagreements"] == 0, res
+    assert res["tau_outside_node_model"], res
+
+
+def test_a_model_the_node_cannot_fly_stops_the_backend_naming_it(master, tmp_path):
+    env, node = master
+    cfg = tmp_path / "ts.yaml"
+    cfg.write_text("ts_s: 0.01\n")
+    node("_sim_config:=%s" % cfg)
+    res = _child(env, "refused")
+    assert "ts_s 0.02 s" in res["error"] and "0.01 s" in res["error"], res
+
+
 @pytest.mark.parametrize("value, why", [("0", ">= 1"), ("-2", ">= 1"), ("abc", "integer"),
                                         ("65", "<= 64"), ("2.5", "integer")])
 def test_bad_drones_exit_2_with_the_reason(master, value, why):
@@ -186,9 +210,17 @@ def test_bad_drones_exit_2_with_the_reason(master, value, why):
 
 # -- the child process ------------------------------------------------------------------------
 def _connect(drones, **kw):
+    from gate_td3.bridge_env import GateBridgeVecEnv, node_params_kwargs
+
+    _wait_node()
+    return GateBridgeVecEnv(drones, timeout_s=kw.pop("timeout_s", 10.0),
+                            **node_params_kwargs("/gate_sim"), **kw)
+
+
+def _wait_node():
     import rospy
 
-    from gate_td3.bridge_env import GateBridgeVecEnv, ensure_ros_node, node_params_kwargs
+    from gate_td3.bridge_env import ensure_ros_node
 
     ensure_ros_node("drones_check")
     deadline = time.monotonic() + 30.0
@@ -198,8 +230,6 @@ def _connect(drones, **kw):
             break
         except rospy.ROSException:
             assert time.monotonic() < deadline, "no /gate_sim/reset"
-    return GateBridgeVecEnv(drones, timeout_s=kw.pop("timeout_s", 10.0),
-                            **node_params_kwargs("/gate_sim"), **kw)
 
 
 def _check(drones, course, observation, steps, repeat, batched=0):
@@ -223,6 +253,44 @@ def _check(drones, course, observation, steps, repeat, batched=0):
             "disagreements": disagreements}
 
 
+def _config(drones):
+    """make_backend("ros") with the robust preset's model against local_backend of the same."""
+    import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_lockstep_drones import TRAINER_SIM, compare_with_local
+
+    from gate_sim.core import spec
+    from gate_td3.backends import local_backend, make_backend
+    from gate_td3.config import TrainConfig
+
+    _wait_node()
+    cfg = TrainConfig(num_envs=drones, stochastic=True, seed=11, sim=TRAINER_SIM)
+    ros = make_backend("ros", cfg, timeout_s=10.0, batched=False)
+    envs = ros.envs
+    ends, _ = compare_with_local(ros, local_backend(cfg), cfg.seed, 200, 3)
+    # the last episodes' response times: the trainer's range, some outside the paper's
+    tau = np.array([e._tau for e in envs])
+    lo, hi = np.asarray(cfg.sim["tau_low_s"]), np.asarray(cfg.sim["tau_high_s"])
+    assert ((tau >= lo - 1e-12) & (tau <= hi + 1e-12)).all(), tau
+    out = ((tau < np.asarray(spec.TAU_LOW_S)) | (tau > np.asarray(spec.TAU_HIGH_S))).any()
+    disagreements = sum(e.disagreements for e in envs)
+    ros.close()
+    return {"ends": ends, "disagreements": disagreements, "tau_outside_node_model": bool(out)}
+
+
+def _refused():
+    from gate_td3.backends import make_backend
+    from gate_td3.config import TrainConfig
+
+    _wait_node()
+    try:
+        make_backend("ros", TrainConfig(num_envs=1), timeout_s=10.0, batched=False)
+    except ValueError as e:
+        return {"error": str(e)}
+    return {"error": ""}
+
+
 def _fault(drones):
     import numpy as np
 
@@ -243,6 +311,10 @@ if __name__ == "__main__":
     if what == "check":
         result = _check(int(rest[0]), rest[1], rest[2], int(rest[3]), int(rest[4]),
                         int(rest[5]))
+    elif what == "config":
+        result = _config(int(rest[0]))
+    elif what == "refused":
+        result = _refused()
     else:
         result = _fault(int(rest[0]))
     print(json.dumps(result))

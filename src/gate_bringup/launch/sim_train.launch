@@ -16,8 +16,11 @@
   from a seed of the trainer's generator, so runs are reproducible).
   drones:=N (1-64) flies N drones in the one lockstep gate_sim node, drone i's topics below
   /drone_i (/drone_3/mavros/setpoint_velocity/cmd_vel ...), and trains on all of them (the
-  bridge is a vectorised env as the local backend's: drone i seeded seed + i); empty: one drone
-  on the un-namespaced topics, as the flight.
+  bridge is a vectorised env as the local backend's: drone i seeded seed + i); empty (the
+  default): as many as the trainer's num_envs (the preset's, 32 for default / robust / course;
+  a config file or a set num_envs=N in extra_args count), which the trainer's print-config flag
+  gives the node's ~drones while the launch is read, before any node starts. One drone (drones:=1, or preset:=paper) flies the
+  un-namespaced topics, as the flight.
   rviz:=true adds the RViz view (rviz.launch: mocap pose and commanded velocity; the lockstep
   node publishes no markers), at the speed of training.
 
@@ -39,7 +42,7 @@
   <arg name="run_dir" default="" doc="output folder (empty: ~/.ros/gate_td3/TIMESTAMP, with a 'latest' link); --run-dir (the trainer's ~run_dir: gate_td3/cli_args.py launch_train_argv)"/>
   <arg name="extra_args" default="" doc="more trainer flags, e.g. --set key=value, --config FILE, --minutes M, split as a shell would (the trainer's ~extra_args: gate_td3/cli_args.py launch_train_argv)"/>
   <arg name="sim_config" default="" doc="gate_sim YAML of SimConfig keys for the node (ros) and the trainer's evaluation (empty: defaults); the node's ~sim_config and --sim-config (the trainer's ~sim_config: gate_td3/cli_args.py launch_train_argv)"/>
-  <arg name="drones" default="" doc="ros: drones the gate_sim node flies in lockstep, 1-64, each below /drone_&lt;i&gt; (N &gt; 1; empty: one, on the un-namespaced topics), the node's ~drones; both backends: the trainer's --set num_envs=N (the trainer's ~drones: gate_td3/cli_args.py launch_train_argv; empty: the preset's num_envs locally, the node's drones through ros)"/>
+  <arg name="drones" default="" doc="ros: drones the gate_sim node flies in lockstep, 1-64, each below /drone_&lt;i&gt; (N &gt; 1; one: on the un-namespaced topics), the node's ~drones; both backends: the trainer's --set num_envs=N (the trainer's ~drones: gate_td3/cli_args.py launch_train_argv); empty: the trainer's num_envs (the preset's) for both"/>
   <arg name="bridge_batch" default="false" doc="ros, drones &gt; 1: the bridge's batched option, all drones' commands in one /gate_sim/commands and their states in one /gate_sim/states message per period (the per-drone topics keep publishing; the trainer's ~bridge_batch: gate_td3/backends.py)"/>
   <arg name="bridge_timeout" default="" doc="ros backend: seconds to wait for the gate_sim node before failing (empty: 5 s, gate_td3/bridge_env.py DEFAULT_TIMEOUT_S; the trainer's ~bridge_timeout: gate_td3/backends.py)"/>
   <arg name="required" default="true" doc="end the launch when training ends (rostests set false to inspect the run folder)"/>
@@ -68,6 +71,10 @@
       <arg name="drones" value="$(arg drones)"/>
       <arg name="required" value="true"/>
     </include>
+    <!-- drones empty: the node flies the trainer's num_envs, which the trainer's own config code
+         resolves (preset, then extra_args' config flags) while the launch is read -->
+    <param if="$(eval drones == '')" name="gate_sim/drones" type="int"
+           command="$(find gate_td3)/nodes/train --print-config num_envs --preset $(arg preset) $(arg extra_args)"/>
   </group>
 
   <include if="$(arg rviz)" file="$(find gate_bringup)/launch/rviz.launch">

@@ -6,18 +6,14 @@ interface the trainer uses: ``local`` is a ``VecGateFlight`` of ``cfg.num_envs``
 process, or with ``cfg.course`` set a :class:`gate_sim.course_vec_env.VecGateCourse` (each drone
 on its own course; observation layout ``cfg.observation``: 8, 12 or 16 values; the single gate
 8 or 12, :class:`NextGateObs`); ``ros`` flies the gate_sim node's
-``~drones`` through its topics, configured from the node's parameters: one drone is a
-:class:`BridgeVecEnv` over one :class:`gate_td3.bridge_env.GateBridgeEnv`, N > 1 drones a
-:class:`gate_td3.bridge_env.GateBridgeVecEnv` (drone i seeded seed + i, as the local backend's).
+``~drones`` through its topics as one :class:`gate_td3.bridge_env.GateBridgeVecEnv` (drone i
+seeded seed + i, as the local backend's; one drone on the flight's un-namespaced names), the gate
+pose and body from the node's parameters and the simulator model the trainer's, sent with every
+reset.
 """
 from __future__ import annotations
 
-import numpy as np
-
-from gate_sim.core.episode import check_action
-from gate_sim.core.reward import NONE, episode_end
 from gate_sim.core.sim_config import SimConfig
-from gate_sim.envs.course_env import step_repeated
 
 BACKENDS = ("local", "ros")
 
@@ -25,71 +21,6 @@ BACKENDS = ("local", "ros")
 def sim_config(cfg):
     """The trainer's simulator config: ``cfg.sim`` overrides on ``SimConfig(stochastic=...)``."""
     return SimConfig.from_dict(cfg.sim, base=SimConfig(stochastic=cfg.stochastic))
-
-
-class BridgeVecEnv:
-    """One :class:`GateBridgeEnv` behind the :class:`VecGateFlight` interface (``num_envs`` = 1).
-
-    ``step(actions (1, 4), repeat)`` holds the action for ``repeat`` periods (one command message
-    each), stopping early when the episode ends; rewards add up over the held periods. A finished
-    episode is reset in the same call (``info["final_observation"]`` holds its last observation).
-
-    ``obs_dim`` is the env's (``obs_names``), ``info["outcome"]`` the codes of its
-    ``rules.outcome_names``. An env whose ``info`` has the course keys (a course-mode bridge,
-    ``env.course_source``) behaves like a one-drone :class:`gate_sim.course_vec_env.VecGateCourse`:
-    ``info`` also has ``target``, ``gates_passed`` (of the episode that ended, for a finished one)
-    and ``passed`` (gates passed in the call).
-    """
-
-    num_envs = 1
-
-    def __init__(self, env):
-        self.env = env
-        self.config = env.config
-        self.course_mode = getattr(env, "course_source", None) is not None
-        self.obs_dim = len(env.obs_names)
-        self._names = env.rules.outcome_names
-        self._needs_reset = True
-        self._return = 0.0
-        self._length = 0
-
-    def reset(self, seed=None, options=None):
-        state = (options or {}).get("state")
-        opts = None if state is None else {"state": np.asarray(state, dtype=np.float64).reshape(-1)}
-        obs, info = self.env.reset(seed=None if seed is None else int(seed), options=opts)
-        self._return, self._length = 0.0, 0
-        self._needs_reset = False
-        return obs[None, :].astype(np.float32), {}
-
-    def step(self, actions, repeat=1):
-        if self._needs_reset:
-            raise RuntimeError("call reset() before step()")
-        act = check_action(actions, 1)[0]
-        target0 = self.env.target
-        obs, total, term, trunc, info, periods = step_repeated(self.env, act, repeat)
-        self._length += periods
-        outcome = self._names.index(info["outcome"]) if term or trunc else NONE
-        self._return += total
-        obs = obs[None, :].astype(np.float32)
-        out = np.array([outcome], dtype=np.int8)
-        terminated, truncated = episode_end(out)
-        # VecGateCourse's course keys, where the env has them (the values of the episode that ended)
-        counts = {"target": info.get("target"), "gates_passed": info.get("gates_passed"),
-                  "passed": info.get("target", 0) - target0}
-        step_info, info = info, {"outcome": out}
-        info.update((k, np.array([v], dtype=np.int64)) for k, v in counts.items() if k in step_info)
-        if outcome != NONE:
-            info["final_observation"] = obs.copy()
-            info["episode_return"] = np.array([self._return])
-            info["episode_length"] = np.array([self._length], dtype=np.int64)
-            info["done_index"] = np.array([0])
-            first, _ = self.env.reset()
-            obs[0] = first
-            self._return, self._length = 0.0, 0
-        return obs, np.array([total]), terminated, truncated, info
-
-    def close(self):
-        self.env.close()
 
 
 def refuse_through_bridge(config, whose):
@@ -141,8 +72,9 @@ def _ros_backend(cfg, node=None, timeout_s=None, batched=None):
     from .bridge_env import (
         DEFAULT_NODE,
         DEFAULT_TIMEOUT_S,
-        GateBridgeEnv,
+        GateBridgeVecEnv,
         ensure_ros_node,
+        node_params_kwargs,
         wait_for_master,
     )
 
@@ -163,28 +95,20 @@ def _ros_backend(cfg, node=None, timeout_s=None, batched=None):
     if batched is None:  # the trainer node's ~bridge_batch (sim_train.launch sets it)
         batched = bridge_batch(rospy.get_param("~bridge_batch", ""))
     task = {"course": cfg.course, "observation": cfg.observation} if cfg.course else {}
-    if drones > 1:  # a many-drone node: the vectorised bridge over its namespaced drones
-        from .bridge_env import GateBridgeVecEnv, node_params_kwargs
-
-        env = GateBridgeVecEnv(drones, node=node, timeout_s=timeout_s, batched=batched,
-                               **node_params_kwargs(node, timeout_s), **task)
-    else:
-        env = GateBridgeEnv.from_node_params(node=node, timeout_s=timeout_s, **task)
+    # the trainer's simulator model reaches the node: every reset sends it (the reset's
+    # sim_config), so training flies the model the trainer evaluates on
     mine = sim_config(cfg)
     refuse_through_bridge(mine, "the trainer's")
-    refuse_through_bridge(env.config, "the gate_sim node's (~sim_config)")
-    if env.config.to_dict() != mine.to_dict():
-        diff = sorted(k for k, v in mine.to_dict().items() if env.config.to_dict()[k] != v)
-        try:
-            import rospy
-
-            rospy.logwarn("ros backend: the gate_sim node's simulator config differs from the "
-                          "trainer's in %s; training uses the node's, evaluation the trainer's "
-                          "(set the node's ~stochastic/~sim_config to match)", ", ".join(diff))
-        except Exception:
-            pass
-    venv = env if drones > 1 else BridgeVecEnv(env)
-    return single_gate_obs(venv, cfg)
+    kw = node_params_kwargs(node, timeout_s)
+    if kw["config"].ts_s != mine.ts_s:
+        raise ValueError(
+            "ros backend: the trainer's sim config sets ts_s %g s, the gate_sim node's clock runs "
+            "at %g s: the period cannot change per reset; give both the same (sim_train.launch "
+            "sim_config:=FILE)" % (mine.ts_s, kw["config"].ts_s))
+    kw.update(config=mine, send_config=True, **task)
+    # the vectorised bridge over the node's drones (namespaced; one: the flight's names)
+    env = GateBridgeVecEnv(drones, node=node, timeout_s=timeout_s, batched=batched, **kw)
+    return single_gate_obs(env, cfg)
 
 
 def node_drones(node):

@@ -150,8 +150,11 @@ class GateBridgeEnv(gym.Env):
         the node's ``~gate_*`` parameters (:meth:`from_node_params` reads them).
     :param body: VRPN body name; the pose topic is ``/vrpn_client_node/<body>/pose``.
     :param node: the gate_sim node's name (``<node>/reset``, ``<node>/outcome``).
-    :param config: :class:`SimConfig` of the node (bounds for the reward, ``max_episode_steps``,
-        ``stochastic`` for information); default ``SimConfig()``.
+    :param config: :class:`SimConfig` of the episodes (bounds for the reward,
+        ``max_episode_steps``); default ``SimConfig()``. With ``send_config`` every reset asks
+        the node to fly it (the reset's ``sim_config``); else it should be the node's own.
+    :param send_config: send ``config`` with every reset (the trainer does: its randomisation,
+        latency and noise reach the node's episodes); False: the node's own model.
     :param timeout_s: wall seconds to wait for the master, service, topic connections and each
         answer of the node before raising :class:`BridgeTimeout`.
     :param strict: raise :class:`OutcomeMismatch` when the node's outcome disagrees.
@@ -171,7 +174,7 @@ class GateBridgeEnv(gym.Env):
                  node=DEFAULT_NODE, config=None, timeout_s=DEFAULT_TIMEOUT_S, strict=False,
                  connect=True, frame_id=WORLD_FRAME, course=None, observation="gate",
                  progress_weight=course_rules.PROGRESS_WEIGHT_PER_M, ns="",
-                 per_drone_topics=True):
+                 per_drone_topics=True, send_config=False):
         #: the drone's namespace on a many-drone node (``drone_<i>``; "": the one drone's names)
         self.ns = str(ns)
         #: False: the many-drone bridge's batched option (no command, pose or velocity topic of
@@ -181,6 +184,9 @@ class GateBridgeEnv(gym.Env):
         self.body = str(body)
         self.node = "/" + str(node).strip("/")
         self.config = SimConfig() if config is None else config
+        #: the reset's ``sim_config`` field: this config as one line of YAML, or "" (the
+        #: node's own)
+        self.config_request = config_text(self.config) if send_config else ""
         self.timeout_s = float(timeout_s)
         if not self.timeout_s > 0:
             raise ValueError("timeout_s must be > 0, got %r" % (timeout_s,))
@@ -261,9 +267,11 @@ class GateBridgeEnv(gym.Env):
     @classmethod
     def from_node_params(cls, node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S, **kwargs):
         """A bridge configured like the running gate_sim node ``node``: gate pose, body and its
-        simulator config (``~stochastic``, ``~sim_config``), read from the parameter server."""
-        return cls(**node_params_kwargs(node, timeout_s), node=node, timeout_s=timeout_s,
-                   **kwargs)
+        simulator config (``~stochastic``, ``~sim_config``), read from the parameter server;
+        ``kwargs`` go over them."""
+        kw = node_params_kwargs(node, timeout_s)
+        kw.update(kwargs)
+        return cls(node=node, timeout_s=timeout_s, **kw)
 
     # -- ROS plumbing --------------------------------------------------------------------------
     def connect(self):
@@ -503,6 +511,7 @@ class GateBridgeEnv(gym.Env):
         req.use_state = state is not None
         req.state = (state if state is not None else np.zeros(spec.STATE_DIM)).tolist()
         req.course = self._course_request
+        req.sim_config = self.config_request
         mark = self._mark()
         try:
             resp = self._call_reset(req)
@@ -666,6 +675,15 @@ def world_state_of(pose_msg, twist_msg):
     s = np.empty(spec.STATE_DIM)
     s[0:3], s[3], s[4:7], s[7] = position, yaw, velocity, yaw_rate
     return s
+
+
+def config_text(config):
+    """``config`` (a SimConfig) as the reset's ``sim_config`` field: every key, one line of YAML
+    (``.inf`` where JSON has no word for it)."""
+    import yaml
+
+    return yaml.safe_dump(config.to_dict(), default_flow_style=True, sort_keys=True,
+                          width=float("inf")).strip()
 
 
 def node_params_kwargs(node=DEFAULT_NODE, timeout_s=DEFAULT_TIMEOUT_S):
@@ -839,6 +857,7 @@ class GateBridgeVecEnv:
         req.seed, req.use_state = int(seed), False
         req.state = np.zeros(spec.STATE_DIM).tolist()
         req.course = e0._course_request
+        req.sim_config = e0.config_request
         marks = [e._mark() for e in self.envs]
         self._call_all(req)
         if self.batched:  # the drones' resets that follow give their states

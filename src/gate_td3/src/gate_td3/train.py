@@ -54,6 +54,8 @@ def parse_args(argv=None):
     g.add_argument("--deterministic", dest="stochastic", action="store_false")
     p.add_argument("--minutes", type=float, default=0.0,
                    help="stop after this much wall time (0 = no limit)")
+    p.add_argument("--print-config", default="", metavar="KEY",
+                   help="print config key KEY of this command line (e.g. num_envs) and exit")
     p.add_argument("--from-params", action="store_true",
                    help="alone: build the command line from the node's private parameters "
                         "~%s (sim_train.launch)" % ", ~".join(LAUNCH_PARAMS))
@@ -94,27 +96,49 @@ def load_sim_overrides(path):
     return data
 
 
+def config_of(args):
+    """``(cfg, checkpoint, run folder)`` of the command line: a resume's saved config with
+    ``--set`` / ``--steps`` on top (its checkpoint and folder), else :func:`resolve_config`
+    (None, None)."""
+    if not args.resume:
+        return resolve_config(args), None, None
+    run_dir = os.path.abspath(os.path.expanduser(args.resume))
+    ck = load_checkpoint(run_dir)
+    try:
+        saved = ck["trainer"]["config"]
+        cfg = apply_overrides(TrainConfig(**{k: v for k, v in saved.items()}),
+                              _parse_sets(args.set))
+    except (KeyError, TypeError, AttributeError, ValueError) as e:
+        raise RunError("cannot resume %s: its config does not fit this version (%s)"
+                       % (run_dir, e))
+    if args.steps is not None:
+        cfg = cfg.replace(total_steps=args.steps)
+    return cfg, ck, run_dir
+
+
+def print_config(args):
+    """``--print-config KEY``: the value of config key KEY of this command line (sim_train.launch
+    sizes the gate_sim node with ``num_envs``); RunError for an unknown key."""
+    from dataclasses import fields
+
+    key = args.print_config
+    known = [f.name for f in fields(TrainConfig)]
+    if key not in known:
+        raise RunError("--print-config: unknown config key %r (known: %s)"
+                       % (key, ", ".join(known)))
+    print(getattr(config_of(args)[0], key))
+    return 0
+
+
 def run(args) -> int:
+    cfg, ck, run_dir = config_of(args)
     if args.resume:
-        run_dir = os.path.abspath(os.path.expanduser(args.resume))
-        ck = load_checkpoint(run_dir)
-        try:
-            saved = ck["trainer"]["config"]
-            cfg = apply_overrides(TrainConfig(**{k: v for k, v in saved.items()}),
-                                  _parse_sets(args.set))
-        except (KeyError, TypeError, AttributeError, ValueError) as e:
-            raise RunError("cannot resume %s: its config does not fit this version (%s)"
-                           % (run_dir, e))
-        if args.steps is not None:
-            cfg = cfg.replace(total_steps=args.steps)
         backend = ck.get("backend", args.backend)
         prepare_run_dir(run_dir)
     else:
-        cfg = resolve_config(args)
         backend = args.backend
         cfg.course_source()  # a bad course (CourseError, named) stops here: exit 2
         run_dir = prepare_run_dir(args.run_dir)
-        ck = None
     env = make_backend(backend, cfg)
     if env.num_envs != cfg.num_envs:  # ros: the drones of the gate_sim node (~drones)
         print("[train] ros backend flies the gate_sim node's %d drone%s (its ~drones; "
@@ -250,7 +274,7 @@ def main(argv=None):
         print("train: error: --from-params takes no other flags", file=sys.stderr)
         return 2
     try:
-        return run(args)
+        return print_config(args) if args.print_config else run(args)
     except (RunError, ValueError) as e:
         print("train: error: %s" % e, file=sys.stderr)
         return 2

@@ -16,6 +16,11 @@ the reset service and the outcome are the course frame's (the gate frame, or the
 ``~drones`` N > 1 (:class:`VecLockstepNode`): N drones in lockstep over one vectorised env, each
 with these topics in its namespace ``drone_<i>``; one drone (the default) is :class:`LockstepNode`
 on the names above.
+
+The simulator model of an episode is the node's own (``~stochastic``, ``~sim_config``), or the
+one its reset names (the ``sim_config`` field: SimConfig keys over the node's own; the trainer
+sends its own there on every reset, gate_td3.backends), so a bridge trains on the model it asks
+for.
 """
 from __future__ import annotations
 
@@ -30,6 +35,7 @@ from ..core import frames, spec
 from ..core.course_file import CourseError, course_from_dict, course_to_yaml
 from ..core.course_rules import COURSE_RULES, PAPER_RULES
 from ..core.course_source import parse_course_arg
+from ..core.sim_config import SimConfig
 from ..envs.course_env import GateCourseEnv
 from .interface import (
     CLOCK_TOPIC,
@@ -73,9 +79,12 @@ class LockstepNode:
         self.params = params
         self.gate = params.gate
         self.config = params.config
-        self._paper = parse_course_arg("paper", config=self.config)  # the single gate's course
-        self._envs = {}  # rules -> (GateCourseEnv, diagonal of the largest volume it allows, m)
+        self._papers = {}  # reset's sim_config text -> the single gate's course of that model
+        self._envs = {}  # (rules, sim_config text) -> (GateCourseEnv, diagonal of the largest
+        # volume it allows, m)
         self._sources = {}  # reset's course string -> CourseSource (parsed once)
+        self._configs = {"": self.config}  # reset's sim_config text -> SimConfig (parsed once)
+        self._config_key = ""  #: the sim_config text of the current episode(s) ("": the node's)
         self.env = None  #: the current episode's GateCourseEnv
         self._course = None  # the current episode's Course
         #: the pose of its frame in the world; whether the messages name it (not the single gate)
@@ -201,14 +210,53 @@ class LockstepNode:
             self._sources[text] = src
         return src
 
-    def _env_for(self, source, rules):
-        """The env of ``rules``, (re)made when ``source`` has a larger flight volume than it
-        allows."""
-        env, extent = self._envs.get(rules, (None, 0.0))
+    def sim_config_of(self, text):
+        """``(key, SimConfig)`` of a reset's ``sim_config`` field: "" is the node's own
+        (``~stochastic``, ``~sim_config``), else a YAML (or JSON) mapping of SimConfig keys laid
+        over it. :raises ValueError: a bad one (naming the key), or one whose ``ts_s`` is not
+        the node's (its clock's period)."""
+        key = (text or "").strip()
+        config = self._configs.get(key)
+        if config is None:
+            import yaml
+
+            try:
+                data = yaml.safe_load(key)
+            except yaml.YAMLError as e:
+                raise ValueError("invalid YAML: %s" % e)
+            if not isinstance(data, dict):
+                raise ValueError("expected a mapping of gate_sim config keys, got %r" % (data,))
+            try:
+                config = SimConfig.from_dict(data, base=self.config)
+            except TypeError as e:
+                raise ValueError(str(e))
+            if config.ts_s != self.config.ts_s:
+                raise ValueError("ts_s %g s is not the node's %g s (its clock's period: set the "
+                                 "node's ~sim_config)" % (config.ts_s, self.config.ts_s))
+            if len(self._configs) > 16:  # many different models: forget the old ones
+                self._configs = {"": self.config}
+                self._envs.clear()
+                self._papers.clear()
+                if hasattr(self, "_vecs"):
+                    self._vecs = {k: v for k, v in self._vecs.items() if k[1] == self._config_key}
+            self._configs[key] = config
+        return key, config
+
+    def paper_course(self, key):
+        """The single gate's course (the paper's) under the model of sim_config text ``key``."""
+        src = self._papers.get(key)
+        if src is None:
+            src = self._papers[key] = parse_course_arg("paper", config=self._configs[key])
+        return src
+
+    def _env_for(self, source, rules, key=""):
+        """The env of ``rules`` and the model of sim_config text ``key``, (re)made when
+        ``source`` has a larger flight volume than it allows."""
+        env, extent = self._envs.get((rules, key), (None, 0.0))
         if env is None or source.max_extent_m > extent + 1e-9:
-            env = GateCourseEnv(course=source, observation="gate", config=self.config,
+            env = GateCourseEnv(course=source, observation="gate", config=self._configs[key],
                                 rules=rules)
-            self._envs[rules] = (env, source.max_extent_m)
+            self._envs[(rules, key)] = (env, source.max_extent_m)
         return env
 
     def _yaml_of(self, course):
@@ -221,15 +269,17 @@ class LockstepNode:
         self._course_yaml[id(course)] = (course, text)
         return text
 
-    def _begin(self, seed, state, source=None):
+    def _begin(self, seed, state, source=None, key=""):
         """A new episode of course ``source`` (None: the single gate) from ``state`` (course
-        frame; None: the task's start)."""
+        frame; None: the task's start) on the model of sim_config text ``key``
+        (:meth:`sim_config_of`)."""
         # the single gate: the paper course in the gate frame, the gate pose its origin; a course:
         # in the world frame
         source, rules, self._origin, self._named = (
-            (self._paper, PAPER_RULES, self.gate, False) if source is None else
+            (self.paper_course(key), PAPER_RULES, self.gate, False) if source is None else
             (source, COURSE_RULES, frames.GatePose(), True))
-        self.env = env = self._env_for(source, rules)
+        self.env = env = self._env_for(source, rules, key)
+        self._config_key = key
         opts = {"course": source}
         if state is not None:
             opts["state"] = state
@@ -262,6 +312,14 @@ class LockstepNode:
                 self._publish_outcome(stamp, info)
                 return
         self._publish_state(stamp)
+
+    def _reset_config(self, req):
+        """The sim_config key of reset request ``req`` (ServiceException for a bad one; call
+        with the lock held)."""
+        try:
+            return self.sim_config_of(getattr(req, "sim_config", ""))[0]
+        except ValueError as e:
+            raise self._rospy.ServiceException("reset: sim_config: %s" % e)
 
     def _publish_outcome(self, stamp, info):
         m = self._outcome_cls()
@@ -307,7 +365,8 @@ class LockstepNode:
         except CourseError as e:
             raise self._rospy.ServiceException("reset: course %r: %s" % (req.course, e))
         with self._lock:
-            self._begin(seed, state, source)
+            key = self._reset_config(req)
+            self._begin(seed, state, source, key)
             out_state, tau = self._state.tolist(), self._tau.tolist()
             course, origin, named = self._course, self._origin, self._named
         gates = course.gate_array()  # in the world
@@ -347,7 +406,7 @@ class VecLockstepNode(LockstepNode):
         super().__init__(params)
         self.n = n = int(params.drones)
         self.namespaces = [drone_ns(i) for i in range(n)]
-        self._vecs = {}  # rules -> the vectorised env of those rules
+        self._vecs = {}  # (rules, sim_config text) -> the vectorised env of that task and model
         self.vec = None  #: the current VecGateCourse (the single gate: VecGateFlight)
         self._cmds = [(0.0, 0.0, 0.0, 0.0)] * n  # the period's world commands (floats)
         self._have = np.zeros(n, dtype=bool)
@@ -444,30 +503,33 @@ class VecLockstepNode(LockstepNode):
         self._started = False
 
     # -- episodes (call with the lock held) ------------------------------------------------------
-    def _vec_for(self, source):
-        """The vectorised env of the single gate (``source`` None) or of a course."""
+    def _vec_for(self, source, key=""):
+        """The vectorised env of the single gate (``source`` None) or of a course, on the model
+        of sim_config text ``key``."""
         from ..envs.course_vec_env import VecGateCourse, VecGateFlight
 
         rules = PAPER_RULES if source is None else COURSE_RULES
-        env = self._vecs.get(rules)
+        env = self._vecs.get((rules, key))
         if env is None:
-            env = (VecGateFlight(self.n, config=self.config, autoreset=False) if source is None
+            config = self._configs[key]
+            env = (VecGateFlight(self.n, config=config, autoreset=False) if source is None
                    else VecGateCourse(self.n, course=source, observation="gate",
-                                      config=self.config, autoreset=False))
-            self._vecs[rules] = env
+                                      config=config, autoreset=False))
+            self._vecs[(rules, key)] = env
         return env
 
-    def _task(self, source):
+    def _task(self, source, key=""):
         """``(course source, origin, named)`` of a reset's course (None: the single gate)."""
-        return ((self._paper, self.gate, False) if source is None else
+        return ((self.paper_course(key), self.gate, False) if source is None else
                 (source, frames.GatePose(), True))
 
-    def _begin_all(self, seed, state, source=None):
+    def _begin_all(self, seed, state, source=None, key=""):
         """New episodes for all drones (drone i seeded ``seed + i``; None: generators go on) of
         course ``source`` (None: the single gate), from ``state`` (course frame; None: the
-        task's start)."""
-        src, self._origin, self._named = self._task(source)
-        self.vec = env = self._vec_for(source)
+        task's start), on the model of sim_config text ``key``."""
+        src, self._origin, self._named = self._task(source, key)
+        self.vec = env = self._vec_for(source, key)
+        self._config_key = key
         opts = {"course": src}
         if state is not None:
             opts["state"] = np.tile(state, (self.n, 1))
@@ -476,16 +538,21 @@ class VecLockstepNode(LockstepNode):
         self._count, self._first_t, self._reported = 0, None, False
         self._publish_all(self._advance_clock())
 
-    def _begin_drone(self, i, seed, state, source):
+    def _begin_drone(self, i, seed, state, source, key=""):
         """A new episode for drone ``i`` (seed None: its generator goes on). :raises CourseError:
-        the course needs the other rules (single gate / course) than the drones fly now."""
+        the course needs the other rules (single gate / course) than the drones fly now, or
+        the sim_config text ``key`` names another model than theirs."""
         if (source is None) != (self.vec.rules is PAPER_RULES):
             raise CourseError("the drones fly %s: a reset of one drone cannot switch to %s; "
                               "reset all drones (%s/reset) with that course first"
                               % ("the single gate" if source is not None else "a course",
                                  "a course" if source is not None else "the single gate",
                                  self._rospy.get_name()))
-        src = self._task(source)[0]
+        if key != self._config_key:
+            raise CourseError("a reset of one drone cannot change the drones' simulator model "
+                              "(sim_config); reset all drones (%s/reset) with that sim_config "
+                              "first" % self._rospy.get_name())
+        src = self._task(source, key)[0]
         self.vec.reset_drones([i], seeds=[seed], course=src,
                               states=None if state is None else state[None, :])
         if self._have[i]:  # a command of the old episode: not this one's
@@ -701,14 +768,15 @@ class VecLockstepNode(LockstepNode):
     def _on_reset(self, req):
         seed, state, source = self._reset_request(req)
         with self._lock:
-            self._begin_all(seed, state, source)
+            self._begin_all(seed, state, source, self._reset_config(req))
             return self._response(0)
 
     def _on_reset_drone(self, i, req):
         seed, state, source = self._reset_request(req)
         with self._lock:
+            key = self._reset_config(req)
             try:
-                self._begin_drone(i, seed, state, source)
+                self._begin_drone(i, seed, state, source, key)
             except CourseError as e:
                 raise self._rospy.ServiceException("reset %s: %s" % (self.namespaces[i], e))
             return self._response(i)

@@ -1,6 +1,7 @@
 """ROS training-bridge rows: steps/s through :class:`gate_td3.bridge_env.GateBridgeEnv` and
 the ros backend's :class:`gate_td3.bridge_env.GateBridgeVecEnv` (one drone) in lockstep mode
-with ``/use_sim_time`` and ``/clock``, as in ``sim_train.launch``, without learning (``steer`` policy, resets in the timed loop); and
+with ``/use_sim_time`` and ``/clock``, as in ``sim_train.launch``, without learning (``steer``
+policy, resets in the timed loop); and
 drone-steps/s through :class:`gate_td3.bridge_env.GateBridgeVecEnv` over a 32-drone node on the
 per-drone topics (issue 22; the row starts that node, :class:`DronesNode`).
 
@@ -114,7 +115,8 @@ class DronesNode:
         deadline = time.monotonic() + self.timeout_s
         while True:
             try:
-                rospy.wait_for_service(DRONES_NODE + "/drone_%d/reset" % (self.drones - 1), 0.5)
+                last = "" if self.drones == 1 else "/drone_%d" % (self.drones - 1)
+                rospy.wait_for_service(DRONES_NODE + last + "/reset", 0.5)
                 return self
             except rospy.ROSException:
                 if time.monotonic() > deadline or self.proc.poll() is not None:

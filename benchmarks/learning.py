@@ -166,10 +166,14 @@ def tflite_inference(seconds):
 
 
 def time_to_policy(backend="local", target=0.95, max_minutes=15.0, seed=0, preset="default",
-                   eval_every_s=15.0, verbose=True):
-    """Train ``preset`` until evaluation success >= target over 1000 episodes.
+                   eval_every_s=5.0, verbose=True):
+    """Train ``preset`` until evaluation success >= target over 1000 episodes (an evaluation
+    every ``eval_every_s`` wall seconds). ``ros``: through a lockstep gate_sim node of the
+    preset's ``num_envs`` drones on the per-drone topics (:class:`benchmarks.bridge.DronesNode`,
+    as ``make train`` flies them).
 
-    :return: (wall seconds to first reach target or None, steps, last evaluation row).
+    :return: (wall seconds to first reach target or None, steps then (or at the end), last
+        evaluation row).
     """
     from gate_td3.backends import make_backend
     from gate_td3.config import make_config
@@ -177,10 +181,7 @@ def time_to_policy(backend="local", target=0.95, max_minutes=15.0, seed=0, prese
 
     overrides = dict(seed=seed, eval_every_s=eval_every_s, eval_episodes=1000,
                      target_success=target, stop_at_success=target)
-    if backend == "ros":
-        overrides["num_envs"] = 1
     cfg = make_config(preset, overrides=overrides)
-    env = make_backend(backend, cfg)
 
     def cb(tr, row):
         if verbose:
@@ -188,12 +189,21 @@ def time_to_policy(backend="local", target=0.95, max_minutes=15.0, seed=0, prese
                   % (row["wall_s"], row["steps"], row["updates"], row["eval_success_pct"],
                      row["eval_time_to_gate_mean_s"]), file=sys.stderr, flush=True)
 
-    tr = Trainer(cfg, env, callbacks=[cb])
-    deadline = time.monotonic() + 60.0 * max_minutes
-    tr.train(stop=lambda: time.monotonic() > deadline)
-    if hasattr(env, "close"):
+    def train(env):
+        tr = Trainer(cfg, env, callbacks=[cb])
+        deadline = time.monotonic() + 60.0 * max_minutes
+        tr.train(stop=lambda: time.monotonic() > deadline)
         env.close()
-    return tr.first_solved_s, tr.steps, (tr.history[-1] if tr.history else {})
+        solved = [r for r in tr.history if r["eval_success_pct"] >= 100.0 * target]
+        steps = solved[0]["steps"] if solved else tr.steps
+        return tr.first_solved_s, steps, (tr.history[-1] if tr.history else {})
+
+    if backend != "ros":
+        return train(make_backend(backend, cfg))
+    from .bridge import DRONES_NODE, DronesNode
+
+    with DronesNode(cfg.num_envs, stochastic=cfg.stochastic):
+        return train(make_backend("ros", cfg, node=DRONES_NODE, timeout_s=10.0, batched=False))
 
 
 def _ttp_row(backend, seed, max_minutes):
@@ -203,16 +213,18 @@ def _ttp_row(backend, seed, max_minutes):
                 import rosgraph
 
                 if not rosgraph.is_master_online():
-                    raise table.SkipRow("no ROS master (start sim_train.launch's gate_sim first)")
+                    raise table.SkipRow("no ROS master (python -m benchmarks starts one)")
             except ImportError:
                 raise table.SkipRow("rospy not installed")
         t, steps, last = time_to_policy(backend, seed=seed, max_minutes=max_minutes)
-        note = "seed %d, %d steps, time to gate %.2f s" % (
+        note = "seed %d, reached at %d steps, last eval: time to gate %.2f s" % (
             seed, steps, last.get("eval_time_to_gate_mean_s", float("nan")))
+        name = "time to 95%% success (%s backend%s)" % (
+            backend, ", the preset's drones on the per-drone topics" if backend == "ros" else "")
         if t is None:
-            return "time to 95%% success (%s backend)" % backend, float("nan"), "s", \
-                "not reached in %.0f min; " % max_minutes + note
-        return "time to 95%% success (%s backend)" % backend, t, "s", note
+            return name, float("nan"), "s", \
+                "not reached in %.0f min; " % max_minutes + note.replace("reached at", "after")
+        return name, t, "s", note
 
     return row
 

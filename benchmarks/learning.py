@@ -193,7 +193,8 @@ def time_to_policy(backend="local", target=0.95, max_minutes=15.0, seed=0, prese
         tr = Trainer(cfg, env, callbacks=[cb])
         deadline = time.monotonic() + 60.0 * max_minutes
         tr.train(stop=lambda: time.monotonic() > deadline)
-        env.close()
+        if hasattr(env, "close"):
+            env.close()
         solved = [r for r in tr.history if r["eval_success_pct"] >= 100.0 * target]
         steps = solved[0]["steps"] if solved else tr.steps
         return tr.first_solved_s, steps, (tr.history[-1] if tr.history else {})

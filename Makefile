@@ -6,7 +6,7 @@ ENV := source scripts/env.sh
 ARGS ?=
 PYTEST_ARGS ?=
 
-.PHONY: bootstrap train test bench clean
+.PHONY: bootstrap train test bench results clean
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -41,6 +41,14 @@ test: bootstrap
 # ARGS=--train the time for the default preset to reach 95 % success.
 bench: bootstrap
 	@$(ENV); cd "$(CURDIR)"; echo "+ python -m benchmarks $(ARGS)"; python -m benchmarks $(ARGS)
+
+# Every figure the README quotes, measured again and written to docs/results.md with the commit,
+# date and CPU (benchmarks/results.py; about an hour on 2 cores). QUICK=1: a short run of every
+# step (under 10 minutes) into docs/results_quick.md.
+QUICK ?=
+results: bootstrap
+	@$(ENV); cd "$(CURDIR)"; echo "+ python -m benchmarks --results $(if $(QUICK),--quick) $(ARGS)"; \
+	python -m benchmarks --results $(if $(QUICK),--quick) $(ARGS)
 
 # Build outputs and caches; the venvs stay (delete .venv by hand to rebuild it).
 clean:

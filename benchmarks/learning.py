@@ -166,11 +166,11 @@ def tflite_inference(seconds):
 
 
 def time_to_policy(backend="local", target=0.95, max_minutes=15.0, seed=0, preset="default",
-                   eval_every_s=5.0, verbose=True):
+                   eval_every_s=5.0, verbose=True, batched=False):
     """Train ``preset`` until evaluation success >= target over 1000 episodes (an evaluation
     every ``eval_every_s`` wall seconds). ``ros``: through a lockstep gate_sim node of the
     preset's ``num_envs`` drones on the per-drone topics (:class:`benchmarks.bridge.DronesNode`,
-    as ``make train`` flies them).
+    as ``make train`` flies them), or with ``batched`` the bridge's batched option.
 
     :return: (wall seconds to first reach target or None, steps then (or at the end), last
         evaluation row).
@@ -204,10 +204,11 @@ def time_to_policy(backend="local", target=0.95, max_minutes=15.0, seed=0, prese
     from .bridge import DRONES_NODE, DronesNode
 
     with DronesNode(cfg.num_envs, stochastic=cfg.stochastic):
-        return train(make_backend("ros", cfg, node=DRONES_NODE, timeout_s=10.0, batched=False))
+        return train(make_backend("ros", cfg, node=DRONES_NODE, timeout_s=10.0,
+                                  batched=batched))
 
 
-def _ttp_row(backend, seed, max_minutes):
+def _ttp_row(backend, seed, max_minutes, batched=False):
     def row(seconds):
         if backend == "ros":
             try:
@@ -217,11 +218,15 @@ def _ttp_row(backend, seed, max_minutes):
                     raise table.SkipRow("no ROS master (python -m benchmarks starts one)")
             except ImportError:
                 raise table.SkipRow("rospy not installed")
-        t, steps, last = time_to_policy(backend, seed=seed, max_minutes=max_minutes)
+        t, steps, last = time_to_policy(backend, seed=seed, max_minutes=max_minutes,
+                                        batched=batched)
         note = "seed %d, reached at %d steps, last eval: time to gate %.2f s" % (
             seed, steps, last.get("eval_time_to_gate_mean_s", float("nan")))
-        name = "time to 95%% success (%s backend%s)" % (
-            backend, ", the preset's drones on the per-drone topics" if backend == "ros" else "")
+        name = "time to 95%% success (%s backend%s)" % (backend, "" if backend != "ros" else
+                                                        ", the preset's drones, batched option"
+                                                        if batched else
+                                                        ", the preset's drones on the per-drone "
+                                                        "topics")
         if t is None:
             return name, float("nan"), "s", \
                 "not reached in %.0f min; " % max_minutes + note.replace("reached at", "after")
@@ -253,3 +258,5 @@ def register_train_rows(train=False, train_ros=False, seeds=(0,), max_minutes=15
         if train_ros:
             table.register(_ttp_row("ros", s, max_minutes), name="time to policy ros",
                            group="train")
+            table.register(_ttp_row("ros", s, max_minutes, batched=True),
+                           name="time to policy ros batched", group="train")

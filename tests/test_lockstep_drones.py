@@ -455,3 +455,27 @@ def test_the_one_drone_bridge_checks_its_input():
             ros.step(bad)
     with pytest.raises(ValueError, match="repeat"):
         ros.step(np.zeros((1, 4)), repeat=0)
+
+
+@pytest.mark.parametrize("drones", [1, 3])
+def test_many_models_are_forgotten_but_the_current_one_flies_on(drones):
+    """The node parses each reset's sim_config once and keeps at most 17; past that it forgets
+    all but its own and the current one. A bridge's model reaches it as before."""
+    from gate_sim.core.sim_config import SimConfig
+
+    mine = SimConfig(stochastic=True, tau_scale=1.3)
+    node, ros = wire_drones(dict(GATE, seed=7), drones, config=mine, send_config=True)
+    req = ros.envs[0]._req_cls()
+    for k in range(20):
+        req.seed, req.sim_config = k, "{tau_scale: %g}" % (1.0 + 0.01 * k)
+        node._on_reset(req)
+        assert len(node._configs) <= 17
+        assert node._configs[node._config_key].tau_scale == pytest.approx(1.0 + 0.01 * k)
+    req.sim_config = "{course: 1}"  # not a key: refused, the current model kept
+    with pytest.raises(rospy.ServiceException, match="course"):
+        node._on_reset(req)
+    assert node._configs[node._config_key].tau_scale == pytest.approx(1.19)
+    ros.reset(seed=0)
+    ros.step(np.zeros((drones, 4), np.float32), 3)
+    assert node._configs[node._config_key].to_dict() == mine.to_dict()
+    assert len(node._configs) <= 17

@@ -301,6 +301,9 @@ def test_nan_loss_stops_and_keeps_last_good_files(tmp_path, monkeypatch):
     (["--set", "batch_size"], "KEY=VALUE"),
     (["--set", "gamma=0"], "gamma"),
     (["--set", "actor_lr=-1"], "actor_lr"),
+    (["--set", "actor_hidden=[64]"], "actor_hidden"),
+    (["--set", "critic_hidden=[64, 0]"], "critic_hidden"),
+    (["--set", "critic_hidden=64"], "critic_hidden"),
 ])
 def test_bad_config_exit_2(tmp_path, extra, needle):
     d = tmp_path / "run"
@@ -440,3 +443,38 @@ def test_from_params_builds_the_command_line_and_needs_every_param(monkeypatch, 
     assert "~seed, ~course not set" in capsys.readouterr().err
     assert train.main(["--from-params", "--seed", "1"]) == 2
     assert "--from-params takes no other flags" in capsys.readouterr().err
+
+
+def test_smaller_networks_train_export_resume_and_load(tmp_path):
+    """Issue 23's lever: actor_hidden / critic_hidden set the layer widths; the exported actor
+    (TFLite and actor.pt) has them, loaders read them off the weights, a resume keeps them."""
+    from gate_td3.torch_policy import load_controller
+
+    d = tmp_path / "run"
+    small = ["--set", "actor_hidden=[64, 32]", "--set", "critic_hidden=[48, 48]"]
+    rc, out, err = run_main(smoke_flags(d) + small)
+    assert rc == 0, err
+    ck = load_checkpoint(str(d))
+    assert tuple(ck["trainer"]["agent"]["actor"]["l1.weight"].shape) == (64, 8)
+    assert tuple(ck["trainer"]["agent"]["actor"]["l2.weight"].shape) == (32, 64)
+    assert ck["trainer"]["config"]["critic_hidden"] == [48, 48]
+    obs = np.zeros((3, 8), np.float32)
+    obs[:, 0] = -4.0
+    pt = load_controller(str(d / "actor.pt"))
+    lite = load_controller(str(d / "actor.tflite"))
+    np.testing.assert_allclose(pt.act_batch(obs), lite.act_batch(obs), atol=1e-4)
+    rc, out, err = run_main(["--resume", str(d), "--steps", "400"])
+    assert rc == 0, err
+    assert load_checkpoint(str(d))["trainer"]["config"]["actor_hidden"] == [64, 32]
+
+
+@pytest.mark.parametrize("argv, printed", [
+    ([], "32"), (["--preset", "paper"], "1"), (["--set", "num_envs=8"], "8"),
+    (["--preset", "course", "--print-config", "observation"], "gate+next+passed")])
+def test_print_config_prints_one_resolved_key(argv, printed):
+    """``train --print-config KEY`` (sim_train.launch sizes the gate_sim node with num_envs)."""
+    rc, out, err = run_main((["--print-config", "num_envs"] if "--print-config" not in argv
+                             else []) + argv)
+    assert rc == 0 and out.strip() == printed, (out, err)
+    rc, out, err = run_main(["--print-config", "nope"])
+    assert rc == 2 and "unknown config key 'nope'" in err

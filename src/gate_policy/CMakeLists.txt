@@ -36,7 +36,7 @@ if(CATKIN_ENABLE_TESTING)
   )
 endif()
 
-foreach(dir config launch)
+foreach(dir config launch actors)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir})
     install(DIRECTORY ${dir} DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
   endif()

@@ -126,6 +126,10 @@ class TrainConfig:
     #: which ``import gate_td3`` sets; 1.2-1.5x faster than 1 thread on a quiet machine and about
     #: as fast with other busy processes (docs/training.md, "Threads")
     torch_threads: int = 2
+    #: widths of the actor's two hidden layers (the exported network; the paper's 400-300) and
+    #: of each critic's: smaller layers make an update cheaper (issue 23's lever)
+    actor_hidden: List[int] = field(default_factory=lambda: [400, 300])
+    critic_hidden: List[int] = field(default_factory=lambda: [400, 300])
     #: layer norm (learned gain and bias) on both critics' hidden layers, before each ReLU
     #: (gate_td3.networks.Critic); the actor, and so the exported model, is unchanged
     critic_layer_norm: bool = False
@@ -182,6 +186,13 @@ class TrainConfig:
             raise ValueError("snapshot_minutes must be a list of minutes > 0, got %r"
                              % (self.snapshot_minutes,))
         self.snapshot_minutes = [float(m) for m in self.snapshot_minutes]
+        for n in ("actor_hidden", "critic_hidden"):
+            v = getattr(self, n)
+            if not isinstance(v, (list, tuple)) or len(v) != 2 or not all(
+                    isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in v):
+                raise ValueError("%s must be two layer widths > 0, e.g. [400, 300], got %r"
+                                 % (n, v))
+            setattr(self, n, [int(w) for w in v])
         if not isinstance(self.sim, dict):
             raise ValueError("sim must be a mapping of gate_sim config keys")
         from gate_sim.core.course_obs import OBS_LAYOUTS

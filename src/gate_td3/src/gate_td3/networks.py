@@ -2,7 +2,9 @@
 
 Actor 8-400-300-4 (ReLU, tanh output): the deployment contract, raw float32 [1, 8] gate-frame
 observation (SI units) in, [1, 4] normalised action out (before :func:`gate_sim.spec.scale_action`).
-Critics (s, a)-400-300-1, optionally with layer norm after each hidden layer (``layer_norm``,
+Critics (s, a)-400-300-1. The hidden widths are the paper's by default (:data:`HIDDEN`;
+``TrainConfig.actor_hidden`` / ``critic_hidden`` change them; a loaded actor's are read off its
+weights). Critics optionally with layer norm after each hidden layer (``layer_norm``,
 ``TrainConfig.critic_layer_norm``; Ba et al. 2016, as in DroQ's critics; the actor never has
 it). Glorot-normal weights, zero biases; the actor's output layer from U[-1e-3, 1e-3].
 A fixed affine layer inside the networks scales the raw observation.

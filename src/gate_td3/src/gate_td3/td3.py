@@ -32,7 +32,15 @@ from gate_sim.core import spec
 
 from .buffers import ReplayBatch, as_replay_batch
 from .config import check_update_impl
-from .networks import Actor, Critic, TwinCritic, check_obs_dim, critic_params, to_stacked
+from .networks import (
+    HIDDEN,
+    Actor,
+    Critic,
+    TwinCritic,
+    check_obs_dim,
+    critic_params,
+    to_stacked,
+)
 
 #: names that moved out of this module in issue 18: name -> new module
 _MOVED = {"ReplayBuffer": "gate_td3.buffers", "NStepWindow": "gate_td3.buffers",
@@ -80,6 +88,8 @@ class TD3:
         warns and runs it too (the plain reference is ``tests/td3_oracle.py``).
     :param bf16: opt-in bfloat16 autocast of the update's matmuls (not the same maths).
     :param critic_layer_norm: layer norm on the critics' hidden layers (the actor is unchanged).
+    :param actor_hidden, critic_hidden: the two hidden layers' widths of the actor and of each
+        critic (default the paper's 400, 300).
     """
 
     #: the update's implementation, written to checkpoints for information
@@ -89,7 +99,8 @@ class TD3:
 
     def __init__(self, actor_lr, critic_lr, gamma, polyak_tau, policy_delay=2, target_noise=0.2,
                  target_noise_clip=0.5, grad_clip=0.0, bc_weight=0.0, obs_dim=spec.STATE_DIM,
-                 update_impl=None, bf16=False, critic_layer_norm=False):
+                 update_impl=None, bf16=False, critic_layer_norm=False, actor_hidden=HIDDEN,
+                 critic_hidden=HIDDEN):
         if update_impl is not None:
             check_update_impl(update_impl)
         self.obs_dim = check_obs_dim(obs_dim)
@@ -99,10 +110,12 @@ class TD3:
                           "emulated and an update is ~10x slower than float32 (docs/training.md, "
                           "'Fast updates')", RuntimeWarning, stacklevel=2)
         # this construction order gives the initial weights (the same as the plain reference's)
-        self.actor = Actor(self.obs_dim)
+        self.actor = Actor(self.obs_dim, hidden=tuple(actor_hidden))
         self.critic_layer_norm = bool(critic_layer_norm)
-        critic1 = Critic(self.obs_dim, layer_norm=self.critic_layer_norm)
-        critic2 = Critic(self.obs_dim, layer_norm=self.critic_layer_norm)
+        critic1 = Critic(self.obs_dim, hidden=tuple(critic_hidden),
+                         layer_norm=self.critic_layer_norm)
+        critic2 = Critic(self.obs_dim, hidden=tuple(critic_hidden),
+                         layer_norm=self.critic_layer_norm)
         self.actor_targ = copy.deepcopy(self.actor)
         self.actor_targ.requires_grad_(False)
         online_critic_params = self._init_critics(critic1, critic2)
@@ -141,7 +154,9 @@ class TD3:
         return cls(cfg.actor_lr, cfg.critic_lr, cfg.gamma, cfg.polyak_tau, cfg.policy_delay,
                    cfg.target_noise, cfg.target_noise_clip, cfg.grad_clip, cfg.bc_weight,
                    obs_dim=obs_dim, bf16=getattr(cfg, "update_bf16", False),
-                   critic_layer_norm=getattr(cfg, "critic_layer_norm", False))
+                   critic_layer_norm=getattr(cfg, "critic_layer_norm", False),
+                   actor_hidden=getattr(cfg, "actor_hidden", HIDDEN),
+                   critic_hidden=getattr(cfg, "critic_hidden", HIDDEN))
 
     def set_lrs(self, actor_lr, critic_lr):
         """Set the Adam learning rates of the actor and of both critics (the trainer's schedule

@@ -81,7 +81,7 @@ def load_torch(path, label=None, action_repeat=None):
     """
     import torch
 
-    from .networks import OBS_DIMS, Actor, check_obs_dim
+    from .networks import HIDDEN, OBS_DIMS, Actor, check_obs_dim
 
     if not os.path.isfile(path):
         raise PolicyLoadError("policy file not found: %s" % path)
@@ -97,16 +97,20 @@ def load_torch(path, label=None, action_repeat=None):
     if not isinstance(state, dict):
         raise PolicyLoadError("%s does not hold an Actor state_dict (got %s)"
                               % (path, type(state).__name__))
-    weight = state.get("l1.weight")
+    weight, weight2 = state.get("l1.weight"), state.get("l2.weight")
     if obs_dim is None and hasattr(weight, "shape") and len(weight.shape) == 2:
         obs_dim = int(weight.shape[1])
+    hidden = HIDDEN  # the layer widths read off the weights (TrainConfig.actor_hidden)
+    if all(hasattr(w, "shape") and len(w.shape) == 2 for w in (weight, weight2)):
+        hidden = (int(weight.shape[0]), int(weight2.shape[0]))
     try:
-        actor = Actor(check_obs_dim(spec.STATE_DIM if obs_dim is None else obs_dim))
+        actor = Actor(check_obs_dim(spec.STATE_DIM if obs_dim is None else obs_dim),
+                      hidden=hidden)
         actor.load_state_dict(state)
     except (RuntimeError, KeyError, TypeError, ValueError) as e:
-        raise PolicyLoadError("%s is not an %s-400-300-4 Actor state_dict: %s"
+        raise PolicyLoadError("%s is not an %s-%d-%d-4 Actor state_dict: %s"
                               % (path, obs_dim if obs_dim in OBS_DIMS else spec.STATE_DIM,
-                                 str(e).splitlines()[0]))
+                                 hidden[0], hidden[1], str(e).splitlines()[0]))
     actor.eval()
     if action_repeat is None:
         try:

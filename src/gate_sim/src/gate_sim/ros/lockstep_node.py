@@ -233,12 +233,13 @@ class LockstepNode:
             if config.ts_s != self.config.ts_s:
                 raise ValueError("ts_s %g s is not the node's %g s (its clock's period: set the "
                                  "node's ~sim_config)" % (config.ts_s, self.config.ts_s))
-            if len(self._configs) > 16:  # many different models: forget the old ones
-                self._configs = {"": self.config}
-                self._envs.clear()
-                self._papers.clear()
+            if len(self._configs) > 16:  # many different models: forget all but the current
+                cur = self._config_key
+                self._configs = {k: v for k, v in self._configs.items() if k in ("", cur)}
+                self._envs = {k: v for k, v in self._envs.items() if k[1] == cur}
+                self._papers = {k: v for k, v in self._papers.items() if k == cur}
                 if hasattr(self, "_vecs"):
-                    self._vecs = {k: v for k, v in self._vecs.items() if k[1] == self._config_key}
+                    self._vecs = {k: v for k, v in self._vecs.items() if k[1] == cur}
             self._configs[key] = config
         return key, config
 

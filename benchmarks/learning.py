@@ -166,9 +166,11 @@ def tflite_inference(seconds):
 
 
 def time_to_policy(backend="local", target=0.95, max_minutes=15.0, seed=0, preset="default",
-                   eval_every_s=5.0, verbose=True, batched=False):
+                   eval_every_steps=3200, verbose=True, batched=False):
     """Train ``preset`` until evaluation success >= target over 1000 episodes (an evaluation
-    every ``eval_every_s`` wall seconds). ``ros``: through a lockstep gate_sim node of the
+    every ``eval_every_steps`` simulator periods: 20 decisions of 32 drones, about every 2 s
+    once learning runs locally, so the interval does not set the figure, and the same steps
+    whatever the backend's speed). ``ros``: through a lockstep gate_sim node of the
     preset's ``num_envs`` drones on the per-drone topics (:class:`benchmarks.bridge.DronesNode`,
     as ``make train`` flies them), or with ``batched`` the bridge's batched option.
 
@@ -179,7 +181,7 @@ def time_to_policy(backend="local", target=0.95, max_minutes=15.0, seed=0, prese
     from gate_td3.config import make_config
     from gate_td3.trainer import Trainer
 
-    overrides = dict(seed=seed, eval_every_s=eval_every_s, eval_episodes=1000,
+    overrides = dict(seed=seed, eval_every_steps=eval_every_steps, eval_episodes=1000,
                      target_success=target, stop_at_success=target)
     cfg = make_config(preset, overrides=overrides)
 

@@ -111,7 +111,8 @@ def steps(quick, work):
          [py, "-m", "benchmarks"] + (["--quick"] if quick else []),
          table_lines, "single env, vectorised env, TD3 update, bridge and node latency rows"),
         ("`default` to 95 %, locally and through ROS (the preset's 32 drones on the per-drone "
-         "topics), evaluated every 5 s on 1000 episodes",
+         "topics, and with the bridge's batched option), evaluated on 1000 episodes every 3,200 "
+         "steps",
          [py, "-m", "benchmarks", "--train", "--train-ros", "--seeds"] + seeds
          + ["--only", "time to policy", "--max-minutes", "3" if quick else "6"],
          table_lines, "time to 95 %, local and through ROS"),

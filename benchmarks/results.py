@@ -6,8 +6,8 @@ shown as it comes and kept. ``docs/results.md`` opens with the commit, the date,
 and flags, the core count and the load average, then gives each command, its wall time, its
 output and the figures read from it. A step that fails is reported with its exit status and the
 others still run; the exit status is then 1. ``--quick`` runs every step at a small size (fewer
-seeds, shorter runs, fewer episodes; under 10 minutes on 2 cores) and writes
-``docs/results_quick.md`` unless ``--out`` says otherwise.
+seeds, shorter runs, fewer episodes; 5 minutes on 2 cores) and writes ``docs/results_quick.md``
+(not committed: .gitignore) unless ``--out`` says otherwise.
 """
 from __future__ import annotations
 
@@ -169,8 +169,9 @@ def write(path, quick, info, results, total_s):
         "",
     ]
     for k, (title, argv, rc, text, secs, figures, quoted) in enumerate(results, 1):
-        cmd = " ".join(shlex.quote(os.path.relpath(a, REPO) if a.startswith(REPO) else a)
-                       for a in argv).replace(shlex.quote(sys.executable), "python")
+        cmd = " ".join(shlex.quote("python" if a == sys.executable else
+                                   os.path.relpath(a, REPO) if a.startswith(REPO) else a)
+                       for a in argv)
         lines += ["## %d. %s" % (k, title), "",
                   "`%s` — %.0f s, exit status %d. README: %s." % (cmd, secs, rc, quoted), ""]
         if figures:

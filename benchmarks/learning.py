@@ -16,10 +16,11 @@ import torch
 from . import table
 
 
-def td3_update_rate(seconds, bf16=False, threads=None, batch_size=256):
-    """Critic updates/s (actor and targets every 2nd) on random data, paper networks, with
-    ``threads`` torch threads (default: the trainer's ``TrainConfig.torch_threads``). The row
-    names keep "fused" (the one update since issue 18) so that tables before and after compare."""
+def td3_update_rate(seconds, bf16=False, threads=None, batch_size=256, hidden=(400, 300)):
+    """Critic updates/s (actor and targets every 2nd) on random data, ``hidden`` layer widths
+    (default the paper's networks), with ``threads`` torch threads (default: the trainer's
+    ``TrainConfig.torch_threads``). The row names keep "fused" (the one update since issue 18)
+    so that tables before and after compare."""
     from gate_td3.buffers import ReplayBuffer
     from gate_td3.config import TrainConfig
     from gate_td3.td3 import TD3
@@ -29,7 +30,8 @@ def td3_update_rate(seconds, bf16=False, threads=None, batch_size=256):
     torch.set_num_threads(threads)
     try:
         torch.manual_seed(0)
-        agent = TD3(1e-3, 1e-3, 0.99, 5e-3, bf16=bf16)
+        agent = TD3(1e-3, 1e-3, 0.99, 5e-3, bf16=bf16, actor_hidden=hidden,
+                    critic_hidden=hidden)
         buf = ReplayBuffer(10_000, rng=np.random.default_rng(0))
         rng = np.random.default_rng(0)
         n = 10_000
@@ -51,7 +53,8 @@ def td3_update_rate(seconds, bf16=False, threads=None, batch_size=256):
         rate = table.time_loop(step, seconds, warmup=0.2)
     finally:
         torch.set_num_threads(before)
-    name = "TD3 updates fused%s (batch %d, 400-300 nets)" % (" bf16" if bf16 else "", batch_size)
+    name = "TD3 updates fused%s (batch %d, %d-%d nets)" % (" bf16" if bf16 else "", batch_size,
+                                                           hidden[0], hidden[1])
     return name, rate, "updates/s", "%.2f ms per update, %d torch thread%s" % (
         1e3 / rate, threads, "" if threads == 1 else "s")
 
@@ -133,9 +136,9 @@ def _floor_row(bf16=False):
     return row
 
 
-def _td3_row(bf16=False, threads=None):
+def _td3_row(bf16=False, threads=None, **kw):
     def row(seconds):
-        return td3_update_rate(seconds, bf16, threads)
+        return td3_update_rate(seconds, bf16, threads, **kw)
 
     return row
 
@@ -246,6 +249,11 @@ def register_rows():
     table.register(_td3_row(bf16=True), name="td3 updates fused bf16", group="td3")
     table.register(_td3_row(threads=1), name="td3 updates fused 1 thread",
                    group="td3")
+    # issue 23's lever: smaller networks (TrainConfig.actor_hidden / critic_hidden), at the
+    # scratch preset's batch
+    for hidden in ((400, 300), (64, 64)):
+        table.register(_td3_row(batch_size=128, hidden=hidden),
+                       name="td3 updates fused %d-%d batch 128" % hidden, group="td3")
     table.register(_floor_row(), name="td3 update / matmul floor", group="td3")
     table.register(_floor_row(bf16=True), name="td3 update / matmul floor bf16", group="td3")
     table.register(tflite_inference, name="tflite inference", group="policy")

@@ -67,6 +67,8 @@ def test_registered_row_set(rows):
                  "tflite inference"):
         assert want in names
     assert "td3 updates plain" not in names  # the plain reference is a test oracle (issue 18)
+    assert {"td3 updates fused 400-300 batch 128", "td3 updates fused 64-64 batch 128"} <= set(
+        names)  # issue 23's smaller-network lever
     assert any(n.startswith("bridge") for n in names)
     assert "bridge 32 drones repeat 5" in names  # issue 22: 32 drones on the per-drone topics
     assert "bridge 32 drones batched repeat 5" in names  # ... and with the batched option
@@ -78,6 +80,7 @@ def test_registered_row_set(rows):
     suite.register_all(train=True, train_ros=True, seeds=(0, 1))
     names = [r.name for r in table.ROWS]
     assert names.count("time to policy local") == 2 and names.count("time to policy ros") == 2
+    assert names.count("time to policy ros batched") == 2  # issue 22: both ROS data paths
 
 
 def test_bench_pipeline_runs():

@@ -304,6 +304,10 @@ def test_nan_loss_stops_and_keeps_last_good_files(tmp_path, monkeypatch):
     (["--set", "actor_hidden=[64]"], "actor_hidden"),
     (["--set", "critic_hidden=[64, 0]"], "critic_hidden"),
     (["--set", "critic_hidden=64"], "critic_hidden"),
+    (["--set", "start_curriculum_decisions=-1"], "start_curriculum_decisions"),
+    (["--set", "start_curriculum_scale=0"], "start_curriculum_scale"),
+    (["--set", "start_curriculum_decisions=100", "--set", "course=hairpin"],
+     "start_curriculum_decisions needs the single gate"),
 ])
 def test_bad_config_exit_2(tmp_path, extra, needle):
     d = tmp_path / "run"

@@ -2,8 +2,10 @@
 # `default`'s levers (32 drones, 10 Hz decisions, rewards x0.01, Adam 1e-3, 0.25 updates per
 # decision, after solving lr x0.1 and half the updates) with 5k random warm-up decisions (not
 # 20k), batch 128 (half the cost per update: twice the updates per wall second), 8-step returns
-# (the gate's pass reward reaches the start of an approach in fewer updates) and evaluations
-# every 10 s. docs/training.md, "scratch".
+# (the gate's pass reward reaches the start of an approach in fewer updates), a start-region
+# curriculum (training starts at 0.2 of the start region's distance from the gate, growing to
+# the whole region over the first 20k decisions; evaluations always from the whole region) and
+# evaluations every 10 s. docs/training.md, "scratch".
 inherit: default
 demo_decisions: 0
 bc_weight: 0.0
@@ -11,3 +13,5 @@ learning_starts: 5000
 batch_size: 128
 n_step: 8
 eval_every_s: 10.0
+start_curriculum_decisions: 20000
+start_curriculum_scale: 0.2

@@ -79,6 +79,12 @@ def _ros_backend(cfg, node=None, timeout_s=None, batched=None):
     )
 
     node = DEFAULT_NODE if node is None else node
+    if cfg.start_curriculum_decisions:
+        raise ValueError(
+            "ros backend: the trainer config sets start_curriculum_decisions (a start-region "
+            "curriculum); the gate_sim node draws each drone's start from its own region, so the "
+            "bridge cannot move it yet: train with --backend local, or with "
+            "--set start_curriculum_decisions=0")
 
     if timeout_s is None:  # the trainer node's ~bridge_timeout (sim_train.launch sets it)
         rospy = ensure_ros_node()

@@ -133,6 +133,12 @@ class TrainConfig:
     #: layer norm (learned gain and bias) on both critics' hidden layers, before each ReLU
     #: (gate_td3.networks.Critic); the actor, and so the exported model, is unchanged
     critic_layer_norm: bool = False
+    #: start-region curriculum (the single gate only; gate_td3.curriculum): training starts come
+    #: from the start region scaled by ``start_curriculum_scale`` about its point nearest the gate,
+    #: growing linearly to the whole region over this many decisions (all drones); evaluations
+    #: always start from the whole region (0 = off; docs/training.md, "scratch")
+    start_curriculum_decisions: int = 0
+    start_curriculum_scale: float = 0.25  #: the region's scale at the first decision, (0, 1]
     #: deprecated (issue 18), kept so that old run folders load: "fused", the only TD3 update
     #: (both critics in one batched matmul, fused Adam, in-place Polyak); "plain" warns and is
     #: read as "fused" (docs/training.md, "Fast updates")
@@ -161,9 +167,10 @@ class TrainConfig:
         for n in ("target_noise", "target_noise_clip", "ou_sigma", "ou_theta", "learning_starts",
                   "updates_per_decision", "grad_clip", "demo_decisions", "bc_weight",
                   "bc_pretrain_updates", "bc_anchor_weight", "bc_anchor_decisions",
-                  "eval_every_s", "checkpoint_every_s", "stop_at_success"):
+                  "eval_every_s", "checkpoint_every_s", "stop_at_success",
+                  "start_curriculum_decisions"):
             pos(n, strict=False)
-        for n in ("solved_lr_scale", "solved_update_scale"):
+        for n in ("solved_lr_scale", "solved_update_scale", "start_curriculum_scale"):
             v = getattr(self, n)
             if not 0.0 < v <= 1.0:
                 raise ValueError("%s must be in (0, 1], got %r" % (n, v))
@@ -211,6 +218,9 @@ class TrainConfig:
         if not isinstance(self.course, str):
             raise ValueError("course must be a string (a course name, a YAML path, random:N or "
                              "empty), got %r" % (self.course,))
+        if self.start_curriculum_decisions and self.course:
+            raise ValueError("start_curriculum_decisions needs the single gate (course empty): a "
+                             "course starts at its own start pose, got course %r" % (self.course,))
         if self.observation == "gate+next+passed" and not self.course:
             raise ValueError("observation 'gate+next+passed' needs a course (the passed gate is "
                              "the course's); the single gate (course empty) gives 'gate' or "

@@ -29,7 +29,9 @@ from gate_sim.core import spec
 
 from .action_noise import OUNoise
 from .buffers import NStepWindow, ReplayBuffer
+from .backends import sim_config
 from .config import TrainConfig
+from .curriculum import StartCurriculum
 from .rollouts import evaluate
 from .selection import SELECTION_SEED_OFFSET
 from .td3 import TD3
@@ -91,6 +93,12 @@ class Trainer:
         self.demonstrator = make_demonstrator(cfg)
         self.ou = OUNoise(env.num_envs, sigma=cfg.ou_sigma, theta=cfg.ou_theta,
                           rng=np.random.default_rng(cfg.seed + 2))
+        #: the start-region curriculum (gate_td3.curriculum; None: off), on the backend's starts
+        self.curriculum = StartCurriculum.of(cfg, sim_config(cfg).start)
+        if self.curriculum is not None and not hasattr(env, "set_start_region"):
+            raise ValueError("start_curriculum_decisions: this backend (%s) cannot move its start "
+                             "region; train with --backend local or without the curriculum"
+                             % type(env).__name__)
         self.callbacks = list(callbacks or [])
         self.steps = 0  #: simulator periods over all drones
         self.decisions = 0  #: stored transitions
@@ -157,6 +165,8 @@ class Trainer:
         cfg = self.cfg
         total = int(total_steps or cfg.total_steps)
         env = self.env
+        if self.curriculum is not None:  # before the first reset: its starts are the region's
+            self.curriculum.apply(env, self.decisions)
         if not hasattr(self, "_obs"):
             self._obs, _ = env.reset(seed=cfg.seed)
             if self._obs.shape[1] != self.obs_dim:
@@ -197,6 +207,8 @@ class Trainer:
             obs = next_obs
             self.steps += env.num_envs * cfg.action_repeat
             self.decisions += env.num_envs
+            if self.curriculum is not None:
+                self.curriculum.apply(env, self.decisions)
             if expert is not None and self.decisions >= cfg.demo_decisions:
                 self.pretrain()  # the last demonstrations are in
             if self.decisions >= cfg.learning_starts and self.buffer.size >= cfg.batch_size:

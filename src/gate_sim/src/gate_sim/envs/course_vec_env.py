@@ -12,6 +12,8 @@ For the same seeds and actions drone ``i`` follows exactly a
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..core import noise, spec
@@ -196,6 +198,20 @@ class VecGateCourse:
         self.active[:] = True
         self._needs_reset = False
         return self._observation(), {}
+
+    def set_start_region(self, region):
+        """Draw the next episodes' starts from ``region`` (rows x, y, z, yaw; columns min, max;
+        inside ``bounds_m``) instead of the config's ``start_region``: the trainer's start-region
+        curriculum (:mod:`gate_td3.curriculum`). Episodes under way are unchanged.
+
+        :raises ValueError: a bad region (SimConfig's message), or rules whose starts are the
+            course's own (only the paper's single gate draws its starts).
+        """
+        if not self.rules.random_start:
+            raise ValueError("a start region needs the single gate's rules (random starts); a "
+                             "course starts at its own start pose")
+        rows = tuple(tuple(float(v) for v in r) for r in np.asarray(region, dtype=np.float64))
+        self.config = dataclasses.replace(self.config, start_region=rows)
 
     def reset_drones(self, idx, seeds=None, states=None, course=None):
         """New episodes for drones ``idx`` only (the others go on), as the same-step autoreset

@@ -28,8 +28,8 @@ import gate_td3
 from gate_sim.core import spec
 
 from .action_noise import OUNoise
-from .buffers import NStepWindow, ReplayBuffer
 from .backends import sim_config
+from .buffers import NStepWindow, ReplayBuffer
 from .config import TrainConfig
 from .curriculum import StartCurriculum
 from .rollouts import evaluate

@@ -86,24 +86,65 @@ def read_json(path):
         return None
 
 
+#: Issue 23's goal for ``scratch``: 95 % within this many seconds, and >= 99 % from then on.
+SCRATCH_GOAL_S = 90.0
+
+
+def _full_evals(run_dir, after_s):
+    """Success % of the run's full evaluations (progress.csv) after ``after_s`` wall seconds."""
+    import csv
+
+    path = os.path.join(run_dir, "progress.csv")
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    full = max((int(float(r["eval_episodes"])) for r in rows), default=0)
+    return [float(r["eval_success_pct"]) for r in rows
+            if float(r["wall_s"]) > after_s and int(float(r["eval_episodes"])) >= full]
+
+
 def _train_figures(run_dir):
-    """The figures of a training run folder's summary.json."""
+    """The figures of a training run folder's summary.json (and progress.csv)."""
     s = read_json(os.path.join(run_dir, "summary.json")) or {}
     rep = s.get("exported_report") or {}
     first = s.get("first_reached_target_s")
-    return ["first reached 95 %%: %s; best evaluation %.1f %%; %d steps in %.0f s"
-            % ("not reached" if first is None else "after %.0f s" % first,
-               s.get("best_eval_success_pct", float("nan")), s.get("steps", 0),
-               s.get("wall_s", float("nan"))),
-            "exported actor on %s fresh episodes: %.1f %% success, %.2f s to the gate"
-            % (rep.get("episodes", "?"), rep.get("success_pct", float("nan")),
-               rep.get("time_to_gate_mean_s", float("nan")))]
+    out = ["first reached 95 %%: %s; best evaluation %.1f %%; %d steps in %.0f s"
+           % ("not reached" if first is None else "after %.0f s" % first,
+              s.get("best_eval_success_pct", float("nan")), s.get("steps", 0),
+              s.get("wall_s", float("nan")))]
+    if first is not None:
+        after, late = _full_evals(run_dir, first), _full_evals(run_dir, SCRATCH_GOAL_S)
+        out.append("lowest full evaluation after it: %s of %d; from %.0f s on: %s of %d"
+                   % ("%.1f %%" % min(after) if after else "-", len(after), SCRATCH_GOAL_S,
+                      "%.1f %%" % min(late) if late else "-", len(late)))
+    out.append("exported actor on %s fresh episodes: %.1f %% success, %.2f s to the gate"
+               % (rep.get("episodes", "?"), rep.get("success_pct", float("nan")),
+                  rep.get("time_to_gate_mean_s", float("nan"))))
+    return out
+
+
+def _scratch_summary(run_dirs):
+    """Issue 23's goal over the ``scratch`` seeds' run folders: how many reached 95 % within
+    :data:`SCRATCH_GOAL_S` and how many then stayed >= 99 % (every full evaluation from
+    :data:`SCRATCH_GOAL_S` on)."""
+    reached = held = 0
+    for d in run_dirs:
+        first = (read_json(os.path.join(d, "summary.json")) or {}).get("first_reached_target_s")
+        if first is not None and first <= SCRATCH_GOAL_S:
+            reached += 1
+            late = _full_evals(d, SCRATCH_GOAL_S)
+            held += bool(late) and min(late) >= 99.0
+    return ["**all %d seeds: %d reached 95 %% within %.0f s, %d of them stayed >= 99 %% in "
+            "every full evaluation from %.0f s on**"
+            % (len(run_dirs), reached, SCRATCH_GOAL_S, held, SCRATCH_GOAL_S)]
 
 
 def steps(quick, work):
     """``[(title, argv, figures(output) -> [lines], what the README quotes from it)]``."""
     py = sys.executable
     seeds = ["0"] if quick else ["0", "1", "2"]
+    scratch_seeds = ["0"] if quick else [str(s) for s in range(10)]  # issue 23: seeds 0-9
     run = os.path.join(work, "default_s0")
     minutes = "1" if quick else "3"
     out = [
@@ -133,14 +174,19 @@ def steps(quick, work):
           "--plot-episodes", "0", "--out", os.path.join(work, "eval_bound")],
          table_lines, "time to the gate over the lower bound"),
     ]
-    for s in seeds:
-        d = os.path.join(work, "scratch_s%s" % s)
+    dirs = [os.path.join(work, "scratch_s%s" % s) for s in scratch_seeds]
+    for s, d in zip(scratch_seeds, dirs):
+        last = d == dirs[-1]  # the last seed's figures also count all seeds
+
+        def figures(text, d=d, last=last):
+            return _train_figures(d) + (_scratch_summary(dirs) if last else [])
+
         out.append(("`scratch` (no demonstrations), seed %s, %s min (evaluations every 5 s)"
                     % (s, "1.5" if quick else "2.5"),
                     [py, "-m", "gate_td3.train", "--preset", "scratch", "--seed", s,
                      "--minutes", "1.5" if quick else "2.5", "--run-dir", d, "--set",
                      "eval_every_s=5", "--set", "report_episodes=%d" % (200 if quick else 1000)],
-                    lambda text, d=d: _train_figures(d), "scratch per seed"))
+                    figures, "scratch per seed" + (" and over all seeds" if last else "")))
     out.append(("The course table for the shipped actor `course_issue21`",
                 [py, "-m", "benchmarks", "--course", "--course-policy", COURSE_ACTOR,
                  "--course-episodes", "50" if quick else "300"],

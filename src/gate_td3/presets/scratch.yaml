@@ -14,4 +14,3 @@ batch_size: 128
 n_step: 8
 eval_every_s: 10.0
 start_curriculum_decisions: 20000
-start_curriculum_scale: 0.2

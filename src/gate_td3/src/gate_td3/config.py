@@ -134,11 +134,11 @@ class TrainConfig:
     #: (gate_td3.networks.Critic); the actor, and so the exported model, is unchanged
     critic_layer_norm: bool = False
     #: start-region curriculum (the single gate only; gate_td3.curriculum): training starts come
-    #: from the start region scaled by ``start_curriculum_scale`` about its point nearest the gate,
-    #: growing linearly to the whole region over this many decisions (all drones); evaluations
-    #: always start from the whole region (0 = off; docs/training.md, "scratch")
+    #: from the start region scaled by ``start_curriculum_scale`` towards the gate, the scale
+    #: growing linearly to 1 (the whole region) over this many decisions (all drones);
+    #: evaluations always start from the whole region (0 = off; docs/training.md, "scratch")
     start_curriculum_decisions: int = 0
-    start_curriculum_scale: float = 0.25  #: the region's scale at the first decision, (0, 1]
+    start_curriculum_scale: float = 0.2  #: the region's scale at the first decision, (0, 1]
     #: deprecated (issue 18), kept so that old run folders load: "fused", the only TD3 update
     #: (both critics in one batched matmul, fused Adam, in-place Polyak); "plain" warns and is
     #: read as "fused" (docs/training.md, "Fast updates")

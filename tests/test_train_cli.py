@@ -482,3 +482,34 @@ def test_print_config_prints_one_resolved_key(argv, printed):
     assert rc == 0 and out.strip() == printed, (out, err)
     rc, out, err = run_main(["--print-config", "nope"])
     assert rc == 2 and "unknown config key 'nope'" in err
+
+
+def test_a_failed_export_check_keeps_the_run_going(tmp_path, monkeypatch):
+    """An actor that fails the TFLite check during training is not exported: the run goes on
+    (exit 0), says so, the exported files stay one consistent set (the next actor that passes)
+    and summary.json names that one; a resume's selection skips the failed row."""
+    from gate_td3 import export
+    from gate_td3.selection import Selector
+
+    real, calls = export.export_actor, []
+
+    def first_fails(actor, path, config, **kw):
+        calls.append(config["steps"])
+        if len(calls) == 1:
+            raise export.ExportError("TFLite export check failed: max |tflite - torch| = 2e-4")
+        return real(actor, path, config, **kw)
+
+    monkeypatch.setattr(export, "export_actor", first_fails)
+    d = tmp_path / "run"
+    rc, out, err = run_main(smoke_flags(d))
+    assert rc == 0, err
+    assert len(calls) >= 2
+    assert ("the actor at %d steps was not exported" % calls[0]) in err
+    assert "the exported actor is still none" in err
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["exported_at_steps"] == calls[1]
+    meta = json.loads((d / "actor.json").read_text())
+    assert meta["training_config"]["steps"] == calls[1]
+    rows = load_checkpoint(str(d))["trainer"]["history"]
+    assert rows[0]["export_failed"] and rows[0]["steps"] == calls[0]
+    assert Selector("time").replay(rows)["steps"] == calls[1]

@@ -29,8 +29,12 @@ from gate_sim.core.course_obs import OBS_LAYOUTS, OBS_UNITS
 
 from .networks import OBS_DIMS
 
-#: Default maximum absolute difference between the TFLite and torch actors.
-DEFAULT_TOL = 1e-5
+#: Default maximum absolute difference between the TFLite and torch actors (normalised actions,
+#: so 2e-4 m/s at most). Both run float32 with different kernels (XNNPACK / torch), whose
+#: summation orders differ: over the whole check range a trained 400-300 actor's outputs differ
+#: by up to ~1e-5 (1.006e-5 seen on 2026-12-18, which failed the earlier 1e-5), while a wrong
+#: conversion (a layer, an activation, the weights) is off by 1e-2 or more.
+DEFAULT_TOL = 1e-4
 #: Default number of random observations of the export check.
 DEFAULT_N_CHECK = 1000
 #: Identifies the metadata layout for readers.

@@ -95,8 +95,9 @@ class RunLogger:
                 if isinstance(v, (int, float)) and math.isfinite(v):
                     self.tb.add_scalar(k, v, row["steps"])
             self.tb.flush()
+        before = self.selector.best
         if self.selector.offer(row):
-            self.export_best(trainer, row)
+            self._export_or_keep(trainer, row, before)
         self.snapshot(row)
         if time.monotonic() - self.last_ckpt >= self.cfg.checkpoint_every_s:
             save_checkpoint(self.run_dir, trainer, self.backend)
@@ -142,11 +143,29 @@ class RunLogger:
                 for p in src:
                     shutil.copy2(p, os.path.join(out, os.path.basename(p)))
 
+    def _export_or_keep(self, trainer, row, before):
+        """:meth:`export_best`; if its check fails (ExportError), training goes on with the
+        actor exported before still the exported one (its files untouched, the selection back
+        to its row; the row is marked ``export_failed`` so a resume's replay skips it), and the
+        error is printed."""
+        from .export import ExportError
+
+        try:
+            self.export_best(trainer, row)
+        except ExportError as e:
+            self.selector.best = before
+            row["export_failed"] = True
+            print("[train] warning: the actor at %d steps was not exported: %s; the exported "
+                  "actor is still %s" % (row["steps"], e, "none" if before is None else
+                                         "the one at %d steps" % before["steps"]),
+                  file=sys.stderr, flush=True)
+
     def export_best(self, trainer, row):
-        """``actor.pt``, ``actor.tflite`` and ``actor.json`` of the current actor."""
+        """``actor.tflite`` and ``actor.json`` of the current actor (checked against torch by
+        :func:`gate_td3.export.export_actor`), then ``actor.pt``: the three change together or
+        not at all (ExportError)."""
         from .export import export_actor
 
-        torch.save(trainer.agent.actor.state_dict(), os.path.join(self.run_dir, "actor.pt"))
         meta_cfg = dict(self.cfg.to_dict())
         meta_cfg["backend"] = self.backend
         meta_cfg["evaluation"] = {k: v for k, v in row.items() if k.startswith("eval_")}
@@ -156,9 +175,13 @@ class RunLogger:
         py_state, np_state = random.getstate(), np.random.get_state()
         with torch.random.fork_rng(devices=[]), \
                 redirect_fds(os.path.join(self.run_dir, "export.log")):
-            export_actor(trainer.agent.actor, os.path.join(self.run_dir, "actor.tflite"), meta_cfg)
-        random.setstate(py_state)
-        np.random.set_state(np_state)
+            try:
+                export_actor(trainer.agent.actor, os.path.join(self.run_dir, "actor.tflite"),
+                             meta_cfg)
+            finally:
+                random.setstate(py_state)
+                np.random.set_state(np_state)
+        torch.save(trainer.agent.actor.state_dict(), os.path.join(self.run_dir, "actor.pt"))
 
     def close(self):
         if self.tb is not None:

@@ -71,7 +71,11 @@ class Selector:
         return better
 
     def replay(self, rows):
-        """Rebuild the state from earlier rows (a resumed run); returns the best row or None."""
+        """Rebuild the state from earlier rows (a resumed run); returns the best row or None.
+        A row whose actor failed its export check (``export_failed``) counts for the top success
+        but is never the exported one."""
         for r in rows:
-            self.offer(r)
+            before = self.best
+            if self.offer(r) and r.get("export_failed"):
+                self.best = before
         return self.best

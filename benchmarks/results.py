@@ -90,8 +90,8 @@ def read_json(path):
 SCRATCH_GOAL_S = 90.0
 
 
-def _full_evals(run_dir, after_s):
-    """Success % of the run's full evaluations (progress.csv) after ``after_s`` wall seconds."""
+def _full_evals(run_dir):
+    """``[(wall s, success %)]`` of the run's full evaluations (progress.csv), in order."""
     import csv
 
     path = os.path.join(run_dir, "progress.csv")
@@ -100,8 +100,19 @@ def _full_evals(run_dir, after_s):
     with open(path) as f:
         rows = list(csv.DictReader(f))
     full = max((int(float(r["eval_episodes"])) for r in rows), default=0)
-    return [float(r["eval_success_pct"]) for r in rows
-            if float(r["wall_s"]) > after_s and int(float(r["eval_episodes"])) >= full]
+    return [(float(r["wall_s"]), float(r["eval_success_pct"])) for r in rows
+            if int(float(r["eval_episodes"])) >= full]
+
+
+def _after_first(evals, target_pct=95.0):
+    """Success % of the full evaluations after the first one at or above ``target_pct``."""
+    i = next((k for k, (_, pct) in enumerate(evals) if pct >= target_pct), None)
+    return [] if i is None else [pct for _, pct in evals[i + 1:]]
+
+
+def _from(evals, wall_s):
+    """Success % of the full evaluations after ``wall_s`` wall seconds."""
+    return [pct for t, pct in evals if t > wall_s]
 
 
 def _train_figures(run_dir):
@@ -114,7 +125,8 @@ def _train_figures(run_dir):
               s.get("best_eval_success_pct", float("nan")), s.get("steps", 0),
               s.get("wall_s", float("nan")))]
     if first is not None:
-        after, late = _full_evals(run_dir, first), _full_evals(run_dir, SCRATCH_GOAL_S)
+        evals = _full_evals(run_dir)
+        after, late = _after_first(evals), _from(evals, SCRATCH_GOAL_S)
         out.append("lowest full evaluation after it: %s of %d; from %.0f s on: %s of %d"
                    % ("%.1f %%" % min(after) if after else "-", len(after), SCRATCH_GOAL_S,
                       "%.1f %%" % min(late) if late else "-", len(late)))
@@ -133,7 +145,7 @@ def _scratch_summary(run_dirs):
         first = (read_json(os.path.join(d, "summary.json")) or {}).get("first_reached_target_s")
         if first is not None and first <= SCRATCH_GOAL_S:
             reached += 1
-            late = _full_evals(d, SCRATCH_GOAL_S)
+            late = _from(_full_evals(d), SCRATCH_GOAL_S)
             held += bool(late) and min(late) >= 99.0
     return ["**all %d seeds: %d reached 95 %% within %.0f s, %d of them stayed >= 99 %% in "
             "every full evaluation from %.0f s on**"

@@ -57,14 +57,19 @@ def _run_folder(d, first, evals):
 def test_scratch_figures_count_the_goal_over_the_seeds(tmp_path):
     """Issue 23's goal read off the run folders: 95 % within 90 s, then >= 99 % in every full
     evaluation from 90 s on (a 200-episode screen does not count)."""
-    ok = _run_folder(tmp_path / "ok", 40.0, [(30, 60.0, 200), (40, 96.0, 1000), (60, 98.0, 1000),
-                                              (95, 99.5, 1000), (120, 100.0, 1000)])
+    # the solving evaluation's row is logged a little after first_reached_target_s (40.0 s),
+    # and it is not "after it"
+    ok = _run_folder(tmp_path / "ok", 40.0, [(30, 60.0, 200), (40.01, 96.0, 1000),
+                                              (60, 98.0, 1000), (95, 99.5, 1000),
+                                              (120, 100.0, 1000)])
     dip = _run_folder(tmp_path / "dip", 50.0, [(50, 95.0, 1000), (100, 98.9, 1000)])
     late = _run_folder(tmp_path / "late", 95.0, [(95, 97.0, 1000), (120, 99.0, 1000)])
     never = _run_folder(tmp_path / "never", None, [(30, 0.0, 200), (60, 1.0, 200)])
     figs = results._train_figures(ok)
     assert "after 40 s" in figs[0]
     assert "lowest full evaluation after it: 98.0 % of 3; from 90 s on: 99.5 % of 2" in figs[1]
+    evals = results._full_evals(ok)
+    assert evals[0] == (40.01, 96.0) and results._after_first(evals) == [98.0, 99.5, 100.0]
     assert "not reached" in results._train_figures(never)[0]
     summary = results._scratch_summary([ok, dip, late, never])[0]
     assert "all 4 seeds: 2 reached 95 % within 90 s, 1 of them stayed >= 99 %" in summary

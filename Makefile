@@ -43,7 +43,7 @@ bench: bootstrap
 	@$(ENV); cd "$(CURDIR)"; echo "+ python -m benchmarks $(ARGS)"; python -m benchmarks $(ARGS)
 
 # Every figure the README quotes, measured again and written to docs/results.md with the commit,
-# date and CPU (benchmarks/results.py; 35 minutes on 2 cores at 7bdc4c3). QUICK=1: a short run of every
+# date and CPU (benchmarks/results.py; 36 minutes on 2 cores at 2a746cd). QUICK=1: a short run of every
 # step (under 10 minutes) into docs/results_quick.md.
 QUICK ?=
 results: bootstrap

@@ -308,6 +308,10 @@ def test_nan_loss_stops_and_keeps_last_good_files(tmp_path, monkeypatch):
     (["--set", "start_curriculum_scale=0"], "start_curriculum_scale"),
     (["--set", "start_curriculum_decisions=100", "--set", "course=hairpin"],
      "start_curriculum_decisions needs the single gate"),
+    (["--set", "start_curriculum_decisions=100", "--set", "start_curriculum_scale=0.1"],
+     "touching the gate"),
+    (["--set", "start_curriculum_decisions=100", "--backend", "ros"],
+     "ros backend: the trainer config sets start_curriculum_decisions"),
 ])
 def test_bad_config_exit_2(tmp_path, extra, needle):
     d = tmp_path / "run"

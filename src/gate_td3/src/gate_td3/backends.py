@@ -39,6 +39,22 @@ def refuse_through_bridge(config, whose):
             "--backend local" % whose)
 
 
+def check_backend(name, cfg):
+    """ValueError naming the setting of ``cfg`` that backend ``name`` cannot train with, checked
+    before anything is built (the trainer calls it before it makes the run folder): the ros
+    backend and a start-region curriculum; the curriculum's own values (its first region clear
+    of the gate: gate_td3.curriculum)."""
+    from .curriculum import StartCurriculum
+
+    StartCurriculum.of(cfg, sim_config(cfg).start)
+    if name == "ros" and cfg.start_curriculum_decisions:
+        raise ValueError(
+            "ros backend: the trainer config sets start_curriculum_decisions (a start-region "
+            "curriculum); the gate_sim node draws each drone's start from its own region, so the "
+            "bridge cannot move it yet: train with --backend local, or with "
+            "--set start_curriculum_decisions=0")
+
+
 def bridge_timeout(value):
     """The trainer's ``~bridge_timeout`` (s): empty or unset is the bridge's default
     (:data:`gate_td3.bridge_env.DEFAULT_TIMEOUT_S`, 5 s); else a number > 0 (ValueError names
@@ -79,12 +95,7 @@ def _ros_backend(cfg, node=None, timeout_s=None, batched=None):
     )
 
     node = DEFAULT_NODE if node is None else node
-    if cfg.start_curriculum_decisions:
-        raise ValueError(
-            "ros backend: the trainer config sets start_curriculum_decisions (a start-region "
-            "curriculum); the gate_sim node draws each drone's start from its own region, so the "
-            "bridge cannot move it yet: train with --backend local, or with "
-            "--set start_curriculum_decisions=0")
+    check_backend("ros", cfg)
 
     if timeout_s is None:  # the trainer node's ~bridge_timeout (sim_train.launch sets it)
         rospy = ensure_ros_node()

@@ -16,7 +16,7 @@ import sys
 import time
 
 from . import run_folder
-from .backends import BACKENDS, make_backend
+from .backends import BACKENDS, check_backend, make_backend
 from .checkpoints import load_checkpoint, save_checkpoint
 from .cli_args import (
     LAUNCH_PARAMS,
@@ -138,6 +138,7 @@ def run(args) -> int:
     else:
         backend = args.backend
         cfg.course_source()  # a bad course (CourseError, named) stops here: exit 2
+        check_backend(backend, cfg)  # so does what the backend cannot train with
         run_dir = prepare_run_dir(args.run_dir)
     env = make_backend(backend, cfg)
     if env.num_envs != cfg.num_envs:  # ros: the drones of the gate_sim node (~drones)

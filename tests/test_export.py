@@ -30,6 +30,8 @@ from gate_td3.networks import Actor
 
 REPO = Path(__file__).resolve().parents[1]
 
+#: this untrained actor's TFLite and torch outputs agree far closer than the export check's
+#: tolerance (export_mod.DEFAULT_TOL, set for trained actors)
 TOL = 1e-5
 TRAIN_CONFIG = {"preset": "test", "actor_lr": 1e-3, "hidden": [400, 300],
                 "np_scalar": np.float32(0.5), "np_array": np.arange(3), "nested": {"a": None}}
@@ -101,7 +103,7 @@ def test_export_writes_model_and_metadata(exported):
                                        "np_scalar": 0.5, "np_array": [0, 1, 2],
                                        "nested": {"a": None}}
     ver = meta["verification"]
-    assert ver["n_observations"] == 1000 and ver["tol"] == TOL
+    assert ver["n_observations"] == 1000 and ver["tol"] == export_mod.DEFAULT_TOL == 1e-4
     assert 0.0 <= ver["max_abs_diff"] <= TOL
     low, high = np.array(ver["obs_low"]), np.array(ver["obs_high"])
     np.testing.assert_allclose(low[:3], spec.BOUNDS_M[:, 0])

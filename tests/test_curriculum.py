@@ -85,6 +85,23 @@ def test_the_trainer_starts_in_the_small_region_and_grows_it():
     np.testing.assert_array_equal(env.config.start, PAPER)
 
 
+@pytest.mark.parametrize("until_solved", [True, False])
+def test_once_solved_the_trainer_starts_from_the_whole_region(until_solved):
+    cfg = _small(start_curriculum_decisions=10 ** 6, start_curriculum_until_solved=until_solved)
+    env = local_backend(cfg)
+    tr = Trainer(cfg, env)
+    tr.train(total_steps=4)
+    small = tr.curriculum.region_at(4)
+    np.testing.assert_allclose(env.config.start, small)
+    tr.first_solved_s = 1.0  # what _log_eval sets at the first full evaluation >= target
+    tr.train(total_steps=8)
+    if until_solved:  # the evaluations' region: the whole one, long before the 1e6 decisions
+        np.testing.assert_array_equal(env.config.start, PAPER)
+    else:  # the curriculum goes on growing
+        np.testing.assert_allclose(env.config.start, tr.curriculum.region_at(8))
+        assert tr.curriculum.scale(8) < 0.3
+
+
 def test_a_backend_without_a_start_region_is_refused_naming_the_setting():
     cfg = _small()
 

@@ -135,12 +135,45 @@ def test_solved_schedule_off_by_default_and_survives_resume():
     # a solved run resumed into a fresh trainer gets the post-solve lr back at train()
     cfg2, solved = _tiny(actor_lr=1e-3, critic_lr=1e-3, solved_lr_scale=0.25,
                          total_steps=10)
-    solved.first_solved_s = 5.0
+    solved.first_solved_s = solved.schedule_from_s = 5.0  # what _log_eval sets when solved
     state = solved.state_dict()
     _, fresh = _tiny(actor_lr=1e-3, critic_lr=1e-3, solved_lr_scale=0.25, total_steps=10)
     fresh.load_state_dict(state)
     fresh.train()
     assert fresh.agent.lrs() == (pytest.approx(2.5e-4), pytest.approx(2.5e-4))
+
+
+def test_the_schedule_can_wait_for_a_higher_evaluation_than_solved():
+    cfg, trainer = _tiny(actor_lr=1e-3, critic_lr=1e-3, solved_lr_scale=0.1,
+                         solved_update_scale=0.5, target_success=0.95,
+                         solved_schedule_success=0.99)
+    trainer.evaluate = ScriptedEval([97.0, 97.0])
+    trainer._log_eval(1.0)  # screen 97 -> full 97: solved, but below 99
+    assert trainer.first_solved_s is not None and trainer.schedule_from_s is None
+    assert trainer.agent.lrs() == (1e-3, 1e-3) and trainer.updates_per_decision() == 0.5
+    trainer.evaluate = ScriptedEval([98.9])  # once solved every evaluation is a full one
+    trainer._log_eval(1.0)
+    assert trainer.schedule_from_s is None
+    trainer.evaluate = ScriptedEval([99.0])
+    trainer._log_eval(1.0)
+    assert trainer.schedule_from_s is not None
+    assert trainer.agent.lrs() == (pytest.approx(1e-4), pytest.approx(1e-4))
+    assert trainer.updates_per_decision() == 0.25
+    # a resume keeps both times; a checkpoint from before the key started it when solved
+    state = trainer.state_dict(with_buffer=False)
+    _, fresh = _tiny(solved_schedule_success=0.99)
+    fresh.load_state_dict(state)
+    assert fresh.schedule_from_s == trainer.schedule_from_s
+    del state["schedule_from_s"]
+    state["first_solved_s"] = 3.0
+    fresh.load_state_dict(state)
+    assert fresh.schedule_from_s == 3.0
+
+
+@pytest.mark.parametrize("bad", [0.5, 0.949, 1.01])
+def test_schedule_success_below_target_or_above_one_refused(bad):
+    with pytest.raises(ValueError, match="solved_schedule_success"):
+        TrainConfig(target_success=0.95, solved_schedule_success=bad)
 
 
 @pytest.mark.parametrize("key", ["solved_lr_scale", "solved_update_scale"])

@@ -124,7 +124,9 @@ OLD_PRESET_DIFFS = {
     "scratch": dict(_DEFAULT_DIFF, demo_decisions=0, bc_weight=0.0, n_step=8, batch_size=128,
                     learning_starts=5_000, eval_every_s=10.0,
                     # issue 23: the start-region curriculum
-                    start_curriculum_decisions=20_000),
+                    start_curriculum_decisions=20_000,
+                    # and its end once solved, and the schedule from 99 % (issue 23)
+                    start_curriculum_until_solved=True, solved_schedule_success=0.99),
     # (course: "random:5" at f8771ef; the same courses are "random:5:v1" since issue 20 made
     # the wide generator ranges random:N's default; since issue 21 the file is course_v1.yaml,
     # and "course" trains the new recipe)

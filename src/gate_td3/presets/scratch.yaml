@@ -4,8 +4,9 @@
 # 20k), batch 128 (half the cost per update: twice the updates per wall second), 8-step returns
 # (the gate's pass reward reaches the start of an approach in fewer updates), a start-region
 # curriculum (training starts at 0.2 of the start region's distance from the gate, growing to
-# the whole region over the first 20k decisions; evaluations always from the whole region) and
-# evaluations every 10 s. docs/training.md, "scratch".
+# the whole region over the first 20k decisions, or until the run first passes 95 %, whichever
+# comes first; evaluations always from the whole region), the post-solve schedule from the first
+# full evaluation >= 99 % (not 95 %) and evaluations every 10 s. docs/training.md, "scratch".
 inherit: default
 demo_decisions: 0
 bc_weight: 0.0
@@ -14,3 +15,5 @@ batch_size: 128
 n_step: 8
 eval_every_s: 10.0
 start_curriculum_decisions: 20000
+start_curriculum_until_solved: true
+solved_schedule_success: 0.99

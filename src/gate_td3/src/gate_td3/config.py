@@ -110,6 +110,10 @@ class TrainConfig:
     #: docs/training.md, "Stability")
     solved_lr_scale: float = 1.0
     solved_update_scale: float = 1.0
+    #: start that schedule only at the first full evaluation >= this instead (0 = at
+    #: ``target_success``; otherwise in [``target_success``, 1]): a run that first passes 95 %
+    #: keeps learning at full rate until it is this good
+    solved_schedule_success: float = 0.0
     stop_at_success: float = 0.0  #: stop early once eval success >= this (0 = never)
     checkpoint_every_s: float = 120.0
     #: keep the exported actor as it stood at these wall minutes in ``at_<m>min/`` of the run
@@ -139,6 +143,9 @@ class TrainConfig:
     #: evaluations always start from the whole region (0 = off; docs/training.md, "scratch")
     start_curriculum_decisions: int = 0
     start_curriculum_scale: float = 0.2  #: the region's scale at the first decision, (0, 1]
+    #: end the curriculum once the run is solved (``first_solved_s``): from then on training
+    #: starts from the whole region, the one the evaluations use
+    start_curriculum_until_solved: bool = False
     #: deprecated (issue 18), kept so that old run folders load: "fused", the only TD3 update
     #: (both critics in one batched matmul, fused Adam, in-place Polyak); "plain" warns and is
     #: read as "fused" (docs/training.md, "Fast updates")
@@ -174,6 +181,10 @@ class TrainConfig:
             v = getattr(self, n)
             if not 0.0 < v <= 1.0:
                 raise ValueError("%s must be in (0, 1], got %r" % (n, v))
+        if self.solved_schedule_success and not \
+                self.target_success <= self.solved_schedule_success <= 1.0:
+            raise ValueError("solved_schedule_success must be 0 or in [target_success (%r), 1], "
+                             "got %r" % (self.target_success, self.solved_schedule_success))
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError("gamma must be in (0, 1], got %r" % (self.gamma,))
         if self.polyak_tau > 1.0:

@@ -59,9 +59,10 @@ class StartCurriculum:
         """The (4, 2) start region after ``decisions`` decisions."""
         return self.scale(decisions) * self.region
 
-    def apply(self, env, decisions):
-        """Set ``env``'s start region for ``decisions`` (only when its scale has changed)."""
-        s = self.scale(decisions)
+    def apply(self, env, decisions, done=False):
+        """Set ``env``'s start region for ``decisions`` (only when its scale has changed); the
+        whole region when ``done`` (the curriculum ended early)."""
+        s = 1.0 if done else self.scale(decisions)
         if s != self._applied:
-            env.set_start_region(self.region_at(decisions))
+            env.set_start_region(s * self.region)
             self._applied = s

@@ -106,6 +106,9 @@ class Trainer:
         self.elapsed_s = 0.0  #: wall time spent in train() calls, across resumes
         self.best_success = -1.0
         self.first_solved_s = None
+        #: when the post-solve schedule started (the first full evaluation >=
+        #: ``solved_schedule_success``, or ``target_success``); None: not yet
+        self.schedule_from_s = None
         self.history: List[Dict] = []
         self._owed = 0.0
         self._recent = {"outcome": [], "ret": [], "gates": []}
@@ -166,7 +169,7 @@ class Trainer:
         total = int(total_steps or cfg.total_steps)
         env = self.env
         if self.curriculum is not None:  # before the first reset: its starts are the region's
-            self.curriculum.apply(env, self.decisions)
+            self._apply_curriculum()
         if not hasattr(self, "_obs"):
             self._obs, _ = env.reset(seed=cfg.seed)
             if self._obs.shape[1] != self.obs_dim:
@@ -208,7 +211,7 @@ class Trainer:
             self.steps += env.num_envs * cfg.action_repeat
             self.decisions += env.num_envs
             if self.curriculum is not None:
-                self.curriculum.apply(env, self.decisions)
+                self._apply_curriculum()
             if expert is not None and self.decisions >= cfg.demo_decisions:
                 self.pretrain()  # the last demonstrations are in
             if self.decisions >= cfg.learning_starts and self.buffer.size >= cfg.batch_size:
@@ -275,6 +278,9 @@ class Trainer:
         full = ev["episodes"] >= cfg.eval_episodes
         if full and ev["success_pct"] >= 100.0 * cfg.target_success and self.first_solved_s is None:
             self.first_solved_s = self.elapsed_s
+        if full and self.schedule_from_s is None and \
+                ev["success_pct"] >= 100.0 * (cfg.solved_schedule_success or cfg.target_success):
+            self.schedule_from_s = self.elapsed_s
             self._apply_schedule()
         for cb in self.callbacks:
             cb(self, row)
@@ -285,14 +291,21 @@ class Trainer:
     # ------------------------------------------------------------------------------------
     def updates_per_decision(self) -> float:
         """Critic updates per stored transition: ``updates_per_decision``, times
-        ``solved_update_scale`` once the run is solved (``first_solved_s``)."""
-        scale = self.cfg.solved_update_scale if self.first_solved_s is not None else 1.0
+        ``solved_update_scale`` once the post-solve schedule has started (``schedule_from_s``)."""
+        scale = self.cfg.solved_update_scale if self.schedule_from_s is not None else 1.0
         return self.cfg.updates_per_decision * scale
 
+    def _apply_curriculum(self):
+        """The start region for the decisions so far: the whole one once solved, when
+        ``start_curriculum_until_solved``."""
+        done = self.cfg.start_curriculum_until_solved and self.first_solved_s is not None
+        self.curriculum.apply(self.env, self.decisions, done=done)
+
     def _apply_schedule(self):
-        """Adam learning rates: the configured ones, times ``solved_lr_scale`` once solved."""
+        """Adam learning rates: the configured ones, times ``solved_lr_scale`` once the post-solve
+        schedule has started."""
         cfg = self.cfg
-        scale = cfg.solved_lr_scale if self.first_solved_s is not None else 1.0
+        scale = cfg.solved_lr_scale if self.schedule_from_s is not None else 1.0
         self.agent.set_lrs(cfg.actor_lr * scale, cfg.critic_lr * scale)
 
     def state_dict(self, with_buffer=True):
@@ -300,7 +313,8 @@ class Trainer:
             "agent": self.agent.state_dict(), "steps": self.steps, "decisions": self.decisions,
             "episodes": self.episodes, "elapsed_s": self.elapsed_s,
             "best_success": self.best_success,
-            "first_solved_s": self.first_solved_s, "history": self.history,
+            "first_solved_s": self.first_solved_s, "schedule_from_s": self.schedule_from_s,
+            "history": self.history,
             "rng": self.rng.bit_generator.state, "config": self.cfg.to_dict(),
         }
         if with_buffer:
@@ -312,6 +326,8 @@ class Trainer:
         for k in ("steps", "decisions", "episodes", "elapsed_s", "best_success", "first_solved_s",
                   "history"):
             setattr(self, k, d[k])
+        # checkpoints before solved_schedule_success: the schedule started when solved
+        self.schedule_from_s = d.get("schedule_from_s", self.first_solved_s)
         self.rng.bit_generator.state = d["rng"]
         if "buffer" in d:
             self.buffer.load_state_dict(d["buffer"])
